@@ -1,0 +1,1 @@
+"""The MAVLink link: codec (the only pymavlink importer), sans-IO protocol, transports."""

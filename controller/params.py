@@ -1,0 +1,240 @@
+"""Parameters of the airframe and the controllers, as frozen dataclasses.
+
+These are plain values with range checks; reading them from TOML is the application's job
+(:mod:`coaxgcs.config`). Field names carry their units. Every default is the paper's value where
+the paper gives one (Table 1, Section 4.1), otherwise the decision recorded in
+``shared/paper/NOTES.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+Vec3 = tuple[float, float, float]
+Vec6 = tuple[float, float, float, float, float, float]
+
+
+class InvalidParameter(ValueError):
+    """A parameter value is out of its range; ``field`` names it, ``problem`` says what is wrong."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        self.field = field
+        self.problem = problem
+        super().__init__(f"{field}: {problem}")
+
+
+def _require(ok: bool, name: str, problem: str) -> None:
+    if not ok:
+        raise InvalidParameter(name, problem)
+
+
+def _positive(values: tuple[float, ...], name: str) -> None:
+    _require(
+        all(math.isfinite(v) and v > 0 for v in values),
+        name,
+        f"expected positive numbers, got {values}",
+    )
+
+
+def _non_negative(values: tuple[float, ...], name: str) -> None:
+    _require(
+        all(math.isfinite(v) and v >= 0 for v in values),
+        name,
+        f"expected non-negative numbers, got {values}",
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Airframe
+
+
+@dataclass(frozen=True)
+class RigidBody:
+    """Table 1 of the paper."""
+
+    inertia_kg_m2: Vec3 = (0.0768, 0.0775, 0.0361)
+    mass_kg: float = 2.84
+    gravity_m_s2: float = 9.8
+
+    def __post_init__(self) -> None:
+        _positive(self.inertia_kg_m2, "inertia_kg_m2")
+        _positive((self.mass_kg,), "mass_kg")
+        _positive((self.gravity_m_s2,), "gravity_m_s2")
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """What a real airframe adds between the commanded and the applied torque."""
+
+    torque_limit_Nm: Vec3 = (4.0, 4.0, 2.0)
+    time_constant_s: float = 0.02
+    rate_limit_Nm_s: Vec3 = (200.0, 200.0, 100.0)
+
+    def __post_init__(self) -> None:
+        _positive(self.torque_limit_Nm, "torque_limit_Nm")
+        _non_negative((self.time_constant_s,), "time_constant_s")
+        _positive(self.rate_limit_Nm_s, "rate_limit_Nm_s")
+
+
+@dataclass(frozen=True)
+class PwmMapping:
+    """Torque to servo PWM, per axis: ``pwm = neutral + us_per_Nm * torque``, clipped to range.
+
+    1540 µs at zero roll input, as in the paper's Figure 9.
+    """
+
+    neutral_us: Vec3 = (1540.0, 1540.0, 1540.0)
+    us_per_Nm: Vec3 = (100.0, 100.0, 200.0)
+    min_us: float = 1000.0
+    max_us: float = 2000.0
+
+    def __post_init__(self) -> None:
+        _require(self.min_us < self.max_us, "min_us", "expected min_us < max_us")
+        _require(
+            all(self.min_us <= n <= self.max_us for n in self.neutral_us),
+            "neutral_us",
+            f"expected values within [{self.min_us}, {self.max_us}]",
+        )
+        _require(
+            all(math.isfinite(v) and v != 0 for v in self.us_per_Nm),
+            "us_per_Nm",
+            "expected finite, non-zero numbers",
+        )
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """The coaxial drone: rigid body, actuators and PWM mapping."""
+
+    rigid_body: RigidBody = field(default_factory=RigidBody)
+    actuator: Actuator = field(default_factory=Actuator)
+    pwm: PwmMapping = field(default_factory=PwmMapping)
+
+
+# --------------------------------------------------------------------------------------------
+# Controllers
+
+PAPER_ESO_POLES: tuple[tuple[float, float], ...] = (
+    (-40.0, 0.0),
+    (-32.0, 20.0),
+    (-32.0, -20.0),
+    (-24.0, 18.0),
+    (-24.0, -18.0),
+    (-16.0, 12.0),
+    (-16.0, -12.0),
+    (-5.0, 6.0),
+    (-5.0, -6.0),
+)
+
+
+@dataclass(frozen=True)
+class EsoConfig:
+    """Extended state observer (Section 3.1, corrected as in NOTES.md).
+
+    ``poles`` are continuous-time poles as ``(real, imag)`` pairs in 1/s, mapped to the discrete
+    observer by ``z = exp(s * Ts)``. ``tuning = "bandwidth"`` instead places, per axis, a triple
+    pole at ``-bandwidth_rad_s`` (ADRC style).
+    """
+
+    tuning: Literal["poles", "bandwidth"] = "poles"
+    poles: tuple[tuple[float, float], ...] = PAPER_ESO_POLES
+    bandwidth_rad_s: Vec3 = (20.0, 20.0, 20.0)
+    measured: Literal["angles", "angles_and_rates"] = "angles"
+
+    def __post_init__(self) -> None:
+        _require(len(self.poles) == 9, "poles", f"expected 9 poles, got {len(self.poles)}")
+        _require(
+            all(math.isfinite(re) and math.isfinite(im) and re < 0 for re, im in self.poles),
+            "poles",
+            "expected finite poles with negative real part",
+        )
+        pairs = sorted((re, im) for re, im in self.poles if im != 0)
+        conj = sorted((re, -im) for re, im in self.poles if im != 0)
+        _require(pairs == conj, "poles", "expected complex poles in conjugate pairs")
+        _positive(self.bandwidth_rad_s, "bandwidth_rad_s")
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Steady-state MPC, Problem (10) of the paper."""
+
+    horizon: int = 4
+    q_diag: Vec6 = (100.0, 100.0, 100.0, 10.0, 10.0, 10.0)
+    r_diag: Vec3 = (0.2, 0.2, 0.02)
+    s_diag: Vec3 = (1000.0, 1000.0, 1000.0)
+    input_limit_Nm: Vec3 = (8.0, 8.0, 8.0)
+    #: ``u^s`` is kept within this share of the input bounds so the shifted plan stays feasible.
+    steady_state_margin: float = 0.98
+    #: "linearized": the paper's Z^s_Lin(x_t); "exact": zero body rates, u^s = -J d_hat.
+    steady_state_set: Literal["linearized", "exact"] = "linearized"
+    #: Initial state x_t: "auto" uses measured rates when the ESO measures them, else the estimate.
+    initial_state: Literal["auto", "measured", "estimated"] = "auto"
+
+    def __post_init__(self) -> None:
+        _require(1 <= self.horizon <= 100, "horizon", f"expected 1..100, got {self.horizon}")
+        _non_negative(self.q_diag, "q_diag")
+        _positive(self.r_diag, "r_diag")
+        _positive(self.s_diag, "s_diag")
+        _positive(self.input_limit_Nm, "input_limit_Nm")
+        _require(
+            0.0 < self.steady_state_margin <= 1.0,
+            "steady_state_margin",
+            f"expected a number in (0, 1], got {self.steady_state_margin}",
+        )
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """OSQP settings for every MPC in the package."""
+
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 4000
+    polishing: bool = False
+
+    def __post_init__(self) -> None:
+        _positive((self.eps_abs,), "eps_abs")
+        _positive((self.eps_rel,), "eps_rel")
+        _require(self.max_iter >= 1, "max_iter", f"expected >= 1, got {self.max_iter}")
+
+
+@dataclass(frozen=True)
+class LtvMpcConfig:
+    """ESO-LTV-MPC baseline: classic tracking MPC on the LTV model along the previous plan."""
+
+    terminal: Literal["reference_steady_state", "none"] = "reference_steady_state"
+
+
+@dataclass(frozen=True)
+class SmcConfig:
+    """Sliding-mode baseline, per axis: ``s = e_dot + lambda * e``, boundary layer ``phi``."""
+
+    lambda_per_s: Vec3 = (3.0, 3.0, 3.0)
+    gain_rad_s2: Vec3 = (6.0, 6.0, 6.0)
+    boundary_layer_rad_s: Vec3 = (0.2, 0.2, 0.2)
+
+    def __post_init__(self) -> None:
+        _positive(self.lambda_per_s, "lambda_per_s")
+        _positive(self.gain_rad_s2, "gain_rad_s2")
+        _positive(self.boundary_layer_rad_s, "boundary_layer_rad_s")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything ``configs/controller.toml`` holds."""
+
+    sample_time_s: float = 0.05
+    eso: EsoConfig = field(default_factory=EsoConfig)
+    mpc: MpcConfig = field(default_factory=MpcConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    ltv_mpc: LtvMpcConfig = field(default_factory=LtvMpcConfig)
+    smc: SmcConfig = field(default_factory=SmcConfig)
+
+    def __post_init__(self) -> None:
+        _require(
+            math.isfinite(self.sample_time_s) and 1e-4 <= self.sample_time_s <= 1.0,
+            "sample_time_s",
+            f"expected a period in [0.0001, 1] s, got {self.sample_time_s}",
+        )

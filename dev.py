@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""Set-up and entry point for a fresh clone: needs only Python 3.11+.
+
+    python3 dev.py demo    # the Figure 9 flight test against the built-in SITL
+    python3 dev.py test    # ruff, mypy and the whole test suite
+    python3 dev.py bench   # every benchmark under benchmarks/
+    python3 dev.py run ARGS...   # any coaxgcs command inside the project's environment
+
+The first call creates `.venv/` and installs the project with its test extra; later calls
+reinstall only when `pyproject.toml` changed (a hash stamp in `.venv/`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
+PY = BIN / "python"
+STAMP = VENV / ".coaxgcs-install-stamp"
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    # Small matrices in tight loops: multi-threaded BLAS only adds stalls.
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    env.setdefault("OMP_NUM_THREADS", "1")
+    env.setdefault("MKL_NUM_THREADS", "1")
+    env.setdefault("MPLBACKEND", "Agg")
+    return env
+
+
+def ensure_env(extras: str = "test") -> None:
+    """Create the virtual environment and install the project if anything changed."""
+    if sys.version_info < (3, 11):
+        sys.exit(f"coaxgcs needs Python 3.11 or newer, this is {sys.version.split()[0]}")
+    if not PY.exists():
+        print("creating .venv ...", flush=True)
+        venv.EnvBuilder(with_pip=True).create(VENV)
+    want = hashlib.sha256(((ROOT / "pyproject.toml").read_bytes()) + extras.encode()).hexdigest()
+    if STAMP.exists() and STAMP.read_text() == want:
+        return
+    print(f"installing coaxgcs[{extras}] into .venv ...", flush=True)
+    subprocess.run(
+        [
+            str(PY),
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "-e",
+            f"{ROOT}[{extras}]",
+        ],
+        check=True,
+        env=_env(),
+    )
+    STAMP.write_text(want)
+
+
+def _run(cmd: list[str]) -> int:
+    return subprocess.run(cmd, cwd=ROOT, env=_env()).returncode
+
+
+def main(argv: list[str]) -> int:
+    if not argv or argv[0] in {"-h", "--help"}:
+        print(__doc__)
+        return 0
+    what, rest = argv[0], argv[1:]
+    if what == "test":
+        ensure_env("test")
+        for step in (
+            [str(BIN / "ruff"), "check", "."],
+            [str(BIN / "ruff"), "format", "--check", "."],
+            [str(BIN / "mypy")],
+            [str(PY), "-m", "pytest", *rest],
+        ):
+            code = _run(step)
+            if code != 0:
+                return code
+        return 0
+    if what == "demo":
+        ensure_env("test")
+        return _run([str(BIN / "coaxgcs"), "demo", *rest])
+    if what == "bench":
+        ensure_env("test,bench")
+        scripts = sorted((ROOT / "benchmarks").glob("*.py"))
+        return max((_run([str(PY), str(s), *rest]) for s in scripts), default=0)
+    if what == "run":
+        ensure_env("test")
+        return _run([str(BIN / "coaxgcs"), *rest])
+    print(f"unknown command {what!r}; expected demo, test, bench or run", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
