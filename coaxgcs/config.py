@@ -24,6 +24,7 @@ from typing import Any, TypeVar
 
 from coaxgcs.errors import ConfigError
 from controller.params import Airframe, ControllerConfig, InvalidParameter
+from controller.scenario import Scenario
 
 T = TypeVar("T")
 
@@ -161,3 +162,46 @@ def load_airframe(path: Path | str = CONFIG_DIR / "airframe.toml") -> Airframe:
 def load_controller(path: Path | str = CONFIG_DIR / "controller.toml") -> ControllerConfig:
     """The ESO + MPC (+ baselines) configuration from ``configs/controller.toml``."""
     return load(ControllerConfig, path)
+
+
+def _merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``override``'s keys replacing it, sub-tables merged key by key."""
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def load_scenario(
+    path: Path | str,
+    *,
+    airframe_path: Path | str = CONFIG_DIR / "airframe.toml",
+    controller_path: Path | str = CONFIG_DIR / "controller.toml",
+) -> Scenario:
+    """A simulation scenario (``configs/scenarios/*.toml``) as a ``controller.scenario.Scenario``.
+
+    The scenario's optional ``[airframe]`` and ``[controller]`` tables override, key by key, the
+    defaults read from ``airframe_path`` and ``controller_path``. ``dt_s`` is the controllers'
+    sample period, so ``[controller] sample_time_s`` is refused. ``name`` defaults to the file's
+    stem. Errors name the file (the scenario's, for anything it states) and the dotted key.
+    """
+    p = Path(path)
+    data = read_toml(p)
+    airframe_base = read_toml(airframe_path)
+    controller_base = read_toml(controller_path)
+    from_mapping(Airframe, airframe_base, path=airframe_path)
+    from_mapping(ControllerConfig, controller_base, path=controller_path)
+    for table in ("airframe", "controller"):
+        if table in data and not isinstance(data[table], Mapping):
+            raise ConfigError(p, table, f"expected a table, got {data[table]!r}")
+    if "sample_time_s" in data.get("controller", {}):
+        raise ConfigError(p, "controller.sample_time_s", "set the sample period with dt_s instead")
+    merged = dict(data)
+    merged["airframe"] = _merged(airframe_base, data.get("airframe", {}))
+    merged["controller"] = _merged(controller_base, data.get("controller", {}))
+    merged["controller"].pop("sample_time_s", None)  # dt_s sets it
+    merged.setdefault("name", p.stem)
+    return from_mapping(Scenario, merged, path=p)
