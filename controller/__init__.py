@@ -4,6 +4,8 @@ No sockets, files, clocks or threads live here; the application (:mod:`coaxgcs`)
 objects from configuration and drives them.
 """
 
+from controller.eso import ExtendedStateObserver
+from controller.eso_mpc import EsoMpcController
 from controller.model import (
     B_DIST,
     C_OUT,
@@ -13,6 +15,7 @@ from controller.model import (
     discretize,
     disturbance_to_acceleration,
 )
+from controller.mpc import MpcSolution, SteadyStateMPC
 from controller.params import (
     Actuator,
     Airframe,
@@ -36,14 +39,18 @@ __all__ = [
     "ControllerConfig",
     "DiscreteModel",
     "EsoConfig",
+    "EsoMpcController",
+    "ExtendedStateObserver",
     "InvalidParameter",
     "Linearization",
     "LtvMpcConfig",
     "MpcConfig",
+    "MpcSolution",
     "PwmMapping",
     "RigidBody",
     "SmcConfig",
     "SolverConfig",
+    "SteadyStateMPC",
     "discretize",
     "disturbance_to_acceleration",
 ]

@@ -171,9 +171,16 @@ class MpcConfig:
     steady_state_set: Literal["linearized", "exact"] = "linearized"
     #: Initial state x_t: "auto" uses measured rates when the ESO measures them, else the estimate.
     initial_state: Literal["auto", "measured", "estimated"] = "auto"
+    #: First fallback when the QP is not solved: "soft_terminal" re-solves with the terminal
+    #: constraint x_N = x^s replaced by the penalty soft_terminal_weight * |x_N - x^s|^2, then
+    #: falls through to "shifted_plan" (the last solved plan, shifted), then "safe_input"
+    #: (-J d_hat clipped to the bounds; zero where d_hat is not finite).
+    fallback: Literal["soft_terminal", "shifted_plan", "safe_input"] = "soft_terminal"
+    soft_terminal_weight: float = 1.0e4
 
     def __post_init__(self) -> None:
         _require(1 <= self.horizon <= 100, "horizon", f"expected 1..100, got {self.horizon}")
+        _positive((self.soft_terminal_weight,), "soft_terminal_weight")
         _non_negative(self.q_diag, "q_diag")
         _positive(self.r_diag, "r_diag")
         _positive(self.s_diag, "s_diag")

@@ -1,0 +1,244 @@
+"""The extended state observer of Section 3.1, corrected and discretized (NOTES.md).
+
+Extended state ``x_obs = [x; d]`` (9,), ``d`` the lumped disturbance in rad/s² on the rate rows,
+modelled constant between samples. In continuous time ``A_obs = [[A, Bdist], [0, 0]]``,
+``B_obs = [B; 0]``; the zero-order hold of that model is exactly the MPC's
+:class:`~controller.model.DiscreteModel`::
+
+    Phi = [[Ad, Gd], [0, I]],   Gamma = [Bd; 0],   affine term [c; 0].
+
+The observer is the *current estimator* (the measurement ``y_k`` corrects the estimate before
+``u_k`` is computed, removing a sample of delay)::
+
+    predict   x_bar_k = Ad x_hat_{k-1} + Bd u_{k-1} + Gd d_hat_{k-1} + c,   d_bar_k = d_hat_{k-1}
+    correct   [x_hat_k; d_hat_k] = [x_bar_k; d_bar_k] + L_c (y_k - C x_bar_k)
+
+with the error ``e_k = (I - L_c C) Phi e_{k-1}``. Its gain comes from a predictor gain ``L_p``
+placed so that ``eig(Phi - L_p C)`` are the configured poles mapped by ``z = exp(s Ts)``, and
+``L_c = Phi^-1 L_p`` (then ``(I - L_c C) Phi = Phi^-1 (Phi - L_p C) Phi`` has the same poles).
+The gain is placed once, on the model at the origin (hover); :meth:`update` takes the
+``DiscreteModel`` the MPC used at the previous step (linearized at its ``x_t``, affine term
+included), so that ``d_hat`` holds only what that model leaves out.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Literal, NamedTuple
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from controller.model import N_STATE, CoaxialAttitudeModel, DiscreteModel, FloatArray, discretize
+from controller.params import ControllerConfig, EsoConfig
+
+Measured = Literal["angles", "angles_and_rates"]
+N_EXT = N_STATE + 3
+
+
+class EsoUpdate(NamedTuple):
+    """One observer step: the new estimates (copies) and whether ``y`` was used."""
+
+    x_hat: FloatArray
+    d_hat: FloatArray
+    corrected: bool  # False when y was not finite: prediction only
+
+
+def n_measured(measured: Measured) -> int:
+    """How many outputs a measurement set has."""
+    if measured == "angles":
+        return 3
+    if measured == "angles_and_rates":
+        return 6
+    raise ValueError(f"measured: expected 'angles' or 'angles_and_rates', got {measured!r}")
+
+
+def extended_model(model: CoaxialAttitudeModel, Ts: float) -> FloatArray:
+    """``Phi`` (9x9) of the extended model at the origin."""
+    dm = discretize(model.linearize(np.zeros(N_STATE)), Ts)
+    return _phi(dm)
+
+
+def _phi(dm: DiscreteModel) -> FloatArray:
+    Phi = np.eye(N_EXT)
+    Phi[:N_STATE, :N_STATE] = dm.Ad
+    Phi[:N_STATE, N_STATE:] = dm.Gd
+    return Phi
+
+
+def output_matrix(measured: Measured) -> FloatArray:
+    """``C`` of the extended state for a measurement set: (3, 9) or (6, 9)."""
+    p = n_measured(measured)
+    return np.eye(p, N_EXT)
+
+
+def continuous_poles(eso: EsoConfig) -> np.ndarray:
+    """The configured observer poles (1/s) as complex numbers."""
+    return np.array([complex(re, im) for re, im in eso.poles])
+
+
+def error_matrix(gain: FloatArray, Phi: FloatArray, measured: Measured) -> FloatArray:
+    """``(I - L_c C) Phi``: the current estimator's error dynamics."""
+    C = output_matrix(measured)
+    return (np.eye(N_EXT) - gain @ C) @ Phi
+
+
+def _siso_current_gain(Phi: FloatArray, c: FloatArray, z: np.ndarray) -> FloatArray:
+    """Current-estimator gain of a single-output system by Ackermann's formula.
+
+    ``L_p = alpha(Phi) O^-1 e_n`` places ``eig(Phi - L_p c)`` at ``z`` (repeated poles allowed);
+    ``L_c = Phi^-1 L_p``.
+    """
+    n = Phi.shape[0]
+    coeffs = np.real(np.poly(z))  # monic characteristic polynomial
+    alpha = np.zeros((n, n))
+    for a in coeffs:
+        alpha = alpha @ Phi + a * np.eye(n)
+    obs = np.vstack([c @ np.linalg.matrix_power(Phi, k) for k in range(n)])
+    e_n = np.zeros(n)
+    e_n[-1] = 1.0
+    L_p = alpha @ np.linalg.solve(obs, e_n)
+    return np.asarray(np.linalg.solve(Phi, L_p), dtype=float)
+
+
+def _bandwidth_gain(Phi: FloatArray, Ts: float, eso: EsoConfig) -> FloatArray:
+    """Per-axis triple pole at ``-omega_o`` (ADRC style), one axis at a time.
+
+    At the origin the axes decouple into (angle, rate, disturbance) chains. With angles only
+    each chain is a single-output system (Ackermann). With rates too, the estimator's error
+    matrix is block-triangular for a gain without rate-to-angle terms: the angle gain
+    ``1 - z`` places one pole, and the (rate, disturbance) pair measured by the rate the other
+    two.
+    """
+    p = n_measured(eso.measured)
+    L = np.zeros((N_EXT, p))
+    for i, omega in enumerate(eso.bandwidth_rad_s):
+        z = math.exp(-omega * Ts)
+        idx = [i, 3 + i, 6 + i]
+        Pa = Phi[np.ix_(idx, idx)]
+        if eso.measured == "angles":
+            L[idx, i] = _siso_current_gain(Pa, np.array([1.0, 0.0, 0.0]), np.array([z, z, z]))
+        else:
+            L[i, i] = 1.0 - z
+            L[idx[1:], 3 + i] = _siso_current_gain(
+                Pa[1:, 1:], np.array([1.0, 0.0]), np.array([z, z])
+            )
+    return L
+
+
+class ExtendedStateObserver:
+    """Discrete current-estimator ESO on the ZOH model (module docstring).
+
+    ``gain`` is ``L_c``: (9, 3) for measured angles, (9, 6) for angles and rates, the rows in
+    the order ``[phi, theta, psi, p, q, r, dx, dy, dz]``.
+    """
+
+    def __init__(
+        self,
+        model: CoaxialAttitudeModel,
+        Ts: float,
+        gain: FloatArray,
+        measured: Measured = "angles",
+    ) -> None:
+        p = n_measured(measured)
+        L = np.array(gain, dtype=float)
+        if L.shape != (N_EXT, p):
+            raise ValueError(f"gain: expected shape ({N_EXT}, {p}) for {measured!r}, got {L.shape}")
+        if not np.isfinite(L).all():
+            raise ValueError("gain: not finite")
+        if not (math.isfinite(Ts) and Ts > 0):
+            raise ValueError(f"Ts: expected a positive period, got {Ts!r}")
+        self.model = model
+        self.Ts = float(Ts)
+        self.measured: Measured = measured
+        self.gain: FloatArray = L
+        self._Lx = L[:N_STATE].copy()
+        self._Ld = L[N_STATE:].copy()
+        self._p = p
+        self.x_hat: FloatArray = np.zeros(N_STATE)
+        self.d_hat: FloatArray = np.zeros(3)
+
+    @classmethod
+    def from_config(
+        cls, model: CoaxialAttitudeModel, cfg: ControllerConfig
+    ) -> ExtendedStateObserver:
+        """The observer of ``[eso]`` at ``sample_time_s``, with its gain placed here (slow)."""
+        gain = cls.place_gain(model, cfg.sample_time_s, cfg.eso)
+        return cls(model, cfg.sample_time_s, gain, cfg.eso.measured)
+
+    @staticmethod
+    def place_gain(model: CoaxialAttitudeModel, Ts: float, eso_cfg: EsoConfig) -> FloatArray:
+        """``L_c`` for ``eso_cfg`` at the origin: pole placement ("poles") or per-axis bandwidth.
+
+        "poles" uses ``scipy.signal.place_poles`` (method "YT") on the dual of the predictor
+        problem and checks the poles it reports; the MIMO gain is not unique, YT's is recorded
+        here. Tens of milliseconds: call once, on the ground, not in the loop.
+        """
+        Phi = extended_model(model, Ts)
+        if eso_cfg.tuning == "bandwidth":
+            return _bandwidth_gain(Phi, Ts, eso_cfg)
+        z = np.exp(continuous_poles(eso_cfg) * Ts)
+        C = output_matrix(eso_cfg.measured)
+        with warnings.catch_warnings():
+            # YT may warn that it stopped early although the poles are exact: checked below.
+            warnings.simplefilter("ignore", UserWarning)
+            placed = scipy.signal.place_poles(Phi.T, C.T, z, method="YT", maxiter=100)
+        got = np.sort_complex(np.asarray(placed.computed_poles))
+        want = np.sort_complex(z)
+        if not np.allclose(got, want, atol=1e-6):
+            raise ValueError(f"eso.poles: placement failed, asked {want}, got {got}")
+        L_p = np.asarray(placed.gain_matrix, dtype=float).T
+        L_c = scipy.linalg.solve(Phi, L_p)
+        return np.asarray(L_c, dtype=float)
+
+    def reset(self, x0: FloatArray, d0: FloatArray | None = None) -> None:
+        """Start again from ``x0`` (6,) and ``d0`` (3,, default zero)."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (N_STATE,) or not np.isfinite(x0).all():
+            raise ValueError(f"x0: expected 6 finite numbers, got {x0!r}")
+        d = np.zeros(3) if d0 is None else np.asarray(d0, dtype=float)
+        if d.shape != (3,) or not np.isfinite(d).all():
+            raise ValueError(f"d0: expected 3 finite numbers, got {d0!r}")
+        self.x_hat = x0.copy()
+        self.d_hat = d.copy()
+
+    def predict(self, u_prev: FloatArray, discrete: DiscreteModel | None = None) -> FloatArray:
+        """``x_bar`` from the current estimate under ``u_prev`` with the model ``discrete``."""
+        dm = (
+            discrete
+            if discrete is not None
+            else discretize(self.model.linearize(self.x_hat), self.Ts)
+        )
+        return dm.Ad @ self.x_hat + dm.Bd @ u_prev + dm.Gd @ self.d_hat + dm.c
+
+    def update(
+        self, y: FloatArray, u_prev: FloatArray, discrete: DiscreteModel | None = None
+    ) -> EsoUpdate:
+        """One sample: predict from the last estimate under ``u_prev``, correct with ``y``.
+
+        ``y`` holds the measured angles (3,) or angles and rates (6,) at this sample;
+        ``u_prev`` is the input applied over the last period; ``discrete`` is the model the MPC
+        used to plan ``u_prev`` (linearized at the previous ``x_t``); without it the model is
+        linearized at the previous estimate here. A non-finite ``y`` skips the correction; a
+        non-finite ``u_prev`` or a prediction that is not finite keeps the previous estimate.
+        Never raises for bad values (wrong shapes are programming errors and do raise).
+        """
+        y = np.asarray(y, dtype=float)
+        if y.shape != (self._p,):
+            raise ValueError(f"y: expected shape ({self._p},) for {self.measured!r}, got {y.shape}")
+        u = np.asarray(u_prev, dtype=float)
+        if not np.isfinite(u).all():
+            return EsoUpdate(self.x_hat.copy(), self.d_hat.copy(), False)
+        x_bar = self.predict(u, discrete)
+        if not np.isfinite(x_bar).all():
+            return EsoUpdate(self.x_hat.copy(), self.d_hat.copy(), False)
+        corrected = bool(np.isfinite(y).all())
+        if corrected:
+            innov = y - x_bar[: self._p]
+            self.x_hat = x_bar + self._Lx @ innov
+            self.d_hat = self.d_hat + self._Ld @ innov
+        else:
+            self.x_hat = x_bar
+        return EsoUpdate(self.x_hat.copy(), self.d_hat.copy(), corrected)

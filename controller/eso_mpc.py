@@ -1,0 +1,124 @@
+"""The proposed controller: the ESO feeding the steady-state MPC (the paper's Figure 2).
+
+One :meth:`EsoMpcController.step` per sample:
+
+1. the ESO predicts with the model and input of the previous step and corrects with the
+   measured angles (and rates, if configured);
+2. ``x_t`` is chosen (``mpc.initial_state``: "auto" takes the measurement when the ESO measures
+   rates, else the estimate; "measured" the measured angles and rates; "estimated" the estimate);
+3. the model is linearized at ``x_t`` (affine term included) and discretized once; the same
+   :class:`~controller.model.DiscreteModel` serves the MPC now and the ESO's prediction at the
+   next step, so ``d_hat`` holds only what that model leaves out;
+4. the MPC solves Problem (10) with ``d_hat`` (or zero, for the paper's model-based baseline).
+
+A non-finite measurement never reaches the solver: the ESO only predicts and the MPC's fallback
+gives the input (``ok`` False, ``status`` says why). The input is always finite and within bounds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.eso import ExtendedStateObserver
+from controller.model import CoaxialAttitudeModel, DiscreteModel, FloatArray, discretize
+from controller.mpc import MpcSolution, SteadyStateMPC
+from controller.params import ControllerConfig, RigidBody
+from controller.types import ControlOutput, Measurement
+
+
+class EsoMpcController:
+    """ESO + steady-state MPC; implements :class:`controller.types.AttitudeController`.
+
+    ``eso_gain`` overrides the placed gain (e.g. parameters read back from a vehicle);
+    ``use_disturbance_estimate=False`` gives the paper's "model-based MPC": the ESO still runs
+    (for the state estimate, and ``d_hat`` is still reported) but the prediction uses zero.
+    """
+
+    name = "proposed"
+
+    def __init__(
+        self,
+        model: CoaxialAttitudeModel,
+        cfg: ControllerConfig,
+        *,
+        eso_gain: FloatArray | None = None,
+        use_disturbance_estimate: bool = True,
+        name: str = "proposed",
+    ) -> None:
+        self.name = name
+        self.model = model
+        self.cfg = cfg
+        self.sample_time_s = cfg.sample_time_s
+        gain = (
+            ExtendedStateObserver.place_gain(model, cfg.sample_time_s, cfg.eso)
+            if eso_gain is None
+            else eso_gain
+        )
+        self.eso = ExtendedStateObserver(model, cfg.sample_time_s, gain, cfg.eso.measured)
+        self.mpc = SteadyStateMPC.from_config(model, cfg)
+        self.use_disturbance_estimate = use_disturbance_estimate
+        mode = cfg.mpc.initial_state
+        if mode == "auto":
+            mode = "measured" if cfg.eso.measured == "angles_and_rates" else "estimated"
+        self._x_from_measurement = mode == "measured"
+        self._rates_measured = cfg.eso.measured == "angles_and_rates"
+        self._zero_d = np.zeros(3)
+        self._u_prev = np.zeros(3)
+        self._dm_prev: DiscreteModel | None = None
+        self.last_solution: MpcSolution | None = None
+
+    @classmethod
+    def from_config(
+        cls, rigid_body: RigidBody, cfg: ControllerConfig, **kw: object
+    ) -> EsoMpcController:
+        """The controller of ``configs/controller.toml`` for an airframe's rigid body."""
+        return cls(CoaxialAttitudeModel.from_rigid_body(rigid_body), cfg, **kw)  # type: ignore[arg-type]
+
+    @property
+    def failures(self) -> int:
+        """Steps where Problem (10) was not solved (the MPC's count)."""
+        return self.mpc.failures
+
+    def reset(self, x0: FloatArray) -> None:
+        """Start again from ``x0`` with zero disturbance estimate and zero previous input."""
+        self.eso.reset(np.asarray(x0, dtype=float))
+        self.mpc.reset()
+        self._u_prev = np.zeros(3)
+        self._dm_prev = None
+        self.last_solution = None
+
+    def step(self, measurement: Measurement, reference_rad: FloatArray) -> ControlOutput:
+        """One sample; see the module docstring."""
+        angles = np.asarray(measurement.angles_rad, dtype=float)
+        rates = np.asarray(measurement.rates_rad_s, dtype=float)
+        y = np.concatenate([angles, rates]) if self._rates_measured else angles
+        est = self.eso.update(y, self._u_prev, self._dm_prev)
+        x_t = np.concatenate([angles, rates]) if self._x_from_measurement else est.x_hat
+        d_hat = est.d_hat
+        d_used = d_hat if self.use_disturbance_estimate else self._zero_d
+        dm: DiscreteModel | None = None
+        if est.corrected and np.isfinite(x_t).all():
+            dm = discretize(self.model.linearize(x_t), self.sample_time_s)
+            sol = self.mpc.solve(x_t, d_used, reference_rad, dm)
+            status = sol.status
+        else:
+            # Never plan from a bad measurement: the MPC refuses the state, counts the failure
+            # and gives its fallback input.
+            sol = self.mpc.solve(np.full(6, np.nan), d_used, reference_rad, None)
+            status = "invalid measurement: not finite; " + sol.status
+        self.last_solution = sol
+        self._u_prev = sol.u
+        # The model the ESO predicts with next: the MPC's, or (None) its own at x_hat.
+        self._dm_prev = dm
+        return ControlOutput(
+            u_Nm=sol.u,
+            ok=sol.ok and est.corrected,
+            status=status,
+            solve_time_s=sol.solve_time_s,
+            x_hat=x_t,
+            d_hat=d_hat,
+            x_s=sol.x_s,
+            u_s=sol.u_s,
+            y_s=sol.y_s,
+            x_pred=sol.x_plan[1],
+        )

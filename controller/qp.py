@@ -1,0 +1,325 @@
+"""OSQP with a fixed sparsity pattern: set up once, update values, validate every update.
+
+Three pitfalls of osqp 1.x shape this module (``shared/LIBRARY-NOTES.md``):
+
+- ``scipy.sparse`` drops explicit zeros, and a Jacobian entry that is exactly zero at one point
+  is not at the next. :class:`SparsityPattern` builds the CSC structure from a *structural* mask
+  and keeps a (block, entry) -> data-index map, so every later update has the same length and
+  order.
+- ``OSQP.update()`` with a wrong length, ``l > u`` or a NaN prints a C error, raises nothing,
+  keeps the old data and may still report "solved". :meth:`FixedPatternQP.update` checks every
+  array first and applies nothing (returning the reason) when one is bad.
+- Every matrix update makes OSQP recompute its Ruiz scaling. With ``own_scaling=True`` the
+  scaling is computed once here, on the matrices given at set-up, OSQP runs with ``scaling=0``
+  on the pre-scaled problem, and each update is scaled by a fixed per-entry multiplier.
+  Tolerances then apply to the scaled problem (as OSQP's own ``scaled_termination`` would).
+
+The ``osqp`` interface object is used through its documented ``setup``/``update``/``solve``
+calls, except on the hot path where the compiled solver object behind it is called directly
+(``update_data_vec``, ``update_data_mat``, ``solve``, ``info``, ``solution``): the Python
+wrapper's bookkeeping (a copy of the matrix for derivatives, a namespace of every info field)
+costs more than the solve of a small QP. The arrays passed there are validated and owned here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from controller.params import SolverConfig
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: OSQP's "infinity": bounds beyond it are treated as absent.
+OSQP_INFTY = 1e30
+
+
+class SparsityPattern:
+    """A sparse matrix assembled from named blocks whose structure never changes.
+
+    Each block covers ``mask`` (a boolean array) placed at ``(row, col)``; its entries are listed
+    in row-major order of the mask's ``True`` cells. :meth:`indices` returns, for a block, the
+    positions of those entries in the CSC data array, so ``data[pattern.indices(name)] =
+    values[mask]`` updates the block in place.
+    """
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        self.shape = shape
+        self._rows: list[IntArray] = []
+        self._cols: list[IntArray] = []
+        self._vals: list[FloatArray] = []
+        self._blocks: dict[str, tuple[int, int]] = {}  # name -> (start, stop) in entry order
+        self._count = 0
+        self._order: IntArray | None = None
+        self._position: IntArray | None = None
+
+    def add(
+        self,
+        name: str,
+        row: int,
+        col: int,
+        values: FloatArray,
+        mask: NDArray[np.bool_] | None = None,
+    ) -> None:
+        """Place the block ``values`` (2-D) at ``(row, col)``; ``mask`` picks the structural cells.
+
+        Without ``mask`` every cell is structural, zeros included.
+        """
+        if self._order is not None:
+            raise RuntimeError("pattern already built")
+        if name in self._blocks:
+            raise ValueError(f"block {name!r} added twice")
+        vals = np.atleast_2d(np.asarray(values, dtype=float))
+        m = np.ones(vals.shape, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        if m.shape != vals.shape:
+            raise ValueError(f"block {name!r}: mask {m.shape} does not match values {vals.shape}")
+        r, c = np.nonzero(m)
+        r = r + row
+        c = c + col
+        if r.size and (r.max() >= self.shape[0] or c.max() >= self.shape[1] or row < 0 or col < 0):
+            raise ValueError(f"block {name!r} does not fit in a {self.shape} matrix")
+        self._rows.append(r.astype(np.int64))
+        self._cols.append(c.astype(np.int64))
+        self._vals.append(vals[m])
+        self._blocks[name] = (self._count, self._count + r.size)
+        self._count += r.size
+
+    def build(self) -> sp.csc_matrix:
+        """The CSC matrix with every structural entry kept, zeros included."""
+        rows = np.concatenate(self._rows) if self._rows else np.zeros(0, np.int64)
+        cols = np.concatenate(self._cols) if self._cols else np.zeros(0, np.int64)
+        vals = np.concatenate(self._vals) if self._vals else np.zeros(0)
+        key = cols * self.shape[0] + rows
+        if np.unique(key).size != key.size:
+            raise ValueError("overlapping blocks in the sparsity pattern")
+        order = np.lexsort((rows, cols))  # CSC order: by column, then row
+        position = np.empty_like(order)
+        position[order] = np.arange(order.size)
+        self._order, self._position = order, position
+        indptr = np.zeros(self.shape[1] + 1, dtype=np.int64)
+        np.cumsum(np.bincount(cols, minlength=self.shape[1]), out=indptr[1:])
+        # Built from (data, indices, indptr): scipy keeps explicit zeros in this form.
+        return sp.csc_matrix((vals[order], rows[order], indptr), shape=self.shape)
+
+    def indices(self, name: str) -> IntArray:
+        """Data-array positions of block ``name``'s entries (row-major order of its mask)."""
+        if self._position is None:
+            raise RuntimeError("build() the pattern first")
+        start, stop = self._blocks[name]
+        return self._position[start:stop].copy()
+
+    @property
+    def nnz(self) -> int:
+        """Number of structural entries."""
+        return self._count
+
+
+@dataclass(frozen=True)
+class QpResult:
+    """One solve: ``status`` is "solved" or OSQP's status text; x, y unscaled (copies)."""
+
+    status: str
+    ok: bool
+    x: FloatArray
+    y: FloatArray
+    iterations: int
+    solve_time_s: float
+
+
+def ruiz_equilibration(
+    P: sp.csc_matrix, q: FloatArray, A: sp.csc_matrix, iterations: int = 25
+) -> tuple[FloatArray, FloatArray, float]:
+    """OSQP's modified Ruiz equilibration of the KKT matrix, done once: ``(D, E, c)``.
+
+    The scaled problem has ``P~ = c D P D``, ``q~ = c D q``, ``A~ = E A D``, ``l~ = E l``.
+    """
+    n, m = P.shape[0], A.shape[0]
+    Pf = (P + sp.triu(P, 1).T).tocsc()  # full symmetric from upper triangle
+    D = np.ones(n)
+    E = np.ones(m)
+    c = 1.0
+    Ps, As, qs = Pf.copy(), A.copy().tocsc(), q.copy()
+    for _ in range(iterations):
+        col_P = abs(Ps).max(axis=0).toarray().ravel()
+        col_A = abs(As).max(axis=0).toarray().ravel() if m else np.zeros(n)
+        d = np.maximum(col_P, col_A)
+        row_A = abs(As).max(axis=1).toarray().ravel() if m else np.zeros(0)
+        d = 1.0 / np.sqrt(np.clip(d, 1e-4, 1e4))
+        e = 1.0 / np.sqrt(np.clip(row_A, 1e-4, 1e4))
+        Dd, Ed = sp.diags(d), sp.diags(e)
+        Ps = (Dd @ Ps @ Dd).tocsc()
+        As = (Ed @ As @ Dd).tocsc()
+        qs = d * qs
+        D *= d
+        E *= e
+        mean_col = abs(Ps).max(axis=0).toarray().ravel().mean()
+        gamma = 1.0 / np.clip(max(mean_col, float(np.abs(qs).max(initial=0.0))), 1e-4, 1e4)
+        Ps = Ps * gamma
+        qs = qs * gamma
+        c *= gamma
+    return D, E, c
+
+
+def check_vector(name: str, v: FloatArray, length: int) -> str | None:
+    """None when ``v`` is a finite vector of ``length``, else the reason."""
+    if v.shape != (length,):
+        return f"invalid {name}: expected shape ({length},), got {v.shape}"
+    if not np.isfinite(v).all():
+        return f"invalid {name}: not finite"
+    return None
+
+
+class FixedPatternQP:
+    """``min 1/2 x'Px + q'x  s.t.  lower <= Ax <= upper`` on OSQP, with a fixed sparsity pattern.
+
+    ``P`` (upper triangle) stays fixed; ``q``, ``l``, ``u`` and the values of ``A`` (in its CSC
+    data order, see :class:`SparsityPattern`) are updated. Bounds may be ``±OSQP_INFTY``.
+    """
+
+    def __init__(
+        self,
+        P: sp.csc_matrix,
+        q: FloatArray,
+        A: sp.csc_matrix,
+        lower: FloatArray,
+        upper: FloatArray,
+        solver: SolverConfig,
+        *,
+        own_scaling: bool = True,
+    ) -> None:
+        P = sp.csc_matrix(sp.triu(P, format="csc"), copy=True)
+        P.sort_indices()
+        A = sp.csc_matrix(A, copy=True)
+        A.sort_indices()
+        self.n = P.shape[0]
+        self.m = A.shape[0]
+        self.nnz_A = A.nnz
+        if A.shape[1] != self.n:
+            raise ValueError(f"A has {A.shape[1]} columns, P has {self.n}")
+        # A's column of each data entry, to scale per entry.
+        a_cols = np.repeat(np.arange(self.n), np.diff(A.indptr))
+        a_rows = A.indices.astype(np.int64)
+        if own_scaling:
+            D, E, c = ruiz_equilibration(P, np.asarray(q, float), A)
+        else:
+            D, E, c = np.ones(self.n), np.ones(self.m), 1.0
+        self._D, self._E, self._c = D, E, c
+        self._Einv = 1.0 / E
+        self._yscale = E / c  # y = E y~ / c
+        self._Ax_mult = E[a_rows] * D[a_cols]
+        self._q_mult = c * D
+        self._q = np.array(q, dtype=float)
+        self._l = np.array(lower, dtype=float)
+        self._u = np.array(upper, dtype=float)
+        self._Ax = A.data.astype(float).copy()
+        for name, v, k in (("q", self._q, self.n), ("l", self._l, self.m), ("u", self._u, self.m)):
+            if v.shape != (k,) or np.isnan(v).any():
+                raise ValueError(f"{name}: expected {k} numbers, got shape {v.shape}")
+        if np.any(self._l > self._u):
+            raise ValueError("l > u at set-up")
+        Ps = sp.diags(D) @ P @ sp.diags(D) * c
+        Ps = sp.csc_matrix(sp.triu(Ps, format="csc"))
+        As = sp.csc_matrix((self._Ax * self._Ax_mult, A.indices.copy(), A.indptr.copy()), A.shape)
+        self._solver = osqp.OSQP()
+        # Copies: osqp may alias arrays passed to setup() with later updates.
+        self._solver.setup(
+            Ps.copy(),
+            (self._q * self._q_mult).copy(),
+            As.copy(),
+            self._scaled_bound(self._l),
+            self._scaled_bound(self._u),
+            eps_abs=solver.eps_abs,
+            eps_rel=solver.eps_rel,
+            max_iter=solver.max_iter,
+            polishing=solver.polishing,
+            warm_starting=True,
+            scaling=0 if own_scaling else 10,
+            verbose=False,
+        )
+        self._raw = self._solver._solver  # the compiled solver; see the module docstring
+
+    def _scaled_bound(self, b: FloatArray) -> FloatArray:
+        s = b * self._E
+        return np.clip(s, -OSQP_INFTY, OSQP_INFTY)
+
+    @property
+    def a_data(self) -> FloatArray:
+        """Current (unscaled) values of A in CSC data order (a copy)."""
+        return self._Ax.copy()
+
+    def update(
+        self,
+        *,
+        q: FloatArray | None = None,
+        lower: FloatArray | None = None,
+        upper: FloatArray | None = None,
+        Ax: FloatArray | None = None,
+    ) -> str | None:
+        """Validate and apply new values; None when applied, else the reason (nothing applied).
+
+        ``Ax`` is the full data array of ``A`` (length ``nnz``, CSC order); ``lower``/``upper``
+        the constraint bounds (``±inf`` allowed, clipped to OSQP's infinity).
+        """
+        if q is not None and (reason := check_vector("q", q, self.n)):
+            return reason
+        if Ax is not None and (reason := check_vector("A values", Ax, self.nnz_A)):
+            return reason
+        lo, up = lower, upper
+        if lo is not None and (
+            lo.shape != (self.m,) or np.isnan(lo).any() or np.isposinf(lo).any()
+        ):
+            return f"invalid lower bounds: expected {self.m} numbers below +inf"
+        if up is not None and (
+            up.shape != (self.m,) or np.isnan(up).any() or np.isneginf(up).any()
+        ):
+            return f"invalid upper bounds: expected {self.m} numbers above -inf"
+        if lo is not None or up is not None:
+            new_lo = self._l if lo is None else lo
+            new_up = self._u if up is None else up
+            if not (new_lo <= new_up).all():
+                return "invalid bounds: lower > upper"
+        if q is not None:
+            self._q[:] = q
+        if lo is not None:
+            self._l[:] = lo
+        if up is not None:
+            self._u[:] = up
+        if q is not None or lo is not None or up is not None:
+            self._raw.update_data_vec(
+                q=None if q is None else self._q * self._q_mult,
+                l=None if lo is None else self._scaled_bound(self._l),
+                u=None if up is None else self._scaled_bound(self._u),
+            )
+        if Ax is not None:
+            self._Ax[:] = Ax
+            self._raw.update_data_mat(P_x=None, P_i=None, A_x=self._Ax * self._Ax_mult, A_i=None)
+        return None
+
+    def warm_start(self, x: FloatArray, y: FloatArray) -> None:
+        """Start the next solve from an (unscaled) primal-dual pair."""
+        self._raw.warm_start(x / self._D, y / self._yscale)
+
+    def solve(self) -> QpResult:
+        """Solve; never raises for a solver outcome, the status says it."""
+        self._raw.solve()
+        info = self._raw.info
+        ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        sol = self._raw.solution
+        x = sol.x * self._D
+        y = sol.y * self._yscale
+        status = "solved" if ok else str(info.status)
+        if ok and not (np.isfinite(x).all() and np.isfinite(y).all()):
+            ok, status = False, "solution not finite"
+        return QpResult(
+            status=status,
+            ok=ok,
+            x=x,
+            y=y,
+            iterations=int(info.iter),
+            solve_time_s=float(info.solve_time),
+        )
