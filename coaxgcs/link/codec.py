@@ -7,7 +7,9 @@ here, before the import, and every other module takes ``mavlink`` and ``mavutil`
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Sequence
 
 os.environ["MAVLINK20"] = "1"
 os.environ["MAVLINK_DIALECT"] = "common"
@@ -15,4 +17,30 @@ os.environ["MAVLINK_DIALECT"] = "common"
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["mavlink", "mavutil"]
+__all__ = ["euler_from_quaternion", "mavlink", "mavutil", "quaternion_from_euler"]
+
+
+def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> list[float]:
+    """``[w, x, y, z]`` of the ZYX (yaw, pitch, roll) Euler angles in rad, as MAVLink's ``q``."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return [
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ]
+
+
+def euler_from_quaternion(q: Sequence[float]) -> tuple[float, float, float]:
+    """ZYX Euler angles ``(roll, pitch, yaw)`` in rad of ``q = [w, x, y, z]`` (normalized here)."""
+    w, x, y, z = (float(v) for v in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not (n > 0 and math.isfinite(n)):
+        raise ValueError(f"quaternion: expected a non-zero finite [w, x, y, z], got {list(q)}")
+    w, x, y, z = w / n, x / n, y / n, z / n
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
