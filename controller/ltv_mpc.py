@@ -103,7 +103,7 @@ class LtvTrackingMpc:
         P = sp.diags(self._p_diag, format="csc")
         lo, hi = self._bounds(np.zeros(n), np.zeros((N, n)), np.zeros(n))
         self._qp = FixedPatternQP(P, np.zeros(nz), A, lo, hi, solver)
-        self._Ax = self._qp.Ax
+        self._Ax = self._qp.a_data
         self._plan_x: FloatArray | None = None
         self._plan_u: FloatArray | None = None
         self._plan_age = 0  # samples since the stored plan was solved
@@ -164,7 +164,7 @@ class LtvTrackingMpc:
                 affine[k] = dm.c + dm.Gd @ d_hat
             q = -self._p_diag * np.concatenate([np.tile(x_r, N + 1), np.tile(u_r, N)])
             lo, hi = self._bounds(x_t, affine, x_r)
-            reason = self._qp.update(q=q, l=lo, u=hi, Ax=self._Ax)
+            reason = self._qp.update(q=q, lower=lo, upper=hi, Ax=self._Ax)
             if reason is None:
                 result = self._qp.solve()
         elapsed = 0.0 if result is None else result.solve_time_s

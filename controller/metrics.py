@@ -17,6 +17,8 @@ Conventions (the same as python-control's ``step_info`` where both define a metr
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -102,3 +104,76 @@ def peak_abs(u: ArrayLike) -> float:
     """``max |u|`` (0 for an empty signal)."""
     ua = np.asarray(u, dtype=float)
     return float(np.max(np.abs(ua))) if ua.size else 0.0
+
+
+AXES: tuple[str, str, str] = ("roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class AxisMetrics:
+    """The table's metrics of one axis (module docstring for each definition)."""
+
+    settling_2pct_s: float | None
+    settling_5pct_s: float | None
+    overshoot_pct: float
+    steady_state_error_rad: float
+    oscillation_amplitude_rad: float
+    peak_input_Nm: float
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Per-axis metrics of one closed-loop run, plus its failures and step-time median."""
+
+    name: str
+    axes: dict[str, AxisMetrics]
+    solver_failures: int
+    step_time_us_p50: float
+
+
+def axis_metrics(
+    t: FloatArray,
+    y: FloatArray,
+    y_ref: float,
+    u: FloatArray,
+    omega_rad_s: float,
+    *,
+    window_s: float = 3.0,
+) -> AxisMetrics:
+    """Every metric of one axis: angle ``y`` at ``t`` (starting at the step), input ``u``."""
+    y0 = float(y[0])
+    e = y - y_ref
+    return AxisMetrics(
+        settling_2pct_s=settling_time(t, y, y_ref, y0, 0.02),
+        settling_5pct_s=settling_time(t, y, y_ref, y0, 0.05),
+        overshoot_pct=overshoot_pct(y, y_ref, y0),
+        steady_state_error_rad=steady_state_error(t, e, window_s),
+        oscillation_amplitude_rad=oscillation_amplitude(t, e, omega_rad_s),
+        peak_input_Nm=peak_abs(u),
+    )
+
+
+def run_metrics(
+    name: str,
+    t: FloatArray,
+    x: FloatArray,
+    reference_rad: FloatArray,
+    u: FloatArray,
+    ok: NDArray[np.bool_],
+    step_time_s: FloatArray,
+    omega_rad_s: float,
+) -> RunMetrics:
+    """Metrics of a run of a constant step ``reference_rad`` (3,) from ``x[0]``.
+
+    ``x`` (K+1, 6) at ``t`` (K+1,); ``u`` (K, 3), ``ok`` (K,) and ``step_time_s`` (K,) per sample.
+    """
+    axes = {
+        axis: axis_metrics(t, x[:, i], float(reference_rad[i]), u[:, i], omega_rad_s)
+        for i, axis in enumerate(AXES)
+    }
+    return RunMetrics(
+        name=name,
+        axes=axes,
+        solver_failures=int(np.count_nonzero(~np.asarray(ok, dtype=bool))),
+        step_time_us_p50=float(np.median(step_time_s) * 1e6) if len(step_time_s) else 0.0,
+    )

@@ -1,0 +1,136 @@
+"""``coaxgcs sim SCENARIO.toml [--json] [--plot DIR]``: the paper's numerical studies.
+
+Runs every controller of the scenario in closed loop (:func:`controller.sim.run_scenario`) and
+prints, per controller and axis, the metrics of :mod:`controller.metrics`; ``--json`` prints one
+JSON object instead (and nothing else on stdout); ``--plot DIR`` writes Figure 3-8 style PNGs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from controller.metrics import RunMetrics
+    from controller.scenario import Scenario
+    from controller.sim import SimResult
+
+HELP = "simulate a scenario (configs/scenarios/*.toml) and print the paper's metrics"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``coaxgcs sim``."""
+    parser.add_argument(
+        "scenario",
+        type=Path,
+        help="scenario TOML file, e.g. configs/scenarios/paper-disturbance.toml",
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print one JSON object instead of the table"
+    )
+    parser.add_argument(
+        "--plot", type=Path, metavar="DIR", help="write Figure 3-8 style PNGs into DIR"
+    )
+
+
+def _finite_or_none(v: float | None) -> float | None:
+    return v if v is not None and math.isfinite(v) else None
+
+
+def metrics_json(scenario: Scenario, metrics: dict[str, RunMetrics]) -> dict[str, Any]:
+    """The ``--json`` object: non-finite values (a diverged run) become null."""
+    controllers: dict[str, Any] = {}
+    for name, m in metrics.items():
+        controllers[name] = {
+            "axes": {
+                axis: {
+                    "settling_2pct_s": _finite_or_none(a.settling_2pct_s),
+                    "settling_5pct_s": _finite_or_none(a.settling_5pct_s),
+                    "overshoot_pct": _finite_or_none(a.overshoot_pct),
+                    "steady_state_error_rad": _finite_or_none(a.steady_state_error_rad),
+                    "oscillation_amplitude_rad": _finite_or_none(a.oscillation_amplitude_rad),
+                    "peak_input_Nm": _finite_or_none(a.peak_input_Nm),
+                }
+                for axis, a in m.axes.items()
+            },
+            "solver_failures": m.solver_failures,
+            "step_time_us_p50": m.step_time_us_p50,
+        }
+    return {"scenario": scenario.name, "dt_s": scenario.dt_s, "controllers": controllers}
+
+
+def _fmt(v: float | None, spec: str, none: str = "never") -> str:
+    if v is None:
+        return none
+    if not math.isfinite(v):
+        return "diverged"
+    return format(v, spec)
+
+
+def format_table(scenario: Scenario, metrics: dict[str, RunMetrics]) -> str:
+    """The human-readable table, one row per controller and axis."""
+    head = (
+        f"{'controller':<16} {'axis':<5} {'ts2% s':>7} {'ts5% s':>7} {'OS %':>7} "
+        f"{'sse rad':>8} {'osc rad':>8} {'|u|max':>7} {'fail':>5} {'p50 µs':>7}"
+    )
+    lines = [
+        f"scenario {scenario.name}: dt_s = {scenario.dt_s} s, duration {scenario.duration_s} s, "
+        f"disturbance in {scenario.disturbance.units}",
+        head,
+        "-" * len(head),
+    ]
+    for name, m in metrics.items():
+        for axis, a in m.axes.items():
+            lines.append(
+                f"{name:<16} {axis:<5} {_fmt(a.settling_2pct_s, '7.2f'):>7} "
+                f"{_fmt(a.settling_5pct_s, '7.2f'):>7} {_fmt(a.overshoot_pct, '7.1f'):>7} "
+                f"{_fmt(a.steady_state_error_rad, '8.4f'):>8} "
+                f"{_fmt(a.oscillation_amplitude_rad, '8.4f'):>8} "
+                f"{_fmt(a.peak_input_Nm, '7.2f'):>7} "
+                f"{m.solver_failures:>5d} {m.step_time_us_p50:>7.0f}"
+            )
+    lines.append(
+        "ts: settling (last exit from a 2 %/5 % band of the step); OS: overshoot; sse: mean |e| "
+        "over the last 3 s; osc: amplitude at the disturbance frequency over the second half; "
+        "fail: samples where the controller used its fallback."
+    )
+    return "\n".join(lines)
+
+
+def simulate_and_measure(scenario: Scenario) -> tuple[dict[str, SimResult], dict[str, RunMetrics]]:
+    """Run the scenario and compute each controller's metrics."""
+    from controller.metrics import run_metrics
+    from controller.sim import run_scenario
+
+    results = run_scenario(scenario)
+    omega = scenario.disturbance.oscillation_frequency_rad_s()
+    metrics = {
+        name: run_metrics(name, r.t, r.x, r.reference_rad[0], r.u, r.ok, r.step_time_s, omega)
+        for name, r in results.items()
+    }
+    return results, metrics
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate, print the table (or JSON), write the figures if asked."""
+    from coaxgcs.config import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    results, metrics = simulate_and_measure(scenario)
+    if args.plot is not None:
+        from coaxgcs.sim_figures import write_figures
+
+        paths = write_figures(scenario, results, args.plot)
+        if not args.json:
+            for p in paths:
+                print(f"wrote {p}")
+    if args.json:
+        json.dump(metrics_json(scenario, metrics), sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        print(format_table(scenario, metrics))
+    return 0
