@@ -31,7 +31,7 @@ def paper_disturbance(t: float) -> np.ndarray:
 def closed_loop(ctrl: EsoMpcController, model: CoaxialAttitudeModel) -> dict[str, Any]:
     x = np.zeros(6)
     ctrl.reset(x)
-    steps = int(round(DURATION_S / TS))
+    steps = round(DURATION_S / TS)
     t = np.arange(1, steps + 1) * TS
     X, U, D, ok = np.zeros((steps, 6)), np.zeros((steps, 3)), np.zeros((steps, 3)), []
     h = TS / SUBSTEPS
