@@ -1,0 +1,503 @@
+"""The flight-test session as a sans-IO state machine.
+
+``preflight -> arming -> settling -> running -> safing -> done``. The machine takes events
+(:mod:`coaxgcs.session.events`: telemetry samples, link reports, heartbeats, acks, check results,
+operator aborts, ticks) and returns actions (commands, control cycles, log marks). It owns no
+socket and reads no clock: every event carries its time, so tests drive it with a fake clock
+and a fake vehicle, and one runner (:mod:`coaxgcs.session.runner`) drives it for real.
+
+Safety rules it enforces:
+
+- a failed preflight check names itself and nothing is armed;
+- any abort limit, a link silence longer than the card allows, the vehicle leaving the card's
+  mode or disarming by itself, and an operator abort all end the run into the vehicle's safe
+  state (on-board level hold, then disarm unless the card says ``on_abort = "hold"``), with the
+  reason logged;
+- off-board control cycles are asked only for fresh samples, and never after an abort.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from coaxgcs.session.card import AXES, StepCard
+from coaxgcs.session.events import (
+    Arm,
+    AttitudeSample,
+    CheckResult,
+    CommandResult,
+    ControlCycle,
+    Disarm,
+    Finished,
+    LinkReport,
+    Mark,
+    OperatorAbort,
+    Outcome,
+    RequestStreams,
+    RunCheck,
+    SendAttitudeTarget,
+    SessionAction,
+    SessionEvent,
+    SetMode,
+    VehicleReport,
+    VehicleText,
+)
+from coaxgcs.session.timeline import StepSequence
+from controller.params import InvalidParameter
+
+#: Preflight checks that need I/O: the machine asks with RunCheck, the runner answers.
+IO_CHECKS = ("parameters_verified", "gains_uploaded", "disturbance_set")
+#: Messages whose achieved rate preflight checks against the card's telemetry rate.
+CHECKED_STREAMS = ("ATTITUDE", "SERVO_OUTPUT_RAW")
+#: Messages asked for at the card's telemetry rate.
+STREAMS = ("ATTITUDE", "SERVO_OUTPUT_RAW", "ATTITUDE_TARGET")
+
+SEVERITY_CRITICAL = 2
+SEVERITY_ERROR = 3
+SEVERITY_WARNING = 4
+SEVERITY_INFO = 6
+
+
+class Phase(enum.Enum):
+    """Where the session is."""
+
+    IDLE = "idle"
+    PREFLIGHT = "preflight"
+    ARMING = "arming"
+    SETTLING = "settling"
+    RUNNING = "running"
+    SAFING = "safing"
+    DONE = "done"
+
+
+@dataclass(frozen=True)
+class SessionTiming:
+    """How long the machine waits for things that are not in the card."""
+
+    #: Link and rate checks: how long they may take to pass (rates need a measuring window).
+    check_timeout_s: float = 5.0
+    #: Parameter verification, gain upload, disturbance set-up (the runner does the I/O).
+    io_check_timeout_s: float = 60.0
+    arm_timeout_s: float = 3.0
+    #: Off-board: from armed until the vehicle reports the off-board mode.
+    mode_timeout_s: float = 1.5
+    disarm_timeout_s: float = 3.0
+    #: Preflight "vehicle still": largest |rate| on the ground.
+    still_rate_deg_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in (
+            "check_timeout_s",
+            "io_check_timeout_s",
+            "arm_timeout_s",
+            "mode_timeout_s",
+            "disarm_timeout_s",
+            "still_rate_deg_s",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise InvalidParameter(name, f"expected > 0, got {value}")
+
+
+def preflight_checks(card: StepCard) -> tuple[str, ...]:
+    """The checks, in the order they run, for ``card``."""
+    checks = ["link_healthy", "message_rates", "parameters_verified"]
+    if card.mode == "onboard":
+        checks.append("gains_uploaded")
+    if card.disturbance.kind != "none":
+        checks.append("disturbance_set")
+    checks.append("vehicle_state")
+    return tuple(checks)
+
+
+class Session:
+    """One flight test of one card. Feed :meth:`start` once, then :meth:`handle` every event."""
+
+    def __init__(self, card: StepCard, timing: SessionTiming | None = None) -> None:
+        self.card = card
+        self.timing = timing or SessionTiming()
+        self.sequence = StepSequence(card)
+        self.checks = preflight_checks(card)
+        self.phase = Phase.IDLE
+        self.outcome: Outcome | None = None
+        self.reason = ""
+        self.check_results: list[tuple[str, bool, str]] = []
+        self.armed_at_s: float | None = None
+        self.last_sample: AttitudeSample | None = None
+        self._moving = self.sequence.moving_axes()
+        self._ref_period_s = 1.0 / card.reference_rate_hz
+        self._link: LinkReport | None = None
+        self._vehicle: VehicleReport | None = None
+        self._check_index = 0
+        self._check_started_s = 0.0
+        self._check_requested = False
+        self._check_detail = ""
+        self._phase_started_s = 0.0
+        self._mode_confirmed = False
+        self._next_ref_s = 0.0
+        self._marks_done_s = -math.inf
+        self._safing_outcome: Outcome = "aborted"
+        self._safing_disarm = True
+
+    # ----------------------------------------------------------------------------------------
+    # Public API
+
+    @property
+    def finished(self) -> bool:
+        """True once :class:`Finished` was emitted."""
+        return self.phase is Phase.DONE
+
+    def run_time_s(self, now_s: float) -> float | None:
+        """Seconds since the vehicle reported armed (None before)."""
+        return None if self.armed_at_s is None else now_s - self.armed_at_s
+
+    def start(self, now_s: float) -> list[SessionAction]:
+        """Begin preflight: ask for the telemetry streams and start checking."""
+        if self.phase is not Phase.IDLE:
+            raise RuntimeError("a session starts once")
+        rate = self.card.telemetry_rate_hz
+        out: list[SessionAction] = [
+            RequestStreams({name: rate for name in STREAMS}),
+            Mark(now_s, "session_start", f"card {self.card.name!r}, {self.card.mode}"),
+        ]
+        self._enter(Phase.PREFLIGHT, now_s)
+        self._check_started_s = now_s
+        out += self._advance_preflight(now_s)
+        return out
+
+    def abort(self, now_s: float, reason: str = "operator abort") -> list[SessionAction]:
+        """The operator's abort (API, SIGINT): same as an :class:`OperatorAbort` event."""
+        return self.handle(OperatorAbort(now_s, reason))
+
+    def handle(self, event: SessionEvent) -> list[SessionAction]:
+        """Take one event, return what to do now."""
+        if self.phase in (Phase.IDLE, Phase.DONE):
+            return []
+        now = event.now_s
+        out: list[SessionAction] = []
+        if isinstance(event, AttitudeSample):
+            self.last_sample = event
+        elif isinstance(event, LinkReport):
+            self._link = event
+        elif isinstance(event, VehicleReport):
+            self._vehicle = event
+        elif isinstance(event, VehicleText):
+            sev = min(event.severity, SEVERITY_INFO)
+            out.append(Mark(now, "statustext", event.text, severity=sev))
+        elif isinstance(event, OperatorAbort):
+            return out + self._abort(now, event.reason)
+
+        if self.phase is Phase.PREFLIGHT:
+            if isinstance(event, CheckResult):
+                out += self._on_check_result(event)
+            if self.phase is Phase.PREFLIGHT:
+                out += self._advance_preflight(now)
+        elif self.phase is Phase.ARMING:
+            out += self._arming(event)
+        elif self.phase in (Phase.SETTLING, Phase.RUNNING):
+            out += self._flying(event)
+        elif self.phase is Phase.SAFING:
+            out += self._safing(event)
+        return out
+
+    # ----------------------------------------------------------------------------------------
+    # Preflight
+
+    def _advance_preflight(self, now: float) -> list[SessionAction]:
+        out: list[SessionAction] = []
+        while self.phase is Phase.PREFLIGHT and self._check_index < len(self.checks):
+            name = self.checks[self._check_index]
+            if name in IO_CHECKS:
+                if not self._check_requested:
+                    self._check_requested = True
+                    out.append(RunCheck(name))
+                if now - self._check_started_s > self.timing.io_check_timeout_s:
+                    return out + self._fail_check(now, name, "no answer in time")
+                return out
+            ok, detail = self._evaluate(name, now)
+            if ok:
+                out += self._pass_check(now, name, detail)
+                continue
+            self._check_detail = detail
+            if now - self._check_started_s > self.timing.check_timeout_s:
+                return out + self._fail_check(now, name, detail)
+            return out
+        if self.phase is Phase.PREFLIGHT:
+            out += self._begin_arming(now)
+        return out
+
+    def _on_check_result(self, event: CheckResult) -> list[SessionAction]:
+        if self._check_index >= len(self.checks) or event.name != self.checks[self._check_index]:
+            return []  # a late or unasked answer
+        if event.ok:
+            return self._pass_check(event.now_s, event.name, event.detail)
+        return self._fail_check(event.now_s, event.name, event.detail)
+
+    def _pass_check(self, now: float, name: str, detail: str) -> list[SessionAction]:
+        self.check_results.append((name, True, detail))
+        self._check_index += 1
+        self._check_started_s = now
+        self._check_requested = False
+        return [Mark(now, "check_passed", f"{name}: {detail}", {"check": name})]
+
+    def _fail_check(self, now: float, name: str, detail: str) -> list[SessionAction]:
+        self.check_results.append((name, False, detail))
+        reason = f"preflight check {name} failed: {detail}"
+        return [
+            Mark(now, "check_failed", reason, {"check": name}, SEVERITY_ERROR),
+            *self._finish(now, "preflight_failed", reason),
+        ]
+
+    def _evaluate(self, name: str, now: float) -> tuple[bool, str]:
+        card = self.card
+        if name == "link_healthy":
+            if self._link is None:
+                return False, "no link report yet"
+            if not self._link.connected:
+                return False, f"link not connected ({self._link.detail or 'no heartbeat'})"
+            if self.last_sample is None:
+                return False, "no ATTITUDE received"
+            age = now - self.last_sample.now_s
+            if age > card.limits.max_link_silence_s:
+                return False, f"last ATTITUDE {age:.2f} s old"
+            return True, f"heartbeat fresh, ATTITUDE {age * 1000:.0f} ms old"
+        if name == "message_rates":
+            if self._link is None:
+                return False, "no link report yet"
+            want = card.min_rate_share * card.telemetry_rate_hz
+            got = {m: self._link.rates_hz.get(m, 0.0) for m in CHECKED_STREAMS}
+            short = {m: r for m, r in got.items() if r < want}
+            text = ", ".join(f"{m} {r:.1f} Hz" for m, r in got.items())
+            if short:
+                return False, f"{text}; need {want:.0f} Hz of {card.telemetry_rate_hz:g} Hz asked"
+            return True, f"{text} (asked {card.telemetry_rate_hz:g} Hz)"
+        if name == "vehicle_state":
+            if self._vehicle is None:
+                return False, "no heartbeat decoded yet"
+            if self._vehicle.armed:
+                return False, "vehicle already armed"
+            s = self.last_sample
+            if s is None:
+                return False, "no ATTITUDE received"
+            tilt = float(np.degrees(np.max(np.abs(s.angles_rad[:2]))))
+            if tilt > card.settle_tolerance_deg:
+                return False, f"not level: tilt {tilt:.1f} deg > {card.settle_tolerance_deg:g} deg"
+            rate = float(np.degrees(np.max(np.abs(s.rates_rad_s))))
+            if rate > self.timing.still_rate_deg_s:
+                return False, f"not still: |rate| {rate:.1f} deg/s"
+            return True, f"disarmed, {self._vehicle.mode}, level (tilt {tilt:.1f} deg)"
+        raise AssertionError(f"unknown check {name}")  # preflight_checks names only these
+
+    # ----------------------------------------------------------------------------------------
+    # Arming, settling, running
+
+    def _begin_arming(self, now: float) -> list[SessionAction]:
+        self._enter(Phase.ARMING, now)
+        return [
+            Mark(now, "arming", "preflight passed; arming in on-board level hold"),
+            SetMode("onboard"),
+            Arm(),
+        ]
+
+    def _arming(self, event: SessionEvent) -> list[SessionAction]:
+        now = event.now_s
+        armed_ack = isinstance(event, CommandResult) and event.command == "arm" and event.accepted
+        if (isinstance(event, VehicleReport) and event.armed) or armed_ack:
+            self.armed_at_s = now
+            self._enter(Phase.SETTLING, now)
+            out: list[SessionAction] = [Mark(now, "armed", "vehicle armed; settling")]
+            if self.card.mode == "offboard":
+                out.append(SetMode("offboard"))
+            else:
+                vehicle = self._vehicle
+                self._mode_confirmed = vehicle is not None and vehicle.mode == "onboard"
+            self._next_ref_s = now
+            return out + self._flying(event)
+        if isinstance(event, CommandResult) and event.command == "arm" and not event.accepted:
+            return self._abort(now, f"arming refused: {event.detail or 'no reason given'}")
+        if now - self._phase_started_s > self.timing.arm_timeout_s:
+            return self._abort(now, f"vehicle did not arm within {self.timing.arm_timeout_s:g} s")
+        return self._check_link(now)
+
+    def _flying(self, event: SessionEvent) -> list[SessionAction]:
+        now = event.now_s
+        assert self.armed_at_s is not None
+        t = now - self.armed_at_s
+        out: list[SessionAction] = []
+        if isinstance(event, VehicleReport):
+            if not event.armed:
+                return self._abort(now, "the vehicle disarmed by itself")
+            if event.mode == self.card.mode:
+                self._mode_confirmed = True
+            elif self._mode_confirmed:
+                return self._abort(
+                    now, f"the vehicle left {self.card.mode} mode for {event.mode} (its failsafe)"
+                )
+        if isinstance(event, CommandResult) and event.command == f"mode:{self.card.mode}":
+            if not event.accepted:
+                return self._abort(now, f"mode {self.card.mode} refused: {event.detail}")
+            self._mode_confirmed = True
+        if isinstance(event, LinkReport) and not event.connected:
+            return self._abort(now, f"link lost: {event.detail or 'heartbeat timeout'}")
+        lost = self._check_link(now)
+        if lost:
+            return lost
+        if not self._mode_confirmed and t > self.timing.mode_timeout_s:
+            return self._abort(
+                now,
+                f"the vehicle did not enter {self.card.mode} mode within "
+                f"{self.timing.mode_timeout_s:g} s",
+            )
+        if isinstance(event, AttitudeSample):
+            exceeded = self._limit_exceeded(event, t)
+            if exceeded:
+                return self._abort(now, exceeded)
+
+        if self.phase is Phase.SETTLING and t >= self.sequence.settle_end_s:
+            unsettled = self._unsettled(t)
+            if unsettled:
+                return self._abort(now, unsettled)
+            self._enter(Phase.RUNNING, now)
+            out.append(
+                Mark(now, "run_start", f"settled; running {len(self.sequence.maneuvers)} maneuvers")
+            )
+        if self.phase is Phase.RUNNING:
+            out += self._step_marks(min(t, self.sequence.end_s))
+
+        reference = self.sequence.reference_rad(t)
+        if self.card.mode == "offboard" and isinstance(event, AttitudeSample):
+            out.append(ControlCycle(event, reference, t))
+        if self.card.mode == "onboard" and now >= self._next_ref_s:
+            out.append(SendAttitudeTarget(reference, t))
+            self._next_ref_s += self._ref_period_s
+            if self._next_ref_s <= now:  # fell behind: skip, never burst
+                self._next_ref_s = now + self._ref_period_s
+
+        if self.phase is Phase.RUNNING and t >= self.sequence.end_s:
+            out.append(Mark(now, "card_complete", f"card {self.card.name!r} complete"))
+            out += self._begin_safing(now, "completed", disarm=True)
+        return out
+
+    def _check_link(self, now: float) -> list[SessionAction]:
+        silence = self.card.limits.max_link_silence_s
+        last = self.last_sample.now_s if self.last_sample is not None else self._phase_started_s
+        if now - last > silence:
+            return self._abort(
+                now, f"link lost: no telemetry for {now - last:.2f} s (limit {silence:g} s)"
+            )
+        return []
+
+    def _limit_exceeded(self, s: AttitudeSample, t: float) -> str:
+        lim = self.card.limits
+        roll, pitch = (math.degrees(float(a)) for a in s.angles_rad[:2])
+        if not all(math.isfinite(float(v)) for v in (*s.angles_rad, *s.rates_rad_s)):
+            return "limit: telemetry not finite"
+        if abs(roll) > lim.max_abs_roll_deg:
+            return f"limit: |roll| {abs(roll):.1f} deg > {lim.max_abs_roll_deg:g} deg"
+        if abs(pitch) > lim.max_abs_pitch_deg:
+            return f"limit: |pitch| {abs(pitch):.1f} deg > {lim.max_abs_pitch_deg:g} deg"
+        rate = float(np.degrees(np.max(np.abs(s.rates_rad_s))))
+        if rate > lim.max_abs_rate_deg_s:
+            return f"limit: |rate| {rate:.1f} deg/s > {lim.max_abs_rate_deg_s:g} deg/s"
+        ref = self.sequence.reference_rad(t)
+        for k in self._moving:
+            err = math.degrees(abs(float(s.angles_rad[k] - ref[k])))
+            if err > lim.max_tracking_error_deg:
+                return (
+                    f"limit: {AXES[k]} tracking error {err:.1f} deg > "
+                    f"{lim.max_tracking_error_deg:g} deg"
+                )
+        return ""
+
+    def _unsettled(self, t: float) -> str:
+        s = self.last_sample
+        if s is None:
+            return "did not settle: no telemetry"
+        tol = self.card.settle_tolerance_deg
+        for k in (0, 1):
+            err = math.degrees(abs(float(s.angles_rad[k])))
+            if err > tol:
+                return f"did not settle: {AXES[k]} {err:.1f} deg from level at {t:.2f} s"
+        return ""
+
+    def _step_marks(self, t: float) -> list[SessionAction]:
+        assert self.armed_at_s is not None
+        out: list[SessionAction] = []
+        for at, what, m in self.sequence.marks_between(self._marks_done_s, t):
+            data = {
+                "run_time_s": at,
+                "axis": m.axis,
+                "index": m.index,
+                "maneuver": m.kind,
+                "from_rad": m.from_rad,
+                "to_rad": m.to_rad,
+                "start_s": m.start_s,
+                "end_s": m.end_s,
+            }
+            out.append(Mark(self.armed_at_s + at, f"step_{what}", f"{what} {m.label}", data))
+        self._marks_done_s = max(self._marks_done_s, t)
+        return out
+
+    # ----------------------------------------------------------------------------------------
+    # Abort and safing
+
+    def _abort(self, now: float, reason: str) -> list[SessionAction]:
+        if self.phase in (Phase.IDLE, Phase.PREFLIGHT):
+            return [
+                Mark(now, "abort", f"{reason} (before arming)", severity=SEVERITY_CRITICAL),
+                *self._finish(now, "aborted", reason),
+            ]
+        if self.phase in (Phase.SAFING, Phase.DONE):
+            return []
+        self.reason = reason
+        out: list[SessionAction] = [Mark(now, "abort", reason, severity=SEVERITY_CRITICAL)]
+        return out + self._begin_safing(now, "aborted", disarm=self.card.on_abort == "disarm")
+
+    def _begin_safing(self, now: float, outcome: Outcome, *, disarm: bool) -> list[SessionAction]:
+        self._safing_outcome = outcome
+        self._safing_disarm = disarm
+        self._enter(Phase.SAFING, now)
+        out: list[SessionAction] = [SetMode("onboard"), SendAttitudeTarget(np.zeros(3), -1.0)]
+        if not disarm:
+            return out + self._finish(now, outcome, self.reason or "card complete")
+        out.append(Disarm())
+        if self._vehicle is not None and not self._vehicle.armed:
+            return out + self._finish(now, outcome, self.reason or "card complete")
+        return out
+
+    def _safing(self, event: SessionEvent) -> list[SessionAction]:
+        now = event.now_s
+        reason = self.reason or "card complete"
+        disarm_ack = isinstance(event, CommandResult) and event.command == "disarm"
+        if (isinstance(event, VehicleReport) and not event.armed) or (
+            disarm_ack and isinstance(event, CommandResult) and event.accepted
+        ):
+            return [
+                Mark(now, "disarmed", "vehicle disarmed"),
+                *self._finish(now, self._safing_outcome, reason),
+            ]
+        if now - self._phase_started_s > self.timing.disarm_timeout_s:
+            note = f"the vehicle did not confirm disarm within {self.timing.disarm_timeout_s:g} s"
+            detail = f"{reason}; {note}" if self.reason else note
+            return [
+                Mark(now, "disarm_unconfirmed", note, severity=SEVERITY_WARNING),
+                *self._finish(now, "aborted", detail),
+            ]
+        return []
+
+    def _finish(self, now: float, outcome: Outcome, reason: str) -> list[SessionAction]:
+        self.outcome = outcome
+        self.reason = reason
+        self._enter(Phase.DONE, now)
+        return [
+            Mark(now, "session_end", f"{outcome}: {reason}", {"outcome": outcome}),
+            Finished(outcome, reason),
+        ]
+
+    def _enter(self, phase: Phase, now: float) -> None:
+        self.phase = phase
+        self._phase_started_s = now

@@ -1,0 +1,238 @@
+"""The session state machine against a fake vehicle on a fake clock."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from coaxgcs.config import CONFIG_DIR, from_mapping
+from coaxgcs.session.card import StepCard, load_card
+from coaxgcs.session.events import (
+    Arm,
+    ControlCycle,
+    Disarm,
+    Mark,
+    RunCheck,
+    SendAttitudeTarget,
+    SetMode,
+)
+from coaxgcs.session.machine import Phase, Session
+from tests.coaxgcs.session.fake_vehicle import FakeVehicle, Run, drive
+
+SHORT = CONFIG_DIR / "cards" / "short-roll-step.toml"
+
+
+def _marks(run: Run, kind: str) -> list[Mark]:
+    return [a for _, a in run.of(Mark) if isinstance(a, Mark) and a.kind == kind]
+
+
+def _card(**changes: object) -> StepCard:
+    base = {
+        "name": "t",
+        "settle_s": 0.5,
+        "limits": {"max_link_silence_s": 0.2, "max_tracking_error_deg": 15.0},
+        "roll": [
+            {"kind": "step", "angle_deg": 8.0, "duration_s": 1.5},
+            {"kind": "step", "angle_deg": 0.0, "duration_s": 1.5},
+        ],
+    }
+    base.update(changes)
+    return from_mapping(StepCard, base)
+
+
+def test_offboard_card_completes_with_step_marks_and_disarms() -> None:
+    card = load_card(SHORT)
+    session = Session(card)
+    vehicle = FakeVehicle()
+    run = drive(session, vehicle)
+    assert run.finished is not None and run.finished.outcome == "completed", run.finished
+    assert [name for name, ok, _ in session.check_results if ok] == list(session.checks)
+    assert [a.name for _, a in run.of(RunCheck) if isinstance(a, RunCheck)] == [
+        "parameters_verified"
+    ]
+    armed_at = session.armed_at_s
+    assert armed_at is not None
+    # Every maneuver start and end is marked at its card time (on the ground clock).
+    starts, ends = _marks(run, "step_start"), _marks(run, "step_end")
+    seq = session.sequence
+    assert [m.now_s - armed_at for m in starts] == pytest.approx([m.start_s for m in seq.maneuvers])
+    assert [m.now_s - armed_at for m in ends] == pytest.approx([m.end_s for m in seq.maneuvers])
+    assert starts[0].data["to_rad"] == pytest.approx(math.radians(8.0))
+    # One control cycle per fresh sample from armed to the end, and none after.
+    cycles = run.of(ControlCycle)
+    t_end = next(t for t, a in run.actions if isinstance(a, Mark) and a.kind == "card_complete")
+    assert all(t <= t_end for t, _ in cycles)
+    n_expected = (t_end - armed_at) * vehicle.rate_hz
+    assert abs(len(cycles) - n_expected) <= 2
+    stamps = [a.sample.vehicle_time_s for _, a in cycles if isinstance(a, ControlCycle)]
+    assert len(set(stamps)) == len(stamps)  # never the same sample twice
+    # The run ended in on-board hold and a disarm, and the vehicle is disarmed.
+    kinds = [type(a) for t, a in run.actions if t >= t_end]
+    assert SetMode in kinds and Disarm in kinds
+    assert not vehicle.armed
+    # The fake vehicle tracked the steps (the machine fed it the references).
+    assert vehicle.roll == pytest.approx(0.0, abs=math.radians(1.0))
+
+
+def test_onboard_card_streams_references_at_the_card_rate_and_uploads_gains() -> None:
+    card = _card(mode="onboard", reference_rate_hz=50.0)
+    session = Session(card)
+    run = drive(session, FakeVehicle())
+    assert run.finished is not None and run.finished.outcome == "completed"
+    assert "gains_uploaded" in [a.name for _, a in run.of(RunCheck) if isinstance(a, RunCheck)]
+    assert not run.of(ControlCycle)
+    armed_at = session.armed_at_s
+    assert armed_at is not None
+    refs = [(t, a) for t, a in run.of(SendAttitudeTarget) if isinstance(a, SendAttitudeTarget)]
+    flying = [t for t, a in refs if a.run_time_s >= 0]
+    duration = session.sequence.end_s
+    assert abs(len(flying) - duration * 50.0) <= 2
+    gaps = np.diff(flying)
+    assert gaps.max() == pytest.approx(0.02, abs=0.0015)
+    # The reference carried is the card's at that time.
+    mid = [a for _, a in refs if 0.6 <= a.run_time_s <= 1.9]
+    assert all(a.reference_rad[0] == pytest.approx(math.radians(8.0)) for a in mid)
+
+
+@pytest.mark.parametrize(
+    ("vehicle", "check", "detail"),
+    [
+        (FakeVehicle(connected=False), "link_healthy", "link not connected"),
+        (FakeVehicle(rate_hz=50.0), "message_rates", "ATTITUDE 50.0 Hz"),
+        (FakeVehicle(failing_check="parameters_verified"), "parameters_verified", "MPC_N"),
+        (FakeVehicle(tilt_rad=math.radians(12.0)), "vehicle_state", "not level"),
+        (FakeVehicle(failing_check="disturbance_set"), "disturbance_set", "mismatch"),
+    ],
+    ids=["link", "rates", "params", "level", "disturbance"],
+)
+def test_failed_preflight_check_names_itself_and_never_arms(
+    vehicle: FakeVehicle, check: str, detail: str
+) -> None:
+    session = Session(_card(disturbance={"kind": "fan"}))
+    run = drive(session, vehicle)
+    assert run.finished is not None and run.finished.outcome == "preflight_failed"
+    assert f"preflight check {check} failed" in run.finished.reason
+    assert detail in run.finished.reason
+    assert not run.of(Arm) and not run.of(ControlCycle) and not vehicle.armed
+    assert session.check_results[-1][:2] == (check, False)
+
+
+def test_failed_gain_upload_never_arms() -> None:
+    vehicle = FakeVehicle(failing_check="gains_uploaded")
+    run = drive(Session(_card(mode="onboard")), vehicle)
+    assert run.finished is not None and "gains_uploaded failed" in run.finished.reason
+    assert not run.of(Arm) and not run.of(SendAttitudeTarget)
+
+
+def _abort_checks(run: Run, vehicle: FakeVehicle, reason: str) -> float:
+    """The run aborted for ``reason`` into the safe state; returns the abort time."""
+    assert run.finished is not None and run.finished.outcome == "aborted"
+    assert reason in run.finished.reason
+    t_abort = next(t for t, a in run.actions if isinstance(a, Mark) and a.kind == "abort")
+    after = [a for t, a in run.actions if t >= t_abort]
+    assert any(isinstance(a, SetMode) and a.mode == "onboard" for a in after)
+    assert any(isinstance(a, Disarm) for a in after)
+    assert not [t for t, _ in run.of(ControlCycle) if t > t_abort]
+    return t_abort
+
+
+@pytest.mark.parametrize(
+    ("kick_rad_s", "reason"),
+    [(8.0, "limit: |roll|"), (40.0, "limit: |rate|")],
+    ids=["roll", "rate"],
+)
+def test_limit_exceedance_aborts_to_safe_state(kick_rad_s: float, reason: str) -> None:
+    vehicle = FakeVehicle(kick_at_s=0.0, kick_rad_s=kick_rad_s)
+    session = Session(_card(limits={"max_abs_roll_deg": 20.0, "max_abs_rate_deg_s": 600.0}))
+    vehicle.kick_at_s = 2.0  # during the run (preflight takes a few tenths of a second)
+    run = drive(session, vehicle)
+    _abort_checks(run, vehicle, reason)
+    assert not vehicle.armed
+
+
+def test_tracking_error_aborts() -> None:
+    vehicle = FakeVehicle(natural_hz=0.05)  # too sluggish to follow the 8 deg step
+    session = Session(_card(limits={"max_tracking_error_deg": 10.0, "max_abs_roll_deg": 40.0}))
+    vehicle.kick_at_s, vehicle.kick_rad_s = 2.0, -1.0  # push it away from the reference
+    run = drive(session, vehicle)
+    _abort_checks(run, vehicle, "roll tracking error")
+
+
+def test_link_loss_aborts_within_silence_plus_one_period() -> None:
+    vehicle = FakeVehicle(silent_from_s=2.0)
+    card = _card()
+    run = drive(Session(card), vehicle)
+    t_abort = _abort_checks(run, vehicle, "link lost: no telemetry")
+    last_sample = 2.0 - 1.0 / vehicle.rate_hz
+    assert t_abort - last_sample <= card.limits.max_link_silence_s + 1.0 / vehicle.rate_hz
+    assert t_abort - last_sample > card.limits.max_link_silence_s
+    # The vehicle cannot answer: the session still ends, saying so.
+    assert "did not confirm disarm" in (run.finished.reason if run.finished else "")
+
+
+def test_link_report_disconnected_aborts() -> None:
+    vehicle = FakeVehicle()
+    session = Session(_card())
+    run_partial = drive(session, vehicle, until_s=1.5)
+    assert session.phase in (Phase.SETTLING, Phase.RUNNING)
+    vehicle.connected = False
+    run = drive_continue(session, vehicle, run_partial, from_s=1.5)
+    _abort_checks(run, vehicle, "link lost: no heartbeat")
+
+
+def drive_continue(session: Session, vehicle: FakeVehicle, run: Run, *, from_s: float) -> Run:
+    """Keep driving a session that :func:`drive` left unfinished."""
+    from coaxgcs.session.events import Finished, Tick
+
+    actions = list(run.actions)
+    finished = None
+    now = from_s
+    while finished is None and now < from_s + 10:
+        now += 0.001
+        queue = [e for ev in [*vehicle.step(now, 0.001), Tick(now)] for e in session.handle(ev)]
+        while queue:
+            a = queue.pop(0)
+            actions.append((now, a))
+            if isinstance(a, Finished):
+                finished = a
+            for ev in vehicle.apply(a, now):
+                queue.extend(session.handle(ev))
+    return Run(actions, finished)
+
+
+def test_operator_abort_mid_run_leaves_vehicle_safe() -> None:
+    vehicle = FakeVehicle()
+    run = drive(Session(_card()), vehicle, abort_at_s=1.8)
+    _abort_checks(run, vehicle, "operator abort (test)")
+    assert not vehicle.armed and vehicle.mode == "onboard"
+
+
+def test_operator_abort_in_preflight_never_arms() -> None:
+    vehicle = FakeVehicle(failing_check=None)
+    run = drive(Session(_card()), vehicle, abort_at_s=0.001)
+    assert run.finished is not None and run.finished.outcome == "aborted"
+    assert not run.of(Arm) and not vehicle.armed
+
+
+def test_arming_refused_aborts_with_the_vehicles_reason() -> None:
+    vehicle = FakeVehicle(refuse_arm="pre-arm: attitude not level")
+    run = drive(Session(_card()), vehicle)
+    assert run.finished is not None and run.finished.outcome == "aborted"
+    assert "arming refused: pre-arm: attitude not level" in run.finished.reason
+    assert not run.of(ControlCycle)
+
+
+def test_vehicle_failsafe_out_of_offboard_aborts() -> None:
+    vehicle = FakeVehicle(failsafe_at_s=2.2)
+    run = drive(Session(_card()), vehicle)
+    _abort_checks(run, vehicle, "left offboard mode for onboard")
+
+
+def test_hold_on_abort_stays_armed_in_onboard_hold() -> None:
+    vehicle = FakeVehicle()
+    run = drive(Session(_card(on_abort="hold")), vehicle, abort_at_s=1.8)
+    assert run.finished is not None and run.finished.outcome == "aborted"
+    assert not run.of(Disarm)
+    assert vehicle.armed and vehicle.mode == "onboard"
