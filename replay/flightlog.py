@@ -1,0 +1,269 @@
+"""The one shape every log becomes: numpy columns on the vehicle's time base.
+
+A :class:`FlightLog` holds
+
+- ``t_s``: the vehicle's clock at each attitude sample, in seconds from the first one
+  (``time_origin_s`` is that first sample's vehicle time, seconds since boot);
+- per-axis columns ``(n, 3)`` in roll, pitch, yaw order, all on ``t_s``: angles, body rates,
+  the logged reference, the vehicle's attitude target and target rates, the off-board
+  controller's predicted ("expected") rates, the PWM of each axis's servo and its expected value.
+  A column the log does not have is all NaN; a value older than its stream's staleness limit is
+  NaN too, so a link gap shows as a hole rather than a held value;
+- ``streams``: every numeric signal as logged, each on its own time base (for rerun and CSV);
+- step markers, link gaps and the number of dropped samples, metadata and the reader's warnings.
+
+Readers build it with :func:`build`; nothing here reads files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+AXES: tuple[str, str, str] = ("roll", "pitch", "yaw")
+Axis = Literal["roll", "pitch", "yaw"]
+
+
+def axis_index(axis: str) -> int:
+    """Column of ``axis`` in the ``(n, 3)`` arrays; raises ValueError naming the choices."""
+    try:
+        return AXES.index(axis)
+    except ValueError:
+        raise ValueError(f"unknown axis {axis!r}; expected one of {', '.join(AXES)}") from None
+
+
+@dataclass(frozen=True)
+class Stream:
+    """One logged signal group on its own time base (``t_s`` on the log's time origin)."""
+
+    name: str
+    t_s: FloatArray
+    columns: Mapping[str, FloatArray]
+
+
+@dataclass(frozen=True)
+class StepMarker:
+    """A step start or end as the flight-test session marked it in the log."""
+
+    t_s: float
+    kind: Literal["start", "end"]
+    axis: str | None = None
+    target_rad: float | None = None
+    text: str = ""
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A hole in the attitude stream longer than the log's gap threshold."""
+
+    start_s: float
+    end_s: float
+    missing_samples: int
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the hole."""
+        return self.end_s - self.start_s
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """A flight log as numpy columns; see the module docstring for the conventions."""
+
+    path: Path
+    source: str  # "mcap", "tlog", "dataflash", "ulog", "synthetic"
+    t_s: FloatArray
+    angle_rad: FloatArray
+    rate_rad_s: FloatArray
+    reference_rad: FloatArray
+    target_rad: FloatArray
+    target_rate_rad_s: FloatArray
+    predicted_rate_rad_s: FloatArray
+    pwm_us: FloatArray
+    expected_pwm_us: FloatArray
+    time_origin_s: float = 0.0
+    sample_period_s: float = float("nan")
+    markers: tuple[StepMarker, ...] = ()
+    gaps: tuple[Gap, ...] = ()
+    dropped_samples: int = 0
+    streams: Mapping[str, Stream] = field(default_factory=dict)
+    metadata: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    pwm_neutral_us: tuple[float, float, float] = (1540.0, 1540.0, 1540.0)
+    pwm_limits_us: tuple[float, float] = (1000.0, 2000.0)
+
+    def __len__(self) -> int:
+        return int(self.t_s.size)
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last attitude sample."""
+        return float(self.t_s[-1] - self.t_s[0]) if self.t_s.size else 0.0
+
+    @property
+    def rate_hz(self) -> float:
+        """Nominal attitude rate (1 / median sample period); NaN with fewer than two samples."""
+        return 1.0 / self.sample_period_s if self.sample_period_s > 0 else float("nan")
+
+    def has(self, column: FloatArray, axis: str) -> bool:
+        """True when ``column`` holds at least one value for ``axis``."""
+        return bool(np.isfinite(column[:, axis_index(axis)]).any())
+
+    def step_reference(self, axis: str) -> tuple[FloatArray, str]:
+        """The reference steps are found in: the logged reference, else the attitude target.
+
+        Returns the column for ``axis`` and its name ("reference" or "attitude target").
+        """
+        i = axis_index(axis)
+        if self.has(self.reference_rad, axis):
+            return self.reference_rad[:, i], "reference"
+        return self.target_rad[:, i], "attitude target"
+
+    def expected_rate(self, axis: str) -> tuple[FloatArray, str]:
+        """Figure 9's expected rate: the MPC's predicted rate (off-board runs), else the
+        vehicle's target rate (on-board runs). Returns the column and where it came from."""
+        i = axis_index(axis)
+        if self.has(self.predicted_rate_rad_s, axis):
+            return self.predicted_rate_rad_s[:, i], "MPC predicted rate"
+        return self.target_rate_rad_s[:, i], "vehicle target rate"
+
+    def in_gap(self, start_s: float, end_s: float) -> Gap | None:
+        """The first link gap overlapping ``[start_s, end_s]``, if any."""
+        for gap in self.gaps:
+            if gap.start_s < end_s and gap.end_s > start_s:
+                return gap
+        return None
+
+
+# --------------------------------------------------------------------------------------------
+# Building
+
+
+def hold(
+    t_src: FloatArray, v_src: FloatArray, t_dst: FloatArray, max_age_s: float = np.inf
+) -> FloatArray:
+    """Zero-order hold of ``v_src`` (n,) or (n, k) sampled at ``t_src`` onto ``t_dst``.
+
+    Each output is the latest source value at or before that instant; NaN before the first
+    source sample and where the latest one is older than ``max_age_s``.
+    """
+    v_src = np.asarray(v_src, dtype=np.float64)
+    shape = (t_dst.size, *v_src.shape[1:])
+    if t_src.size == 0:
+        return np.full(shape, np.nan)
+    order = np.argsort(t_src, kind="stable")
+    ts, vs = t_src[order], v_src[order]
+    idx = np.searchsorted(ts, t_dst, side="right") - 1
+    out = vs[np.clip(idx, 0, None)].astype(np.float64, copy=True)
+    stale = (idx < 0) | ((t_dst - ts[np.clip(idx, 0, None)]) > max_age_s)
+    out[stale] = np.nan
+    return out
+
+
+def nan3(n: int) -> FloatArray:
+    """An ``(n, 3)`` column of NaN: what a log without that signal gets."""
+    return np.full((n, 3), np.nan)
+
+
+def find_gaps(
+    t_s: FloatArray, min_gap_s: float = 0.1, gap_periods: float = 5.0
+) -> tuple[float, tuple[Gap, ...], int]:
+    """Nominal period, holes and dropped samples of a sample-time vector.
+
+    The nominal period is the median spacing. A spacing of more than 1.5 periods counts
+    ``round(dt / period) - 1`` dropped samples; one longer than both ``min_gap_s`` and
+    ``gap_periods`` periods is also a :class:`Gap`.
+    """
+    if t_s.size < 2:
+        return float("nan"), (), 0
+    dt = np.diff(t_s)
+    period = float(np.median(dt))
+    if not period > 0:
+        return float("nan"), (), 0
+    late = np.nonzero(dt > 1.5 * period)[0]
+    dropped = int(np.sum(np.rint(dt[late] / period) - 1))
+    threshold = max(min_gap_s, gap_periods * period)
+    gaps = tuple(
+        Gap(float(t_s[i]), float(t_s[i + 1]), int(np.rint(dt[i] / period)) - 1)
+        for i in late
+        if dt[i] > threshold
+    )
+    return period, gaps, dropped
+
+
+def build(
+    *,
+    path: Path | str,
+    source: str,
+    vehicle_time_s: FloatArray,
+    angle_rad: FloatArray,
+    rate_rad_s: FloatArray | None = None,
+    reference_rad: FloatArray | None = None,
+    target_rad: FloatArray | None = None,
+    target_rate_rad_s: FloatArray | None = None,
+    predicted_rate_rad_s: FloatArray | None = None,
+    pwm_us: FloatArray | None = None,
+    expected_pwm_us: FloatArray | None = None,
+    markers: tuple[StepMarker, ...] = (),
+    streams: Mapping[str, Stream] | None = None,
+    metadata: Mapping[str, Mapping[str, str]] | None = None,
+    warnings: tuple[str, ...] = (),
+    dropped_samples: int | None = None,
+    pwm_neutral_us: tuple[float, float, float] = (1540.0, 1540.0, 1540.0),
+    pwm_limits_us: tuple[float, float] = (1000.0, 2000.0),
+) -> FlightLog:
+    """A :class:`FlightLog` from columns already on the attitude samples' vehicle times.
+
+    ``vehicle_time_s`` is the vehicle's clock (any origin); the log's ``t_s`` starts at zero.
+    Samples are sorted by time and exact duplicates dropped. ``streams`` and ``markers`` must
+    already be on the same origin as ``t_s`` (i.e. ``vehicle_time - vehicle_time_s[0]``).
+    ``dropped_samples`` overrides the count inferred from the spacing (a reader that knows
+    better, e.g. from sequence numbers).
+    """
+    vt = np.asarray(vehicle_time_s, dtype=np.float64)
+    n0 = vt.size
+    order = np.argsort(vt, kind="stable")
+    keep = order[np.concatenate(([True], np.diff(vt[order]) > 0))] if n0 else order
+    origin = float(vt[keep[0]]) if keep.size else 0.0
+    t = vt[keep] - origin
+    n = t.size
+
+    def col(a: FloatArray | None) -> FloatArray:
+        if a is None:
+            return nan3(n)
+        arr = np.asarray(a, dtype=np.float64)
+        if arr.shape != (n0, 3):
+            raise ValueError(f"expected a column of shape ({n0}, 3), got {arr.shape}")
+        return arr[keep]
+
+    period, gaps, inferred = find_gaps(t)
+    return FlightLog(
+        path=Path(path),
+        source=source,
+        t_s=t,
+        angle_rad=col(angle_rad),
+        rate_rad_s=col(rate_rad_s),
+        reference_rad=col(reference_rad),
+        target_rad=col(target_rad),
+        target_rate_rad_s=col(target_rate_rad_s),
+        predicted_rate_rad_s=col(predicted_rate_rad_s),
+        pwm_us=col(pwm_us),
+        expected_pwm_us=col(expected_pwm_us),
+        time_origin_s=origin,
+        sample_period_s=period,
+        markers=tuple(sorted(markers, key=lambda m: m.t_s)),
+        gaps=gaps,
+        dropped_samples=inferred if dropped_samples is None else dropped_samples,
+        streams=dict(streams or {}),
+        metadata=dict(metadata or {}),
+        warnings=warnings,
+        pwm_neutral_us=pwm_neutral_us,
+        pwm_limits_us=pwm_limits_us,
+    )

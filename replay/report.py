@@ -1,0 +1,104 @@
+"""Step metrics as a terminal table and as the CLI's JSON document."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from replay.metrics import METRIC_NAMES, StepMetrics, summarize
+
+#: Keys of one step in the ``--json`` document, in order (the issue's contract).
+JSON_STEP_KEYS: tuple[str, ...] = (
+    "axis",
+    "start_s",
+    "size_rad",
+    "rise_time_s",
+    "delay_s",
+    "overshoot_pct",
+    "settling_2pct_s",
+    "settling_5pct_s",
+    "steady_state_error_rad",
+    "iae_rad_s",
+    "rms_error_rad",
+    "reason",
+)
+
+_HEADERS: dict[str, str] = {
+    "rise_time_s": "rise s",
+    "delay_s": "delay s",
+    "overshoot_pct": "OS %",
+    "settling_2pct_s": "ts2% s",
+    "settling_5pct_s": "ts5% s",
+    "steady_state_error_rad": "ess rad",
+    "iae_rad_s": "IAE rad·s",
+    "rms_error_rad": "RMS rad",
+    "pwm_peak_us": "PWM pk µs",
+    "pwm_saturated_share": "sat %",
+}
+
+
+def _finite_or_none(v: float | None) -> float | None:
+    return v if v is not None and math.isfinite(v) else None
+
+
+def step_json(m: StepMetrics) -> dict[str, Any]:
+    """One step as the ``--json`` contract spells it (null where a metric has a reason)."""
+    out: dict[str, Any] = {
+        "axis": m.step.axis,
+        "start_s": float(m.step.start_s),
+        "size_rad": float(m.step.size_rad),
+    }
+    for k in JSON_STEP_KEYS[3:-1]:
+        out[k] = _finite_or_none(m.values.get(k))
+    out["reason"] = m.reason
+    return out
+
+
+def logs_json(results: Sequence[tuple[str, Sequence[StepMetrics]]]) -> dict[str, Any]:
+    """``{"logs": [{"path": ..., "steps": [...]}]}`` for ``(path, metrics)`` pairs."""
+    return {"logs": [{"path": path, "steps": [step_json(m) for m in ms]} for path, ms in results]}
+
+
+def _fmt(name: str, v: float | None) -> str:
+    if v is None:
+        return "—"
+    if name == "pwm_saturated_share":
+        return f"{100 * v:.1f}"
+    if name == "pwm_peak_us":
+        return f"{v:.0f}"
+    if name == "overshoot_pct":
+        return f"{v:.1f}"
+    return f"{v:.3g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"
+
+
+def table(metrics: Sequence[StepMetrics], title: str = "") -> str:
+    """A fixed-width table: one row per step, then mean and std, then the reasons."""
+    head = ["#", "axis", "start s", "size rad", *(_HEADERS[n] for n in METRIC_NAMES)]
+    rows: list[list[str]] = []
+    notes: list[str] = []
+    for k, m in enumerate(metrics, 1):
+        mark = f"{k}" + ("*" if m.reason else "")
+        rows.append(
+            [
+                mark,
+                m.step.axis,
+                f"{m.step.start_s:.2f}",
+                f"{m.step.size_rad:+.3f}",
+                *(_fmt(n, m.values.get(n)) for n in METRIC_NAMES),
+            ]
+        )
+        if m.reason:
+            notes.append(f"  *{k}: {m.reason}")
+    if metrics:
+        summ = summarize(metrics)
+        rows.append(["mean", "", "", "", *(_fmt(n, summ[n].mean) for n in METRIC_NAMES)])
+        rows.append(["std", "", "", "", *(_fmt(n, summ[n].std) for n in METRIC_NAMES)])
+    widths = [max(len(r[c]) for r in [head, *rows]) for c in range(len(head))]
+    lines = [title] if title else []
+    lines.append("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
+    lines.extend("  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows)
+    if not metrics:
+        lines.append("  (no steps found)")
+    lines.extend(notes)
+    return "\n".join(lines)
