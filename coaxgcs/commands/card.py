@@ -38,9 +38,13 @@ def describe(path: Path) -> str:
     ]
     if card.disturbance.kind != "none":
         d = card.disturbance
+        gust = (
+            f", gusts on roll std {d.gust_std_rad_s2:g} rad/s² up to {d.gust_bandwidth_hz:g} Hz"
+            if d.kind == "fan"
+            else ""
+        )
         lines.append(
-            f"  disturbance: {d.kind} along {d.axis}, {d.torque_Nm:g} N·m steady, "
-            f"{d.gust_torque_Nm:g} N·m gusts up to {d.gust_bandwidth_hz:g} Hz (SITL only)"
+            f"  disturbance (SITL only): {d.kind}, constant {list(d.constant_rad_s2)} rad/s²{gust}"
         )
     lines.append("")
     lines.append(

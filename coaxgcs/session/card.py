@@ -160,31 +160,39 @@ class AbortLimits:
 
 @dataclass(frozen=True)
 class DisturbanceRequest:
-    """What the SITL is asked to apply during the card (a real vehicle ignores it).
+    """What the SITL is asked to apply during the card (a real vehicle is not asked).
 
-    ``fan``: a steady push along ``axis`` plus band-limited gusts, as the paper's electric fan;
-    ``constant``: the steady push only; ``none``: nothing asked. Torques in N·m on the airframe.
+    Angular accelerations in rad/s² on the rate rows, the SITL's (and the ESO's) units; divide
+    a torque by the inertia to get one. ``fan``: ``constant_rad_s2`` plus a band-limited gust
+    on roll (std ``gust_std_rad_s2``, corner ``gust_bandwidth_hz``), as the paper's electric fan
+    blowing along roll; ``constant``: the constant part only; ``none``: nothing asked.
     """
 
     kind: Literal["none", "fan", "constant"] = "none"
-    axis: Axis = "roll"
-    torque_Nm: float = 0.3
-    gust_torque_Nm: float = 0.1
+    constant_rad_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gust_std_rad_s2: float = 0.0
     gust_bandwidth_hz: float = 1.0
 
     def __post_init__(self) -> None:
         _require(
-            math.isfinite(self.torque_Nm), "torque_Nm", f"expected finite, got {self.torque_Nm}"
+            all(math.isfinite(v) and abs(v) <= 100 for v in self.constant_rad_s2),
+            "constant_rad_s2",
+            f"expected finite values within ±100 rad/s², got {self.constant_rad_s2}",
         )
         _require(
-            math.isfinite(self.gust_torque_Nm) and self.gust_torque_Nm >= 0,
-            "gust_torque_Nm",
-            f"expected >= 0, got {self.gust_torque_Nm}",
+            math.isfinite(self.gust_std_rad_s2) and 0 <= self.gust_std_rad_s2 <= 100,
+            "gust_std_rad_s2",
+            f"expected 0..100 rad/s², got {self.gust_std_rad_s2}",
         )
         _require(
-            math.isfinite(self.gust_bandwidth_hz) and self.gust_bandwidth_hz > 0,
+            math.isfinite(self.gust_bandwidth_hz) and 0.01 <= self.gust_bandwidth_hz <= 50,
             "gust_bandwidth_hz",
-            f"expected > 0, got {self.gust_bandwidth_hz}",
+            f"expected 0.01..50 Hz, got {self.gust_bandwidth_hz}",
+        )
+        _require(
+            self.kind == "fan" or self.gust_std_rad_s2 == 0,
+            "gust_std_rad_s2",
+            f"only a fan has gusts (kind is {self.kind!r})",
         )
 
 

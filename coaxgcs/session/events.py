@@ -16,7 +16,9 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-VehicleMode = Literal["onboard", "offboard", "neutral", "unknown"]
+#: ``onboard``: the vehicle tracks SET_ATTITUDE_TARGET; ``offboard``: it applies
+#: SET_ACTUATOR_CONTROL_TARGET; ``hold``: its safe state, on-board level hold.
+VehicleMode = Literal["onboard", "offboard", "hold", "neutral", "unknown"]
 Outcome = Literal["completed", "aborted", "preflight_failed"]
 
 # --------------------------------------------------------------------------------------------
@@ -135,7 +137,7 @@ class RunCheck:
 
 @dataclass(frozen=True)
 class SetMode:
-    """Switch the vehicle's mode (``onboard`` is also its level-hold safe state)."""
+    """Switch the vehicle's mode."""
 
     mode: VehicleMode
 

@@ -11,7 +11,8 @@ Safety rules it enforces:
 - a failed preflight check names itself and nothing is armed;
 - any abort limit, a link silence longer than the card allows, the vehicle leaving the card's
   mode or disarming by itself, and an operator abort all end the run into the vehicle's safe
-  state (on-board level hold, then disarm unless the card says ``on_abort = "hold"``), with the
+  state (the on-board level ``hold`` mode, then disarm unless the card says
+  ``on_abort = "hold"``), with the
   reason logged;
 - off-board control cycles are asked only for fresh samples, and never after an abort.
 """
@@ -461,7 +462,7 @@ class Session:
         self._safing_outcome = outcome
         self._safing_disarm = disarm
         self._enter(Phase.SAFING, now)
-        out: list[SessionAction] = [SetMode("onboard"), SendAttitudeTarget(np.zeros(3), -1.0)]
+        out: list[SessionAction] = [SetMode("hold")]
         if not disarm:
             return out + self._finish(now, outcome, self.reason or "card complete")
         out.append(Disarm())

@@ -96,7 +96,7 @@ class FakeVehicle:
                 self._kicked = True
                 self.p += self.kick_rad_s
             if now >= self.failsafe_at_s and self.mode == "offboard":
-                self.mode = "onboard"
+                self.mode = "hold"
                 self.target = 0.0
         self.vehicle_time_s += dt
         out: list[SessionEvent] = []

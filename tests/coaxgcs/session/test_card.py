@@ -34,7 +34,7 @@ def test_figure9_card_reproduces_the_paper_timeline() -> None:
     seq = StepSequence(card)
     assert card.mode == "offboard"
     assert card.disturbance.kind == "fan"
-    assert card.disturbance.axis == "roll"
+    assert card.disturbance.constant_rad_s2[0] > 0 and card.disturbance.gust_std_rad_s2 > 0
     assert seq.settle_end_s == pytest.approx(2.0)  # hover at about 2 s
     assert seq.end_s == pytest.approx(12.0)  # landing at about 12 s
     assert all(m.axis == "roll" and m.kind == "step" for m in seq.maneuvers)
@@ -57,7 +57,8 @@ BAD = {
     "no-segments.toml": ("roll", "at least one segment"),
     "angle-as-string.toml": ("roll[0].angle_deg", "'ten'"),
     "missing-name.toml": ("name", "non-empty name"),
-    "bad-disturbance-axis.toml": ("disturbance.axis", "sideways"),
+    "bad-disturbance-kind.toml": ("disturbance.kind", "sideways"),
+    "gust-without-fan.toml": ("disturbance.gust_std_rad_s2", "only a fan"),
     "not-toml.toml": (None, "not valid TOML"),
     "zero-silence.toml": ("limits.max_link_silence_s", "expected > 0"),
 }

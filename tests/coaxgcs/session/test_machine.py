@@ -132,7 +132,7 @@ def _abort_checks(run: Run, vehicle: FakeVehicle, reason: str) -> float:
     assert reason in run.finished.reason
     t_abort = next(t for t, a in run.actions if isinstance(a, Mark) and a.kind == "abort")
     after = [a for t, a in run.actions if t >= t_abort]
-    assert any(isinstance(a, SetMode) and a.mode == "onboard" for a in after)
+    assert any(isinstance(a, SetMode) and a.mode == "hold" for a in after)
     assert any(isinstance(a, Disarm) for a in after)
     assert not [t for t, _ in run.of(ControlCycle) if t > t_abort]
     return t_abort
@@ -206,7 +206,7 @@ def test_operator_abort_mid_run_leaves_vehicle_safe() -> None:
     vehicle = FakeVehicle()
     run = drive(Session(_card()), vehicle, abort_at_s=1.8)
     _abort_checks(run, vehicle, "operator abort (test)")
-    assert not vehicle.armed and vehicle.mode == "onboard"
+    assert not vehicle.armed and vehicle.mode == "hold"
 
 
 def test_operator_abort_in_preflight_never_arms() -> None:
@@ -227,7 +227,7 @@ def test_arming_refused_aborts_with_the_vehicles_reason() -> None:
 def test_vehicle_failsafe_out_of_offboard_aborts() -> None:
     vehicle = FakeVehicle(failsafe_at_s=2.2)
     run = drive(Session(_card()), vehicle)
-    _abort_checks(run, vehicle, "left offboard mode for onboard")
+    _abort_checks(run, vehicle, "left offboard mode for hold")
 
 
 def test_hold_on_abort_stays_armed_in_onboard_hold() -> None:
@@ -235,4 +235,4 @@ def test_hold_on_abort_stays_armed_in_onboard_hold() -> None:
     run = drive(Session(_card(on_abort="hold")), vehicle, abort_at_s=1.8)
     assert run.finished is not None and run.finished.outcome == "aborted"
     assert not run.of(Disarm)
-    assert vehicle.armed and vehicle.mode == "onboard"
+    assert vehicle.armed and vehicle.mode == "hold"
