@@ -20,13 +20,14 @@ reference itself, which is what makes the problem infeasible when the reference 
 in N samples within the bounds.
 
 Fallback when OSQP does not return "solved" (counted, ``ok = False``, the status says why): the
-next input of the last solved plan while it lasts (N - 1 samples), then ``u_r``; the candidate for
-the next linearization is the shifted plan too.
+proposed MPC's chain, ``mpc.fallback`` (:class:`LtvTrackingMpc`); the candidate for the next
+linearization is then the plan the fallback used.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -35,7 +36,7 @@ from numpy.typing import NDArray
 from controller.eso import ExtendedStateObserver
 from controller.model import N_INPUT, N_STATE, CoaxialAttitudeModel, DiscreteModel, discretize
 from controller.params import ControllerConfig, MpcConfig, RigidBody, SolverConfig
-from controller.qp import FixedPatternQP, SparsityPattern
+from controller.qp import FixedPatternQP, QpResult, SparsityPattern
 from controller.types import ControlOutput, Measurement
 
 FloatArray = NDArray[np.float64]
@@ -56,8 +57,91 @@ class LtvMpcSolution:
     model_0: DiscreteModel | None  # the first stage's model (linearized at x_t), for the ESO
 
 
+class _LtvQp:
+    """One OSQP problem of the form above: terminal "hard" (x_N = x_r), "soft" or "none"."""
+
+    def __init__(
+        self,
+        model: CoaxialAttitudeModel,
+        mpc: MpcConfig,
+        solver: SolverConfig,
+        Ts: float,
+        terminal: Literal["hard", "soft", "none"],
+    ) -> None:
+        n, m = N_STATE, N_INPUT
+        self.N = N = mpc.horizon
+        self.terminal = terminal
+        self.nx = n * (N + 1)
+        nz = self.nx + m * N
+        self.u_max = np.asarray(mpc.input_limit_Nm, dtype=float)
+        Q = np.asarray(mpc.q_diag, dtype=float)
+        R = np.asarray(mpc.r_diag, dtype=float)
+        # Constraint rows: x_0, N dynamics blocks, (x_N = x_r), input bounds.
+        row_term = n + n * N
+        row_u = row_term + (n if terminal == "hard" else 0)
+        pattern = SparsityPattern((row_u + m * N, nz))
+        pattern.add("x0", 0, 0, np.eye(n), np.eye(n, dtype=bool))
+        dm0 = discretize(model.linearize(np.zeros(n)), Ts)
+        for k in range(N):
+            r = n + n * k
+            pattern.add(f"I{k}", r, n * (k + 1), np.eye(n), np.eye(n, dtype=bool))
+            pattern.add(f"A{k}", r, n * k, -dm0.Ad)  # no mask: every entry structural
+            pattern.add(f"B{k}", r, self.nx + m * k, -dm0.Bd)
+        if terminal == "hard":
+            pattern.add("xN", row_term, n * N, np.eye(n), np.eye(n, dtype=bool))
+        pattern.add("u", row_u, self.nx, np.eye(m * N), np.eye(m * N, dtype=bool))
+        A = pattern.build()
+        self._idx = [(pattern.indices(f"A{k}"), pattern.indices(f"B{k}")) for k in range(N)]
+        w_N = {
+            "hard": np.zeros(n),
+            "soft": np.full(n, mpc.soft_terminal_weight),
+            "none": Q,
+        }[terminal]
+        self.p_diag = np.concatenate([*([Q] * N), w_N, np.tile(R, N)])
+        lo, hi = self._bounds(np.zeros(n), np.zeros((N, n)), np.zeros(n))
+        self.qp = FixedPatternQP(
+            sp.diags(self.p_diag, format="csc"), np.zeros(nz), A, lo, hi, solver
+        )
+        self._Ax = self.qp.a_data
+
+    def _bounds(
+        self, x_t: FloatArray, affine: FloatArray, x_r: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        eq = [x_t, affine.ravel()] + ([x_r] if self.terminal == "hard" else [])
+        ub = np.tile(self.u_max, self.N)
+        return np.concatenate([*eq, -ub]), np.concatenate([*eq, ub])
+
+    def solve(
+        self,
+        x_t: FloatArray,
+        stages: list[DiscreteModel],
+        d_hat: FloatArray,
+        x_r: FloatArray,
+        u_r: FloatArray,
+    ) -> tuple[QpResult | None, str | None]:
+        """Load this sample's values (validated) and solve: ``(result, refusal reason)``."""
+        affine = np.empty((self.N, N_STATE))
+        for k, dm in enumerate(stages):
+            idx_A, idx_B = self._idx[k]
+            self._Ax[idx_A] = -dm.Ad.ravel()
+            self._Ax[idx_B] = -dm.Bd.ravel()
+            affine[k] = dm.c + dm.Gd @ d_hat
+        q = -self.p_diag * np.concatenate([np.tile(x_r, self.N + 1), np.tile(u_r, self.N)])
+        lo, hi = self._bounds(x_t, affine, x_r)
+        reason = self.qp.update(q=q, lower=lo, upper=hi, Ax=self._Ax)
+        if reason is not None:
+            return None, reason
+        return self.qp.solve(), None
+
+
 class LtvTrackingMpc:
-    """The QP above, set up once on OSQP; each sample updates A's values, q, l and u only."""
+    """The QP above on OSQP, set up once; each sample updates A's values, q, l and u only.
+
+    Fallback chain when the QP is not solved, the proposed MPC's (``mpc.fallback``): "soft_terminal"
+    re-solves with ``x_N = x_r`` replaced by ``soft_terminal_weight * |x_N - x_r|^2``, then
+    "shifted_plan" (the last solved plan's next input, for N - 1 samples), then "safe_input"
+    (``u_r``). Each such sample is reported with ``ok = False``.
+    """
 
     def __init__(
         self,
@@ -70,56 +154,20 @@ class LtvTrackingMpc:
     ) -> None:
         self.model = model
         self.Ts = float(sample_time_s)
-        self.N = N = mpc.horizon
+        self.N = mpc.horizon
         self.terminal = terminal
+        self.fallback = mpc.fallback
         self.u_max: FloatArray = np.asarray(mpc.input_limit_Nm, dtype=float)
         self._u_r_max = mpc.steady_state_margin * self.u_max
-        n, m = N_STATE, N_INPUT
-        self._nx = n * (N + 1)
-        nz = self._nx + m * N
-        self._Q = np.asarray(mpc.q_diag, dtype=float)
-        self._R = np.asarray(mpc.r_diag, dtype=float)
-        # Constraint rows: x_0, N dynamics blocks, (terminal), input bounds.
-        self._row_dyn = n
-        self._row_term = n + n * N
-        self._row_u = self._row_term + (n if terminal else 0)
-        n_con = self._row_u + m * N
-        pattern = SparsityPattern((n_con, nz))
-        pattern.add("x0", 0, 0, np.eye(n), np.eye(n, dtype=bool))
-        lin0 = discretize(model.linearize(np.zeros(n)), self.Ts)
-        for k in range(N):
-            r = self._row_dyn + n * k
-            pattern.add(f"I{k}", r, n * (k + 1), np.eye(n), np.eye(n, dtype=bool))
-            pattern.add(f"A{k}", r, n * k, -lin0.Ad)  # dense: every entry structural
-            pattern.add(f"B{k}", r, self._x_col_u(k), -lin0.Bd)
-        if terminal:
-            pattern.add("xN", self._row_term, n * N, np.eye(n), np.eye(n, dtype=bool))
-        pattern.add("u", self._row_u, self._nx, np.eye(m * N), np.eye(m * N, dtype=bool))
-        A = pattern.build()
-        self._idx_A = [pattern.indices(f"A{k}") for k in range(N)]
-        self._idx_B = [pattern.indices(f"B{k}") for k in range(N)]
-        x_weights = [self._Q] * N + [self._Q if not terminal else np.zeros(n)]
-        self._p_diag = np.concatenate([*x_weights, np.tile(self._R, N)])
-        P = sp.diags(self._p_diag, format="csc")
-        lo, hi = self._bounds(np.zeros(n), np.zeros((N, n)), np.zeros(n))
-        self._qp = FixedPatternQP(P, np.zeros(nz), A, lo, hi, solver)
-        self._Ax = self._qp.a_data
+        self._primary = _LtvQp(model, mpc, solver, self.Ts, "hard" if terminal else "none")
+        self._soft = (
+            _LtvQp(model, mpc, solver, self.Ts, "soft")
+            if terminal and mpc.fallback == "soft_terminal"
+            else None
+        )
         self._plan_x: FloatArray | None = None
         self._plan_u: FloatArray | None = None
         self._plan_age = 0  # samples since the stored plan was solved
-
-    def _x_col_u(self, k: int) -> int:
-        return self._nx + N_INPUT * k
-
-    def _bounds(
-        self, x_t: FloatArray, affine: FloatArray, x_r: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        rhs = [x_t, affine.ravel()]
-        if self.terminal:
-            rhs.append(x_r)
-        eq = np.concatenate(rhs)
-        ub = np.tile(self.u_max, self.N)
-        return np.concatenate([eq, -ub]), np.concatenate([eq, ub])
 
     def reset(self) -> None:
         """Forget the previous plan (the next sample linearizes at ``x_t`` throughout)."""
@@ -142,44 +190,51 @@ class LtvTrackingMpc:
         u_r = np.clip(-self.model.J * d_hat, -self._u_r_max, self._u_r_max)
         return x_r, u_r
 
+    def _plan(self, result: QpResult, nx: int) -> tuple[FloatArray, FloatArray]:
+        x_plan = result.x[:nx].reshape(self.N + 1, N_STATE)
+        u_plan = np.clip(result.x[nx:].reshape(self.N, N_INPUT), -self.u_max, self.u_max)
+        return x_plan, u_plan
+
     def solve(self, x_t: FloatArray, d_hat: FloatArray, y_ref: FloatArray) -> LtvMpcSolution:
         """One sample: never raises for a solver outcome; a failure gives the fallback."""
         x_t = np.asarray(x_t, dtype=float)
         d_hat = np.asarray(d_hat, dtype=float)
         x_r, u_r = self.steady_state(np.asarray(y_ref, dtype=float), d_hat)
-        N, n = self.N, N_STATE
-        reason: str | None = None
         if not (np.isfinite(x_t).all() and np.isfinite(d_hat).all() and np.isfinite(x_r).all()):
-            reason = "invalid input: x_t, d_hat and y_ref must be finite"
-        result = None
-        first: DiscreteModel | None = None
-        if reason is None:
-            affine = np.empty((N, n))
-            for k, point in enumerate(self._candidate(x_t)):
-                dm = discretize(self.model.linearize(point), self.Ts)
-                if k == 0:
-                    first = dm
-                self._Ax[self._idx_A[k]] = -dm.Ad.ravel()
-                self._Ax[self._idx_B[k]] = -dm.Bd.ravel()
-                affine[k] = dm.c + dm.Gd @ d_hat
-            q = -self._p_diag * np.concatenate([np.tile(x_r, N + 1), np.tile(u_r, N)])
-            lo, hi = self._bounds(x_t, affine, x_r)
-            reason = self._qp.update(q=q, lower=lo, upper=hi, Ax=self._Ax)
-            if reason is None:
-                result = self._qp.solve()
+            return self._shifted_or_safe(
+                "invalid input: x_t, d_hat and y_ref must be finite", x_t, x_r, u_r, 0.0, None
+            )
+        stages = [discretize(self.model.linearize(p), self.Ts) for p in self._candidate(x_t)]
+        result, reason = self._primary.solve(x_t, stages, d_hat, x_r, u_r)
         elapsed = 0.0 if result is None else result.solve_time_s
         if result is not None and result.ok:
-            z = result.x
-            x_plan = z[: self._nx].reshape(N + 1, n)
-            u_plan = np.clip(z[self._nx :].reshape(N, N_INPUT), -self.u_max, self.u_max)
+            x_plan, u_plan = self._plan(result, self._primary.nx)
             self._plan_x, self._plan_u, self._plan_age = x_plan, u_plan, 0
             return LtvMpcSolution(
-                u_plan[0].copy(), True, "solved", x_plan, u_plan, x_r, u_r, elapsed, first
+                u_plan[0].copy(), True, "solved", x_plan, u_plan, x_r, u_r, elapsed, stages[0]
             )
         status = result.status if result is not None else (reason or "not solved")
-        return self._fallback(status, x_t, x_r, u_r, elapsed, first)
+        if self._soft is not None:
+            soft, soft_reason = self._soft.solve(x_t, stages, d_hat, x_r, u_r)
+            elapsed += 0.0 if soft is None else soft.solve_time_s
+            if soft is not None and soft.ok:
+                x_plan, u_plan = self._plan(soft, self._soft.nx)
+                self._plan_x, self._plan_u, self._plan_age = x_plan, u_plan, 0
+                return LtvMpcSolution(
+                    u_plan[0].copy(),
+                    False,
+                    f"{status}; soft terminal",
+                    x_plan,
+                    u_plan,
+                    x_r,
+                    u_r,
+                    elapsed,
+                    stages[0],
+                )
+            status += f"; soft terminal: {soft.status if soft is not None else soft_reason}"
+        return self._shifted_or_safe(status, x_t, x_r, u_r, elapsed, stages[0])
 
-    def _fallback(
+    def _shifted_or_safe(
         self,
         status: str,
         x_t: FloatArray,
@@ -191,15 +246,19 @@ class LtvTrackingMpc:
         N = self.N
         if not np.isfinite(u_r).all():
             u_r = np.zeros(N_INPUT)
-        if self._plan_x is not None and self._plan_u is not None and self._plan_age + 1 < N:
+        use_plan = self.fallback != "safe_input" and self._plan_x is not None
+        if use_plan and self._plan_u is not None and self._plan_age + 1 < N:
+            assert self._plan_x is not None
             self._plan_age += 1
             s = self._plan_age
             u_plan = np.vstack([self._plan_u[s:], np.tile(u_r, (s, 1))])
             x_plan = np.vstack([self._plan_x[s:], np.tile(self._plan_x[-1], (s, 1))])
+            status += "; shifted plan"
         else:
             self.reset()
             u_plan = np.tile(u_r, (N, 1))
             x_plan = np.tile(x_t if np.isfinite(x_t).all() else x_r, (N + 1, 1))
+            status += "; safe input"
         u = np.clip(u_plan[0], -self.u_max, self.u_max)
         return LtvMpcSolution(u, False, status, x_plan, u_plan, x_r, u_r, elapsed, first)
 

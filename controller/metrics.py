@@ -101,8 +101,9 @@ def oscillation_amplitude(t: ArrayLike, e: ArrayLike, omega_rad_s: float) -> flo
 
 
 def peak_abs(u: ArrayLike) -> float:
-    """``max |u|`` (0 for an empty signal)."""
+    """``max |u|`` over the finite samples (0 when there are none)."""
     ua = np.asarray(u, dtype=float)
+    ua = ua[np.isfinite(ua)]
     return float(np.max(np.abs(ua))) if ua.size else 0.0
 
 
@@ -153,6 +154,12 @@ def axis_metrics(
     )
 
 
+def _median_us(times_s: FloatArray) -> float:
+    finite = np.asarray(times_s, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    return float(np.median(finite) * 1e6) if finite.size else 0.0
+
+
 def run_metrics(
     name: str,
     t: FloatArray,
@@ -175,5 +182,5 @@ def run_metrics(
         name=name,
         axes=axes,
         solver_failures=int(np.count_nonzero(~np.asarray(ok, dtype=bool))),
-        step_time_us_p50=float(np.median(step_time_s) * 1e6) if len(step_time_s) else 0.0,
+        step_time_us_p50=_median_us(step_time_s),
     )

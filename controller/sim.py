@@ -48,6 +48,7 @@ class SimResult:
     status: tuple[str, ...]  # (K,)
     step_time_s: FloatArray  # (K,) wall time of controller.step
     solve_time_s: FloatArray  # (K,) the controller's own QP time
+    diverged_at_s: float | None = None  # when the plant left the model's domain (then NaN)
 
     @property
     def t_u(self) -> FloatArray:
@@ -84,7 +85,9 @@ def simulate(
     its ``units`` say how it enters (see :mod:`controller.disturbance`). ``input_limit_Nm`` (3,)
     saturates the plant's input; ``None`` applies the controller's input as is (it is bounded by
     the controller's own contract). A non-finite input is never applied: zero torque is, and the
-    sample counts as a failure.
+    sample counts as a failure. If the plant leaves the model's domain (a non-finite state, or
+    ``|theta| >= THETA_LIMIT_RAD`` near the Euler singularity), the run stops there:
+    ``diverged_at_s`` says when, and every later sample is NaN.
     """
     Ts = float(controller.sample_time_s)
     K = round(duration_s / Ts)
@@ -113,6 +116,7 @@ def simulate(
     step_time = np.empty(K)
     solve_time = np.empty(K)
     h = Ts / substeps
+    diverged_at: float | None = None
 
     def accel(tt: float) -> FloatArray:
         return disturbance_to_acceleration(dist(tt), dist.units, model.J)
@@ -139,10 +143,23 @@ def simulate(
         if out.d_hat is not None:
             d_hats[k] = out.d_hat
         ds[k] = accel(tk)
-        for j in range(substeps):
-            x = model.rk4_step(x, u, accel(tk + j * h), h)
+        x_next = _plant_step(model, x, u, accel, tk, h, substeps)
+        if x_next is None:
+            diverged_at = tk + Ts
+            xs[k + 1 :] = np.nan
+            refs[k + 1 :] = ref
+            us[k + 1 :] = np.nan
+            ds[k + 1 :] = np.nan
+            d_hats[k + 1 :] = np.nan
+            ok[k + 1 :] = True
+            status.extend(["not run: the plant diverged"] * (K - k - 1))
+            step_time[k + 1 :] = np.nan
+            solve_time[k + 1 :] = np.nan
+            break
+        x = x_next
         xs[k + 1] = x
-    refs[K] = np.asarray(ref_fn(float(t[K])), dtype=float)
+    else:
+        refs[K] = np.asarray(ref_fn(float(t[K])), dtype=float)
     return SimResult(
         name=controller.name,
         t=t,
@@ -155,7 +172,33 @@ def simulate(
         status=tuple(status),
         step_time_s=step_time,
         solve_time_s=solve_time,
+        diverged_at_s=diverged_at,
     )
+
+
+#: |theta| beyond which the Euler-angle model is not valid (it is singular at pi/2).
+THETA_LIMIT_RAD = 1.5
+
+
+def _plant_step(
+    model: CoaxialAttitudeModel,
+    x: FloatArray,
+    u: FloatArray,
+    accel: Callable[[float], FloatArray],
+    tk: float,
+    h: float,
+    substeps: int,
+) -> FloatArray | None:
+    """One sample of the plant, or None when it leaves the model's domain (diverged)."""
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            for j in range(substeps):
+                x = model.rk4_step(x, u, accel(tk + j * h), h)
+    except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError):
+        return None
+    if not np.isfinite(x).all() or abs(x[1]) >= THETA_LIMIT_RAD:
+        return None
+    return x
 
 
 def build_controller(name: ControllerName, scenario: Scenario) -> AttitudeController:
