@@ -1,0 +1,176 @@
+"""COMMAND_LONG / COMMAND_INT handling of the vehicle: arming, modes, message intervals.
+
+Each handler returns the MAV_RESULT the vehicle acknowledges with; every command gets exactly one
+COMMAND_ACK (sent by :class:`coaxgcs.sitl.vehicle.Vehicle`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+from coaxgcs.link.codec import mavlink
+from coaxgcs.sitl import telemetry as tm
+from coaxgcs.sitl.modes import (
+    CONTROLLED_MODES,
+    FORCE_ARM_MAGIC,
+    MODE_NAMES,
+    MODE_OFFBOARD,
+)
+
+if TYPE_CHECKING:
+    from coaxgcs.sitl.vehicle import Vehicle
+
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+DENIED = mavlink.MAV_RESULT_DENIED
+REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def handle(v: Vehicle, msg: Any) -> int:
+    """Execute one command; the MAV_RESULT to acknowledge."""
+    cmd = msg.command
+    if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+        return arm(v, msg.param1, msg.param2) if msg.param1 == 1 else disarm(v, msg.param1)
+    if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+        if not int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            v._text(mavlink.MAV_SEVERITY_WARNING, "DO_SET_MODE: set CUSTOM_MODE_ENABLED")
+            return DENIED
+        return set_mode(v, msg.param2)
+    if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+        return set_interval(v, msg.param1, msg.param2)
+    if cmd == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
+        return get_interval(v, msg.param1)
+    if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
+        return request_message(v, msg.param1)
+    if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+        v._out.append(tm.autopilot_version(v.sysid))
+        return ACCEPTED
+    return UNSUPPORTED
+
+
+def prearm_problem(v: Vehicle) -> str | None:
+    """Why the vehicle may not arm now, or None."""
+    m = v.measurement()
+    limit = v.params["ARM_LEVEL_DEG"]
+    for name, angle in (("roll", m[0]), ("pitch", m[1])):
+        if not math.isfinite(angle) or abs(math.degrees(angle)) > limit:
+            return f"PreArm: {name} {math.degrees(angle):.1f} deg, limit {limit:g}"
+    staged = v._controller_values()
+    changed = sorted(n for n, x in staged.items() if v.onboard.values.get(n) != x)
+    if changed:
+        return f"PreArm: {changed[0]} staged, set CTRL_REV to apply"
+    return None
+
+
+def arm(v: Vehicle, param1: float, param2: float) -> int:
+    """Arm, unless a pre-arm check fails (param2 = 21196 forces)."""
+    if v.armed:
+        return ACCEPTED
+    if int(param2) != FORCE_ARM_MAGIC:
+        problem = prearm_problem(v)
+        if problem is not None:
+            v._text(mavlink.MAV_SEVERITY_CRITICAL, problem)
+            return REJECTED
+    v.armed = True
+    v.arm_tick = v.tick
+    v.plant.disturbance = v._disturbance()  # the paper's d(t) starts at arming
+    v.reference_rad = (0.0, 0.0, v.measurement()[2])
+    if v.mode == MODE_OFFBOARD:
+        v.last_offboard_tick = v.tick
+    v._set_command((0.0, 0.0, 0.0))
+    v._start_controller()
+    v._text(mavlink.MAV_SEVERITY_INFO, f"Armed in {mode_name(v.mode)}")
+    return ACCEPTED
+
+
+def disarm(v: Vehicle, param1: float) -> int:
+    """Disarm: outputs neutral, plant held level."""
+    if param1 != 0:
+        return DENIED
+    if v.armed:
+        v.armed = False
+        v.last_offboard_tick = None
+        v._set_command((0.0, 0.0, 0.0))
+        v.plant.hold_level()
+        v._text(mavlink.MAV_SEVERITY_INFO, "Disarmed")
+    return ACCEPTED
+
+
+def mode_name(mode: int) -> str:
+    """The name of a custom_mode."""
+    return MODE_NAMES.get(mode, str(mode))
+
+
+def set_mode(v: Vehicle, custom_mode: float) -> int:
+    """Switch mode; entering OFFBOARD starts the command timeout at once."""
+    mode = int(custom_mode)
+    if mode != custom_mode or mode not in MODE_NAMES:
+        v._text(mavlink.MAV_SEVERITY_WARNING, f"DO_SET_MODE: unknown mode {custom_mode:g}")
+        return DENIED
+    if mode == v.mode:
+        return ACCEPTED
+    old = v.mode
+    v.mode = mode
+    if mode == MODE_OFFBOARD:
+        v.last_offboard_tick = v.tick
+        v._set_command((0.0, 0.0, 0.0))
+    else:
+        v.last_offboard_tick = None
+    if mode in CONTROLLED_MODES:
+        v.reference_rad = (0.0, 0.0, v.measurement()[2])
+        if v.armed and old not in CONTROLLED_MODES:
+            v._start_controller()
+    elif mode != MODE_OFFBOARD:
+        v._set_command((0.0, 0.0, 0.0))
+    v._text(mavlink.MAV_SEVERITY_INFO, f"Mode {MODE_NAMES[mode]}")
+    return ACCEPTED
+
+
+def set_interval(v: Vehicle, message_id: float, interval_us: float) -> int:
+    """MAV_CMD_SET_MESSAGE_INTERVAL: -1 off, 0 the boot rate, else the interval in µs."""
+    mid = int(message_id)
+    if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+        return DENIED  # fixed at 1 Hz
+    name = tm.STREAM_PARAMS.get(mid)
+    if name is None:
+        return UNSUPPORTED
+    if interval_us == -1:
+        rate = 0.0
+    elif interval_us == 0:
+        rate = v.params.spec(name).default
+    elif interval_us > 0 and 1e6 / interval_us <= tm.MAX_STREAM_HZ:
+        rate = 1e6 / interval_us
+    else:
+        return DENIED
+    v.params.set(name, rate)
+    v.streams[mid].set_rate(rate, v.tick * v.tick_us)
+    return ACCEPTED
+
+
+def get_interval(v: Vehicle, message_id: float) -> int:
+    """MAV_CMD_GET_MESSAGE_INTERVAL: answered with MESSAGE_INTERVAL."""
+    mid = int(message_id)
+    if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+        interval = int(tm.HEARTBEAT_INTERVAL_US)
+    elif mid in v.streams:
+        iv = v.streams[mid].interval_us
+        interval = -1 if iv is None else round(iv)
+    else:
+        interval = 0
+    v._out.append(mavlink.MAVLink_message_interval_message(mid, interval))
+    return ACCEPTED
+
+
+def request_message(v: Vehicle, message_id: float) -> int:
+    """MAV_CMD_REQUEST_MESSAGE for the messages the vehicle can produce once."""
+    mid = int(message_id)
+    if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+        v._out.append(tm.autopilot_version(v.sysid))
+    elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+        v._out.append(tm.heartbeat(v.armed, v.mode))
+    elif mid in v.streams:
+        v._out.append(v._stream_message(mid))
+    else:
+        return UNSUPPORTED
+    return ACCEPTED

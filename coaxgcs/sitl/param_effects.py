@@ -1,0 +1,93 @@
+"""What an accepted PARAM_SET does to the vehicle, and the atomic controller rebuild.
+
+A set is checked (known name, type, range), stored, and then takes effect; if the effect fails
+(a PWM mapping with min >= max, a controller that cannot be built), the old value is restored and
+the set is refused. So the parameter table never holds a value the vehicle does not act on,
+except for staged controller parameters, which wait for ``CTRL_REV`` by design.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from coaxgcs.link.codec import mavlink
+from coaxgcs.sitl import telemetry as tm
+from coaxgcs.sitl.modes import CONTROLLED_MODES
+from coaxgcs.sitl.onboard import build_onboard
+from controller.params import InvalidParameter
+
+if TYPE_CHECKING:
+    from coaxgcs.sitl.vehicle import Vehicle
+
+
+def set_param(v: Vehicle, name: str, value: float) -> str | None:
+    """Set ``name`` to ``value`` on ``v``; the reason for a refusal, or None when accepted."""
+    problem = v.params.problem(name, value)
+    if problem is not None:
+        return problem
+    spec = v.params.spec(name)
+    old = v.params[name]
+    if spec.group == "apply":
+        problem = apply_controller(v, round(value))
+        if problem is not None:
+            return problem
+        v.params.set(name, value)
+    elif spec.group == "controller":
+        v.params.set(name, value)
+        if v.params.get_int("CTRL_AUTOAPPLY"):
+            problem = apply_controller(v, v.params.get_int("CTRL_REV"))
+            if problem is not None:
+                v.params.set(name, old)
+                return problem
+    else:
+        v.params.set(name, value)
+        problem = apply_live(v, name)
+        if problem is not None:
+            v.params.set(name, old)
+            apply_live(v, name)
+            return problem
+    if v.params_file is not None:
+        v.params.save(v.params_file)
+    return None
+
+
+def apply_controller(v: Vehicle, rev: int) -> str | None:
+    """Rebuild the on-board controller from the staged values and swap it in at once."""
+    try:
+        new = build_onboard(v._controller_values(), v.setup.controller, v.rate_hz)
+    except InvalidParameter as exc:
+        return f"{exc.field}: {exc.problem}"
+    v.onboard = new
+    v.counters.controller_rebuilds += 1
+    if v.armed and v.mode in CONTROLLED_MODES:
+        v._start_controller()
+    cfg = new.config
+    v._text(
+        mavlink.MAV_SEVERITY_INFO,
+        f"Controller rev {rev} applied: Ts {cfg.sample_time_s * 1000:g} ms, N {cfg.mpc.horizon}",
+    )
+    return None
+
+
+def apply_live(v: Vehicle, name: str) -> str | None:
+    """Make a live parameter's new value take effect."""
+    if name.startswith(("AF_TLIM_", "PWM_")):
+        try:
+            v.output = v._output_mapping(v.params.snapshot())
+        except InvalidParameter as exc:
+            return f"PWM mapping: {exc.problem}"
+        v._set_command(v.command_Nm)
+    elif name.startswith("SR_"):
+        for mid, pname in tm.STREAM_PARAMS.items():
+            if pname == name:
+                v.streams[mid].set_rate(v.params[name], v.tick * v.tick_us)
+    elif name.startswith("DIST_"):
+        v.plant.disturbance = v._disturbance()
+    elif name == "SIM_DELAY_MS":
+        v.plant.set_history(v._delay_steps())
+    elif name.startswith("SIM_"):
+        s = v.sensor
+        s.angle_noise_rad = v.params["SIM_NOISE_ANG"]
+        s.rate_noise_rad_s = v.params["SIM_NOISE_RATE"]
+        s.angle_bias_rad = (v.params["SIM_BIAS_R"], v.params["SIM_BIAS_P"], s.angle_bias_rad[2])
+    return None
