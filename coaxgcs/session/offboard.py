@@ -1,0 +1,262 @@
+"""The off-board loop core: an ATTITUDE sample in, a guarded actuator command (or none) out.
+
+Pure apart from the clock it is given (to measure latency and staleness). The runner calls
+:meth:`OffboardLoop.on_attitude` for each fresh sample the session hands it and encodes what
+comes back as SET_ACTUATOR_CONTROL_TARGET, group 0, ``controls[0..2] = u / torque_limit_Nm``
+(README, "MAVLink contract"); the vehicle maps the torques to PWM itself.
+
+Rules:
+
+- the controller runs at its own ``sample_time_s`` on a fixed grid of the vehicle's clock,
+  triggered by the first sample at (or half a telemetry period before) each grid instant;
+  the samples in between only update the record of what was received;
+- stale telemetry stops commands: a sample that is not newer than the last one controlled, or
+  older than ``stale_after_s`` when it is taken or when its command is ready, gives no command.
+  An old command is never re-sent: the vehicle's own timeout takes over;
+- a failed solve gives the controller's documented fallback (``ok`` False), logged;
+- :func:`guard` is the last check before encoding: a non-finite or out-of-range command is
+  never sent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coaxgcs.session.events import AttitudeSample, FloatArray
+from controller.params import Airframe, ControllerConfig, PwmMapping
+from controller.types import AttitudeController, ControlOutput, Measurement
+
+#: Share of the torque limit a command may exceed (solver tolerance) before it is refused
+#: rather than clipped.
+RANGE_TOLERANCE = 1e-3
+
+
+def guard(u_Nm: FloatArray, torque_limit_Nm: FloatArray) -> tuple[FloatArray | None, str]:
+    """The normalized controls for ``u_Nm``, or None and why they must not be sent."""
+    u = np.asarray(u_Nm, dtype=float)
+    if u.shape != (3,) or not np.isfinite(u).all():
+        return None, f"guard: command not finite ({u.tolist()})"
+    c = u / torque_limit_Nm
+    if np.max(np.abs(c)) > 1.0 + RANGE_TOLERANCE:
+        return None, f"guard: command out of range ({np.round(c, 3).tolist()} of the limit)"
+    return np.clip(c, -1.0, 1.0), ""
+
+
+def expected_pwm_us(u_Nm: FloatArray, pwm: PwmMapping) -> FloatArray:
+    """The airframe's PWM mapping: ``neutral + us_per_Nm * u``, clipped to its range."""
+    raw = np.asarray(pwm.neutral_us) + np.asarray(pwm.us_per_Nm) * np.asarray(u_Nm, dtype=float)
+    return np.clip(raw, pwm.min_us, pwm.max_us)
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """What goes out as SET_ACTUATOR_CONTROL_TARGET (already through :func:`guard`)."""
+
+    controls: FloatArray  # (3,) normalized torques in [-1, 1]
+    u_Nm: FloatArray  # (3,)
+    vehicle_time_s: float  # the sample it answers
+
+
+_AX = ("roll", "pitch", "yaw")
+_RATE = ("p", "q", "r")
+
+
+@dataclass(frozen=True)
+class CycleRecord:
+    """One control cycle, for the log's ``/offboard/cycle`` topic."""
+
+    vehicle_time_s: float
+    run_time_s: float
+    received_s: float
+    sent: bool
+    reason: str  # "" when sent; else why not (stale, guard)
+    latency_s: float  # sample received -> command ready (or dropped)
+    solve_time_s: float
+    status: str
+    ok: bool
+    reference_rad: FloatArray
+    u_Nm: FloatArray
+    controls: FloatArray
+    expected_pwm_us: FloatArray
+    d_hat_rad_s2: FloatArray
+    x_s: FloatArray  # (6,) artificial steady state
+    u_s_Nm: FloatArray
+    y_s_rad: FloatArray
+    expected_rate_rad_s: FloatArray  # the plan's next body rates (Figure 9's "expected rate")
+
+    def to_record(self) -> dict[str, Any]:
+        """Flat JSON-ready fields with units in their names (NaN where unknown)."""
+        rec: dict[str, Any] = {
+            "vehicle_time_s": self.vehicle_time_s,
+            "run_time_s": self.run_time_s,
+            "sent": int(self.sent),
+            "reason": self.reason,
+            "latency_s": self.latency_s,
+            "solve_time_s": self.solve_time_s,
+            "status": self.status,
+            "ok": int(self.ok),
+        }
+        for i, ax in enumerate(_AX):
+            rec[f"reference_{ax}_rad"] = float(self.reference_rad[i])
+            rec[f"u_{ax}_Nm"] = float(self.u_Nm[i])
+            rec[f"control_{ax}_norm"] = float(self.controls[i])
+            rec[f"expected_pwm_{ax}_us"] = float(self.expected_pwm_us[i])
+            rec[f"d_hat_{ax}_rad_s2"] = float(self.d_hat_rad_s2[i])
+            rec[f"x_s_{ax}_rad"] = float(self.x_s[i])
+            rec[f"x_s_{_RATE[i]}_rad_s"] = float(self.x_s[3 + i])
+            rec[f"u_s_{ax}_Nm"] = float(self.u_s_Nm[i])
+            rec[f"y_s_{ax}_rad"] = float(self.y_s_rad[i])
+            rec[f"expected_{_RATE[i]}_rad_s"] = float(self.expected_rate_rad_s[i])
+        return rec
+
+
+def _vec(v: FloatArray | None, n: int) -> FloatArray:
+    return np.full(n, math.nan) if v is None else np.asarray(v, dtype=float)
+
+
+@dataclass
+class LoopCounters:
+    """What the loop did, for the status line and the end-of-run summary."""
+
+    samples: int = 0
+    cycles: int = 0
+    sent: int = 0
+    stale: int = 0
+    fallbacks: int = 0
+    guarded: int = 0
+
+
+class OffboardLoop:
+    """ESO + MPC on the ground station, one guarded command per control instant."""
+
+    def __init__(
+        self,
+        controller: AttitudeController,
+        airframe: Airframe,
+        *,
+        telemetry_period_s: float,
+        clock: Callable[[], float],
+        stale_after_s: float | None = None,
+    ) -> None:
+        self.controller = controller
+        self.airframe = airframe
+        self.period_s = float(controller.sample_time_s)
+        self.telemetry_period_s = float(telemetry_period_s)
+        #: Default: half a control period; a command computed from older data is not sent.
+        self.stale_after_s = self.period_s / 2 if stale_after_s is None else stale_after_s
+        self._clock = clock
+        self._limit = np.asarray(airframe.actuator.torque_limit_Nm, dtype=float)
+        self._next_due_s: float | None = None
+        self._last_vehicle_time_s = -math.inf
+        self.counters = LoopCounters()
+
+    def reset(self, x0: FloatArray | None = None) -> None:
+        """Start again (a new run): controller state, the control grid and the counters."""
+        self.controller.reset(np.zeros(6) if x0 is None else np.asarray(x0, dtype=float))
+        self._next_due_s = None
+        self._last_vehicle_time_s = -math.inf
+        self.counters = LoopCounters()
+
+    def due(self, sample: AttitudeSample) -> bool:
+        """True when ``sample`` is the one a control step should run on."""
+        if sample.vehicle_time_s <= self._last_vehicle_time_s:
+            return False
+        if self._next_due_s is None:
+            return True
+        return sample.vehicle_time_s >= self._next_due_s - self.telemetry_period_s / 2
+
+    def on_attitude(
+        self, sample: AttitudeSample, reference_rad: FloatArray, run_time_s: float
+    ) -> tuple[ActuatorCommand | None, CycleRecord | None]:
+        """One ATTITUDE sample: a command to send (or None) and the cycle's record.
+
+        The record is None for samples between control instants (nothing ran).
+        """
+        self.counters.samples += 1
+        fresh = sample.vehicle_time_s > self._last_vehicle_time_s
+        if fresh and not self.due(sample):
+            return None, None
+        taken = self._clock()
+        ref = np.asarray(reference_rad, dtype=float)
+        if not fresh or taken - sample.now_s > self.stale_after_s:
+            self.counters.stale += 1
+            why = "not newer than the last sample" if not fresh else "sample too old when taken"
+            return None, self._record(sample, ref, run_time_s, None, f"stale: {why}", taken)
+        self._last_vehicle_time_s = sample.vehicle_time_s
+        self._advance_grid(sample.vehicle_time_s)
+        out = self.controller.step(Measurement(sample.angles_rad, sample.rates_rad_s), ref)
+        self.counters.cycles += 1
+        if not out.ok:
+            self.counters.fallbacks += 1
+        controls, refused = guard(out.u_Nm, self._limit)
+        ready = self._clock()
+        if controls is None:
+            self.counters.guarded += 1
+            return None, self._record(sample, ref, run_time_s, out, refused, ready)
+        if ready - sample.now_s > self.stale_after_s:
+            self.counters.stale += 1
+            reason = f"stale: command ready {1000 * (ready - sample.now_s):.1f} ms after the sample"
+            return None, self._record(sample, ref, run_time_s, out, reason, ready, controls)
+        self.counters.sent += 1
+        u = np.asarray(out.u_Nm, dtype=float)
+        cmd = ActuatorCommand(controls, u, sample.vehicle_time_s)
+        return cmd, self._record(sample, ref, run_time_s, out, "", ready, controls)
+
+    def _advance_grid(self, vehicle_time_s: float) -> None:
+        if self._next_due_s is None or vehicle_time_s - self._next_due_s > self.period_s:
+            self._next_due_s = vehicle_time_s  # first step, or after a gap: restart the grid
+        self._next_due_s += self.period_s
+
+    def _record(
+        self,
+        s: AttitudeSample,
+        ref: FloatArray,
+        run_time_s: float,
+        out: ControlOutput | None,
+        reason: str,
+        at: float,
+        controls: FloatArray | None = None,
+    ) -> CycleRecord:
+        nan3 = np.full(3, math.nan)
+        u = nan3 if out is None else np.asarray(out.u_Nm, dtype=float)
+        pwm = expected_pwm_us(u, self.airframe.pwm) if np.isfinite(u).all() else nan3
+        x_pred = _vec(out.x_pred if out is not None else None, 6)
+        return CycleRecord(
+            vehicle_time_s=s.vehicle_time_s,
+            run_time_s=run_time_s,
+            received_s=s.now_s,
+            sent=reason == "",
+            reason=reason,
+            latency_s=at - s.now_s,
+            solve_time_s=0.0 if out is None else out.solve_time_s,
+            status="not run" if out is None else out.status,
+            ok=out is not None and out.ok,
+            reference_rad=ref,
+            u_Nm=u,
+            controls=nan3 if controls is None else controls,
+            expected_pwm_us=pwm,
+            d_hat_rad_s2=_vec(out.d_hat if out is not None else None, 3),
+            x_s=_vec(out.x_s if out is not None else None, 6),
+            u_s_Nm=_vec(out.u_s if out is not None else None, 3),
+            y_s_rad=_vec(out.y_s if out is not None else None, 3),
+            expected_rate_rad_s=x_pred[3:6],
+        )
+
+
+def offboard_controller(airframe: Airframe, cfg: ControllerConfig) -> AttitudeController:
+    """The ESO + MPC of ``cfg`` (a ControllerConfig) for flying ``airframe`` off-board.
+
+    The MPC's input bounds become the airframe's torque limits: the vehicle refuses anything
+    beyond them (a normalized control outside [-1, 1]), so the plan must respect them.
+    """
+    import dataclasses
+
+    from controller.eso_mpc import EsoMpcController
+
+    mpc = dataclasses.replace(cfg.mpc, input_limit_Nm=airframe.actuator.torque_limit_Nm)
+    return EsoMpcController.from_config(airframe.rigid_body, dataclasses.replace(cfg, mpc=mpc))

@@ -1,0 +1,181 @@
+"""The off-board loop core with the real ESO + MPC: grid, staleness, fallbacks and the guard."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from coaxgcs.config import load_airframe, load_controller
+from coaxgcs.session.events import AttitudeSample
+from coaxgcs.session.offboard import OffboardLoop, expected_pwm_us, guard, offboard_controller
+from controller.types import ControlOutput, Measurement
+
+AIRFRAME = load_airframe()
+CFG = load_controller()
+LIMIT = np.asarray(AIRFRAME.actuator.torque_limit_Nm)
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.per_call_s = 0.0  # how far time moves each time the loop reads it
+
+    def __call__(self) -> float:
+        self.t += self.per_call_s
+        return self.t
+
+
+def _sample(now: float, vt: float, roll: float = 0.0) -> AttitudeSample:
+    return AttitudeSample(now, vt, np.array([roll, 0.0, 0.0]), np.zeros(3))
+
+
+def _loop(controller=None, clock: FakeClock | None = None, **kw) -> tuple[OffboardLoop, FakeClock]:  # type: ignore[no-untyped-def]
+    clock = clock or FakeClock()
+    ctrl = controller or offboard_controller(AIRFRAME, CFG)
+    loop = OffboardLoop(ctrl, AIRFRAME, telemetry_period_s=0.01, clock=clock, **kw)
+    loop.reset()
+    return loop, clock
+
+
+def _feed(loop: OffboardLoop, clock: FakeClock, n: int, ref: float = 0.1, t0: float = 0.0):  # type: ignore[no-untyped-def]
+    out = []
+    for k in range(n):
+        clock.t = t0 + 0.01 * k
+        s = _sample(clock.t, 10.0 + t0 + 0.01 * k)
+        out.append(loop.on_attitude(s, np.array([ref, 0.0, 0.0]), 0.01 * k))
+    return out
+
+
+def test_controller_runs_once_per_sample_period_on_the_vehicle_clock() -> None:
+    loop, clock = _loop()
+    results = _feed(loop, clock, 100)  # 1 s of 100 Hz telemetry, Ts = 0.05 s
+    ran = [k for k, (_, rec) in enumerate(results) if rec is not None]
+    assert ran == list(range(0, 100, 5))
+    cmds = [cmd for cmd, _ in results if cmd is not None]
+    assert len(cmds) == 20
+    assert all(np.all(np.abs(c.controls) <= 1.0) for c in cmds)
+    # Toward a positive roll reference the first command is a positive roll torque.
+    assert cmds[0].controls[0] > 0
+
+
+def test_record_holds_latency_solve_time_internals_and_expected_pwm() -> None:
+    loop, clock = _loop()
+    clock.per_call_s = 0.0004  # 0.4 ms per clock read: taken at +0.4, ready at +0.8 ms
+    cmd, rec = loop.on_attitude(_sample(0.0, 1.0), np.array([0.1, 0.0, 0.0]), 0.0)
+    assert cmd is not None and rec is not None and rec.sent
+    assert rec.latency_s == pytest.approx(0.0008)
+    assert rec.solve_time_s > 0 and rec.status == "solved" and rec.ok
+    fields = rec.to_record()
+    for key in (
+        "d_hat_roll_rad_s2",
+        "x_s_roll_rad",
+        "y_s_roll_rad",
+        "u_s_roll_Nm",
+        "expected_p_rad_s",
+        "expected_pwm_roll_us",
+        "control_roll_norm",
+        "u_roll_Nm",
+    ):
+        assert math.isfinite(fields[key]), key
+    pwm = AIRFRAME.pwm
+    assert fields["expected_pwm_roll_us"] == pytest.approx(
+        pwm.neutral_us[0] + pwm.us_per_Nm[0] * cmd.u_Nm[0]
+    )
+    assert fields["control_roll_norm"] == pytest.approx(cmd.u_Nm[0] / LIMIT[0])
+
+
+def test_stale_telemetry_gives_no_command() -> None:
+    loop, clock = _loop()
+    clock.t = 0.1  # taken 100 ms after it was received: older than half a period (25 ms)
+    cmd, rec = loop.on_attitude(_sample(0.0, 1.0), np.zeros(3), 0.0)
+    assert cmd is None and rec is not None and not rec.sent and rec.reason.startswith("stale")
+    # A fresh one is controlled; the same vehicle time again is not (never re-send).
+    clock.t = 1.0
+    cmd1, _ = loop.on_attitude(_sample(1.0, 2.0), np.zeros(3), 0.0)
+    cmd2, rec2 = loop.on_attitude(_sample(1.0, 2.0), np.zeros(3), 0.0)
+    assert cmd1 is not None and cmd2 is None
+    assert rec2 is not None and "not newer" in rec2.reason
+    assert loop.counters.stale == 2 and loop.counters.sent == 1
+
+
+def test_command_ready_too_late_is_not_sent() -> None:
+    loop, clock = _loop()
+    clock.per_call_s = 0.02  # a 20 ms stall while solving: ready 40 ms after the sample
+    cmd, rec = loop.on_attitude(_sample(0.0, 1.0), np.zeros(3), 0.0)
+    assert cmd is None and rec is not None and "command ready" in rec.reason
+
+
+class BrokenController:
+    """A controller whose output turns bad after ``good_steps``: NaN, then out of range."""
+
+    def __init__(self, good_steps: int, bad: np.ndarray) -> None:
+        self.inner = offboard_controller(AIRFRAME, CFG)
+        self.name = "broken"
+        self.sample_time_s = self.inner.sample_time_s
+        self.good_steps = good_steps
+        self.bad = bad
+        self.n = 0
+
+    def reset(self, x0: np.ndarray) -> None:
+        self.inner.reset(x0)
+
+    def step(self, measurement: Measurement, reference_rad: np.ndarray) -> ControlOutput:
+        out = self.inner.step(measurement, reference_rad)
+        self.n += 1
+        if self.n > self.good_steps:
+            return dataclasses.replace(out, u_Nm=self.bad.copy(), ok=True, status="solved")
+        return out
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [np.array([np.nan, 0.0, 0.0]), np.array([0.0, np.inf, 0.0]), np.array([4.5, 0.0, 0.0])],
+    ids=["nan", "inf", "out-of-range"],
+)
+def test_injected_solver_failure_never_reaches_the_vehicle(bad: np.ndarray) -> None:
+    loop, clock = _loop(BrokenController(good_steps=4, bad=bad))
+    results = _feed(loop, clock, 60)
+    cmds = [cmd for cmd, _ in results if cmd is not None]
+    recs = [rec for _, rec in results if rec is not None]
+    assert len(cmds) == 4  # only the good steps went out
+    assert all(np.isfinite(c.controls).all() and np.all(np.abs(c.controls) <= 1) for c in cmds)
+    refused = [r for r in recs if not r.sent]
+    assert len(refused) == len(recs) - 4 and all(r.reason.startswith("guard") for r in refused)
+    assert loop.counters.guarded == len(refused)
+
+
+def test_real_solver_failure_falls_back_within_bounds_and_is_logged() -> None:
+    starved = dataclasses.replace(CFG, solver=dataclasses.replace(CFG.solver, max_iter=1))
+    loop, clock = _loop(offboard_controller(AIRFRAME, starved))
+    results = _feed(loop, clock, 50, ref=0.3)
+    recs = [rec for _, rec in results if rec is not None]
+    failed = [r for r in recs if not r.ok]
+    assert failed, "one OSQP iteration should not solve Problem (10)"
+    assert all(r.status != "solved" for r in failed)
+    for cmd, _ in results:
+        if cmd is not None:
+            assert np.isfinite(cmd.controls).all() and np.all(np.abs(cmd.controls) <= 1.0)
+    assert loop.counters.fallbacks == len(failed)
+
+
+def test_nan_telemetry_falls_back_and_sends_only_a_finite_command() -> None:
+    loop, clock = _loop()
+    bad = AttitudeSample(0.0, 1.0, np.array([np.nan, 0.0, 0.0]), np.zeros(3))
+    cmd, rec = loop.on_attitude(bad, np.zeros(3), 0.0)
+    assert rec is not None and not rec.ok
+    if cmd is not None:
+        assert np.isfinite(cmd.controls).all() and np.all(np.abs(cmd.controls) <= 1.0)
+
+
+def test_guard_and_pwm_mapping() -> None:
+    c, why = guard(np.array([2.0, -4.0, 1.0]), LIMIT)
+    assert why == "" and c is not None and c.tolist() == pytest.approx([0.5, -1.0, 0.5])
+    c, why = guard(np.array([4.0 * (1 + 2e-3), 0, 0]), LIMIT)
+    assert c is None and "out of range" in why
+    c, _ = guard(np.array([4.0 * (1 + 5e-4), 0, 0]), LIMIT)  # solver tolerance: clipped
+    assert c is not None and c[0] == 1.0
+    assert expected_pwm_us(np.array([0.0, 0, 0]), AIRFRAME.pwm)[0] == 1540.0
+    assert expected_pwm_us(np.array([10.0, 0, 0]), AIRFRAME.pwm)[0] == AIRFRAME.pwm.max_us
