@@ -162,7 +162,7 @@ def test_real_solver_failure_falls_back_within_bounds_and_is_logged() -> None:
 
 
 def test_nan_telemetry_falls_back_and_sends_only_a_finite_command() -> None:
-    loop, clock = _loop()
+    loop, _ = _loop()
     bad = AttitudeSample(0.0, 1.0, np.array([np.nan, 0.0, 0.0]), np.zeros(3))
     cmd, rec = loop.on_attitude(bad, np.zeros(3), 0.0)
     assert rec is not None and not rec.ok
