@@ -1,0 +1,531 @@
+"""The one thread that owns the MAVLink connection and the clock.
+
+:class:`LinkRunner` reads frames, feeds the sans-IO :class:`~coaxgcs.link.protocol.LinkProtocol`
+and :class:`~coaxgcs.params.client.ParamClient`, sends what they ask for, and hands everything to
+the recorder (which queues, never blocks). When the vehicle goes silent it keeps trying: a UDP
+socket simply hears the vehicle again; TCP and serial connections are reopened every
+``reopen_interval_s`` until the peer (a restarted SITL, a re-plugged radio) answers.
+
+Other threads talk to it through thread-safe calls: :meth:`LinkRunner.send`,
+:meth:`LinkRunner.call_soon`, the blocking parameter helpers, :meth:`LinkRunner.subscribe` for
+events, and :meth:`LinkRunner.add_listener` for every decoded message (called on the link thread:
+listeners must be quick and must not block).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import select
+import socket
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from coaxgcs import __version__
+from coaxgcs.errors import LinkError, ParameterError
+from coaxgcs.link import signing
+from coaxgcs.link.codec import mavlink
+from coaxgcs.link.events import (
+    IntervalRequestResult,
+    LinkEvent,
+    LinkLost,
+    LinkRegained,
+    ModeChanged,
+    RateShortfall,
+    StatusText,
+    VehicleFound,
+)
+from coaxgcs.link.health import LinkHealth
+from coaxgcs.link.protocol import LinkConfig, LinkProtocol
+from coaxgcs.link.transport import Endpoint, open_connection, parse_connection
+from coaxgcs.params.client import (
+    DownloadDone,
+    DownloadProgress,
+    ParamClient,
+    ParamConfig,
+    ParamEvent,
+    ParamValue,
+    ReadDone,
+    SetDone,
+)
+from coaxgcs.recorder.topics import param_change_record, raw_frame_record, telemetry_records
+from coaxgcs.recorder.writer import Recorder
+from replay.schema import EVENTS, LINK_HEALTH, META_PARAMS, META_RECORDING
+
+Listener = Callable[[Any, int], None]
+AnyEvent = LinkEvent | ParamEvent
+
+#: Parameters only the coaxgcs SITL has: their presence marks a simulated vehicle.
+SITL_MARKER_PARAMS = ("SIM_NOISE_ANG", "DIST_MODE")
+
+
+@dataclass(frozen=True)
+class RunnerConfig:
+    """How the runner paces itself (seconds)."""
+
+    reopen_interval_s: float = 1.0
+    health_interval_s: float = 0.5
+    idle_wait_s: float = 0.005
+    record_raw: bool = True
+
+
+def event_record(event: AnyEvent) -> dict[str, Any] | None:
+    """The ``/events`` record for an event worth keeping (None for progress ticks)."""
+    match event:
+        case VehicleFound(sysid, compid, mav_type, autopilot):
+            text = f"vehicle {sysid}/{compid} type {mav_type} autopilot {autopilot}"
+            return {"kind": "vehicle_found", "text": text, "severity": 6}
+        case LinkLost(silence):
+            return {"kind": "link_lost", "text": f"no heartbeat for {silence:.1f} s", "severity": 4}
+        case LinkRegained(outage):
+            return {"kind": "link_regained", "text": f"after {outage:.1f} s", "severity": 5}
+        case IntervalRequestResult(msg, hz, accepted, result):
+            state = "accepted" if accepted else f"not accepted (result {result})"
+            return {"kind": "interval_request", "text": f"{msg} at {hz:g} Hz {state}",
+                    "severity": 6 if accepted else 4}  # fmt: skip
+        case RateShortfall(msg, got, want):
+            text = f"{msg} at {got:.1f} Hz, asked {want:g} Hz"
+            return {"kind": "rate_shortfall", "text": text, "severity": 4}
+        case StatusText(severity, text):
+            return {"kind": "statustext", "text": text, "severity": severity}
+        case ModeChanged(armed, custom_mode, _):
+            text = f"{'armed' if armed else 'disarmed'}, custom_mode {custom_mode}"
+            return {"kind": "mode", "text": text, "severity": 5}
+        case SetDone() as done:
+            return {"kind": "param_set", "text": done.describe(), "severity": 6 if done.ok else 4}
+        case DownloadDone(_, total, missing):
+            text = f"{total - len(missing)}/{total} parameters"
+            return {"kind": "param_download", "text": text, "severity": 6 if not missing else 4}
+    return None
+
+
+class LinkRunner:
+    """Owns the connection, the clock and the link thread; see the module docstring."""
+
+    def __init__(
+        self,
+        connect: str | Endpoint,
+        *,
+        link_config: LinkConfig | None = None,
+        param_config: ParamConfig | None = None,
+        runner_config: RunnerConfig | None = None,
+        signing_key: bytes | None = None,
+        recorder: Recorder | None = None,
+        metadata: Mapping[str, str] | None = None,
+    ) -> None:
+        self.endpoint = connect if isinstance(connect, Endpoint) else parse_connection(connect)
+        self.protocol = LinkProtocol(link_config)
+        self.param_config = param_config or ParamConfig()
+        self.config = runner_config or RunnerConfig()
+        self.signing_key = signing_key
+        self.recorder = recorder
+        self.extra_metadata = dict(metadata or {})
+        self.params: ParamClient | None = None
+        self.vehicle: VehicleFound | None = None
+        self.last_error: str | None = None
+        self.opened = 0
+        self._conn: Any = None
+        self._next_open = 0.0
+        self._inbox: queue.SimpleQueue[Callable[[float], None]] = queue.SimpleQueue()
+        self._listeners: list[Listener] = []
+        #: Each returns True once its operation is over (and is then dropped).
+        self._param_handlers: list[Callable[[ParamEvent], bool]] = []
+        self._subscribers: list[queue.SimpleQueue[tuple[int, AnyEvent]]] = []
+        self._health = self.protocol.health(time.monotonic())
+        self._vehicle_found = threading.Event()
+        self._link_up = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="mavlink-link", daemon=True)
+        self._next_health = 0.0
+        self._metadata_written = False
+        self._recording_metadata: dict[str, str] = {}
+        self._listener_failed = False
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self) -> LinkRunner:
+        """Start the link thread (returns self)."""
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop the link thread and close the connection."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+
+    def __enter__(self) -> LinkRunner:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ any thread
+
+    def health(self) -> LinkHealth:
+        """The latest health snapshot (refreshed by the link thread several times a second)."""
+        return self._health
+
+    @property
+    def link_up(self) -> bool:
+        """The vehicle's heartbeat is fresh."""
+        return self._link_up.is_set()
+
+    def wait_for_vehicle(self, timeout_s: float) -> VehicleFound:
+        """Block until the vehicle's first heartbeat; :class:`LinkError` with the reason if not."""
+        if not self._vehicle_found.wait(timeout_s):
+            raise LinkError(self._silence_reason(timeout_s))
+        assert self.vehicle is not None
+        return self.vehicle
+
+    def wait_link_up(self, timeout_s: float) -> bool:
+        """Block until the link is up (again); False on timeout."""
+        return self._link_up.wait(timeout_s)
+
+    def subscribe(self) -> queue.SimpleQueue[tuple[int, AnyEvent]]:
+        """A queue that receives every later event as ``(ground Unix ns, event)``."""
+        q: queue.SimpleQueue[tuple[int, AnyEvent]] = queue.SimpleQueue()
+        self.call_soon(lambda _now: self._subscribers.append(q))
+        return q
+
+    def add_listener(self, listener: Listener) -> None:
+        """Call ``listener(msg, ground_unix_ns)`` on the link thread for each vehicle message."""
+        self.call_soon(lambda _now: self._listeners.append(listener))
+
+    def call_soon(self, fn: Callable[[float], None]) -> None:
+        """Run ``fn(now)`` on the link thread (``now``: the runner's monotonic clock)."""
+        self._inbox.put(fn)
+
+    def send(self, msg: Any) -> None:
+        """Send a pymavlink message (packed, numbered and signed on the link thread)."""
+        self.call_soon(lambda now: self.protocol.send(msg, now))
+
+    def command_long(self, command: int, *params: float) -> None:
+        """Send COMMAND_LONG ``command`` with up to seven parameters to the vehicle."""
+        if self.vehicle is None:
+            raise LinkError("no vehicle yet: wait_for_vehicle() first")
+        p = [*params, *([0.0] * (7 - len(params)))]
+        self.send(
+            mavlink.MAVLink_command_long_message(
+                self.vehicle.system_id, self.vehicle.component_id, command, 0, *p
+            )
+        )
+
+    # ------------------------------------------------------------------ parameters (blocking)
+
+    def pull_params(
+        self,
+        timeout_s: float = 120.0,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> DownloadDone:
+        """Download every parameter. ``progress(received, total)`` is called on the link thread."""
+        done: list[DownloadDone] = []
+        finished = threading.Event()
+
+        def handler(event: ParamEvent) -> bool:
+            if isinstance(event, DownloadProgress) and progress is not None:
+                progress(event.received, event.total)
+            elif isinstance(event, DownloadDone):
+                done.append(event)
+                finished.set()
+                return True
+            return False
+
+        self._param_operation(handler, lambda client, now: client.download(now))
+        if not finished.wait(timeout_s):
+            raise ParameterError(f"parameter download did not finish within {timeout_s:g} s")
+        return done[0]
+
+    def read_param(self, name: str, timeout_s: float = 30.0) -> ParamValue:
+        """Read one parameter; :class:`ParameterError` naming it if the vehicle never answers."""
+        result: list[ReadDone] = []
+        finished = threading.Event()
+
+        def handler(event: ParamEvent) -> bool:
+            if isinstance(event, ReadDone) and event.name == name:
+                result.append(event)
+                finished.set()
+                return True
+            return False
+
+        self._param_operation(handler, lambda client, now: client.read(name, now))
+        if not finished.wait(timeout_s) or result[0].value is None:
+            raise ParameterError(f"{name}: no answer from the vehicle")
+        value = result[0].value
+        assert value is not None
+        return value
+
+    def set_params(
+        self, values: Mapping[str, float], timeout_s: float = 120.0
+    ) -> dict[str, SetDone]:
+        """Set every value with read-back; the outcome per name (failures included, not raised).
+
+        Raises :class:`ParameterError` only when outcomes are missing after ``timeout_s``.
+        """
+        wanted = dict(values)
+        results: dict[str, SetDone] = {}
+        finished = threading.Event()
+        if not wanted:
+            return results
+
+        def handler(event: ParamEvent) -> bool:
+            if isinstance(event, SetDone) and event.name in wanted and event.name not in results:
+                results[event.name] = event
+                if len(results) == len(wanted):
+                    finished.set()
+                    return True
+            return False
+
+        def start(client: ParamClient, now: float) -> None:
+            for name, value in wanted.items():
+                client.set(name, value, now)
+
+        self._param_operation(handler, start)
+        if not finished.wait(timeout_s):
+            missing = sorted(set(wanted) - set(results))
+            raise ParameterError(f"no outcome within {timeout_s:g} s for: {', '.join(missing)}")
+        return results
+
+    def _param_operation(
+        self,
+        handler: Callable[[ParamEvent], bool],
+        start: Callable[[ParamClient, float], None],
+    ) -> None:
+        if self.vehicle is None:
+            raise LinkError("no vehicle yet: wait_for_vehicle() first")
+
+        def begin(now: float) -> None:
+            assert self.params is not None
+            self._param_handlers.append(handler)
+            start(self.params, now)
+
+        self.call_soon(begin)
+
+    # ------------------------------------------------------------------ the link thread
+
+    def _silence_reason(self, timeout_s: float) -> str:
+        where = str(self.endpoint)
+        h = self.protocol
+        if h.bad_signature:
+            return (f"{where}: no valid heartbeat within {timeout_s:g} s; {h.bad_signature} frames "
+                    "had a bad signature (do the signing keys match?)")  # fmt: skip
+        if self.last_error is not None:
+            return f"{where}: no heartbeat within {timeout_s:g} s ({self.last_error})"
+        return f"{where}: no heartbeat from a vehicle within {timeout_s:g} s"
+
+    def _open(self, now: float) -> None:
+        self._next_open = now + self.config.reopen_interval_s
+        try:
+            conn = open_connection(
+                self.endpoint, self.protocol.config.source_system,
+                self.protocol.config.source_component,
+            )  # fmt: skip
+        except OSError as exc:
+            self.last_error = exc.strerror or str(exc)
+            return
+        if self.signing_key is not None:
+            conn.setup_signing(
+                self.signing_key,
+                sign_outgoing=True,
+                allow_unsigned_callback=signing.allow_unsigned,
+            )
+        self._conn = conn
+        self.opened += 1
+        self.last_error = None
+
+    def _drop_connection(self, reason: str) -> None:
+        self.last_error = reason
+        if self._conn is not None:
+            with contextlib.suppress(Exception):
+                self._conn.close()
+        self._conn = None
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self._step()
+        finally:
+            self._drop_connection("closed")
+
+    def _step(self) -> None:
+        now = time.monotonic()
+        while True:
+            try:
+                fn = self._inbox.get_nowait()
+            except queue.Empty:
+                break
+            fn(now)
+        if self._conn is None:
+            if now >= self._next_open:
+                self._open(now)
+            if self._conn is None:
+                self._stop.wait(0.05)
+                return
+        received = 0
+        try:
+            while received < 500:
+                msg = self._conn.recv_msg()
+                if msg is None:
+                    break
+                received += 1
+                self._on_message(msg, time.monotonic())
+        except OSError as exc:
+            self._drop_connection(str(exc) or type(exc).__name__)
+            return
+        now = time.monotonic()
+        self._dispatch(self.protocol.poll(now))
+        if self.params is not None:
+            self._dispatch(self.params.poll(now))
+        self._flush_outgoing(now)
+        if not self.protocol.link_up:
+            self._link_up.clear()
+            if (
+                self.endpoint.reconnects_by_reopening
+                and self.vehicle is not None
+                and now >= self._next_open
+            ):
+                self._drop_connection("link lost: reopening")
+                self._next_open = now  # reopen at once, then every reopen_interval_s
+                return
+        if now >= self._next_health:
+            self._next_health = now + self.config.health_interval_s
+            self._health = self.protocol.health(now)
+            if self.recorder is not None:
+                self.recorder.write(
+                    LINK_HEALTH.topic, time.time_ns(),
+                    self._health.to_record(self.recorder.dropped),
+                )  # fmt: skip
+        if received == 0:
+            self._wait_readable(self.config.idle_wait_s)
+
+    def _wait_readable(self, timeout_s: float) -> None:
+        fd = getattr(self._conn, "fd", None)
+        if fd is None:
+            port = getattr(self._conn, "port", None)
+            fd = port.fileno() if port is not None and hasattr(port, "fileno") else None
+        if fd is None:
+            time.sleep(timeout_s)
+            return
+        try:
+            select.select([fd], [], [], timeout_s)
+        except (OSError, ValueError):
+            time.sleep(timeout_s)
+
+    def _on_message(self, msg: Any, now: float) -> None:
+        ground_ns = time.time_ns()
+        if msg.get_type() == "BAD_DATA":
+            self.protocol.bad_frame(str(getattr(msg, "reason", "")))
+            return
+        rec = self.recorder
+        if rec is not None and self.config.record_raw:
+            rec.write(*_with_time(raw_frame_record("rx", msg), ground_ns))
+        previous = None
+        if msg.get_type() == "PARAM_VALUE" and self.params is not None:
+            known = self.params.values.get(msg.param_id)
+            previous = known.value if known else None
+        self._dispatch(self.protocol.receive(msg, now))
+        vehicle = self.protocol.vehicle
+        if vehicle is None or (msg.get_srcSystem(), msg.get_srcComponent()) != vehicle:
+            return
+        if self.params is not None:
+            self._dispatch(self.params.receive(msg, now))
+        if rec is not None:
+            for topic, record in telemetry_records(msg):
+                rec.write(topic, ground_ns, record)
+            if msg.get_type() == "PARAM_VALUE":
+                rec.write(*_with_time(param_change_record(msg, previous), ground_ns))
+        for listener in self._listeners:
+            try:
+                listener(msg, ground_ns)
+            except Exception:  # a listener's bug must not stop the link; say it once
+                if not self._listener_failed:
+                    self._listener_failed = True
+                    traceback.print_exc(file=sys.stderr)
+
+    def _flush_outgoing(self, now: float) -> None:
+        out = self.protocol.take_outgoing()
+        if self.params is not None:
+            for msg in self.params.take_outgoing():
+                self.protocol.send(msg, now)
+            out += self.protocol.take_outgoing()
+        if self._conn is None:
+            return
+        for msg in out:
+            try:
+                self._conn.mav.send(msg)
+            except OSError as exc:
+                self._drop_connection(str(exc))
+                return
+            if self.recorder is not None and self.config.record_raw:
+                self.recorder.write(*_with_time(raw_frame_record("tx", msg), time.time_ns()))
+
+    def _dispatch(self, events: list[Any]) -> None:
+        for event in events:
+            self._handle_event(event)
+
+    def _handle_event(self, event: AnyEvent) -> None:
+        ground_ns = time.time_ns()
+        if isinstance(event, VehicleFound):
+            self.vehicle = event
+            pc = self.param_config
+            if event.autopilot == mavlink.MAV_AUTOPILOT_PX4 and not pc.bytewise:
+                pc = ParamConfig(pc.timeout_s, pc.list_idle_s, pc.attempts, pc.max_in_flight, True)
+            self.params = ParamClient((event.system_id, event.component_id), pc)
+            self._vehicle_found.set()
+            self._write_recording_metadata(event, ground_ns)
+        if isinstance(event, VehicleFound | LinkRegained):
+            self._link_up.set()
+        elif isinstance(event, LinkLost):
+            self._link_up.clear()
+            self._health = self.protocol.health(time.monotonic())
+        if isinstance(event, DownloadDone) and self.recorder is not None:
+            snapshot = {name: repr(v.value) for name, v in sorted(event.values.items())}
+            self.recorder.add_metadata(META_PARAMS, snapshot)
+            if self._recording_metadata.get("sitl") == "unknown" and event.complete:
+                # Now known: write the record again (readers keep the last one of a name).
+                self._recording_metadata["sitl"] = "true" if is_sitl(event.values) else "false"
+                self.recorder.add_metadata(META_RECORDING, self._recording_metadata)
+        if isinstance(event, DownloadProgress | DownloadDone | ReadDone | SetDone):
+            self._param_handlers = [h for h in self._param_handlers if not h(event)]
+        if self.recorder is not None:
+            record = event_record(event)
+            if record is not None:
+                self.recorder.write(EVENTS.topic, ground_ns, record)
+        for q in self._subscribers:
+            q.put((ground_ns, event))
+
+    def _write_recording_metadata(self, event: VehicleFound, ground_ns: int) -> None:
+        if self.recorder is None or self._metadata_written:
+            return
+        self._metadata_written = True
+        self._recording_metadata = {
+            k: str(v)
+            for k, v in {
+                "software_version": __version__,
+                "connection": str(self.endpoint),
+                "vehicle_system_id": event.system_id,
+                "vehicle_component_id": event.component_id,
+                "vehicle_type": event.mav_type,
+                "vehicle_autopilot": event.autopilot,
+                "sitl": self.extra_metadata.pop("sitl", "unknown"),
+                "started_unix_ns": ground_ns,
+                "host": socket.gethostname(),
+                "signed": "true" if self.signing_key is not None else "false",
+                **self.extra_metadata,
+            }.items()
+        }
+        self.recorder.add_metadata(META_RECORDING, self._recording_metadata)
+
+
+def _with_time(record: tuple[str, dict[str, Any]], ground_ns: int) -> tuple[str, int, Any]:
+    return record[0], ground_ns, record[1]
+
+
+def is_sitl(values: Mapping[str, Any]) -> bool:
+    """Whether a parameter set is the coaxgcs SITL's (it has the simulation's own parameters)."""
+    return all(name in values for name in SITL_MARKER_PARAMS)
