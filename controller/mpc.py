@@ -98,7 +98,13 @@ def structural_masks(model: CoaxialAttitudeModel) -> tuple[np.ndarray, np.ndarra
 
 
 class _Problem10:
-    """The sparse QP of Problem (10) for one terminal treatment, with its value maps."""
+    """The sparse QP of Problem (10) for one terminal treatment, with its value maps.
+
+    ``x_0 = x_t`` and ``y^s = C x^s`` are substituted, and with the hard terminal constraint so
+    is ``x_N = x^s``: the variables are ``[x_1..x_{N-1} (..x_N when soft), u_0..u_{N-1}, x^s,
+    u^s]`` — the same problem with fewer variables, which OSQP solves faster. Equality rows come
+    first (dynamics, then the steady-state set), the input bounds last.
+    """
 
     def __init__(
         self,
@@ -111,125 +117,141 @@ class _Problem10:
     ) -> None:
         N = cfg.horizon
         self.N = N
+        self.soft = soft_terminal
         self.exact = cfg.steady_state_set == "exact"
         self.J = model.J.copy()
-        ix = np.arange(NX * (N + 1)).reshape(N + 1, NX)
-        iu = NX * (N + 1) + np.arange(NU * N).reshape(N, NU)
-        off = NX * (N + 1) + NU * N
-        ixs, ius, iys = off + np.arange(NX), off + NX + np.arange(NU), off + NX + NU + np.arange(NY)
-        self.ix, self.iu, self.ixs, self.ius, self.iys = ix, iu, ixs, ius, iys
-        n = iys[-1] + 1
+        n_xvar = NX * (N if soft_terminal else N - 1)
+        self.n_xvar = n_xvar
+        self.sl_u = slice(n_xvar, n_xvar + NU * N)
+        self.sl_xs = slice(n_xvar + NU * N, n_xvar + NU * N + NX)
+        self.sl_us = slice(self.sl_xs.stop, self.sl_xs.stop + NU)
+        n = self.sl_us.stop
         self.n = n
+        ixs = np.arange(self.sl_xs.start, self.sl_xs.stop)
+        ius = np.arange(self.sl_us.start, self.sl_us.stop)
+        ix: list[IntArray | None] = [None] + [NX * (k - 1) + np.arange(NX) for k in range(1, N)]
+        ix.append(NX * (N - 1) + np.arange(NX) if soft_terminal else ixs)
+        iu = [n_xvar + NU * k + np.arange(NU) for k in range(N)]
 
-        # Cost: OSQP minimises 1/2 z'Pz + q'z, so P = 2 H and q = 2 g.
+        # Cost z'Hz + g'z; OSQP minimises 1/2 z'Pz + q'z, so P = 2 H and q = g.
         Q, R, S = np.diag(cfg.q_diag), np.diag(cfg.r_diag), np.diag(cfg.s_diag)
         H = np.zeros((n, n))
+        H[np.ix_(ixs, ixs)] += Q + C_OUT.T @ S @ C_OUT  # k = 0 term and |C x^s - y^r|_S^2
+        for k in range(1, N):
+            xk = ix[k]
+            assert xk is not None
+            _add_difference_cost(H, xk, ixs, Q)
         for k in range(N):
-            _add_difference_cost(H, ix[k], ixs, Q)
             _add_difference_cost(H, iu[k], ius, R)
         if soft_terminal:
-            _add_difference_cost(H, ix[N], ixs, cfg.soft_terminal_weight * np.eye(NX))
-        H[np.ix_(iys, iys)] += S
+            xN = ix[N]
+            assert xN is not None
+            _add_difference_cost(H, xN, ixs, cfg.soft_terminal_weight * np.eye(NX))
         self.P = sp.csc_matrix(np.triu(2.0 * H))
-        self._two_S = 2.0 * np.asarray(cfg.s_diag)
+        self._Q = Q
+        self._S = np.asarray(cfg.s_diag, dtype=float)
         self.q = np.zeros(n)
 
-        # Constraints, in row blocks.
+        # Constraints: dynamics (6N), steady state (6), bounds on u_k (3N) and u^s (3).
+        self.n_eq = NX * N + NX
+        m = self.n_eq + NU * N + NU
+        self.m = m
         dm0 = discretize(model.linearize(np.zeros(NX)), Ts)
         ad_mask, bd_mask, _ = structural_masks(model)
-        rows: dict[str, int] = {}
-        m = 0
-        for name, size in (
-            ("init", NX),
-            ("dyn", NX * N),
-            ("term", 0 if soft_terminal else NX),
-            ("ss", NX),
-            ("ys", NY),
-            ("u", NU * N),
-            ("us", NU),
-        ):
-            rows[name] = m
-            m += size
-        self.m = m
-        pat = SparsityPattern((m, n))
         eye6, eye3 = np.eye(NX), np.eye(NU)
-        pat.add("init", rows["init"], ix[0, 0], eye6, eye6 != 0)
+        pat = SparsityPattern((m, n))
         for k in range(N):
-            r = rows["dyn"] + NX * k
-            pat.add(f"Ad{k}", r, ix[k, 0], -dm0.Ad, ad_mask)
-            pat.add(f"Bd{k}", r, iu[k, 0], -dm0.Bd, bd_mask)
-            pat.add(f"I{k}", r, ix[k + 1, 0], eye6, eye6 != 0)
-        if not soft_terminal:
-            pat.add("termN", rows["term"], ix[N, 0], eye6, eye6 != 0)
-            pat.add("terms", rows["term"], ixs[0], -eye6, eye6 != 0)
+            r = NX * k
+            xk, xk1 = ix[k], ix[k + 1]
+            assert xk1 is not None
+            pat.add(f"I{k}", r, int(xk1[0]), eye6, eye6 != 0)
+            if xk is not None:
+                pat.add(f"Ad{k}", r, int(xk[0]), -dm0.Ad, ad_mask)
+            pat.add(f"Bd{k}", r, int(iu[k][0]), -dm0.Bd, bd_mask)
+        r_ss = NX * N
+        ss_ad_mask = ad_mask | (eye6 != 0)
         if self.exact:
-            # rates of x^s = 0 and u^s = -J d_hat: fixed coefficients, values in the bounds
             sel = np.zeros((NX, NX))
-            sel[np.arange(3), 3 + np.arange(3)] = 1.0
-            pat.add("ss_x", rows["ss"], ixs[0], sel, sel != 0)
-            sel_u = np.vstack([np.zeros((3, NU)), eye3])
-            pat.add("ss_u", rows["ss"], ius[0], sel_u, sel_u != 0)
+            sel[np.arange(3), 3 + np.arange(3)] = 1.0  # the rates of x^s ...
+            pat.add("ss_x", r_ss, int(ixs[0]), sel, sel != 0)
+            sel_u = np.vstack([np.zeros((3, NU)), eye3])  # ... and u^s, fixed by the bounds
+            pat.add("ss_u", r_ss, int(ius[0]), sel_u, sel_u != 0)
         else:
-            pat.add("ss_x", rows["ss"], ixs[0], dm0.Ad - eye6, ad_mask | (eye6 != 0))
-            pat.add("ss_u", rows["ss"], ius[0], dm0.Bd, bd_mask)
-        pat.add("ys_x", rows["ys"], ixs[0], -C_OUT, C_OUT != 0)
-        pat.add("ys_y", rows["ys"], iys[0], eye3, eye3 != 0)
+            pat.add("ss_x", r_ss, int(ixs[0]), dm0.Ad - eye6, ss_ad_mask)
+            pat.add("ss_u", r_ss, int(ius[0]), dm0.Bd, bd_mask)
         for k in range(N):
-            pat.add(f"u{k}", rows["u"] + NU * k, iu[k, 0], eye3, eye3 != 0)
-        pat.add("us", rows["us"], ius[0], eye3, eye3 != 0)
+            pat.add(f"u{k}", self.n_eq + NU * k, int(iu[k][0]), eye3, eye3 != 0)
+        pat.add("us", self.n_eq + NU * N, int(ius[0]), eye3, eye3 != 0)
         A = pat.build()
 
-        # Value maps: where each step's Ad, Bd land in A's data array.
-        self._ad_mask, self._bd_mask = ad_mask, bd_mask
-        self._ad_idx = np.concatenate([pat.indices(f"Ad{k}") for k in range(N)])
-        self._bd_idx = np.concatenate([pat.indices(f"Bd{k}") for k in range(N)])
+        # Each step's A values are  coef * v[gather] + const,  v = [Ad.ravel(), Bd.ravel()].
+        ad_pos = np.flatnonzero(ad_mask)
+        bd_pos = NX * NX + np.flatnonzero(bd_mask)
+        gather = np.zeros(A.nnz, dtype=np.int64)
+        coef = np.zeros(A.nnz)
+        const = A.data.copy()
+
+        def varying(name: str, pos: IntArray, sign: float, offset: FloatArray) -> None:
+            idx = pat.indices(name)
+            gather[idx], coef[idx], const[idx] = pos, sign, offset
+
+        for k in range(N):
+            if ix[k] is not None:
+                varying(f"Ad{k}", ad_pos, -1.0, np.zeros(ad_pos.size))
+            varying(f"Bd{k}", bd_pos, -1.0, np.zeros(bd_pos.size))
         if not self.exact:
-            self._ss_ad_idx = pat.indices("ss_x")
-            self._ss_ad_mask = ad_mask | (eye6 != 0)
-            self._ss_bd_idx = pat.indices("ss_u")
-        self._Ax = A.data.copy()
-        self.rows = rows
+            ss_pos = np.flatnonzero(ss_ad_mask)
+            varying("ss_x", ss_pos, 1.0, -eye6.ravel()[ss_pos])
+            varying("ss_u", bd_pos, 1.0, np.zeros(bd_pos.size))
+        self._gather, self._coef, self._const = gather, coef, const
 
         umax = np.asarray(cfg.input_limit_Nm, dtype=float)
-        self.umax = umax
         self.lower = np.zeros(m)
         self.upper = np.zeros(m)
-        self.lower[rows["u"] : rows["u"] + NU * N] = np.tile(-umax, N)
-        self.upper[rows["u"] : rows["u"] + NU * N] = np.tile(umax, N)
-        self.lower[rows["us"] : rows["us"] + NU] = -cfg.steady_state_margin * umax
-        self.upper[rows["us"] : rows["us"] + NU] = cfg.steady_state_margin * umax
-        self._init = slice(rows["init"], rows["init"] + NX)
-        self._dyn = slice(rows["dyn"], rows["dyn"] + NX * N)
-        self._ss = slice(rows["ss"], rows["ss"] + NX)
+        self.lower[self.n_eq :] = np.concatenate(
+            [np.tile(-umax, N), -cfg.steady_state_margin * umax]
+        )
+        self.upper[self.n_eq :] = -self.lower[self.n_eq :]
+        self._eq = np.zeros(self.n_eq)
+        self._eq_mid = self._eq[NX : NX * N].reshape(N - 1, NX)
         self.qp = FixedPatternQP(self.P, self.q, A, self.lower, self.upper, solver)
 
     def load(
         self, x: FloatArray, d_hat: FloatArray, y_ref: FloatArray, dm: DiscreteModel
     ) -> str | None:
-        """Write one step's values; None when accepted, else the reason (nothing applied)."""
-        Ax = self._Ax
-        Ax[self._ad_idx] = np.tile(-dm.Ad[self._ad_mask], self.N)
-        Ax[self._bd_idx] = np.tile(-dm.Bd[self._bd_mask], self.N)
+        """Write one step's values; None when accepted, else the reason (nothing applied).
+
+        Every value that reaches OSQP is checked there (finite, bounds ordered), so bad data in
+        ``x``, ``d_hat``, ``y_ref`` or ``dm`` is refused here without separate checks.
+        """
+        Ad = dm.Ad
+        Ax = np.concatenate((Ad.ravel(), dm.Bd.ravel()))[self._gather]
+        Ax *= self._coef
+        Ax += self._const
         w = dm.c + dm.Gd @ d_hat
-        lo, up = self.lower, self.upper
-        lo[self._init] = x
-        up[self._init] = x
-        wN = np.tile(w, self.N)
-        lo[self._dyn] = wN
-        up[self._dyn] = wN
+        eq = self._eq
+        eq[:NX] = Ad @ x + w
+        self._eq_mid[:] = w
         if self.exact:
-            ss = np.concatenate([np.zeros(3), -self.J * d_hat])
+            eq[-NX:-NU] = 0.0
+            eq[-NU:] = -self.J * d_hat
         else:
-            Ax[self._ss_ad_idx] = (dm.Ad - np.eye(NX))[self._ss_ad_mask]
-            Ax[self._ss_bd_idx] = dm.Bd[self._bd_mask]
-            ss = -w
-        lo[self._ss] = ss
-        up[self._ss] = ss
-        self.q[self.iys] = -self._two_S * y_ref
-        return self.qp.update(q=self.q, lower=lo, upper=up, Ax=Ax)
+            eq[-NX:] = -w
+        n_eq = self.n_eq
+        self.lower[:n_eq] = eq
+        self.upper[:n_eq] = eq
+        q_xs = self._Q @ x
+        q_xs[:NY] += self._S * y_ref
+        self.q[self.sl_xs] = -2.0 * q_xs
+        return self.qp.update(q=self.q, lower=self.lower, upper=self.upper, Ax=Ax)
 
     def solve(self) -> QpResult:
         return self.qp.solve()
+
+    def plan(self, x: FloatArray, z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(x_plan (N+1, 6), u_plan (N, 3))`` from a solution ``z`` starting at ``x``."""
+        parts = [x, z[: self.n_xvar]] if self.soft else [x, z[: self.n_xvar], z[self.sl_xs]]
+        return np.concatenate(parts).reshape(self.N + 1, NX), z[self.sl_u].reshape(self.N, NU)
 
 
 def _add_difference_cost(H: np.ndarray, ia: IntArray, ib: IntArray, W: np.ndarray) -> None:
@@ -298,24 +320,39 @@ class SteadyStateMPC:
         x = np.asarray(x, dtype=float)
         d_hat = np.asarray(d_hat, dtype=float)
         y_ref = np.asarray(y_ref, dtype=float)
-        reason = _check("x", x, NX) or _check("d_hat", d_hat, 3) or _check("y_ref", y_ref, NY)
-        if reason is None and discrete is None:
-            discrete = discretize(self.model.linearize(x), self.Ts)
-        if reason is None and discrete is not None:
-            reason = self._check_model(discrete)
         t0 = time.perf_counter()
+        reason = None
+        if x.shape != (NX,) or d_hat.shape != (3,) or y_ref.shape != (NY,):
+            reason = self._explain(x, d_hat, y_ref, discrete)
+        elif discrete is None:
+            reason = _check("x", x, NX)
+            if reason is None:
+                discrete = discretize(self.model.linearize(x), self.Ts)
+        elif abs(discrete.Ts - self.Ts) > 1e-12:
+            reason = self._explain(x, d_hat, y_ref, discrete)
         if reason is None:
             assert discrete is not None
-            reason = self._primary.load(x, d_hat, y_ref, discrete)
-            if reason is None:
+            # The QP layer checks every value it receives; a refusal is explained afterwards.
+            if self._primary.load(x, d_hat, y_ref, discrete) is None:
                 res = self._primary.solve()
                 if res.ok:
-                    sol = self._solution(self._primary, res, "solved", True, None, t0)
+                    sol = self._solution(self._primary, res, x, "solved", True, None, t0)
                     self._remember(sol)
                     return sol
                 reason = res.status
+            else:
+                reason = self._explain(x, d_hat, y_ref, discrete)
         self.failures += 1
         return self._fallback(reason, x, d_hat, y_ref, discrete, t0)
+
+    def _explain(
+        self, x: FloatArray, d_hat: FloatArray, y_ref: FloatArray, dm: DiscreteModel | None
+    ) -> str:
+        """Why the data of a step was refused (the slow, detailed checks)."""
+        reason = _check("x", x, NX) or _check("d_hat", d_hat, 3) or _check("y_ref", y_ref, NY)
+        if reason is None and dm is not None:
+            reason = self._check_model(dm)
+        return reason or "invalid input: values out of range"
 
     def _check_model(self, dm: DiscreteModel) -> str | None:
         if abs(dm.Ts - self.Ts) > 1e-12:
@@ -329,25 +366,26 @@ class SteadyStateMPC:
         self,
         prob: _Problem10,
         res: QpResult,
+        x: FloatArray,
         status: str,
         ok: bool,
         fallback: str | None,
         t0: float,
     ) -> MpcSolution:
         z = res.x
-        u_plan = z[prob.iu]
-        u0 = np.clip(u_plan[0], -self.umax, self.umax)  # solver tolerance only
+        x_plan, u_plan = prob.plan(x, z)
+        x_s = z[prob.sl_xs]
         return MpcSolution(
-            u=u0,
-            x_s=z[prob.ixs],
-            u_s=z[prob.ius],
-            y_s=z[prob.iys],
+            u=np.clip(u_plan[0], -self.umax, self.umax),  # only trims the solver's tolerance
+            x_s=x_s,
+            u_s=z[prob.sl_us],
+            y_s=x_s[:NY].copy(),
             status=status,
             ok=ok,
             fallback=fallback,
             solve_time_s=time.perf_counter() - t0,
             iterations=res.iterations,
-            x_plan=z[prob.ix],
+            x_plan=x_plan,
             u_plan=u_plan,
         )
 
@@ -374,7 +412,7 @@ class SteadyStateMPC:
         ):
             res = soft.solve()
             if res.ok:
-                sol = self._solution(soft, res, reason, False, "soft_terminal", t0)
+                sol = self._solution(soft, res, x, reason, False, "soft_terminal", t0)
                 self._remember(sol)
                 return sol
         if self._last_plan is not None:

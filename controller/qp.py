@@ -23,6 +23,7 @@ costs more than the solve of a small QP. The arrays passed there are validated a
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -174,6 +175,14 @@ def check_vector(name: str, v: FloatArray, length: int) -> str | None:
     return None
 
 
+def _bounds_reason(lower: FloatArray, upper: FloatArray) -> str:
+    if np.isnan(lower).any() or np.isnan(upper).any():
+        return "invalid bounds: not a number"
+    if np.isposinf(lower).any() or np.isneginf(upper).any():
+        return "invalid bounds: lower = +inf or upper = -inf"
+    return "invalid bounds: lower > upper"
+
+
 class FixedPatternQP:
     """``min 1/2 x'Px + q'x  s.t.  lower <= Ax <= upper`` on OSQP, with a fixed sparsity pattern.
 
@@ -265,24 +274,26 @@ class FixedPatternQP:
         ``Ax`` is the full data array of ``A`` (length ``nnz``, CSC order); ``lower``/``upper``
         the constraint bounds (``±inf`` allowed, clipped to OSQP's infinity).
         """
-        if q is not None and (reason := check_vector("q", q, self.n)):
-            return reason
-        if Ax is not None and (reason := check_vector("A values", Ax, self.nnz_A)):
-            return reason
+        # Fused checks (a NaN or inf makes a dot product or a difference non-finite): the
+        # hot path pays about a microsecond per array. Values beyond ~1e150 are refused too.
+        if q is not None and (q.shape != (self.n,) or not math.isfinite(float(q @ q))):
+            return check_vector("q", q, self.n) or "invalid q: values too large"
+        if Ax is not None and (Ax.shape != (self.nnz_A,) or not math.isfinite(float(Ax @ Ax))):
+            return check_vector("A values", Ax, self.nnz_A) or "invalid A values: too large"
         lo, up = lower, upper
-        if lo is not None and (
-            lo.shape != (self.m,) or np.isnan(lo).any() or np.isposinf(lo).any()
-        ):
-            return f"invalid lower bounds: expected {self.m} numbers below +inf"
-        if up is not None and (
-            up.shape != (self.m,) or np.isnan(up).any() or np.isneginf(up).any()
-        ):
-            return f"invalid upper bounds: expected {self.m} numbers above -inf"
         if lo is not None or up is not None:
             new_lo = self._l if lo is None else lo
             new_up = self._u if up is None else up
-            if not (new_lo <= new_up).all():
-                return "invalid bounds: lower > upper"
+            if new_lo.shape != (self.m,) or new_up.shape != (self.m,):
+                return f"invalid bounds: expected shape ({self.m},)"
+            # A comparison with NaN is False, so NaN fails the first test; the reductions
+            # refuse lower = +inf and upper = -inf (no arithmetic: inf - inf would warn).
+            if not (
+                (new_lo <= new_up).all()
+                and float(new_lo.max(initial=-np.inf)) < np.inf
+                and float(new_up.min(initial=np.inf)) > -np.inf
+            ):
+                return _bounds_reason(new_lo, new_up)
         if q is not None:
             self._q[:] = q
         if lo is not None:

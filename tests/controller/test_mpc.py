@@ -279,7 +279,8 @@ def test_fixed_pattern_qp_refuses_bad_updates_and_keeps_its_data(own_scaling: bo
     assert "shape (2,)" in (qp.update(q=np.zeros(3)) or "")
     assert qp.update(Ax=np.ones(5)) is not None
     assert qp.update(upper=np.array([1.0, -6.0, 5.0])) == "invalid bounds: lower > upper"
-    assert qp.update(lower=np.array([np.nan, -5.0, -5.0])) is not None
+    assert qp.update(lower=np.array([np.nan, -5.0, -5.0])) == "invalid bounds: not a number"
+    assert qp.update(upper=np.array([1.0, 5.0, -np.inf])) is not None
     res = qp.solve()
     np.testing.assert_allclose(res.x, [0.0, 1.0], atol=1e-6)  # old data kept
     # a good update of the matrix: the coupling row becomes x0 - x1 <= 1
