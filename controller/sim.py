@@ -3,8 +3,9 @@
 Each sample of period ``Ts = controller.sample_time_s``: the controller gets the exact angles and
 body rates at ``t_k`` (the controller decides which it uses) and returns ``u_k``; the plant holds
 ``u_k`` (clipped to ``input_limit_Nm``) over ``[t_k, t_k + Ts)`` and is integrated with
-``substeps`` RK4 steps (:meth:`CoaxialAttitudeModel.rk4_step`), the disturbance evaluated at the
-start of each substep and converted to rad/s² by its units.
+``substeps`` RK4 steps of the model's ``f`` (:func:`rk4_time_varying`: the same step as
+:meth:`CoaxialAttitudeModel.rk4_step` but with the disturbance evaluated at the stage times),
+the disturbance converted to rad/s² by its units.
 
 Pure: no files, no threads, and the clock is injectable. The clock only *measures* each
 controller step (``step_time_s``); simulated time never depends on it.
@@ -180,6 +181,29 @@ def simulate(
 THETA_LIMIT_RAD = 1.5
 
 
+def rk4_time_varying(
+    model: CoaxialAttitudeModel,
+    x: FloatArray,
+    u: FloatArray,
+    accel: Callable[[float], FloatArray],
+    t: float,
+    h: float,
+) -> FloatArray:
+    """One classic RK4 step of ``x_dot = f(x, u) + Bdist d(t)``, ``u`` held, ``d`` at stage times.
+
+    :meth:`CoaxialAttitudeModel.rk4_step` holds ``d`` over the step, which makes a time-varying
+    disturbance first-order accurate in ``h``; evaluating it at ``t``, ``t + h/2`` and ``t + h``
+    keeps fourth order. For a constant ``d`` the two are the same step.
+    """
+    d_mid = accel(t + 0.5 * h)
+    k1 = model.f(x, u, accel(t))
+    k2 = model.f(x + 0.5 * h * k1, u, d_mid)
+    k3 = model.f(x + 0.5 * h * k2, u, d_mid)
+    k4 = model.f(x + h * k3, u, accel(t + h))
+    out: FloatArray = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return out
+
+
 def _plant_step(
     model: CoaxialAttitudeModel,
     x: FloatArray,
@@ -193,7 +217,7 @@ def _plant_step(
     try:
         with np.errstate(over="raise", invalid="raise"):
             for j in range(substeps):
-                x = model.rk4_step(x, u, accel(tk + j * h), h)
+                x = rk4_time_varying(model, x, u, accel, tk + j * h, h)
     except (ValueError, OverflowError, FloatingPointError, ZeroDivisionError):
         return None
     if not np.isfinite(x).all() or abs(x[1]) >= THETA_LIMIT_RAD:
