@@ -100,7 +100,8 @@ def find_steps(
 
     angle = log.angle_rad[:, i]
     for k, m in enumerate(starts):
-        if k in used_markers or m.target_rad is None or n == 0:
+        # Only a log without references takes its steps from the markers alone.
+        if k in used_markers or m.target_rad is None or n == 0 or np.isfinite(ref).any():
             continue
         j = int(np.searchsorted(t, m.t_s, side="left"))
         if j >= n or j == 0:

@@ -1,0 +1,212 @@
+"""A coaxgcs MCAP log (topics of :mod:`replay.schema`) into a :class:`FlightLog`.
+
+The vehicle topics come from :mod:`replay.schema`. What the flight-test session and the
+off-board loop add is recognised by these conventions (same JSON style, units in names):
+
+- the reference: topic :data:`REFERENCE_TOPIC` (or any topic ending in ``/reference``) with
+  ``roll_rad``, ``pitch_rad``, ``yaw_rad``; else ``reference_roll_rad`` etc. in any topic (the
+  off-board loop's ``/offboard/cycle``);
+- the off-board controller's expectations, in any topic: ``expected_p_rad_s``,
+  ``expected_q_rad_s``, ``expected_r_rad_s`` (the MPC's predicted next body rate) and
+  ``expected_pwm_roll_us``, ``expected_pwm_pitch_us``, ``expected_pwm_yaw_us``;
+- step markers: events (:data:`replay.schema.EVENTS`) of kind ``step_start`` / ``step_end``,
+  with optional extra fields ``axis`` (roll, pitch, yaw) and ``to_rad`` (or ``target_rad``),
+  the maneuver's target.
+
+Every topic may carry ``vehicle_time_s``; a topic that does not (the ground station's own) is
+put on the vehicle's clock by a straight-line fit of the attitude topic's vehicle time against
+its receive time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from replay import schema
+from replay.errors import LogReadError
+from replay.flightlog import AXES, FlightLog, FloatArray, StepMarker, Stream, build, hold
+from replay.mcap_reader import McapContent, Topic, read_mcap
+
+REFERENCE_TOPIC = "/session/reference"
+REFERENCE_FIELDS = tuple(f"reference_{a}_rad" for a in AXES)
+EXPECTED_RATE_FIELDS = ("expected_p_rad_s", "expected_q_rad_s", "expected_r_rad_s")
+EXPECTED_PWM_FIELDS = tuple(f"expected_pwm_{a}_us" for a in AXES)
+STEP_START_KINDS = ("step_start",)
+STEP_END_KINDS = ("step_end",)
+#: Topics not decoded (raw frames are for re-decoding, not for plots).
+SKIPPED_TOPICS = (schema.MAVLINK_RAW.topic,)
+#: How long a held value stays valid on the attitude time base (longer means a link gap).
+MAX_AGE_S = 0.5
+
+
+def _clock(att: Topic, path: Path) -> Callable[[FloatArray], FloatArray]:
+    """Receive time (Unix s) -> vehicle time (s since boot), from the attitude topic."""
+    vt = att.columns.get("vehicle_time_s")
+    if vt is None or not np.isfinite(vt).any():
+        raise LogReadError(path, f"{att.name} has no vehicle_time_s field")
+    lt = att.log_time_s
+    ok = np.isfinite(vt) & np.isfinite(lt)
+    lt, vt = lt[ok], vt[ok]
+    if lt.size < 2 or np.ptp(lt) == 0:
+        offset = float(vt[0] - lt[0])
+        return lambda x: x + offset
+    t0 = float(lt[0])
+    slope, intercept = np.polyfit(lt - t0, vt, 1)
+    return lambda x: (x - t0) * slope + intercept
+
+
+def _last_boot(vt: FloatArray) -> tuple[slice, str | None]:
+    """The samples after the vehicle's last clock restart (time jumping back by over 1 s)."""
+    back = np.nonzero(np.diff(vt) < -1.0)[0]
+    if back.size == 0:
+        return slice(None), None
+    k = int(back[-1]) + 1
+    return slice(k, None), f"vehicle clock restarted {back.size} time(s); using the last boot"
+
+
+def _vehicle_times(topic: Topic, clock: Callable[[FloatArray], FloatArray]) -> FloatArray:
+    vt = topic.columns.get("vehicle_time_s")
+    mapped = clock(topic.log_time_s)
+    if vt is None:
+        return mapped
+    return np.where(np.isfinite(vt), vt, mapped)
+
+
+def _reference_topic(topics: dict[str, Topic]) -> Topic | None:
+    if REFERENCE_TOPIC in topics:
+        return topics[REFERENCE_TOPIC]
+    return next((t for name, t in topics.items() if name.endswith("/reference")), None)
+
+
+def _find_fields(
+    topics: dict[str, Topic], names: Sequence[str]
+) -> tuple[Topic, list[FloatArray | None]] | None:
+    for t in topics.values():
+        if any(n in t.columns for n in names):
+            return t, [t.columns.get(n) for n in names]
+    return None
+
+
+def _markers(ev: Topic | None, clock: Callable[[FloatArray], FloatArray]) -> list[StepMarker]:
+    if ev is None or not ev.records:
+        return []
+    times = _vehicle_times(ev, clock)
+    targets = ev.columns.get("to_rad", ev.columns.get("target_rad"))
+    out: list[StepMarker] = []
+    for k, rec in enumerate(ev.records):
+        kind = rec.get("kind")
+        if kind not in STEP_START_KINDS + STEP_END_KINDS:
+            continue
+        axis = rec.get("axis") if rec.get("axis") in AXES else None
+        target = float(targets[k]) if targets is not None and np.isfinite(targets[k]) else None
+        out.append(
+            StepMarker(
+                t_s=float(times[k]),
+                kind="start" if kind in STEP_START_KINDS else "end",
+                axis=axis,
+                target_rad=target,
+                text=str(rec.get("text", "")),
+            )
+        )
+    return out
+
+
+def flightlog_from_content(
+    content: McapContent, path: Path | str, pwm_channels: tuple[int, int, int] = (1, 2, 3)
+) -> FlightLog:
+    """Map decoded topics onto the :class:`FlightLog` columns (see the module docstring)."""
+    p = Path(path)
+    topics = content.topics
+    warnings = list(content.warnings)
+    att = topics.get(schema.ATTITUDE.topic)
+    if att is None or len(att) == 0:
+        raise LogReadError(p, f"no {schema.ATTITUDE.topic} messages: nothing to analyse")
+    clock = _clock(att, p)
+    vt_all = att.columns["vehicle_time_s"]
+    boot, note = _last_boot(vt_all)
+    if note:
+        warnings.append(f"{p}: {note}")
+    vt = vt_all[boot]
+
+    def on_base(topic: Topic | None, fields: Sequence[FloatArray | None]) -> FloatArray | None:
+        if topic is None or all(f is None for f in fields):
+            return None
+        t = _vehicle_times(topic, clock)
+        cols = np.column_stack([np.full(len(topic), np.nan) if f is None else f for f in fields])
+        return hold(t, cols, vt, MAX_AGE_S)
+
+    angle = np.column_stack([att.columns.get(f"{a}_rad", np.full(len(att), np.nan)) for a in AXES])
+    rates = topics.get(schema.RATES.topic)
+    rate_cols = on_base(
+        rates, [rates.columns.get(f) for f in ("p_rad_s", "q_rad_s", "r_rad_s")] if rates else []
+    )
+    target = topics.get(schema.ATTITUDE_TARGET.topic)
+    target_cols = on_base(target, [target.columns.get(f"{a}_rad") for a in AXES] if target else [])
+    target_rates = on_base(
+        target, [target.columns.get(f) for f in ("p_rad_s", "q_rad_s", "r_rad_s")] if target else []
+    )
+    ref = _reference_topic(topics)
+    ref_cols = on_base(ref, [ref.columns.get(f"{a}_rad") for a in AXES] if ref else [])
+    found_ref = _find_fields(topics, REFERENCE_FIELDS)
+    if ref_cols is None and found_ref is not None:
+        ref_cols = on_base(*found_ref)
+    servo = topics.get(schema.SERVO_OUTPUT.topic)
+    pwm = on_base(servo, [servo.columns.get(f"servo{c}_us") for c in pwm_channels] if servo else [])
+    if pwm is not None:
+        pwm[pwm <= 0] = np.nan  # 0 µs means "output unused" in SERVO_OUTPUT_RAW
+    found_rate = _find_fields(topics, EXPECTED_RATE_FIELDS)
+    predicted = on_base(*found_rate) if found_rate else None
+    found_pwm = _find_fields(topics, EXPECTED_PWM_FIELDS)
+    expected_pwm = on_base(*found_pwm) if found_pwm else None
+
+    origin = float(np.min(vt)) if vt.size else 0.0
+    streams: dict[str, Stream] = {}
+    for name, topic in topics.items():
+        if not topic.columns or len(topic) == 0:
+            continue
+        t = _vehicle_times(topic, clock) - origin
+        cols = {k: v for k, v in topic.columns.items() if k != "vehicle_time_s"}
+        streams[name] = Stream(name, t, cols)
+    markers = [
+        StepMarker(m.t_s - origin, m.kind, m.axis, m.target_rad, m.text)
+        for m in _markers(topics.get(schema.EVENTS.topic), clock)
+    ]
+    health = topics.get(schema.LINK_HEALTH.topic)
+    if health is not None and "seq_lost_total" in health.columns:
+        lost = health.columns["seq_lost_total"]
+        if np.isfinite(lost).any() and np.nanmax(lost) > 0:
+            warnings.append(f"{p}: the link lost {int(np.nanmax(lost))} frames (sequence numbers)")
+
+    return build(
+        path=p,
+        source="mcap",
+        vehicle_time_s=vt,
+        angle_rad=angle[boot],
+        rate_rad_s=rate_cols,
+        reference_rad=ref_cols,
+        target_rad=target_cols,
+        target_rate_rad_s=target_rates,
+        predicted_rate_rad_s=predicted,
+        pwm_us=pwm,
+        expected_pwm_us=expected_pwm,
+        markers=tuple(markers),
+        streams=streams,
+        metadata=content.metadata,
+        warnings=tuple(warnings),
+    )
+
+
+def load_mcap(
+    path: Path | str,
+    *,
+    pwm_channels: tuple[int, int, int] = (1, 2, 3),
+    progress: Callable[[float], None] | None = None,
+) -> FlightLog:
+    """Read a coaxgcs MCAP log into a :class:`FlightLog` (truncated files with a warning)."""
+    content = read_mcap(
+        path, skip_topics=SKIPPED_TOPICS, text_topics=[schema.EVENTS.topic], progress=progress
+    )
+    return flightlog_from_content(content, path, pwm_channels)
