@@ -34,6 +34,7 @@ from controller.params import InvalidParameter
 
 #: What a session needs unless told otherwise (DESIGN.md): attitude and servo outputs at 100 Hz.
 DEFAULT_INTERVALS_HZ: dict[str, float] = {"ATTITUDE": 100.0, "SERVO_OUTPUT_RAW": 100.0}
+_STATUSTEXT_CHUNK = 50
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,7 @@ class LinkProtocol:
         self._shortfall: set[str] = set()
         self._rates_checked_after: float | None = None
         self._mode: tuple[bool, int, int] | None = None
+        self._text_chunks: dict[int, list[str]] = {}
 
     # ------------------------------------------------------------------ inputs
 
@@ -131,7 +133,9 @@ class LinkProtocol:
         elif name == "TIMESYNC":
             self._on_timesync(msg, now)
         elif name == "STATUSTEXT":
-            events.append(StatusText(msg.severity, msg.text))
+            text = self._statustext(msg)
+            if text is not None:
+                events.append(StatusText(msg.severity, text))
         return events
 
     def bad_frame(self, reason: str) -> None:
@@ -302,6 +306,20 @@ class LinkProtocol:
         ]
         self._send_interval_requests(now, events)  # the next one without waiting for a poll
         return events
+
+    def _statustext(self, msg: Any) -> str | None:
+        # MAVLink 2 splits long texts into 50-character chunks sharing a non-zero id; the chunk
+        # shorter than 50 characters ends the text.
+        text = str(msg.text)
+        chunk_id = getattr(msg, "id", 0) or 0
+        if chunk_id == 0:
+            return text
+        parts = self._text_chunks.setdefault(chunk_id, [])
+        parts.append(text)
+        if len(text) >= _STATUSTEXT_CHUNK and len(parts) < 64:
+            return None
+        del self._text_chunks[chunk_id]
+        return "".join(parts)
 
     def _on_timesync(self, msg: Any, now: float) -> None:
         if msg.tc1 == 0:

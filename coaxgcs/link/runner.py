@@ -15,6 +15,7 @@ listeners must be quick and must not block).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import queue
 import select
 import socket
@@ -474,7 +475,7 @@ class LinkRunner:
             self.vehicle = event
             pc = self.param_config
             if event.autopilot == mavlink.MAV_AUTOPILOT_PX4 and not pc.bytewise:
-                pc = ParamConfig(pc.timeout_s, pc.list_idle_s, pc.attempts, pc.max_in_flight, True)
+                pc = dataclasses.replace(pc, bytewise=True)
             self.params = ParamClient((event.system_id, event.component_id), pc)
             self._vehicle_found.set()
             self._write_recording_metadata(event, ground_ns)

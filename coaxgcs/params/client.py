@@ -34,6 +34,9 @@ class ParamConfig:
     timeout_s: float = 0.5  # for one PARAM_SET or PARAM_REQUEST_READ answer
     list_idle_s: float = 0.75  # a PARAM_REQUEST_LIST stream that is quiet this long is over
     attempts: int = 5
+    #: Sends of a value the vehicle answered with another one: the first may have crossed a
+    #: late echo of an older value; a second identical answer is a refusal.
+    refused_attempts: int = 2
     max_in_flight: int = 8  # sets and reads sent without waiting for the previous answer
     #: PX4 sends integers bytewise; ArduPilot and the coaxial SITL cast them.
     bytewise: bool = False
@@ -45,6 +48,8 @@ class ParamConfig:
             raise InvalidParameter("list_idle_s", "expected a positive time")
         if self.attempts < 1:
             raise InvalidParameter("attempts", "expected at least 1")
+        if self.refused_attempts < 1:
+            raise InvalidParameter("refused_attempts", "expected at least 1")
         if self.max_in_flight < 1:
             raise InvalidParameter("max_in_flight", "expected at least 1")
 
@@ -119,6 +124,7 @@ class _Pending:
     attempts: int = 0
     sent_at: float | None = None
     actual: float | None = None
+    mismatches: int = 0
 
 
 @dataclass
@@ -293,7 +299,8 @@ class ParamClient:
             return [SetDone(op.name, op.value, pv.value, True, op.attempts, "verified")]
         # The vehicle answered with another value: it refused ours (or this is a late echo of
         # an older value). Asking again costs little and settles which.
-        if op.attempts >= self.config.attempts:
+        op.mismatches += 1
+        if op.mismatches >= self.config.refused_attempts or op.attempts >= self.config.attempts:
             self._in_flight.remove(op)
             return [self._give_up(op)]
         self._transmit(op, now)

@@ -187,3 +187,18 @@ def test_config_refuses_unknown_messages_and_bad_times() -> None:
         LinkConfig(intervals_hz={"ATTITUDEX": 10.0})
     with pytest.raises(InvalidParameter, match="link_timeout_s"):
         LinkConfig(link_timeout_s=0.0)
+
+
+def test_long_statustext_reassembled_from_chunks() -> None:
+    link = LinkProtocol(LinkConfig(intervals_hz={}))
+    v = FrameWire()
+    link.receive(v.heartbeat(), 0.0)
+    text = "CTRL_REV: refused: CTRL_TS: 0.0512 s is not a multiple of the 0.001 s physics step"
+    chunks = [text[i : i + 50] for i in range(0, len(text), 50)]
+    events: list[Any] = []
+    for seq, chunk in enumerate(chunks):
+        msg = mavlink.MAVLink_statustext_message(4, chunk.encode(), 7, seq)
+        events += link.receive(v.carry(msg), 0.1)
+    assert [e.text for e in events] == [text]  # type: ignore[union-attr]
+    short = mavlink.MAVLink_statustext_message(6, b"armed", 0, 0)
+    assert [e.text for e in link.receive(v.carry(short), 0.2)] == ["armed"]  # type: ignore[union-attr]

@@ -126,12 +126,13 @@ def test_set_verified_by_read_back() -> None:
 
 def test_refused_set_is_a_failure_by_name_with_the_value_kept() -> None:
     vehicle = ParamVehicle()
-    client = ParamClient((1, 1), ParamConfig(attempts=3))
+    client = ParamClient((1, 1), ParamConfig(attempts=5, refused_attempts=2))
     client.set("P002", 5000.0, 0.0)
     (done,) = [e for e in _run(client, vehicle, 5.0) if isinstance(e, SetDone)]
     assert not done.ok and done.name == "P002"
     assert done.actual == pytest.approx(0.2) and "refused" in done.reason
-    assert done.attempts == 3 and vehicle.sets_received == 3
+    # the same other value twice is a refusal: no need to spend every attempt
+    assert done.attempts == 2 and vehicle.sets_received == 2
     assert "P002" in done.describe()
 
 
