@@ -4,8 +4,17 @@ No sockets, files, clocks or threads live here; the application (:mod:`coaxgcs`)
 objects from configuration and drives them.
 """
 
+from controller.disturbance import (
+    BandLimitedGust,
+    ConstantDisturbance,
+    Disturbance,
+    SineDisturbance,
+    SumDisturbance,
+    paper_disturbance,
+)
 from controller.eso import ExtendedStateObserver
 from controller.eso_mpc import EsoMpcController
+from controller.ltv_mpc import EsoLtvMpcController, LtvTrackingMpc
 from controller.model import (
     B_DIST,
     C_OUT,
@@ -29,28 +38,46 @@ from controller.params import (
     SmcConfig,
     SolverConfig,
 )
+from controller.scenario import DisturbanceSpec, Scenario
+from controller.sim import SimResult, build_controller, run_scenario, simulate
+from controller.smc import SlidingModeController
 
 __all__ = [
     "B_DIST",
     "C_OUT",
     "Actuator",
     "Airframe",
+    "BandLimitedGust",
     "CoaxialAttitudeModel",
+    "ConstantDisturbance",
     "ControllerConfig",
     "DiscreteModel",
+    "Disturbance",
+    "DisturbanceSpec",
     "EsoConfig",
+    "EsoLtvMpcController",
     "EsoMpcController",
     "ExtendedStateObserver",
     "InvalidParameter",
     "Linearization",
     "LtvMpcConfig",
+    "LtvTrackingMpc",
     "MpcConfig",
     "MpcSolution",
     "PwmMapping",
     "RigidBody",
+    "Scenario",
+    "SimResult",
+    "SineDisturbance",
+    "SlidingModeController",
     "SmcConfig",
     "SolverConfig",
     "SteadyStateMPC",
+    "SumDisturbance",
+    "build_controller",
     "discretize",
     "disturbance_to_acceleration",
+    "paper_disturbance",
+    "run_scenario",
+    "simulate",
 ]
