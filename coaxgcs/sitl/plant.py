@@ -189,8 +189,8 @@ class Plant:
 class Sensor:
     """Angles and body rates as the flight controller reads them: delayed, biased, noisy.
 
-    The noise is drawn once per physics step index, so the controller and the telemetry see the
-    same sample when they read at the same instant.
+    The noise is drawn once per physics step (and plant state), so the controller and the
+    telemetry see the same sample when they read at the same instant.
     """
 
     def __init__(
@@ -208,12 +208,13 @@ class Sensor:
         self._rng = random.Random(seed)
         self._tick = -1
         self._cached: State6 = (0.0,) * 6
+        self._source: State6 | None = None
 
     def read(self, plant: Plant, tick: int) -> State6:
         """The measurement at physics step ``tick`` (delay given by the plant's history)."""
-        if tick == self._tick:
-            return self._cached
         x = plant.history[0] if plant.history is not None else plant.x
+        if tick == self._tick and x is self._source:
+            return self._cached
         g = self._rng.gauss
         na, nr = self.angle_noise_rad, self.rate_noise_rad_s
         ab, rb = self.angle_bias_rad, self.rate_bias_rad_s
@@ -226,5 +227,6 @@ class Sensor:
             x[5] + rb[2] + (g(0.0, nr) if nr > 0 else 0.0),
         )
         self._tick = tick
+        self._source = x
         self._cached = m
         return m
