@@ -209,14 +209,24 @@ class SolverConfig:
 
 @dataclass(frozen=True)
 class LtvMpcConfig:
-    """ESO-LTV-MPC baseline: classic tracking MPC on the LTV model along the previous plan."""
+    """ESO-LTV-MPC baseline: classic tracking MPC on the LTV model along the previous plan.
+
+    It shares N, Q, R, the bounds, the solver settings and the fallback chain with ``[mpc]``.
+    ``terminal``: "reference_steady_state" imposes ``x_N = [y_r, 0]`` (the reference's steady
+    state); "none" drops the constraint and weights ``x_N`` by Q like the other stages.
+    """
 
     terminal: Literal["reference_steady_state", "none"] = "reference_steady_state"
 
 
 @dataclass(frozen=True)
 class SmcConfig:
-    """Sliding-mode baseline, per axis: ``s = e_dot + lambda * e``, boundary layer ``phi``."""
+    """Sliding-mode baseline, per axis: ``s = e_dot + lambda * e``, boundary layer ``phi``.
+
+    ``u = J (-lambda e_dot - gyroscopic term - gain sat(s / phi))`` clipped to ``[mpc]``'s input
+    bounds (:mod:`controller.smc`). ``gain_rad_s2`` must exceed the disturbance to reject it;
+    inside the layer a constant disturbance ``d`` leaves the error ``phi d / (gain lambda)``.
+    """
 
     lambda_per_s: Vec3 = (3.0, 3.0, 3.0)
     gain_rad_s2: Vec3 = (6.0, 6.0, 6.0)
