@@ -39,7 +39,10 @@ N_EXT = N_STATE + 3
 
 
 class EsoUpdate(NamedTuple):
-    """One observer step: the new estimates (copies) and whether ``y`` was used."""
+    """One observer step: the new estimates and whether ``y`` was used.
+
+    The arrays are the observer's own, never modified in place (each update makes new ones).
+    """
 
     x_hat: FloatArray
     d_hat: FloatArray
@@ -154,8 +157,6 @@ class ExtendedStateObserver:
         self.Ts = float(Ts)
         self.measured: Measured = measured
         self.gain: FloatArray = L
-        self._Lx = L[:N_STATE].copy()
-        self._Ld = L[N_STATE:].copy()
         self._p = p
         self.x_hat: FloatArray = np.zeros(N_STATE)
         self.d_hat: FloatArray = np.zeros(3)
@@ -228,17 +229,15 @@ class ExtendedStateObserver:
         y = np.asarray(y, dtype=float)
         if y.shape != (self._p,):
             raise ValueError(f"y: expected shape ({self._p},) for {self.measured!r}, got {y.shape}")
-        u = np.asarray(u_prev, dtype=float)
-        if not np.isfinite(u).all():
-            return EsoUpdate(self.x_hat.copy(), self.d_hat.copy(), False)
-        x_bar = self.predict(u, discrete)
-        if not np.isfinite(x_bar).all():
-            return EsoUpdate(self.x_hat.copy(), self.d_hat.copy(), False)
-        corrected = bool(np.isfinite(y).all())
+        x_bar = self.predict(np.asarray(u_prev, dtype=float), discrete)
+        # x_bar @ x_bar is not finite when anything in it (or in u_prev) was not
+        if not math.isfinite(float(x_bar @ x_bar)):
+            return EsoUpdate(self.x_hat, self.d_hat, False)
+        corrected = math.isfinite(float(y @ y))
         if corrected:
-            innov = y - x_bar[: self._p]
-            self.x_hat = x_bar + self._Lx @ innov
-            self.d_hat = self.d_hat + self._Ld @ innov
+            corr = self.gain @ (y - x_bar[: self._p])
+            self.x_hat = x_bar + corr[:N_STATE]
+            self.d_hat = self.d_hat + corr[N_STATE:]
         else:
             self.x_hat = x_bar
-        return EsoUpdate(self.x_hat.copy(), self.d_hat.copy(), corrected)
+        return EsoUpdate(self.x_hat, self.d_hat, corrected)

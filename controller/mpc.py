@@ -376,7 +376,7 @@ class SteadyStateMPC:
         x_plan, u_plan = prob.plan(x, z)
         x_s = z[prob.sl_xs]
         return MpcSolution(
-            u=np.clip(u_plan[0], -self.umax, self.umax),  # only trims the solver's tolerance
+            u=np.minimum(np.maximum(u_plan[0], -self.umax), self.umax),  # solver tolerance
             x_s=x_s,
             u_s=z[prob.sl_us],
             y_s=x_s[:NY].copy(),

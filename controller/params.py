@@ -200,11 +200,19 @@ class SolverConfig:
     eps_rel: float = 1e-5
     max_iter: int = 4000
     polishing: bool = False
+    #: Test for convergence every this many iterations (OSQP's default 25 rounds every solve
+    #: up to a multiple of 25; 5 saves about a fifth of the iterations here).
+    check_termination: int = 5
 
     def __post_init__(self) -> None:
         _positive((self.eps_abs,), "eps_abs")
         _positive((self.eps_rel,), "eps_rel")
         _require(self.max_iter >= 1, "max_iter", f"expected >= 1, got {self.max_iter}")
+        _require(
+            self.check_termination >= 1,
+            "check_termination",
+            f"expected >= 1, got {self.check_termination}",
+        )
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ costs more than the solve of a small QP. The arrays passed there are validated a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import osqp
@@ -120,14 +120,15 @@ class SparsityPattern:
         return self._count
 
 
-@dataclass(frozen=True)
-class QpResult:
-    """One solve: ``status`` is "solved" or OSQP's status text; x, y unscaled (copies)."""
+_SOLVED = osqp.SolverStatus.OSQP_SOLVED
+
+
+class QpResult(NamedTuple):
+    """One solve: ``status`` is "solved" or OSQP's status text; ``x`` unscaled (a copy)."""
 
     status: str
     ok: bool
     x: FloatArray
-    y: FloatArray
     iterations: int
     solve_time_s: float
 
@@ -248,13 +249,16 @@ class FixedPatternQP:
             polishing=solver.polishing,
             warm_starting=True,
             scaling=0 if own_scaling else 10,
+            check_termination=solver.check_termination,
             verbose=False,
         )
         self._raw = self._solver._solver  # the compiled solver; see the module docstring
 
     def _scaled_bound(self, b: FloatArray) -> FloatArray:
         s = b * self._E
-        return np.clip(s, -OSQP_INFTY, OSQP_INFTY)
+        np.maximum(s, -OSQP_INFTY, out=s)
+        np.minimum(s, OSQP_INFTY, out=s)
+        return s
 
     @property
     def a_data(self) -> FloatArray:
@@ -272,65 +276,63 @@ class FixedPatternQP:
         """Validate and apply new values; None when applied, else the reason (nothing applied).
 
         ``Ax`` is the full data array of ``A`` (length ``nnz``, CSC order); ``lower``/``upper``
-        the constraint bounds (``±inf`` allowed, clipped to OSQP's infinity).
+        the constraint bounds (``±inf`` allowed, clipped to OSQP's infinity). Refused: a wrong
+        length, NaN, an infinite ``q`` or ``A`` value (or one beyond about 1e150),
+        ``lower > upper``, ``lower = +inf``, ``upper = -inf``.
         """
-        # Fused checks (a NaN or inf makes a dot product or a difference non-finite): the
-        # hot path pays about a microsecond per array. Values beyond ~1e150 are refused too.
+        # Fused checks, about a microsecond per array: a NaN or inf makes the dot product
+        # non-finite, and a comparison with NaN is False.
         if q is not None and (q.shape != (self.n,) or not math.isfinite(float(q @ q))):
             return check_vector("q", q, self.n) or "invalid q: values too large"
         if Ax is not None and (Ax.shape != (self.nnz_A,) or not math.isfinite(float(Ax @ Ax))):
             return check_vector("A values", Ax, self.nnz_A) or "invalid A values: too large"
-        lo, up = lower, upper
-        if lo is not None or up is not None:
-            new_lo = self._l if lo is None else lo
-            new_up = self._u if up is None else up
-            if new_lo.shape != (self.m,) or new_up.shape != (self.m,):
+        if lower is not None or upper is not None:
+            lo = self._l if lower is None else lower
+            up = self._u if upper is None else upper
+            if lo.shape != (self.m,) or up.shape != (self.m,):
                 return f"invalid bounds: expected shape ({self.m},)"
-            # A comparison with NaN is False, so NaN fails the first test; the reductions
-            # refuse lower = +inf and upper = -inf (no arithmetic: inf - inf would warn).
-            if not (
-                (new_lo <= new_up).all()
-                and float(new_lo.max(initial=-np.inf)) < np.inf
-                and float(new_up.min(initial=np.inf)) > -np.inf
-            ):
-                return _bounds_reason(new_lo, new_up)
-        if q is not None:
-            self._q[:] = q
-        if lo is not None:
-            self._l[:] = lo
-        if up is not None:
-            self._u[:] = up
-        if q is not None or lo is not None or up is not None:
+            if not ((lo <= up).all() and lo.max() < np.inf and up.min() > -np.inf):
+                return _bounds_reason(lo, up)
+            vec_q = None
+            if q is not None:
+                self._q[:] = q
+                vec_q = q * self._q_mult
+            if lower is not None:
+                self._l[:] = lower
+            if upper is not None:
+                self._u[:] = upper
             self._raw.update_data_vec(
-                q=None if q is None else self._q * self._q_mult,
-                l=None if lo is None else self._scaled_bound(self._l),
-                u=None if up is None else self._scaled_bound(self._u),
+                q=vec_q,
+                l=None if lower is None else self._scaled_bound(lower),
+                u=None if upper is None else self._scaled_bound(upper),
             )
+        elif q is not None:
+            self._q[:] = q
+            self._raw.update_data_vec(q=q * self._q_mult, l=None, u=None)
         if Ax is not None:
             self._Ax[:] = Ax
-            self._raw.update_data_mat(P_x=None, P_i=None, A_x=self._Ax * self._Ax_mult, A_i=None)
+            self._raw.update_data_mat(P_x=None, P_i=None, A_x=Ax * self._Ax_mult, A_i=None)
         return None
 
     def warm_start(self, x: FloatArray, y: FloatArray) -> None:
         """Start the next solve from an (unscaled) primal-dual pair."""
         self._raw.warm_start(x / self._D, y / self._yscale)
 
+    def dual(self) -> FloatArray:
+        """The constraint multipliers of the last solve (unscaled)."""
+        return np.asarray(self._raw.solution.y * self._yscale)
+
     def solve(self) -> QpResult:
-        """Solve; never raises for a solver outcome, the status says it."""
-        self._raw.solve()
-        info = self._raw.info
-        ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        sol = self._raw.solution
-        x = sol.x * self._D
-        y = sol.y * self._yscale
-        status = "solved" if ok else str(info.status)
-        if ok and not (np.isfinite(x).all() and np.isfinite(y).all()):
-            ok, status = False, "solution not finite"
-        return QpResult(
-            status=status,
-            ok=ok,
-            x=x,
-            y=y,
-            iterations=int(info.iter),
-            solve_time_s=float(info.solve_time),
-        )
+        """Solve; never raises for a solver outcome, the status says it.
+
+        ``x`` is unscaled; the multipliers are left to :meth:`dual` (not needed on the hot path).
+        """
+        raw = self._raw
+        raw.solve()
+        info = raw.info
+        x = raw.solution.x * self._D
+        if info.status_val == _SOLVED:
+            if math.isfinite(float(x @ x)):
+                return QpResult("solved", True, x, int(info.iter), float(info.solve_time))
+            return QpResult("solution not finite", False, x, int(info.iter), float(info.solve_time))
+        return QpResult(str(info.status), False, x, int(info.iter), float(info.solve_time))
