@@ -263,11 +263,12 @@ def main() -> int:
             raise SystemExit(f"the staged loop differs from step() by {same:.2e} N·m")
         qp_ours = stages[:, 3] + stages[:, 4]
 
-        rebuild_t = np.zeros(len(seq))
+        rebuild_t, rebuild_err = np.zeros(len(seq)), np.zeros(len(seq))
         for i, inst in enumerate(seq):
             t0 = time.perf_counter()
-            u_rb, ok = solve_rebuilt(inst, cfg)
+            u_rb, _ = solve_rebuilt(inst, cfg)
             rebuild_t[i] = time.perf_counter() - t0
+            rebuild_err[i] = np.max(np.abs(u_rb - inst.u))
         cvx_t, cvx_err = time_cvxpy(seq[: args.cvxpy_steps], cfg)
 
         ref_err = np.zeros(len(seq))
@@ -290,7 +291,8 @@ def main() -> int:
     rb_step = (np.median(step_other) + np.median(rebuild_t)) / np.median(step_t)
     cvx_step = (np.median(step_other) + np.median(cvx_t)) / np.median(step_t)
     print(f"{'rebuild OSQP each step':<26}{pct(rebuild_t, 50):>10.1f}{pct(rebuild_t, 99):>10.1f}"
-          f"   x{rb_ratio:.1f} of our QP stage, x{rb_step:.1f} of our step")  # fmt: skip
+          f"   x{rb_ratio:.1f} of our QP stage, x{rb_step:.1f} of our step "
+          f"(its u0 within {rebuild_err.max():.1e} N·m of ours)")  # fmt: skip
     print(f"{'CVXPY parameters':<26}{pct(cvx_t, 50):>10.1f}{pct(cvx_t, 99):>10.1f}"
           f"   x{cvx_ratio:.1f} of our QP stage, x{cvx_step:.1f} of our step "
           f"({len(cvx_t)} steps; its u0 within {cvx_err.max():.1e} N·m of ours)")  # fmt: skip
