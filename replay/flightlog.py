@@ -167,6 +167,23 @@ def hold(
     return out
 
 
+def fit_clock(receive_s: FloatArray, vehicle_s: FloatArray) -> tuple[float, float, float]:
+    """``(t0, slope, intercept)`` with ``vehicle = (receive - t0) * slope + intercept``.
+
+    A straight line fitted to samples that carry both clocks (the receive delay's jitter
+    averages out); a single sample gives a pure offset.
+    """
+    ok = np.isfinite(receive_s) & np.isfinite(vehicle_s)
+    r, v = receive_s[ok], vehicle_s[ok]
+    if r.size == 0:
+        raise ValueError("no sample carries both clocks")
+    t0 = float(r[0])
+    if r.size < 2 or np.ptp(r) == 0:
+        return t0, 1.0, float(v[0])
+    slope, intercept = np.polyfit(r - t0, v, 1)
+    return t0, float(slope), float(intercept)
+
+
 def nan3(n: int) -> FloatArray:
     """An ``(n, 3)`` column of NaN: what a log without that signal gets."""
     return np.full((n, 3), np.nan)

@@ -27,7 +27,16 @@ import numpy as np
 
 from replay import schema
 from replay.errors import LogReadError
-from replay.flightlog import AXES, FlightLog, FloatArray, StepMarker, Stream, build, hold
+from replay.flightlog import (
+    AXES,
+    FlightLog,
+    FloatArray,
+    StepMarker,
+    Stream,
+    build,
+    fit_clock,
+    hold,
+)
 from replay.mcap_reader import McapContent, Topic, read_mcap
 
 REFERENCE_TOPIC = "/session/reference"
@@ -47,14 +56,7 @@ def _clock(att: Topic, path: Path) -> Callable[[FloatArray], FloatArray]:
     vt = att.columns.get("vehicle_time_s")
     if vt is None or not np.isfinite(vt).any():
         raise LogReadError(path, f"{att.name} has no vehicle_time_s field")
-    lt = att.log_time_s
-    ok = np.isfinite(vt) & np.isfinite(lt)
-    lt, vt = lt[ok], vt[ok]
-    if lt.size < 2 or np.ptp(lt) == 0:
-        offset = float(vt[0] - lt[0])
-        return lambda x: x + offset
-    t0 = float(lt[0])
-    slope, intercept = np.polyfit(lt - t0, vt, 1)
+    t0, slope, intercept = fit_clock(att.log_time_s, vt)
     return lambda x: (x - t0) * slope + intercept
 
 

@@ -83,9 +83,7 @@ def _first_crossing(t: FloatArray, s: FloatArray, level: float) -> float | None:
     return float(t[k - 1] + frac * (t[k] - t[k - 1]))
 
 
-def _settling(
-    t: FloatArray, err_norm: FloatArray, band: float, min_inside: int
-) -> float | str:
+def _settling(t: FloatArray, err_norm: FloatArray, band: float, min_inside: int) -> float | str:
     """The settling time, or the reason there is none."""
     outside = np.nonzero(err_norm > band)[0]
     pct = f"{band * 100:g} %"

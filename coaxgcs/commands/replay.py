@@ -1,0 +1,161 @@
+"""``coaxgcs replay``: Figure 9, per-step metrics, rerun recordings and run comparison from logs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from coaxgcs.errors import LogError
+
+HELP = "Figure 9 and per-step metrics from flight logs (.mcap, .tlog, .bin, .ulg); compare runs"
+
+
+def _formats(text: str) -> list[str]:
+    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
+    bad = [f for f in formats if f not in ("png", "pdf", "svg")]
+    if bad or not formats:
+        raise argparse.ArgumentTypeError(f"expected a list of png, pdf, svg, got {text!r}")
+    return formats
+
+
+def _channels(text: str) -> tuple[int, int, int]:
+    try:
+        vals = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not all(1 <= v <= 16 for v in vals):
+        raise argparse.ArgumentTypeError(
+            f"expected three servo outputs 1..16 like 1,2,3, got {text!r}"
+        )
+    return vals[0], vals[1], vals[2]
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``coaxgcs replay``."""
+    parser.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="log files to analyse")
+    parser.add_argument(
+        "--out", type=Path, default=Path("."), help="folder for the figures (default: .)"
+    )
+    parser.add_argument(
+        "--format",
+        type=_formats,
+        default=["png", "pdf", "svg"],
+        help="figure formats, e.g. png,pdf,svg",
+    )
+    parser.add_argument(
+        "--rerun", type=Path, metavar="FILE.rrd", help="also write a rerun recording"
+    )
+    parser.add_argument(
+        "--spawn", action="store_true", help="open the rerun viewer (needs a display)"
+    )
+    parser.add_argument("--csv", action="store_true", help="also write the plotted data as CSV")
+    parser.add_argument(
+        "--axis", choices=("roll", "pitch", "yaw"), default="roll", help="axis to analyse"
+    )
+    parser.add_argument(
+        "--compare", action="store_true", help="compare the logs' steps side by side"
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print only the metrics as one JSON object"
+    )
+    parser.add_argument(
+        "--pwm-channels",
+        type=_channels,
+        default=(1, 2, 3),
+        metavar="R,P,Y",
+        help="servo outputs (1-based) of roll, pitch and yaw (default: 1,2,3)",
+    )
+
+
+class _Progress:
+    """A progress bar on stderr that appears only once reading has taken more than a second."""
+
+    def __init__(self, label: str, delay_s: float = 1.0) -> None:
+        self.label = label
+        self.start = time.monotonic()
+        self.delay_s = delay_s
+        self.shown = False
+
+    def __call__(self, share: float) -> None:
+        if time.monotonic() - self.start < self.delay_s:
+            return
+        self.shown = True
+        width = 30
+        filled = round(width * min(max(share, 0.0), 1.0))
+        sys.stderr.write(
+            f"\rreading {self.label} [{'#' * filled}{'.' * (width - filled)}] {share:4.0%}"
+        )
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+
+
+def _rrd_path(base: Path, log_path: Path, many: bool) -> Path:
+    return base.with_name(f"{base.stem}_{log_path.stem}{base.suffix or '.rrd'}") if many else base
+
+
+def run(args: argparse.Namespace) -> int:
+    """Analyse each log, write its figures (and rerun recording), print or JSON the metrics."""
+    from replay.errors import ReplayError
+
+    try:
+        return _run(args)
+    except ReplayError as exc:
+        raise LogError(str(exc)) from None
+
+
+def _run(args: argparse.Namespace) -> int:
+    from replay import figures, log, metrics, report
+
+    info: Callable[[str], None] = (
+        (lambda s: print(s, file=sys.stderr)) if args.json else (lambda s: print(s))
+    )
+    if args.compare and len(args.logs) < 2:
+        raise LogError("--compare needs two or more logs")
+    loaded = []
+    results: list[tuple[str, Any]] = []
+    for path in args.logs:
+        bar = _Progress(path.name)
+        try:
+            flight = log.load(path, pwm_channels=args.pwm_channels, progress=bar)
+        finally:
+            bar.done()
+        for w in flight.warnings:
+            print(f"warning: {w}", file=sys.stderr)
+        ms = metrics.analyze(flight, args.axis)
+        loaded.append(flight)
+        results.append((str(path), ms))
+        written = figures.write_figure9(flight, args.out, args.format, axis=args.axis, csv=args.csv)
+        if not args.json:
+            title = (
+                f"{path} ({flight.source}, {flight.duration_s:.1f} s at {flight.rate_hz:.0f} Hz, "
+                f"{len(flight.gaps)} link gaps, {flight.dropped_samples} dropped samples)"
+            )
+            info(report.table(ms, title=title))
+        info("wrote " + ", ".join(str(p) for p in written))
+        if args.rerun is not None:
+            from replay import rerun_view
+
+            rrd = _rrd_path(args.rerun, path, len(args.logs) > 1)
+            rerun_view.write_rrd(flight, rrd, axis=args.axis)
+            info(f"wrote {rrd}")
+            if args.spawn and not rerun_view.spawn_viewer(rrd):
+                print("no display: not opening the rerun viewer", file=sys.stderr)
+    if args.compare:
+        from replay import compare
+
+        comp = compare.compare(loaded, args.axis)
+        if not args.json:
+            info(compare.table(comp))
+        paths = compare.write_compare_figure(comp, args.out, args.format)
+        info("wrote " + ", ".join(str(p) for p in paths))
+    if args.json:
+        sys.stdout.write(json.dumps(report.logs_json(results)) + "\n")
+    return 0

@@ -1,0 +1,304 @@
+"""Other autopilots' logs into the same :class:`FlightLog`: ArduPilot/PX4 telemetry logs
+(``.tlog``) and ArduPilot DataFlash logs (``.bin``) through pymavlink's reader classes, PX4
+logs (``.ulg``) through pyulog.
+
+Files are opened by explicit reader class (:class:`pymavlink.mavutil.mavlogfile`,
+:class:`pymavlink.DFReader.DFReader_binary`), never through ``mavutil.mavlink_connection``,
+which runs a path containing ``/bin/`` as a program. pymavlink is imported here only (replay
+does not import coaxgcs), with the environment coaxgcs/link/codec.py sets, so that whichever
+module imports it first, the process gets MAVLink 2 and the common dialect.
+
+What each format gives (columns it lacks stay NaN):
+
+========  ==========================  ===============================  =====================
+format    angles and rates            attitude target / reference      PWM
+========  ==========================  ===============================  =====================
+.tlog     ATTITUDE                    ATTITUDE_TARGET; the ground's    SERVO_OUTPUT_RAW
+                                      SET_ATTITUDE_TARGET as reference
+.bin      ATT (deg), RATE (deg/s)     ATT.Des*, RATE.*Des              RCOU
+.ulg      vehicle_attitude (q),       vehicle_attitude_setpoint,       actuator_outputs
+          vehicle_angular_velocity    vehicle_rates_setpoint
+========  ==========================  ===============================  =====================
+
+The servo outputs of the three axes are ``pwm_channels`` (1-based), (1, 2, 3) unless told.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+os.environ["MAVLINK20"] = "1"
+os.environ["MAVLINK_DIALECT"] = "common"
+
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from replay.errors import LogReadError
+from replay.flightlog import FlightLog, FloatArray, Stream, build, fit_clock, hold
+
+Progress = Callable[[float], None]
+MAX_AGE_S = 0.5
+
+
+def _euler(w: FloatArray, x: FloatArray, y: FloatArray, z: FloatArray) -> FloatArray:
+    """Roll, pitch, yaw (ZYX) of unit quaternions, as an (n, 3) array."""
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.column_stack([roll, pitch, yaw])
+
+
+def _rows(records: list[dict[str, float]], fields: Iterable[str]) -> dict[str, FloatArray]:
+    return {f: np.array([r.get(f, math.nan) for r in records], dtype=np.float64) for f in fields}
+
+
+def _assemble(
+    path: Path,
+    source: str,
+    t: FloatArray,
+    angle: FloatArray,
+    series: dict[str, tuple[FloatArray, FloatArray] | None],
+    streams: dict[str, Stream],
+    warnings: list[str],
+) -> FlightLog:
+    """Hold every ``series`` (its times, (n, 3) values) onto the attitude times ``t``."""
+    columns: dict[str, FloatArray | None] = {}
+    for name, s in series.items():
+        columns[name] = None if s is None or s[0].size == 0 else hold(s[0], s[1], t, MAX_AGE_S)
+    origin = float(t.min()) if t.size else 0.0
+    shifted = {
+        k: Stream(v.name, v.t_s - origin, v.columns) for k, v in streams.items() if v.t_s.size
+    }
+    return build(
+        path=path,
+        source=source,
+        vehicle_time_s=t,
+        angle_rad=angle,
+        streams=shifted,
+        warnings=tuple(warnings),
+        rate_rad_s=columns.get("rate_rad_s"),
+        reference_rad=columns.get("reference_rad"),
+        target_rad=columns.get("target_rad"),
+        target_rate_rad_s=columns.get("target_rate_rad_s"),
+        pwm_us=columns.get("pwm_us"),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# MAVLink telemetry logs
+
+
+_TLOG_TYPES = ["ATTITUDE", "ATTITUDE_TARGET", "SERVO_OUTPUT_RAW", "SET_ATTITUDE_TARGET"]
+
+
+def load_tlog(
+    path: Path | str,
+    *,
+    pwm_channels: tuple[int, int, int] = (1, 2, 3),
+    progress: Progress | None = None,
+) -> FlightLog:
+    """A MAVLink telemetry log (8-byte timestamp + frame records) into a :class:`FlightLog`."""
+    from pymavlink import mavutil
+
+    p = Path(path)
+    try:
+        mlog = mavutil.mavlogfile(str(p), robust_parsing=True)
+    except OSError as exc:
+        raise LogReadError(p, f"cannot open: {exc.strerror}") from None
+    size = max(1, p.stat().st_size)
+    got: dict[str, list[dict[str, Any]]] = {k: [] for k in _TLOG_TYPES}
+    n = 0
+    try:
+        while True:
+            m = mlog.recv_match(type=_TLOG_TYPES)
+            if m is None:
+                break
+            d = m.to_dict()
+            d["_receive_s"] = getattr(m, "_timestamp", math.nan)
+            got[m.get_type()].append(d)
+            n += 1
+            if progress is not None and n % 5000 == 0:
+                progress(mlog.f.tell() / size)
+    finally:
+        mlog.close()
+    att = got["ATTITUDE"]
+    if not att:
+        raise LogReadError(p, "no ATTITUDE messages: nothing to analyse")
+    a = _rows(att, ["time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed"])
+    t = a["time_boot_ms"] / 1000.0
+    receive = np.array([r["_receive_s"] for r in att])
+    t0, slope, icpt = fit_clock(receive, t)
+    angle = np.column_stack([a["roll"], a["pitch"], a["yaw"]])
+    rates = np.column_stack([a["rollspeed"], a["pitchspeed"], a["yawspeed"]])
+    series: dict[str, tuple[FloatArray, FloatArray] | None] = {"rate_rad_s": (t, rates)}
+    streams = {
+        "ATTITUDE": Stream("ATTITUDE", t, {k: v for k, v in a.items() if k != "time_boot_ms"})
+    }
+
+    def quats(recs: list[dict[str, Any]]) -> FloatArray:
+        q = np.array([r["q"] for r in recs], dtype=np.float64).reshape(-1, 4)
+        return _euler(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+
+    tgt = got["ATTITUDE_TARGET"]
+    if tgt:
+        tt = _rows(tgt, ["time_boot_ms", "body_roll_rate", "body_pitch_rate", "body_yaw_rate"])
+        ttime = tt["time_boot_ms"] / 1000.0
+        series["target_rad"] = (ttime, quats(tgt))
+        trates = np.column_stack([tt["body_roll_rate"], tt["body_pitch_rate"], tt["body_yaw_rate"]])
+        series["target_rate_rad_s"] = (ttime, trates)
+        streams["ATTITUDE_TARGET"] = Stream(
+            "ATTITUDE_TARGET", ttime, {"roll": quats(tgt)[:, 0], "body_roll_rate": trates[:, 0]}
+        )
+    sent = got["SET_ATTITUDE_TARGET"]
+    if sent:
+        # The ground's own clock stamps these: put them on the vehicle's through the fit.
+        rs = np.array([r["_receive_s"] for r in sent])
+        series["reference_rad"] = ((rs - t0) * slope + icpt, quats(sent))
+    servo = got["SERVO_OUTPUT_RAW"]
+    if servo:
+        fields = ["time_usec", *(f"servo{c}_raw" for c in range(1, 17))]
+        s = _rows(servo, fields)
+        st = s["time_usec"] / 1e6
+        pwm = np.column_stack([s[f"servo{c}_raw"] for c in pwm_channels])
+        pwm[pwm <= 0] = np.nan
+        series["pwm_us"] = (st, pwm)
+        streams["SERVO_OUTPUT_RAW"] = Stream(
+            "SERVO_OUTPUT_RAW", st, {k: v for k, v in s.items() if k != "time_usec"}
+        )
+    return _assemble(p, "tlog", t, angle, series, streams, [])
+
+
+# --------------------------------------------------------------------------------------------
+# ArduPilot DataFlash logs
+
+
+def load_dataflash(
+    path: Path | str,
+    *,
+    pwm_channels: tuple[int, int, int] = (1, 2, 3),
+    progress: Progress | None = None,
+) -> FlightLog:
+    """An ArduPilot DataFlash log (``.bin``) into a :class:`FlightLog` (degrees -> radians)."""
+    from pymavlink import DFReader
+
+    p = Path(path)
+    try:
+        dlog = DFReader.DFReader_binary(str(p), zero_time_base=False)
+    except OSError as exc:
+        raise LogReadError(p, f"cannot open: {exc.strerror}") from None
+    except Exception as exc:  # DFReader raises bare exceptions on malformed headers
+        raise LogReadError(p, f"not a DataFlash log: {exc}") from None
+    got: dict[str, list[dict[str, Any]]] = {"ATT": [], "RATE": [], "RCOU": []}
+    n = 0
+    while True:
+        m = dlog.recv_match(type=list(got))
+        if m is None:
+            break
+        got[m.get_type()].append(m.to_dict())
+        n += 1
+        if progress is not None and n % 5000 == 0:
+            progress(dlog.offset / max(1, dlog.data_len))
+    if not got["ATT"]:
+        raise LogReadError(p, "no ATT messages: nothing to analyse")
+    rad = math.pi / 180.0
+    a = _rows(got["ATT"], ["TimeUS", "Roll", "Pitch", "Yaw", "DesRoll", "DesPitch", "DesYaw"])
+    t = a["TimeUS"] / 1e6
+    angle = np.column_stack([a["Roll"], a["Pitch"], a["Yaw"]]) * rad
+    target = np.column_stack([a["DesRoll"], a["DesPitch"], a["DesYaw"]]) * rad
+    series: dict[str, tuple[FloatArray, FloatArray] | None] = {"target_rad": (t, target)}
+    streams = {"ATT": Stream("ATT", t, {k: v for k, v in a.items() if k != "TimeUS"})}
+    warnings: list[str] = []
+    if got["RATE"]:
+        r = _rows(got["RATE"], ["TimeUS", "R", "P", "Y", "RDes", "PDes", "YDes"])
+        rt = r["TimeUS"] / 1e6
+        series["rate_rad_s"] = (rt, np.column_stack([r["R"], r["P"], r["Y"]]) * rad)
+        series["target_rate_rad_s"] = (rt, np.column_stack([r["RDes"], r["PDes"], r["YDes"]]) * rad)
+        streams["RATE"] = Stream("RATE", rt, {k: v for k, v in r.items() if k != "TimeUS"})
+    else:
+        warnings.append(f"{p}: no RATE messages; body rates are missing")
+    if got["RCOU"]:
+        fields = ["TimeUS", *(f"C{c}" for c in range(1, 15))]
+        c = _rows(got["RCOU"], fields)
+        ct = c["TimeUS"] / 1e6
+        pwm = np.column_stack([c[f"C{k}"] for k in pwm_channels])
+        pwm[pwm <= 0] = np.nan
+        series["pwm_us"] = (ct, pwm)
+        streams["RCOU"] = Stream("RCOU", ct, {k: v for k, v in c.items() if k != "TimeUS"})
+    return _assemble(p, "dataflash", t, angle, series, streams, warnings)
+
+
+# --------------------------------------------------------------------------------------------
+# PX4 ULog
+
+
+_ULOG_TOPICS = [
+    "vehicle_attitude",
+    "vehicle_angular_velocity",
+    "vehicle_attitude_setpoint",
+    "vehicle_rates_setpoint",
+    "actuator_outputs",
+]
+
+
+def load_ulog(
+    path: Path | str,
+    *,
+    pwm_channels: tuple[int, int, int] = (1, 2, 3),
+    progress: Progress | None = None,
+) -> FlightLog:
+    """A PX4 ULog (``.ulg``) into a :class:`FlightLog` (µs timestamps, quaternions)."""
+    from pyulog import ULog
+
+    p = Path(path)
+    try:
+        ulog = ULog(str(p), message_name_filter_list=_ULOG_TOPICS)
+    except OSError as exc:
+        raise LogReadError(p, f"cannot open: {exc.strerror}") from None
+    except Exception as exc:  # pyulog raises ULogException and struct errors
+        raise LogReadError(p, f"not a ULog file: {exc}") from None
+    if progress is not None:
+        progress(1.0)
+    data = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
+    att = data.get("vehicle_attitude")
+    if att is None or att["timestamp"].size == 0:
+        raise LogReadError(p, "no vehicle_attitude messages: nothing to analyse")
+    t = att["timestamp"] / 1e6
+    angle = _euler(*(att[f"q[{k}]"].astype(np.float64) for k in range(4)))
+    series: dict[str, tuple[FloatArray, FloatArray] | None] = {}
+    streams = {
+        "vehicle_attitude": Stream(
+            "vehicle_attitude", t, {"roll": angle[:, 0], "pitch": angle[:, 1], "yaw": angle[:, 2]}
+        )
+    }
+    for name, d in data.items():
+        if name == "vehicle_attitude":
+            continue
+        ts = d["timestamp"] / 1e6
+        cols = {k: v.astype(np.float64) for k, v in d.items() if k != "timestamp"}
+        streams[name] = Stream(name, ts, cols)
+        if name == "vehicle_angular_velocity":
+            series["rate_rad_s"] = (ts, np.column_stack([cols[f"xyz[{k}]"] for k in range(3)]))
+        elif name == "vehicle_attitude_setpoint":
+            if "q_d[0]" in cols:
+                q = [cols[f"q_d[{k}]"] for k in range(4)]
+                series["target_rad"] = (ts, _euler(*q))
+            elif "roll_body" in cols:
+                series["target_rad"] = (
+                    ts,
+                    np.column_stack([cols["roll_body"], cols["pitch_body"], cols["yaw_body"]]),
+                )
+        elif name == "vehicle_rates_setpoint":
+            series["target_rate_rad_s"] = (
+                ts,
+                np.column_stack([cols["roll"], cols["pitch"], cols["yaw"]]),
+            )
+        elif name == "actuator_outputs":
+            pwm = np.column_stack([cols[f"output[{c - 1}]"] for c in pwm_channels])
+            pwm[pwm <= 0] = np.nan
+            series["pwm_us"] = (ts, pwm)
+    warnings = [f"{p}: the log reports {len(ulog.dropouts)} dropouts"] if ulog.dropouts else []
+    return _assemble(p, "ulog", t, angle, series, streams, warnings)
