@@ -13,6 +13,7 @@ controller step (``step_time_s``); simulated time never depends on it.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,8 +22,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controller.disturbance import Disturbance, no_disturbance
+from controller.eso_mpc import EsoMpcController
+from controller.ltv_mpc import EsoLtvMpcController
 from controller.model import CoaxialAttitudeModel, disturbance_to_acceleration
 from controller.scenario import ControllerName, Scenario
+from controller.smc import SlidingModeController
 from controller.types import AttitudeController, Measurement
 
 FloatArray = NDArray[np.float64]
@@ -234,17 +238,11 @@ def build_controller(name: ControllerName, scenario: Scenario) -> AttitudeContro
     - ``eso_ltv_mpc``: :class:`controller.ltv_mpc.EsoLtvMpcController`.
     - ``smc``: :class:`controller.smc.SlidingModeController`.
     """
-    import dataclasses
-
     body = scenario.airframe.rigid_body
     cfg = scenario.controller
     if name == "proposed":
-        from controller.eso_mpc import EsoMpcController
-
         return EsoMpcController.from_config(body, cfg, name="proposed")
     if name == "model_based_mpc":
-        from controller.eso_mpc import EsoMpcController
-
         measured = dataclasses.replace(
             cfg, mpc=dataclasses.replace(cfg.mpc, initial_state="measured")
         )
@@ -252,12 +250,8 @@ def build_controller(name: ControllerName, scenario: Scenario) -> AttitudeContro
             body, measured, use_disturbance_estimate=False, name="model_based_mpc"
         )
     if name == "eso_ltv_mpc":
-        from controller.ltv_mpc import EsoLtvMpcController
-
         return EsoLtvMpcController.from_config(body, cfg, name="eso_ltv_mpc")
     if name == "smc":
-        from controller.smc import SlidingModeController
-
         return SlidingModeController.from_config(body, cfg, name="smc")
     raise ValueError(f"unknown controller {name!r}")
 
