@@ -11,7 +11,8 @@ Rules:
   triggered by the first sample at (or half a telemetry period before) each grid instant;
   the samples in between only update the record of what was received;
 - stale telemetry stops commands: a sample that is not newer than the last one controlled, or
-  older than ``stale_after_s`` when it is taken or when its command is ready, gives no command.
+  older than ``stale_after_s`` (default one control period) when it is taken or when its
+  command is ready, gives no command.
   An old command is never re-sent: the vehicle's own timeout takes over;
 - a failed solve gives the controller's documented fallback (``ok`` False), logged;
 - :func:`guard` is the last check before encoding: a non-finite or out-of-range command is
@@ -147,8 +148,9 @@ class OffboardLoop:
         self.airframe = airframe
         self.period_s = float(controller.sample_time_s)
         self.telemetry_period_s = float(telemetry_period_s)
-        #: Default: half a control period; a command computed from older data is not sent.
-        self.stale_after_s = self.period_s / 2 if stale_after_s is None else stale_after_s
+        #: Default: one control period; by then the next sample is due, and a command from
+        #: older data is not sent.
+        self.stale_after_s = self.period_s if stale_after_s is None else stale_after_s
         self._clock = clock
         self._limit = np.asarray(airframe.actuator.torque_limit_Nm, dtype=float)
         self._next_due_s: float | None = None

@@ -89,7 +89,7 @@ def test_record_holds_latency_solve_time_internals_and_expected_pwm() -> None:
 
 def test_stale_telemetry_gives_no_command() -> None:
     loop, clock = _loop()
-    clock.t = 0.1  # taken 100 ms after it was received: older than half a period (25 ms)
+    clock.t = 0.1  # taken 100 ms after it was received: older than one period (50 ms)
     cmd, rec = loop.on_attitude(_sample(0.0, 1.0), np.zeros(3), 0.0)
     assert cmd is None and rec is not None and not rec.sent and rec.reason.startswith("stale")
     # A fresh one is controlled; the same vehicle time again is not (never re-send).
@@ -103,7 +103,7 @@ def test_stale_telemetry_gives_no_command() -> None:
 
 def test_command_ready_too_late_is_not_sent() -> None:
     loop, clock = _loop()
-    clock.per_call_s = 0.02  # a 20 ms stall while solving: ready 40 ms after the sample
+    clock.per_call_s = 0.03  # a 30 ms stall while solving: ready 60 ms after the sample
     cmd, rec = loop.on_attitude(_sample(0.0, 1.0), np.zeros(3), 0.0)
     assert cmd is None and rec is not None and "command ready" in rec.reason
 

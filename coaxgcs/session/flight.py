@@ -1,0 +1,164 @@
+"""One flight test end to end: recorder, link, controller, session, runner (``fly`` and ``demo``).
+
+:func:`fly` builds every object from configuration, passes them in, and tears them down in
+order (session over, link closed, log closed), so the log is valid even after an abort.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from coaxgcs import __version__
+from coaxgcs.errors import FlightTestError
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.session.card import Mode, StepCard, load_card
+from coaxgcs.session.machine import STREAMS, Session, SessionTiming
+from coaxgcs.session.runner import FlightResult, FlightRunner
+from controller.params import Airframe, ControllerConfig
+
+
+@dataclass(frozen=True)
+class FlightSetup:
+    """Everything a flight needs besides the link."""
+
+    card: StepCard
+    card_path: Path
+    airframe: Airframe
+    controller: ControllerConfig
+    log_path: Path | None = None
+    signing_key: bytes | None = None
+    sitl: bool = False
+    timing: SessionTiming = dataclasses.field(default_factory=SessionTiming)
+
+
+def load_setup(
+    card_path: Path,
+    *,
+    mode: Mode | None = None,
+    airframe_path: Path | None = None,
+    controller_path: Path | None = None,
+    log_path: Path | None = None,
+    signing_key_path: Path | None = None,
+    sitl: bool = False,
+) -> FlightSetup:
+    """Read and validate every file before anything connects."""
+    from coaxgcs.config import load_airframe, load_controller
+    from coaxgcs.link.signing import load_key
+
+    card = load_card(card_path)
+    if mode is not None and mode != card.mode:
+        card = dataclasses.replace(card, mode=mode)
+    airframe = load_airframe(airframe_path) if airframe_path else load_airframe()
+    controller = load_controller(controller_path) if controller_path else load_controller()
+    key = load_key(signing_key_path) if signing_key_path is not None else None
+    return FlightSetup(card, card_path, airframe, controller, log_path, key, sitl)
+
+
+def fly(
+    connect: str,
+    setup: FlightSetup,
+    *,
+    on_status: Callable[[str], None] | None = None,
+    vehicle_timeout_s: float = 15.0,
+    controller_factory: Callable[[Airframe, ControllerConfig], object] | None = None,
+) -> FlightResult:
+    """Connect, run the card, return its result (the log is closed when this returns)."""
+    from coaxgcs.link.protocol import DEFAULT_INTERVALS_HZ, LinkConfig
+    from coaxgcs.recorder.writer import Recorder
+    from coaxgcs.session import checks
+    from coaxgcs.session.offboard import OffboardLoop, offboard_controller
+    from replay.schema import META_CARD, META_CONTROLLER_CONFIG
+
+    card = setup.card
+    intervals = dict(DEFAULT_INTERVALS_HZ)
+    intervals.update({name: card.telemetry_rate_hz for name in STREAMS})
+    link_cfg = LinkConfig(intervals_hz=intervals)
+    recorder = Recorder(setup.log_path) if setup.log_path is not None else None
+    try:
+        if recorder is not None:
+            recorder.add_metadata(META_CARD, _card_metadata(setup))
+            recorder.add_metadata(
+                META_CONTROLLER_CONFIG,
+                {"config": json.dumps(dataclasses.asdict(setup.controller)),
+                 "airframe": json.dumps(dataclasses.asdict(setup.airframe)),
+                 "software_version": __version__},
+            )  # fmt: skip
+        meta = {"sitl": "true" if setup.sitl else "unknown"}
+        with LinkRunner(
+            connect,
+            link_config=link_cfg,
+            signing_key=setup.signing_key,
+            recorder=recorder,
+            metadata=meta,
+        ) as link:
+            link.wait_for_vehicle(vehicle_timeout_s)
+            loop = None
+            period = setup.controller.sample_time_s
+            if card.mode == "offboard":
+                factory = controller_factory or offboard_controller
+                controller = factory(setup.airframe, setup.controller)
+                loop = OffboardLoop(
+                    controller,  # type: ignore[arg-type]
+                    setup.airframe,
+                    telemetry_period_s=1.0 / card.telemetry_rate_hz,
+                    clock=time.monotonic,
+                )
+                loop.reset()
+                period = loop.period_s
+            control_period = period
+            check_fns = {
+                "parameters_verified": lambda: checks.verify_parameters(
+                    link, setup.airframe, card, control_period
+                ),
+                "disturbance_set": lambda: checks.set_disturbance(link, card.disturbance),
+                "gains_uploaded": lambda: _upload_gains(link, setup),
+            }
+            session = Session(card, setup.timing)
+            runner = FlightRunner(
+                link, session, setup.airframe, loop=loop, recorder=recorder,
+                checks=check_fns, on_status=on_status,
+            )  # fmt: skip
+            result = runner.run()
+            time.sleep(0.2)  # the last commands and acks reach the log
+        return result
+    finally:
+        if recorder is not None:
+            recorder.close()
+
+
+def _upload_gains(link: LinkRunner, setup: FlightSetup) -> tuple[bool, str]:
+    """On-board: the controller's gains, uploaded, verified and switched to in one step."""
+    from coaxgcs.params.gains import upload_gains
+
+    report = upload_gains(link, setup.controller, setup.airframe)
+    return bool(report.ok), str(report.summary())
+
+
+def _card_metadata(setup: FlightSetup) -> dict[str, str]:
+    card = setup.card
+    try:
+        text = setup.card_path.read_text()
+    except OSError:
+        text = ""
+    return {
+        "name": card.name,
+        "path": str(setup.card_path),
+        "mode": card.mode,
+        "reference_rate_hz": repr(card.reference_rate_hz),
+        "telemetry_rate_hz": repr(card.telemetry_rate_hz),
+        "settle_s": repr(card.settle_s),
+        "disturbance": card.disturbance.kind,
+        "card_json": json.dumps(dataclasses.asdict(card)),
+        "card_toml": text,
+    }
+
+
+def raise_on_abort(result: FlightResult) -> None:
+    """The CLI's exit rule: anything but a completed card is a :class:`FlightTestError`."""
+    if result.outcome != "completed":
+        raise FlightTestError(f"{result.outcome}: {result.reason}")

@@ -1,0 +1,437 @@
+"""The runner that drives a :class:`~coaxgcs.session.machine.Session` over a real link.
+
+Threads: the session machine and the off-board loop run on the link thread (a listener of
+:class:`coaxgcs.link.runner.LinkRunner` and functions posted with ``call_soon``), so a command
+goes out in the same pass of the link loop that received its ATTITUDE; the calling thread posts
+ticks and link reports, performs the preflight checks that block on parameter traffic, prints the
+status line, and turns SIGINT into an operator abort. Everything the session does is recorded.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from coaxgcs.link.codec import mavlink, quaternion_from_euler
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.recorder.writer import Recorder
+from coaxgcs.session.card import AXES, StepCard
+from coaxgcs.session.events import (
+    Arm,
+    AttitudeSample,
+    CheckResult,
+    CommandResult,
+    ControlCycle,
+    Disarm,
+    Finished,
+    LinkReport,
+    Mark,
+    OperatorAbort,
+    RequestStreams,
+    RunCheck,
+    SendAttitudeTarget,
+    SessionAction,
+    SessionEvent,
+    SetMode,
+    Tick,
+    VehicleMode,
+    VehicleReport,
+    VehicleText,
+)
+from coaxgcs.session.machine import Phase, Session
+from coaxgcs.session.offboard import OffboardLoop
+from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
+from coaxgcs.sitl.modes import MODE_HOLD, MODE_NEUTRAL, MODE_OFFBOARD, MODE_ONBOARD_ATTITUDE
+from controller.params import Airframe
+from replay.schema import EVENTS
+
+#: The contract's custom_mode values (README, "MAVLink contract") by session mode name.
+MODE_IDS: dict[str, int] = {
+    "neutral": MODE_NEUTRAL,
+    "onboard": MODE_ONBOARD_ATTITUDE,
+    "offboard": MODE_OFFBOARD,
+    "hold": MODE_HOLD,
+}
+_MODE_NAMES: dict[int, VehicleMode] = {
+    MODE_NEUTRAL: "neutral",
+    MODE_ONBOARD_ATTITUDE: "onboard",
+    MODE_OFFBOARD: "offboard",
+    MODE_HOLD: "hold",
+}
+
+TICK_S = 0.005
+LINK_REPORT_S = 0.25
+STATUS_S = 0.2
+
+#: A preflight check the caller performs: returns ``(ok, detail)``.
+CheckFn = Callable[[], tuple[bool, str]]
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One step maneuver's response, computed with :func:`replay.metrics.response_metrics`."""
+
+    label: str
+    start_s: float
+    size_rad: float
+    values: Mapping[str, float | None]
+    reasons: Mapping[str, str]
+
+
+@dataclass
+class FlightResult:
+    """What a flight test ended with."""
+
+    outcome: str
+    reason: str
+    checks: list[tuple[str, bool, str]]
+    steps: list[StepResult] = field(default_factory=list)
+    counters: dict[str, int] = field(default_factory=dict)
+
+
+def mark_record(mark: Mark, vehicle_time_s: float | None) -> dict[str, Any]:
+    """The ``/events`` record of a session mark (step marks carry axis and levels)."""
+    rec: dict[str, Any] = {"kind": mark.kind, "text": mark.text, "severity": mark.severity}
+    if vehicle_time_s is not None:
+        rec["vehicle_time_s"] = vehicle_time_s
+    for key, value in mark.data.items():
+        rec["target_rad" if key == "to_rad" else key] = value
+    return rec
+
+
+class FlightRunner:
+    """Drives one session of ``card`` over ``link``; see the module docstring."""
+
+    def __init__(
+        self,
+        link: LinkRunner,
+        session: Session,
+        airframe: Airframe,
+        *,
+        loop: OffboardLoop | None = None,
+        recorder: Recorder | None = None,
+        checks: Mapping[str, CheckFn] | None = None,
+        on_status: Callable[[str], None] | None = None,
+    ) -> None:
+        if session.card.mode == "offboard" and loop is None:
+            raise ValueError("an off-board card needs an OffboardLoop")
+        self.link = link
+        self.session = session
+        self.card: StepCard = session.card
+        self.airframe = airframe
+        self.loop = loop
+        self.recorder = recorder
+        self.checks = dict(checks or {})
+        self.on_status = on_status
+        self._finished = threading.Event()
+        self._check_requests: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self._pending_commands: dict[int, str] = {}
+        self._last_sample: AttitudeSample | None = None
+        self._last_text = ""
+        self._unix_minus_mono = time.time() - time.monotonic()
+        self._next_link_report = 0.0
+        self._samples: list[tuple[float, float, float, float]] = []  # run time, angles
+        self.result: FlightResult | None = None
+        if recorder is not None:
+            for spec in SESSION_TOPICS:
+                recorder.register_topic(spec)
+
+    # ------------------------------------------------------------------ calling thread
+
+    def abort(self, reason: str = "operator abort") -> None:
+        """Ask the session to abort (any thread)."""
+        self.link.call_soon(lambda _now: self._feed(OperatorAbort(time.monotonic(), reason)))
+
+    def run(self, timeout_s: float | None = None) -> FlightResult:
+        """Fly the card; returns when the session finished. SIGINT becomes an operator abort."""
+        # The off-board loop runs on the link thread; with the default 5 ms GIL switch interval
+        # a sample that arrives while the recorder or this thread holds the GIL waits up to
+        # 5 ms (measured: 4-11 ms telemetry-to-command latency). 0.5 ms keeps it near 1 ms.
+        switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(switch_interval, 0.0005))
+        try:
+            return self._run(timeout_s)
+        finally:
+            sys.setswitchinterval(switch_interval)
+
+    def _run(self, timeout_s: float | None) -> FlightResult:
+        self.link.add_listener(self._on_message)
+        self.link.call_soon(lambda _now: self._act(self.session.start(time.monotonic())))
+        limit = (
+            timeout_s
+            if timeout_s is not None
+            else self.session.sequence.end_s + self.session.timing.io_check_timeout_s + 60.0
+        )
+        deadline = time.monotonic() + limit
+        interrupted = False
+        next_status = 0.0
+        while not self._finished.is_set():
+            try:
+                while not self._finished.wait(TICK_S):
+                    now = time.monotonic()
+                    self.link.call_soon(self._tick)
+                    self._serve_checks()
+                    if self.on_status is not None and now >= next_status:
+                        next_status = now + STATUS_S
+                        self.on_status(self.status_line())
+                    if now > deadline:
+                        self.abort(f"session did not finish within {limit:.0f} s")
+                        deadline = math.inf
+            except KeyboardInterrupt:
+                if interrupted:
+                    raise
+                interrupted = True
+                self.abort("operator abort (SIGINT)")
+        self.result = self._result()
+        return self.result
+
+    def status_line(self) -> str:
+        """One line: phase, run time, roll and reference, loop counters, link."""
+        s = self.session
+        now = time.monotonic()
+        t = s.run_time_s(now)
+        parts = [f"{s.phase.value:<9}"]
+        sample = self._last_sample
+        if t is not None:
+            ref = np.degrees(s.sequence.reference_rad(t))
+            parts.append(f"t {t:6.2f}s")
+            if sample is not None:
+                parts.append(f"roll {math.degrees(float(sample.angles_rad[0])):+6.2f}°")
+            parts.append(f"ref {ref[0]:+6.2f}°")
+        if self.loop is not None:
+            c = self.loop.counters
+            parts.append(f"cmd {c.sent} stale {c.stale} fallback {c.fallbacks} guard {c.guarded}")
+        h = self.link.health()
+        parts.append(
+            f"link {'up' if h.link_up else 'DOWN'} att {h.rates_hz.get('ATTITUDE', 0):.0f}Hz"
+        )
+        return " | ".join(parts)
+
+    def _serve_checks(self) -> None:
+        while True:
+            try:
+                name = self._check_requests.get_nowait()
+            except queue.Empty:
+                return
+            fn = self.checks.get(name)
+            if fn is None:
+                ok, detail = False, "the ground station cannot perform this check"
+            else:
+                try:
+                    ok, detail = fn()
+                except Exception as exc:  # an expected failure of the check, reported by name
+                    ok, detail = False, f"{type(exc).__name__}: {exc}"
+            result = CheckResult(time.monotonic(), name, ok, detail)
+            self.link.call_soon(lambda _now, r=result: self._feed(r))  # type: ignore[misc]
+
+    # ------------------------------------------------------------------ link thread
+
+    def _tick(self, _now: float) -> None:
+        now = time.monotonic()
+        self._feed(Tick(now))
+        if now >= self._next_link_report:
+            self._next_link_report = now + LINK_REPORT_S
+            h = self.link.health()
+            detail = "" if self.link.link_up else "no heartbeat"
+            self._feed(LinkReport(now, self.link.link_up, dict(h.rates_hz), detail))
+
+    def _feed(self, event: SessionEvent) -> None:
+        self._act(self.session.handle(event))
+
+    def _on_message(self, msg: Any, _ground_ns: int) -> None:
+        now = time.monotonic()
+        kind = msg.get_type()
+        event: SessionEvent
+        if kind == "ATTITUDE":
+            event = AttitudeSample(
+                now,
+                msg.time_boot_ms / 1000.0,
+                np.array([msg.roll, msg.pitch, msg.yaw], dtype=float),
+                np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float),
+            )
+            self._last_sample = event
+            t = self.session.run_time_s(now)
+            if t is not None and self.session.phase in (Phase.SETTLING, Phase.RUNNING):
+                a = event.angles_rad
+                self._samples.append((t, float(a[0]), float(a[1]), float(a[2])))
+        elif kind == "HEARTBEAT":
+            armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            event = VehicleReport(now, armed, _MODE_NAMES.get(int(msg.custom_mode), "unknown"))
+        elif kind == "COMMAND_ACK":
+            name = self._pending_commands.pop(int(msg.command), None)
+            if name is None:
+                return
+            accepted = msg.result == mavlink.MAV_RESULT_ACCEPTED
+            result = mavlink.enums["MAV_RESULT"].get(msg.result)
+            detail = result.name if result is not None else f"result {msg.result}"
+            event = CommandResult(now, name, accepted, detail)
+        elif kind == "STATUSTEXT":
+            text = msg.text.decode(errors="replace") if isinstance(msg.text, bytes) else msg.text
+            event = VehicleText(now, int(msg.severity), str(text).rstrip("\x00"))
+            self._last_text = event.text
+        else:
+            return
+        self._feed(event)
+
+    def _act(self, actions: list[SessionAction]) -> None:
+        now = time.monotonic()
+        for action in actions:
+            if isinstance(action, ControlCycle):
+                self._control(action, now)
+            elif isinstance(action, SendAttitudeTarget):
+                self._send_attitude_target(action, now)
+            elif isinstance(action, Mark):
+                self._record_mark(action)
+            elif isinstance(action, SetMode):
+                self._command(mavlink.MAV_CMD_DO_SET_MODE, f"mode:{action.mode}", now,
+                              float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                              float(MODE_IDS[action.mode]))  # fmt: skip
+            elif isinstance(action, Arm):
+                self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, "arm", now, 1.0)
+            elif isinstance(action, Disarm):
+                self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, "disarm", now, 0.0)
+            elif isinstance(action, RunCheck):
+                self._check_requests.put(action.name)
+            elif isinstance(action, RequestStreams):
+                pass  # the link asks for them (LinkConfig.intervals_hz), preflight checks them
+            elif isinstance(action, Finished):
+                self._finished.set()
+
+    def _command(self, command: int, name: str, now: float, *params: float) -> None:
+        vehicle = self.link.vehicle
+        if vehicle is None:
+            return
+        p = [*params, *([0.0] * (7 - len(params)))]
+        self._pending_commands[command] = name
+        msg = mavlink.MAVLink_command_long_message(
+            vehicle.system_id, vehicle.component_id, command, 0, *p
+        )
+        self.link.protocol.send(msg, now)  # on the link thread: goes out in this pass
+
+    def _vehicle_time(self, now: float) -> float | None:
+        s = self._last_sample
+        return None if s is None else s.vehicle_time_s + (now - s.now_s)
+
+    def _boot_ms(self, now: float) -> int:
+        vt = self._vehicle_time(now)
+        return 0 if vt is None else int(vt * 1000) & 0xFFFFFFFF
+
+    def _send_attitude_target(self, action: SendAttitudeTarget, now: float) -> None:
+        vehicle = self.link.vehicle
+        if vehicle is None:
+            return
+        ref = [float(v) for v in action.reference_rad]
+        ignore_rates_and_thrust = 0b0100_0111  # body rates (bits 0-2) and throttle (bit 6)
+        msg = mavlink.MAVLink_set_attitude_target_message(
+            self._boot_ms(now), vehicle.system_id, vehicle.component_id,
+            ignore_rates_and_thrust, quaternion_from_euler(*ref), 0.0, 0.0, 0.0, 0.0,
+        )  # fmt: skip
+        self.link.protocol.send(msg, now)
+        if action.run_time_s >= 0:
+            self._record_reference(action.reference_rad, action.run_time_s, now)
+
+    def _control(self, action: ControlCycle, now: float) -> None:
+        assert self.loop is not None
+        vehicle = self.link.vehicle
+        cmd, rec = self.loop.on_attitude(action.sample, action.reference_rad, action.run_time_s)
+        if cmd is not None and vehicle is not None:
+            controls = [float(c) for c in cmd.controls] + [0.0] * 5
+            msg = mavlink.MAVLink_set_actuator_control_target_message(
+                int(cmd.vehicle_time_s * 1e6), 0, vehicle.system_id, vehicle.component_id, controls
+            )
+            self.link.protocol.send(msg, time.monotonic())
+        if rec is not None and self.recorder is not None:
+            self.recorder.write(OFFBOARD_CYCLE.topic, self._unix_ns(now), rec.to_record())
+        self._record_reference(action.reference_rad, action.run_time_s, now)
+
+    def _record_reference(self, ref: Any, run_time_s: float, now: float) -> None:
+        if self.recorder is None:
+            return
+        rec: dict[str, Any] = {"vehicle_time_s": self._vehicle_time(now), "run_time_s": run_time_s}
+        for i, ax in enumerate(AXES):
+            rec[f"{ax}_rad"] = float(ref[i])
+        self.recorder.write(REFERENCE.topic, self._unix_ns(now), rec)
+
+    def _record_mark(self, mark: Mark) -> None:
+        # STATUSTEXT is already on /events: the link records it.
+        if self.recorder is not None and mark.kind != "statustext":
+            record = mark_record(mark, self._vehicle_time(mark.now_s))
+            self.recorder.write(EVENTS.topic, self._unix_ns(mark.now_s), record)
+
+    def _unix_ns(self, mono_s: float) -> int:
+        return int((mono_s + self._unix_minus_mono) * 1e9)
+
+    # ------------------------------------------------------------------ results
+
+    def _result(self) -> FlightResult:
+        s = self.session
+        counters = dict(vars(self.loop.counters)) if self.loop is not None else {}
+        return FlightResult(
+            outcome=s.outcome or "aborted",
+            reason=s.reason,
+            checks=list(s.check_results),
+            steps=step_results(s, np.array(self._samples).reshape(-1, 4)),
+            counters=counters,
+        )
+
+
+def step_results(session: Session, samples: np.ndarray) -> list[StepResult]:
+    """Per step maneuver: rise, overshoot, settling, steady error (replay's metrics).
+
+    ``samples`` rows are ``(run_time_s, roll, pitch, yaw)``; a step cut short by an abort
+    still gets its row, with the reasons replay gives for what it cannot compute.
+    """
+    from replay.metrics import response_metrics
+
+    out: list[StepResult] = []
+    t = samples[:, 0]
+    for m in session.sequence.maneuvers:
+        if m.kind != "step":
+            continue
+        k = 1 + AXES.index(m.axis)
+        inside = (t >= m.start_s) & (t < m.end_s)
+        before = (t < m.start_s) & (t >= m.start_s - 0.2)
+        y0 = float(np.mean(samples[before, k])) if before.any() else m.from_rad
+        values, reasons = response_metrics(t[inside] - m.start_s, samples[inside, k], m.to_rad, y0)
+        out.append(StepResult(m.label, m.start_s, m.to_rad - m.from_rad, values, reasons))
+    return out
+
+
+def format_steps(steps: list[StepResult]) -> str:
+    """The per-step table for the terminal."""
+    head = (
+        f"{'step':<14} {'start_s':>7} {'size_deg':>8} {'rise_s':>7} {'overshoot_%':>11} "
+        f"{'settle5_s':>9} {'ss_err_deg':>10} {'rms_deg':>8}"
+    )
+    lines = [head]
+
+    def cell(v: float | None, width: int, scale: float = 1.0) -> str:
+        return f"{'-':>{width}}" if v is None else f"{v * scale:>{width}.2f}"
+
+    deg = 180.0 / math.pi
+    for r in steps:
+        v = r.values
+        lines.append(
+            f"{r.label:<14} {r.start_s:>7.2f} {r.size_rad * deg:>8.2f} "
+            f"{cell(v.get('rise_time_s'), 7)} {cell(v.get('overshoot_pct'), 11)} "
+            f"{cell(v.get('settling_5pct_s'), 9)} "
+            f"{cell(v.get('steady_state_error_rad'), 10, deg)} "
+            f"{cell(v.get('rms_error_rad'), 8, deg)}"
+        )
+        for name, why in sorted(r.reasons.items()):
+            if name in (
+                "rise_time_s",
+                "overshoot_pct",
+                "settling_5pct_s",
+                "steady_state_error_rad",
+            ):
+                lines.append(f"{'':<14}   {name}: {why}")
+    return "\n".join(lines)
