@@ -204,3 +204,12 @@ def test_rk4_step_matches_the_model_for_a_constant_disturbance() -> None:
         rtol=1e-14,
         atol=1e-15,
     )
+
+
+def test_scenario_gust_is_part_of_the_built_disturbance() -> None:
+    spec = DisturbanceSpec(constant=(1.0, 0.0, 0.0), gust_std=(0.0, 0.5, 0.0), gust_seed=3)
+    d = spec.build()
+    samples = np.array([d(t) for t in np.arange(0.0, 200.0, 0.1)])
+    np.testing.assert_allclose(samples[:, 0], 1.0)  # no gust on roll
+    assert 0.35 < samples[:, 1].std() < 0.65
+    np.testing.assert_array_equal(samples[:20], [spec.build()(t) for t in np.arange(0.0, 2.0, 0.1)])
