@@ -108,8 +108,8 @@ def _record_loop(runner: Any, recorder: Any, args: argparse.Namespace, stop: Any
                 f"{elapsed:6.1f}s {runner.health().status_line()} | log "
                 f"{_human_bytes(stats.bytes_written)} {stats.written} msgs {stats.dropped} dropped"
             )
-            # On a terminal one line is rewritten in place; into a file, one line per 5 s.
+            # On a terminal one line is rewritten in place; into a file, one line per 2 s.
             print(f"\r{line}\x1b[K" if tty else line, end="" if tty else "\n", file=sys.stderr)
             sys.stderr.flush()
-            next_line = elapsed + (0.5 if tty else 5.0)
+            next_line = elapsed + (0.5 if tty else 2.0)
         stop.wait(0.1)

@@ -365,6 +365,14 @@ class LinkRunner:
             if now >= self._next_open:
                 self._open(now)
             if self._conn is None:
+                # Time passes without a connection too: the link times out, and what the
+                # protocol wanted to send is dropped (the vehicle could not hear it anyway).
+                self._dispatch(self.protocol.poll(now))
+                if self.params is not None:
+                    self._dispatch(self.params.poll(now))
+                    self.params.take_outgoing()
+                self.protocol.take_outgoing()
+                self._health = self.protocol.health(now)
                 self._stop.wait(0.05)
                 return
         received = 0
@@ -480,6 +488,7 @@ class LinkRunner:
             self._vehicle_found.set()
             self._write_recording_metadata(event, ground_ns)
         if isinstance(event, VehicleFound | LinkRegained):
+            self._health = self.protocol.health(time.monotonic())
             self._link_up.set()
         elif isinstance(event, LinkLost):
             self._link_up.clear()

@@ -1,0 +1,95 @@
+"""The link against the real SITL over loopback: reconnection after restarts, and signing."""
+
+from __future__ import annotations
+
+import queue
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from coaxgcs.errors import LinkError
+from coaxgcs.link.events import IntervalRequestResult, LinkLost, LinkRegained
+from coaxgcs.link.protocol import LinkConfig
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.link.signing import load_key
+from coaxgcs.sitl.launcher import SitlProcess
+
+pytestmark = pytest.mark.slow
+
+
+def _wait_for(q: queue.SimpleQueue[tuple[int, Any]], kind: type, timeout_s: float) -> Any:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            _, event = q.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            break
+        if isinstance(event, kind):
+            return event
+    raise AssertionError(f"no {kind.__name__} within {timeout_s} s")
+
+
+def _attitude_counter(runner: LinkRunner) -> list[int]:
+    seen = [0]
+
+    def count(msg: Any, _ns: int) -> None:
+        if msg.get_type() == "ATTITUDE":
+            seen[0] += 1
+
+    runner.add_listener(count)
+    return seen
+
+
+@pytest.mark.parametrize("sitl_link", ["udpin:127.0.0.1:0", "tcpin:127.0.0.1:0"])
+def test_link_lost_and_regained_after_a_sitl_restart(sitl_link: str) -> None:
+    config = LinkConfig(link_timeout_s=1.0)
+    sitl = SitlProcess(sitl_link, speedup=1.0)
+    with sitl, LinkRunner(sitl.gcs_link, link_config=config) as runner:
+        events = runner.subscribe()
+        found = runner.wait_for_vehicle(10.0)
+        assert (found.system_id, found.component_id) == (1, 1)
+        assert _wait_for(events, IntervalRequestResult, 5.0).accepted
+        sitl.kill()
+        lost = _wait_for(events, LinkLost, 5.0)
+        assert lost.silence_s >= 1.0 and not runner.link_up
+        sitl.start()  # same port: a restarted vehicle, not a new one
+        regained = _wait_for(events, LinkRegained, 10.0)
+        assert regained.outage_s > 0 and runner.link_up
+        # the restarted vehicle forgot the intervals: they are asked again and granted
+        assert _wait_for(events, IntervalRequestResult, 5.0).accepted
+        seen = _attitude_counter(runner)
+        time.sleep(0.3)
+        before = seen[0]
+        time.sleep(2.0)
+        # ATTITUDE flows again at the requested 100 Hz (measured over 2 s of wall time)
+        assert (seen[0] - before) / 2.0 == pytest.approx(100.0, rel=0.2)
+        assert runner.protocol.reconnects == 1
+        if sitl_link.startswith("tcpin"):
+            assert runner.opened >= 2  # the TCP connection itself was opened again
+
+
+def _key_file(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text + "\n")
+    return p
+
+
+def test_signing_with_the_same_key_and_refusal_with_another(tmp_path: Path) -> None:
+    good = _key_file(tmp_path, "good.key", "correct horse battery staple")
+    other = _key_file(tmp_path, "other.key", "a" * 64)
+    with SitlProcess("udpin:127.0.0.1:0", speedup=1.0, signing_key=good) as sitl:
+        signed = []
+        with LinkRunner(sitl.gcs_link, signing_key=load_key(good)) as runner:
+            runner.add_listener(lambda msg, _ns: signed.append(msg.get_signed()))
+            runner.wait_for_vehicle(10.0)
+            # a signed command round trip: the vehicle accepts our signed PARAM_REQUEST_READ
+            assert runner.read_param("MPC_N").value == 4.0
+            time.sleep(0.5)
+            assert signed and all(signed)
+            assert runner.health().bad_signature_total == 0
+        with LinkRunner(sitl.gcs_link, signing_key=load_key(other)) as runner:
+            with pytest.raises(LinkError, match=r"bad signature.*signing keys"):
+                runner.wait_for_vehicle(2.0)
+            assert runner.protocol.bad_signature > 0 and runner.vehicle is None
