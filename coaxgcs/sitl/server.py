@@ -19,7 +19,7 @@ from typing import Any
 
 from coaxgcs.errors import ConfigError
 from coaxgcs.link.codec import mavlink
-from coaxgcs.sitl.links import Link
+from coaxgcs.sitl.links import Link, UdpLink
 from coaxgcs.sitl.vehicle import Vehicle
 
 FAST_CHUNK_S = 0.02
@@ -91,6 +91,7 @@ class SitlServer:
         self.mav = make_framer(vehicle, signing_key)
         self.mav.file = _LinkWriter(link)
         self.lag_resets = 0
+        self._datagrams = isinstance(link, UdpLink)
         self.stopped = False
         self._selector = selectors.DefaultSelector()
         self._watched: set[int] = set()
@@ -138,12 +139,22 @@ class SitlServer:
                 msgs = self.mav.parse_buffer(data) or []
             except Exception:
                 self.vehicle.counters.bad_frames += 1
-                self.mav.buf = bytearray()
-                self.mav.buf_index = 0
+                self._reset_parser()
                 continue
             for msg in msgs:
                 self.vehicle.receive(msg)
+            if self._datagrams and self.mav.buf_len() > 0:
+                # A frame never spans UDP datagrams: a partial one left over is a truncated
+                # frame, and must not swallow the start of the next datagram.
+                self.vehicle.counters.bad_frames += 1
+                self._reset_parser()
         self._send_outgoing()
+
+    def _reset_parser(self) -> None:
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        self.mav.have_prefix_error = False
 
     def _timeout(self, now: float) -> float:
         if self.speedup <= 0:
