@@ -37,7 +37,7 @@ def write_tlog(path: Path, f: dict[str, np.ndarray]) -> None:
             out.write(struct.pack(">Q", int(unix_s * 1e6)) + msg.pack(mav))
 
         for k, t in enumerate(f["t"]):
-            ms = int(round(t * 1000))
+            ms = int(np.rint(t * 1000))
             rx = BOOT_UNIX_S + t + 0.003
             put(
                 rx - 0.002,
@@ -86,7 +86,7 @@ def write_dataflash(path: Path, f: dict[str, np.ndarray]) -> None:
             _fmt(rcou, "RCOU", "Q" + "H" * 14, "TimeUS," + ",".join(f"C{i}" for i in range(1, 15)))
         )
         for k, t in enumerate(f["t"]):
-            us = int(round(t * 1e6))
+            us = int(np.rint(t * 1e6))
             head = bytes([0xA3, 0x95])
             out.write(
                 head
@@ -123,7 +123,7 @@ def write_ulog(path: Path, f: dict[str, np.ndarray]) -> None:
         for msg_id, name in enumerate(formats):
             out.write(_ulog_msg(b"A", struct.pack("<BH", 0, msg_id) + name.encode()))
         for k, t in enumerate(f["t"]):
-            us = int(round(t * 1e6))
+            us = int(np.rint(t * 1e6))
             q, qd = _quat(float(f["roll"][k])), _quat(float(f["ref"][k]))
             rows = [
                 (us, *q),
