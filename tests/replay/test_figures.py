@@ -1,0 +1,83 @@
+"""Figure 9 files: PNG (300 dpi), PDF, SVG, CSV; three panels sharing time, the paper's style."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.colors import to_hex
+from PIL import Image
+
+from replay.figures import ACTUAL_COLOR, EXPECTED_COLOR, figure9, write_figure9
+from replay.flightlog import build
+from tests.replay.helpers import synthetic_log
+
+
+def test_files_exist_and_png_is_300_dpi(tmp_path: Path) -> None:
+    log = synthetic_log()
+    paths = write_figure9(log, tmp_path / "out", ["png", "pdf", "svg"], csv=True)
+    assert [p.suffix for p in paths] == [".png", ".pdf", ".svg", ".csv"]
+    for p in paths:
+        assert p.is_file() and p.stat().st_size > 1000, p
+    assert paths[1].read_bytes().startswith(b"%PDF")
+    assert b"<svg" in paths[2].read_bytes()[:2000]
+    with Image.open(paths[0]) as img:
+        dpi = img.info["dpi"]
+        assert min(dpi) >= 299.5
+        assert img.size[0] >= 7 * 300 - 1
+
+
+def test_three_panels_sharing_time_in_the_papers_colours() -> None:
+    fig = figure9(synthetic_log(), "roll")
+    axes = fig.axes
+    assert len(axes) == 3
+    a, b, c = axes
+    assert a.get_shared_x_axes().joined(a, c) and a.get_shared_x_axes().joined(a, b)
+    assert a.get_ylabel() == "roll (rad)"
+    assert b.get_ylabel() == "p (rad/s)"
+    assert c.get_ylabel() == "PWM (µs)"
+    assert "s" in c.get_xlabel()
+    for ax in axes:
+        actual, expected = ax.get_lines()[:2]
+        assert to_hex(actual.get_color()) == ACTUAL_COLOR and actual.get_linestyle() == "-"
+        assert to_hex(expected.get_color()) == EXPECTED_COLOR and expected.get_linestyle() == "--"
+        # Four step starts, as dotted vertical lines.
+        starts = [ln for ln in ax.get_lines() if ln.get_linestyle() == ":"]
+        assert [ln.get_xdata()[0] for ln in starts] == pytest.approx([1.0, 4.0, 7.0, 10.0])
+
+
+def test_csv_holds_the_plotted_data(tmp_path: Path) -> None:
+    log = synthetic_log()
+    (csv,) = write_figure9(log, tmp_path, [], csv=True)
+    header = csv.read_text().splitlines()[0].split(",")
+    assert header == [
+        "t_s",
+        "roll_rad",
+        "roll_reference_rad",
+        "roll_rate_rad_s",
+        "roll_expected_rate_rad_s",
+        "roll_pwm_us",
+        "roll_expected_pwm_us",
+    ]
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(data[:, 0], log.t_s, atol=1e-9)
+    np.testing.assert_allclose(data[:, 1], log.angle_rad[:, 0], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(data[:, 5], log.pwm_us[:, 0])
+
+
+def test_missing_expectations_are_labelled_not_hidden() -> None:
+    src = synthetic_log()
+    log = build(
+        path="bare",
+        source="synthetic",
+        vehicle_time_s=src.t_s,
+        angle_rad=src.angle_rad,
+        rate_rad_s=src.rate_rad_s,
+        reference_rad=src.reference_rad,
+    )
+    fig = figure9(log, "roll")
+    labels = [t.get_text() for t in fig.axes[2].get_legend().get_texts()]
+    assert "expected PWM (not in log)" in labels
+    with pytest.raises(ValueError, match="unknown figure format 'jpg'"):
+        write_figure9(log, Path("unused"), ["jpg"])
