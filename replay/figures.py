@@ -44,6 +44,16 @@ def figure9_columns(log: FlightLog, axis: str = "roll") -> dict[str, FloatArray]
     }
 
 
+def _break_at_gaps(log: FlightLog, cols: dict[str, FloatArray]) -> dict[str, FloatArray]:
+    """The columns with a NaN row after each gap's last sample, so lines do not bridge it."""
+    if not log.gaps:
+        return cols
+    at = np.searchsorted(log.t_s, [g.start_s for g in log.gaps], side="right")
+    out = {k: np.insert(v, at, np.nan) for k, v in cols.items() if k != "t_s"}
+    out["t_s"] = np.insert(log.t_s, at, [g.start_s for g in log.gaps])
+    return out
+
+
 def _decorate(ax: Axes, log: FlightLog, step_starts: Sequence[float]) -> None:
     for k, s in enumerate(step_starts):
         ax.axvline(s, color="0.45", lw=0.8, ls=":", label="step start" if k == 0 else None)
@@ -70,7 +80,7 @@ def _plot_pair(
 def figure9(log: FlightLog, axis: str = "roll") -> Figure:
     """The three-panel figure for ``axis`` (not yet written anywhere)."""
     i = axis_index(axis)
-    cols = figure9_columns(log, axis)
+    cols = _break_at_gaps(log, figure9_columns(log, axis))
     t = cols["t_s"]
     _, ref_name = log.step_reference(axis)
     _, rate_name = log.expected_rate(axis)

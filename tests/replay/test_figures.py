@@ -81,3 +81,15 @@ def test_missing_expectations_are_labelled_not_hidden() -> None:
     assert "expected PWM (not in log)" in labels
     with pytest.raises(ValueError, match="unknown figure format 'jpg'"):
         write_figure9(log, Path("unused"), ["jpg"])
+
+
+def test_lines_break_at_link_gaps() -> None:
+    log = synthetic_log((0.1,), drop=slice(200, 260))
+    assert len(log.gaps) == 1
+    fig = figure9(log, "roll")
+    for ax in fig.axes:
+        actual = ax.get_lines()[0]
+        y = np.asarray(actual.get_ydata(), dtype=float)
+        assert int(np.isnan(y).sum()) == 1  # one break, where the gap is
+        x = np.asarray(actual.get_xdata(), dtype=float)
+        assert x[np.isnan(y)][0] == pytest.approx(log.gaps[0].start_s)
