@@ -289,3 +289,22 @@ def test_fixed_pattern_qp_refuses_bad_updates_and_keeps_its_data(own_scaling: bo
     assert qp.update(Ax=data) is None
     res = qp.solve()
     np.testing.assert_allclose(res.x, [1.0, 2.0], atol=1e-6)
+
+
+def test_series_zoh_matches_scipy_expm_of_the_augmented_matrix(
+    model: CoaxialAttitudeModel,
+) -> None:
+    """The MPC's and ESO's discretization (Taylor/Horner with scaling) against scipy's expm."""
+    from controller.model import discretize_expm
+
+    rng = np.random.default_rng(11)
+    for Ts in (0.01, 0.05, 0.2):
+        for _ in range(40):
+            x = np.concatenate([rng.uniform(-1.2, 1.2, 3), rng.uniform(-20.0, 20.0, 3)])
+            lin = model.linearize(x)
+            ours, ref = discretize(lin, Ts), discretize_expm(lin, Ts)
+            for name in ("Ad", "Bd", "Gd", "c"):
+                a, b = getattr(ours, name), getattr(ref, name)
+                assert np.abs(a - b).max() <= 1e-11 * np.abs(b).max(), (Ts, name)
+    bad = dataclasses.replace(model.linearize(np.zeros(6)), A=np.full((6, 6), np.nan))
+    assert np.isnan(discretize(bad, TS).Ad).all()  # refused downstream by the MPC's checks
