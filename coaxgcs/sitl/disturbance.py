@@ -3,8 +3,9 @@
 Every model gives an angular acceleration in rad/s² added to the rate rows (the ESO's units,
 NOTES.md). ``controller.disturbance`` holds the numerical study's models as numpy functions of
 time; here one call per physics step must cost well under a microsecond, so the models are plain
-floats, and the band-limited gust is a stateful first-order (Ornstein-Uhlenbeck) process drawn
-from a seeded generator: the same seed gives the same gusts.
+floats, and the band-limited gust is seeded white noise through a second-order low-pass (two
+first-order stages with the pole at ``DIST_GUST_HZ``), scaled so its standard deviation is
+``DIST_GUST``: the same seed gives the same gusts, and the gust is smooth at the physics step.
 
 Modes (the ``DIST_MODE`` parameter):
 
@@ -14,7 +15,7 @@ Modes (the ``DIST_MODE`` parameter):
  2    constant    ``d = [DIST_ROLL, DIST_PITCH, DIST_YAW]``
  3    sinusoid    constant plus ``DIST_SIN_AMP * sin(2 pi DIST_SIN_HZ t)`` on roll
  4    fan         constant plus a band-limited gust on roll: std ``DIST_GUST``, corner
-                  ``DIST_GUST_HZ`` (a fan blowing along roll, Figure 9)
+                  ``DIST_GUST_HZ`` (a fan blowing along roll, Figure 9); starts at zero
 ====  ==========  ==============================================================================
 """
 
@@ -52,16 +53,20 @@ class DisturbanceModel:
         self.spec = spec
         self.dt_s = dt_s
         self._rng = random.Random(seed)
+        self._g1 = 0.0
         self._gust = 0.0
         c = spec.constant_rad_s2 if spec.mode in ("constant", "sinusoid", "fan") else (0, 0, 0)
         self._c = (float(c[0]), float(c[1]), float(c[2]))
         self.is_zero = spec.mode == "none" or (
             spec.mode == "constant" and self._c == (0.0, 0.0, 0.0)
         )
-        # Exact discretization of the OU process: stationary std sigma, corner bandwidth_hz.
+        # g1 = a g1 + b w, gust = a gust + (1 - a) g1: white noise through (1-a) / (1 - a/z)^2,
+        # whose output variance is b^2 (1-a)^2 (1+a^2) / (1-a^2)^3; b makes it std^2.
         a = math.exp(-2.0 * math.pi * spec.gust_bandwidth_hz * dt_s)
         self._gust_a = a
-        self._gust_b = spec.gust_std_rad_s2 * math.sqrt(max(0.0, 1.0 - a * a))
+        self._gust_b = spec.gust_std_rad_s2 * math.sqrt(
+            (1.0 - a * a) ** 3 / ((1.0 - a) ** 2 * (1.0 + a * a))
+        )
         self._w = 2.0 * math.pi * spec.sine_frequency_hz
 
     def sample(self, t_s: float) -> Accel3:
@@ -69,7 +74,9 @@ class DisturbanceModel:
         mode = self.spec.mode
         cx, cy, cz = self._c
         if mode == "fan":
-            self._gust = self._gust_a * self._gust + self._gust_b * self._rng.gauss(0.0, 1.0)
+            a = self._gust_a
+            self._g1 = a * self._g1 + self._gust_b * self._rng.gauss(0.0, 1.0)
+            self._gust = a * self._gust + (1.0 - a) * self._g1
             return (cx + self._gust, cy, cz)
         if mode == "sinusoid":
             return (cx + self.spec.sine_amplitude_rad_s2 * math.sin(self._w * t_s), cy, cz)

@@ -11,6 +11,7 @@ controller, so the vehicle can refuse the change and keep the running one.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -102,7 +103,6 @@ def build_onboard(
     v: Mapping[str, float], base: ControllerConfig, physics_rate_hz: int
 ) -> OnboardController:
     """Build the on-board controller from the parameter values ``v`` (slow: tens of ms)."""
-    from controller.eso import ExtendedStateObserver
     from controller.eso_mpc import EsoMpcController
 
     cfg = controller_config(v, base)
@@ -119,7 +119,7 @@ def build_onboard(
         gain = _explicit_gain(v, cfg.eso)
     else:
         try:
-            gain = ExtendedStateObserver.place_gain(model, cfg.sample_time_s, cfg.eso)
+            gain = _placed_gain(inertia, cfg.sample_time_s, cfg.eso)
         except ValueError as exc:
             raise InvalidParameter("ESO_P*", str(exc)) from None
     try:
@@ -131,13 +131,23 @@ def build_onboard(
     return OnboardController(ctrl, cfg, np.asarray(gain, dtype=float), inertia, dict(v))
 
 
-def default_eso_gain(
-    base: ControllerConfig, inertia: tuple[float, float, float], Ts: float
-) -> FloatArray | None:
-    """The gain placed for the boot configuration, to fill ``ESO_L_*`` (None if it fails)."""
+@functools.lru_cache(maxsize=8)
+def _placed_gain(inertia: tuple[float, float, float], Ts: float, eso: EsoConfig) -> FloatArray:
+    """The ESO gain for these values; placement takes a few hundred ms, so it is remembered."""
     from controller.eso import ExtendedStateObserver
 
+    gain = ExtendedStateObserver.place_gain(CoaxialAttitudeModel(inertia), Ts, eso)
+    gain.flags.writeable = False
+    return gain
+
+
+def default_eso_gain(v: Mapping[str, float], base: ControllerConfig) -> FloatArray | None:
+    """The gain placed for the parameter values ``v`` (the boot values fill ``ESO_L_*``).
+
+    None when the values do not place (the vehicle then refuses to start, naming them).
+    """
     try:
-        return ExtendedStateObserver.place_gain(CoaxialAttitudeModel(inertia), Ts, base.eso)
-    except ValueError:
+        cfg = controller_config(v, base)
+        return _placed_gain((v["AF_JX"], v["AF_JY"], v["AF_JZ"]), cfg.sample_time_s, cfg.eso)
+    except (ValueError, InvalidParameter):
         return None

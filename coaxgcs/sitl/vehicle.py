@@ -92,7 +92,8 @@ class Vehicle:
         self.params_file = params_file
 
         inertia = setup.airframe.rigid_body.inertia_kg_m2
-        gain = default_eso_gain(setup.controller, inertia, s.controller.sample_time_s)
+        boot = {sp.name: sp.default for sp in build_specs(setup, None)}
+        gain = default_eso_gain(boot, setup.controller)
         self.params = ParamTable(build_specs(setup, gain))
         if params_file is not None:
             self.params.load(params_file)

@@ -1,0 +1,112 @@
+"""The sans-IO vehicle, driven in process with pymavlink message objects: exact timing."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from coaxgcs.link.codec import mavlink, quaternion_from_euler
+from coaxgcs.sitl.config import load_sitl
+from coaxgcs.sitl.modes import MODE_HOLD, MODE_OFFBOARD
+from coaxgcs.sitl.vehicle import Vehicle
+
+_FRAMER = mavlink.MAVLink(None, 255, 190)
+
+
+@pytest.fixture(scope="module")
+def setup() -> Any:
+    return load_sitl()
+
+
+def _send(v: Vehicle, msg: Any) -> list[Any]:
+    v.receive(_FRAMER.decode(bytearray(msg.pack(_FRAMER))))
+    return v.take_outgoing()
+
+
+def _cmd(v: Vehicle, cmd: int, p1: float = 0, p2: float = 0) -> int:
+    out = _send(v, mavlink.MAVLink_command_long_message(1, 1, cmd, 0, p1, p2, 0, 0, 0, 0, 0))
+    acks = [m for m in out if m.get_type() == "COMMAND_ACK"]
+    assert len(acks) == 1
+    result: int = acks[0].result
+    return result
+
+
+def _set(v: Vehicle, name: str, value: float) -> list[Any]:
+    return _send(v, mavlink.MAVLink_param_set_message(1, 1, name.encode(), value, 9))
+
+
+def _torque(v: Vehicle, roll: float) -> None:
+    _send(v, mavlink.MAVLink_set_actuator_control_target_message(0, 0, 1, 1, [roll] + [0.0] * 7))
+
+
+def test_offboard_timeout_fires_exactly_after_the_timeout(setup: Any) -> None:
+    v = Vehicle(setup, seed=1)
+    assert _cmd(v, mavlink.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == 0
+    assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    for k in range(10):
+        v.advance_to(v.time_s + 0.02)
+        _torque(v, 0.1 * (k % 3))
+    last = v.tick
+    v.advance_to(v.time_s + 0.099)
+    assert v.mode == MODE_OFFBOARD
+    v.advance_to(v.time_s + 0.002)
+    assert v.mode == MODE_HOLD
+    assert v.counters.offboard_failsafes == 1
+    texts = [m.text for m in v.take_outgoing() if m.get_type() == "STATUSTEXT"]
+    assert any("Failsafe" in t for t in texts)
+    assert v.tick - last >= 100
+    # HOLD levels the airframe with the on-board controller
+    roll_at_failsafe = abs(v.plant.x[0])
+    assert roll_at_failsafe > 0.05
+    v.advance_to(v.time_s + 6.0)
+    assert abs(v.plant.x[0]) < 0.01 and abs(v.plant.x[3]) < 0.05
+
+
+def test_staged_controller_values_wait_for_ctrl_rev(setup: Any) -> None:
+    v = Vehicle(setup, seed=1)
+    running = v.onboard
+    out = _set(v, "MPC_N", 8)
+    assert [m.param_value for m in out if m.get_type() == "PARAM_VALUE"] == [8]
+    assert v.onboard is running and v.onboard.config.mpc.horizon == 4
+    _set(v, "CTRL_REV", 1)
+    assert v.onboard is not running and v.onboard.config.mpc.horizon == 8
+    # auto-apply: each accepted controller parameter rebuilds at once
+    _set(v, "CTRL_AUTOAPPLY", 1)
+    _set(v, "MPC_Q1", 10.0)
+    assert v.onboard.config.mpc.q_diag[0] == 10.0
+    # a refused rebuild keeps the staged table consistent with the running controller
+    out = _set(v, "CTRL_TS", 0.0105)  # not a multiple of the 1 ms physics step
+    assert [m.param_value for m in out if m.get_type() == "PARAM_VALUE"] == [pytest.approx(0.01)]
+    assert v.onboard.config.sample_time_s == pytest.approx(0.01)
+
+
+def test_attitude_target_sets_the_reference_and_bad_quaternions_are_refused(setup: Any) -> None:
+    v = Vehicle(setup, seed=1)
+    q = quaternion_from_euler(0.1, -0.05, 0.2)
+    _send(v, mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 0, q, 0, 0, 0, 0))
+    assert v.reference_rad == pytest.approx((0.1, -0.05, 0.2))
+    out = _send(
+        v, mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 0, [2, 0, 0, 0], 0, 0, 0, 0)
+    )
+    assert v.reference_rad == pytest.approx((0.1, -0.05, 0.2))
+    assert v.counters.invalid_commands == 1
+    assert any(m.get_type() == "STATUSTEXT" for m in out)
+    other = mavlink.MAVLink_set_attitude_target_message(0, 9, 1, 0, [1, 0, 0, 0], 0, 0, 0, 0)
+    _send(v, other)
+    assert v.counters.wrong_target == 1 and v.reference_rad[0] == pytest.approx(0.1)
+
+
+def test_disarmed_outputs_neutral_and_holds_level(setup: Any) -> None:
+    v = Vehicle(setup, seed=1)
+    _set(v, "DIST_MODE", 2)
+    _set(v, "DIST_ROLL", 20.0)
+    v.advance_to(2.0)
+    assert v.plant.x[:2] == (0.0, 0.0) and v.pwm_us == (1540.0, 1540.0, 1540.0)
+    assert _cmd(v, mavlink.MAV_CMD_DO_SET_MODE, 1, 0) == 0  # NEUTRAL: free airframe
+    assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    v.advance_to(2.5)
+    assert v.plant.x[0] > 1.0  # 20 rad/s² for 0.5 s with zero torque
+    assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == 0
+    v.advance_to(3.0)
+    assert v.plant.x[:2] == (0.0, 0.0)
