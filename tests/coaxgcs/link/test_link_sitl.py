@@ -93,3 +93,26 @@ def test_signing_with_the_same_key_and_refusal_with_another(tmp_path: Path) -> N
             with pytest.raises(LinkError, match=r"bad signature.*signing keys"):
                 runner.wait_for_vehicle(2.0)
             assert runner.protocol.bad_signature > 0 and runner.vehicle is None
+
+
+def test_serial_link_found_again_after_the_device_is_replugged(tmp_path: Path) -> None:
+    # A stable name pointing at whichever device is plugged in, as /dev/serial/by-id/ does.
+    stable = tmp_path / "ttyVEHICLE"
+    config = LinkConfig(link_timeout_s=1.0)
+    sitl = SitlProcess("pty", speedup=1.0)
+    with sitl:
+        assert sitl.serial_device is not None
+        stable.symlink_to(sitl.serial_device)
+        with LinkRunner(f"{stable},115200", link_config=config) as runner:
+            events = runner.subscribe()
+            runner.wait_for_vehicle(10.0)
+            sitl.kill()  # unplugged: the device disappears
+            _wait_for(events, LinkLost, 5.0)
+            time.sleep(0.5)
+            assert runner.last_error is not None  # reopening fails while unplugged
+            sitl.start()  # plugged in again, maybe under another /dev/pts number
+            assert sitl.serial_device is not None
+            stable.unlink()
+            stable.symlink_to(sitl.serial_device)
+            assert _wait_for(events, LinkRegained, 10.0).outage_s > 0
+            assert runner.opened >= 2

@@ -1,0 +1,88 @@
+"""The runner over a real UDP socket fed by hand-made frames: bad CRCs dropped and counted,
+other senders ignored, the ground station's own heartbeat going out at 1 Hz."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+
+from coaxgcs.errors import LinkError
+from coaxgcs.link.codec import mavlink
+from coaxgcs.link.protocol import LinkConfig
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.link.transport import parse_connection
+from coaxgcs.sitl.launcher import free_udp_port
+
+
+def _heartbeat(mav: mavlink.MAVLink, mav_type: int, autopilot: int) -> bytes:
+    msg = mavlink.MAVLink_heartbeat_message(mav_type, autopilot, 0, 0, 4, 3)
+    buf: bytes = msg.pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return buf
+
+
+def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent() -> None:
+    port = free_udp_port()
+    vehicle = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
+    other_gcs = mavlink.MAVLink(None, srcSystem=200, srcComponent=190)
+    with (
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+        LinkRunner(f"udpin:127.0.0.1:{port}", link_config=LinkConfig(intervals_hz={})) as runner,
+    ):
+        sock.settimeout(3.0)
+        sock.sendto(_heartbeat(other_gcs, mavlink.MAV_TYPE_GCS, 8), ("127.0.0.1", port))
+        good = _heartbeat(vehicle, mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4)
+        sock.sendto(good, ("127.0.0.1", port))
+        found = runner.wait_for_vehicle(5.0)
+        assert (found.system_id, found.component_id, found.autopilot) == (7, 1, 12)
+        for _ in range(5):
+            bad = bytearray(_heartbeat(vehicle, mavlink.MAV_TYPE_QUADROTOR, 12))
+            bad[-1] ^= 0xFF  # break the CRC
+            sock.sendto(bytes(bad), ("127.0.0.1", port))
+        sock.sendto(_heartbeat(vehicle, mavlink.MAV_TYPE_QUADROTOR, 12), ("127.0.0.1", port))
+        # the ground station answers to the address it hears from, with its own heartbeat
+        parser = mavlink.MAVLink(None)
+        beats = []
+        t0 = time.monotonic()
+        while len(beats) < 2 and time.monotonic() - t0 < 5.0:
+            for m in parser.parse_buffer(sock.recv(2048)) or []:
+                if m.get_type() == "HEARTBEAT":
+                    beats.append((time.monotonic(), m))
+        assert len(beats) == 2 and beats[0][1].type == mavlink.MAV_TYPE_GCS
+        assert beats[1][0] - beats[0][0] == pytest.approx(1.0, abs=0.3)
+        time.sleep(0.6)  # a health refresh
+        h = runner.health()
+        assert h.bad_crc_total == 5
+        # 5 corrupted frames lost their sequence numbers too: counted as gaps, not as frames
+        assert h.seq_lost_total == 5
+        assert runner.params is not None and runner.params.config.bytewise  # PX4 spotted
+
+
+@pytest.mark.parametrize(
+    ("text", "scheme", "address", "baud"),
+    [
+        ("udpin:0.0.0.0:14550", "udpin", "0.0.0.0:14550", 57600),
+        ("udpout:127.0.0.1:14550", "udpout", "127.0.0.1:14550", 57600),
+        ("udp:127.0.0.1:14550", "udpin", "127.0.0.1:14550", 57600),
+        ("tcp:localhost:5760", "tcp", "localhost:5760", 57600),
+        ("tcpin:127.0.0.1:5760", "tcpin", "127.0.0.1:5760", 57600),
+        ("/dev/ttyUSB0,921600", "serial", "/dev/ttyUSB0", 921600),
+        ("/dev/ttyACM0", "serial", "/dev/ttyACM0", 57600),
+        ("COM3,115200", "serial", "COM3", 115200),
+    ],
+)
+def test_connection_strings_as_pymavlink_spells_them(
+    text: str, scheme: str, address: str, baud: int
+) -> None:
+    ep = parse_connection(text)
+    assert (ep.scheme, ep.address, ep.baud, str(ep)) == (scheme, address, baud, text)
+
+
+@pytest.mark.parametrize(
+    "text", ["udpin:127.0.0.1", "tcp:host:notaport", "http://x:80", "", "/dev/tty,fast"]
+)
+def test_bad_connection_strings_refused(text: str) -> None:
+    with pytest.raises(LinkError, match="bad connection string"):
+        parse_connection(text)
