@@ -203,8 +203,17 @@ class SolverConfig:
     #: Test for convergence every this many iterations (OSQP's default 25 rounds every solve
     #: up to a multiple of 25; 5 saves about a fifth of the iterations here).
     check_termination: int = 5
+    #: ADMM relaxation. OSQP's default 1.6 over-relaxes; warm-started from the previous step,
+    #: Problem (10) converged in a median of 5 iterations with 1.0 against 20 with 1.6, with a
+    #: smaller first-input error (benchmarks/controller_step.py).
+    alpha: float = 1.0
 
     def __post_init__(self) -> None:
+        _require(
+            math.isfinite(self.alpha) and 0.0 < self.alpha < 2.0,
+            "alpha",
+            f"expected a number in (0, 2), got {self.alpha}",
+        )
         _positive((self.eps_abs,), "eps_abs")
         _positive((self.eps_rel,), "eps_rel")
         _require(self.max_iter >= 1, "max_iter", f"expected >= 1, got {self.max_iter}")

@@ -250,6 +250,7 @@ class FixedPatternQP:
             warm_starting=True,
             scaling=0 if own_scaling else 10,
             check_termination=solver.check_termination,
+            alpha=solver.alpha,
             verbose=False,
         )
         self._raw = self._solver._solver  # the compiled solver; see the module docstring
