@@ -148,8 +148,8 @@ class _Problem10:
             assert xN is not None
             _add_difference_cost(H, xN, ixs, cfg.soft_terminal_weight * np.eye(NX))
         self.P = sp.csc_matrix(np.triu(2.0 * H))
-        self._Q = Q
-        self._S = np.asarray(cfg.s_diag, dtype=float)
+        self._minus_2q = -2.0 * np.asarray(cfg.q_diag, dtype=float)
+        self._2s = 2.0 * np.asarray(cfg.s_diag, dtype=float)
         self.q = np.zeros(n)
 
         # Constraints: dynamics (6N), steady state (6), bounds on u_k (3N) and u^s (3).
@@ -240,9 +240,9 @@ class _Problem10:
         n_eq = self.n_eq
         self.lower[:n_eq] = eq
         self.upper[:n_eq] = eq
-        q_xs = self._Q @ x
-        q_xs[:NY] += self._S * y_ref
-        self.q[self.sl_xs] = -2.0 * q_xs
+        q_xs = self._minus_2q * x  # -2 (Q x_t + C' S y_r), Q and S diagonal
+        q_xs[:NY] -= self._2s * y_ref
+        self.q[self.sl_xs] = q_xs
         return self.qp.update(q=self.q, lower=self.lower, upper=self.upper, Ax=Ax)
 
     def solve(self) -> QpResult:

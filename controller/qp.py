@@ -24,6 +24,7 @@ costs more than the solve of a small QP. The arrays passed there are validated a
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -176,6 +177,10 @@ def check_vector(name: str, v: FloatArray, length: int) -> str | None:
     return None
 
 
+def _apply(scale: FloatArray | Callable[[FloatArray], FloatArray], b: FloatArray) -> FloatArray:
+    return scale(b) if callable(scale) else b * scale
+
+
 def _bounds_reason(lower: FloatArray, upper: FloatArray) -> str:
     if np.isnan(lower).any() or np.isnan(upper).any():
         return "invalid bounds: not a number"
@@ -292,7 +297,11 @@ class FixedPatternQP:
             up = self._u if upper is None else upper
             if lo.shape != (self.m,) or up.shape != (self.m,):
                 return f"invalid bounds: expected shape ({self.m},)"
-            if not ((lo <= up).all() and lo.max() < np.inf and up.min() > -np.inf):
+            if not (lo <= up).all():  # also False where either is NaN
+                return _bounds_reason(lo, up)
+            # all finite (the common case): no clipping to OSQP's infinity needed
+            finite = math.isfinite(float(lo @ lo) + float(up @ up))
+            if not finite and not (lo.max() < np.inf and up.min() > -np.inf):
                 return _bounds_reason(lo, up)
             vec_q = None
             if q is not None:
@@ -302,10 +311,11 @@ class FixedPatternQP:
                 self._l[:] = lower
             if upper is not None:
                 self._u[:] = upper
+            scale = self._E if finite else self._scaled_bound
             self._raw.update_data_vec(
                 q=vec_q,
-                l=None if lower is None else self._scaled_bound(lower),
-                u=None if upper is None else self._scaled_bound(upper),
+                l=None if lower is None else _apply(scale, lower),
+                u=None if upper is None else _apply(scale, upper),
             )
         elif q is not None:
             self._q[:] = q
