@@ -12,10 +12,14 @@ One :meth:`EsoMpcController.step` per sample:
 4. the MPC solves Problem (10) with ``d_hat`` (or zero, for the paper's model-based baseline).
 
 A non-finite measurement never reaches the solver: the ESO only predicts and the MPC's fallback
-gives the input (``ok`` False, ``status`` says why). The input is always finite and within bounds.
+gives the input (``ok`` False, ``status`` says why). The input is always finite and within bounds;
+the other outputs are None where the fallback has no such value (no plan, no steady state).
+``d_hat`` is always the ESO's estimate (also for the model-based baseline, which does not use it).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -69,10 +73,22 @@ class EsoMpcController:
 
     @classmethod
     def from_config(
-        cls, rigid_body: RigidBody, cfg: ControllerConfig, **kw: object
+        cls,
+        rigid_body: RigidBody,
+        cfg: ControllerConfig,
+        *,
+        eso_gain: FloatArray | None = None,
+        use_disturbance_estimate: bool = True,
+        name: str = "proposed",
     ) -> EsoMpcController:
         """The controller of ``configs/controller.toml`` for an airframe's rigid body."""
-        return cls(CoaxialAttitudeModel.from_rigid_body(rigid_body), cfg, **kw)  # type: ignore[arg-type]
+        return cls(
+            CoaxialAttitudeModel.from_rigid_body(rigid_body),
+            cfg,
+            eso_gain=eso_gain,
+            use_disturbance_estimate=use_disturbance_estimate,
+            name=name,
+        )
 
     @property
     def failures(self) -> int:
@@ -115,10 +131,15 @@ class EsoMpcController:
             ok=sol.ok and est.corrected,
             status=status,
             solve_time_s=sol.solve_time_s,
-            x_hat=x_t,
+            x_hat=_finite_or_none(x_t),
             d_hat=d_hat,
-            x_s=sol.x_s,
+            x_s=_finite_or_none(sol.x_s),
             u_s=sol.u_s,
-            y_s=sol.y_s,
-            x_pred=sol.x_plan[1],
+            y_s=_finite_or_none(sol.y_s),
+            x_pred=_finite_or_none(sol.x_plan[1]),
         )
+
+
+def _finite_or_none(v: FloatArray) -> FloatArray | None:
+    """``v``, or None where a fallback has no such value (a NaN would reach the log)."""
+    return v if math.isfinite(float(v @ v)) else None

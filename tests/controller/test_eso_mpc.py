@@ -127,6 +127,19 @@ def test_other_observer_settings_settle_on_every_axis(
     assert np.abs(err).max() < 0.02
 
 
+def test_nan_from_the_first_sample_gives_the_safe_input_and_no_nan(
+    model: CoaxialAttitudeModel,
+) -> None:
+    ctrl = EsoMpcController(model, ControllerConfig())
+    ctrl.reset(np.zeros(6))
+    for _ in range(3):
+        out = ctrl.step(Measurement(np.full(3, np.nan), np.full(3, np.nan)), Y_REF)
+        assert not out.ok and out.status.startswith("invalid measurement")
+        assert np.isfinite(out.u_Nm).all() and np.all(np.abs(out.u_Nm) <= 8.0)
+        assert out.x_s is None and out.y_s is None and out.x_pred is None
+    assert ctrl.failures == 3
+
+
 def test_a_nan_measurement_gives_a_status_and_a_safe_input(model: CoaxialAttitudeModel) -> None:
     ctrl = EsoMpcController.from_config(RigidBody(), ControllerConfig())
     assert ctrl.name == "proposed" and ctrl.sample_time_s == TS
@@ -145,6 +158,8 @@ def test_a_nan_measurement_gives_a_status_and_a_safe_input(model: CoaxialAttitud
     assert bad.status.startswith("invalid measurement")
     assert np.isfinite(bad.u_Nm).all() and np.all(np.abs(bad.u_Nm) <= 8.0)
     assert ctrl.failures == 1
+    for v in (bad.x_hat, bad.x_s, bad.y_s, bad.x_pred):  # the shifted plan's, or None
+        assert v is None or np.isfinite(v).all()
     x = model.rk4_step(x, bad.u_Nm, None, TS, 5)
     good = ctrl.step(Measurement(x[:3].copy(), x[3:].copy()), Y_REF)
     assert good.ok and np.isfinite(good.u_Nm).all()
