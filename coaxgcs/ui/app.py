@@ -1,0 +1,249 @@
+"""The console app: screens, key bindings, and the worker that feeds it snapshots.
+
+The app holds no flight logic. A thread worker asks the source (the engine) for a snapshot at
+``redraw_hz`` and posts it (a newer one replaces an unhandled older one); commands go to the
+source, which never blocks. Every command error becomes a notification and a line in the log
+file, never a traceback on screen.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any, ClassVar
+
+from textual import on, work
+from textual.app import App, SystemCommand
+from textual.binding import Binding, BindingType
+from textual.screen import Screen
+from textual.worker import get_current_worker
+
+from coaxgcs.errors import CoaxgcsError
+from coaxgcs.ui.messages import Notice, SnapshotReady
+from coaxgcs.ui.screens.base import ConsoleScreen
+from coaxgcs.ui.screens.card import CardScreen
+from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen
+from coaxgcs.ui.screens.flight import FlightScreen
+from coaxgcs.ui.screens.log import LogScreen
+from coaxgcs.ui.screens.params import ParamsScreen
+from coaxgcs.ui.source import Source
+from coaxgcs.ui.state import Snapshot
+
+log = logging.getLogger("coaxgcs.ui")
+
+
+class ConsoleApp(App[int]):
+    """The flight-test console; see the module docstring."""
+
+    CSS_PATH = "app.tcss"
+    TITLE = "coaxgcs"
+    MODES: ClassVar[dict[str, str | Callable[[], Screen[Any]]]] = {
+        "flight": FlightScreen,
+        "card": CardScreen,
+        "params": ParamsScreen,
+        "log": LogScreen,
+    }
+    DEFAULT_MODE = "flight"
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("ctrl+x", "abort", "ABORT", priority=True, show=True),
+        Binding("1", "switch_mode('flight')", "Flight"),
+        Binding("2", "switch_mode('card')", "Card"),
+        Binding("3", "switch_mode('params')", "Params"),
+        Binding("4", "switch_mode('log')", "Log"),
+        Binding("A", "arm", "Arm"),
+        Binding("D", "disarm", "Disarm", show=False),
+        Binding("H", "hold", "Hold", show=False),
+        Binding("question_mark,f1", "help", "Help"),
+        Binding("ctrl+t", "toggle_dark", "Light/dark", show=False),
+        Binding("q", "quit_console", "Quit"),
+    ]
+
+    def __init__(self, source: Source, *, redraw_hz: float = 20.0) -> None:
+        super().__init__()
+        self.source = source
+        self.redraw_hz = redraw_hz
+        self.snapshot = Snapshot()
+        self.redraws = 0
+
+    def on_mount(self) -> None:
+        """Start feeding snapshots."""
+        self.pump()
+
+    @work(thread=True, exclusive=True, group="pump")
+    def pump(self) -> None:
+        """Thread worker: snapshot, post, sleep; it only posts messages."""
+        worker = get_current_worker()
+        period = 1.0 / self.redraw_hz
+        while not worker.is_cancelled:
+            started = time.monotonic()
+            try:
+                snap = self.source.snapshot()
+                notices = self.source.take_notices()
+            except Exception:  # a bug in the core must not kill the console's feed
+                log.exception("snapshot failed")
+                time.sleep(period)
+                continue
+            self.post_message(SnapshotReady(snap))
+            for severity, text in notices:
+                self.post_message(Notice(severity, text))
+            time.sleep(max(0.0, period - (time.monotonic() - started)))
+
+    @on(SnapshotReady)
+    def _draw(self, message: SnapshotReady) -> None:
+        self.snapshot = message.snapshot
+        self.redraws += 1
+        for screen in reversed(self.screen_stack):
+            if isinstance(screen, ConsoleScreen):
+                try:
+                    screen.show(message.snapshot)
+                except Exception as exc:
+                    self._report(exc, "drawing")
+                break
+
+    @on(Notice)
+    def _notice(self, message: Notice) -> None:
+        sev = (
+            message.severity
+            if message.severity in ("information", "warning", "error")
+            else "information"
+        )
+        self.notify(message.text, severity=sev, timeout=8 if sev == "error" else 5)  # type: ignore[arg-type]
+
+    def _report(self, exc: BaseException, what: str) -> None:
+        if isinstance(exc, CoaxgcsError):
+            self.notify(str(exc), severity="error", timeout=8)
+            log.warning("%s: %s", what, exc)
+        else:
+            self.notify(
+                f"{what}: internal error {type(exc).__name__}: {exc} (see the log file)",
+                severity="error",
+                timeout=10,
+            )
+            log.exception("%s failed", what)
+
+    def _safely(self, what: str, fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except Exception as exc:
+            self._report(exc, what)
+            return None
+
+    def _confirm(self, question: str, detail: str, then: Callable[[], object]) -> None:
+        def answered(yes: bool | None) -> None:
+            if yes:
+                self._safely(question, then)
+
+        self.push_screen(ConfirmScreen(question, detail), answered)
+
+    # ------------------------------------------------------------------ actions
+
+    def action_abort(self) -> None:
+        """Abort: from every screen, in every state, no question asked."""
+        self._safely("abort", lambda: self.source.abort("operator abort (Ctrl+X)"))
+        self.notify("ABORT sent: card stopped, vehicle to its safe state", severity="warning")
+
+    def action_arm(self) -> None:
+        """Arm, after confirmation."""
+        self._confirm(
+            "Arm the vehicle?", "Props spin up. Ctrl+X aborts at any time.", self.source.arm
+        )
+
+    def action_disarm(self) -> None:
+        """Disarm (no question: it is the safe direction)."""
+        self._safely("disarm", self.source.disarm)
+
+    def action_hold(self) -> None:
+        """Level hold mode."""
+        self._safely("hold", lambda: self.source.set_mode("hold"))
+
+    def action_start_card(self) -> None:
+        """Start the chosen card, after confirmation; preflight runs before anything arms."""
+        card = self.snapshot.card
+        if not card.name:
+            self.notify("choose a card first (2: card screen, Enter)", severity="warning")
+            return
+        if card.running:
+            self.notify("a card is already running", severity="warning")
+            return
+        detail = (
+            f"{card.mode}, {card.end_s:.1f} s, {len(card.maneuvers)} maneuvers. Preflight "
+            "runs first; the vehicle arms only if every check passes."
+        )
+        self._confirm(f"Start card {card.name!r}?", detail, self.source.start_card)
+
+    def choose_card(self, path: Path) -> None:
+        """Load a card (errors name the file and key)."""
+        self._safely("card", lambda: self.source.choose_card(path))
+
+    def action_refresh_params(self) -> None:
+        """Download the parameter table."""
+        self._safely("parameters", self.source.refresh_params)
+
+    def upload_params(self, values: Mapping[str, float]) -> None:
+        """Upload staged values with read-back."""
+        self._safely("upload", lambda: self.source.upload_params(values))
+
+    def action_upload_gains(self) -> None:
+        """Upload the controller config's gains, after confirmation."""
+        self._confirm(
+            "Upload the controller gains?",
+            "From configs/controller.toml, verified, then switched with CTRL_REV.",
+            lambda: self.source.upload_gains(),
+        )
+
+    def save_params(self, path: str) -> None:
+        """Save the table to a file."""
+        if self._safely("save", lambda: self.source.save_params(path)) is None:
+            self.notify(f"saved {path}")
+
+    def load_params(self, path: str) -> None:
+        """Upload a file's differing values."""
+        self._safely("load", lambda: self.source.load_params(path))
+
+    def diff_params(self, path: str) -> None:
+        """Notify the differences against a file."""
+        lines = self._safely("diff", lambda: self.source.diff_params(path))
+        if lines is not None:
+            text = "\n".join(lines[:15]) + (
+                f"\n… {len(lines) - 15} more" if len(lines) > 15 else ""
+            )
+            self.notify(text or "no differences", title=f"diff {path}", timeout=15)
+
+    def action_help(self) -> None:
+        """The help screen."""
+        if not isinstance(self.screen, HelpScreen):
+            self.push_screen(HelpScreen())
+
+    def action_toggle_dark(self) -> None:
+        """Light or dark."""
+        self.theme = "textual-light" if self.current_theme.dark else "textual-dark"
+
+    def action_quit_console(self) -> None:
+        """Quit; asks first while armed or flying (quitting aborts a card)."""
+        s = self.snapshot
+        if s.vehicle.armed or s.card.running:
+            self._confirm(
+                "Quit? This aborts the card and leaves the vehicle in its safe state.",
+                "",
+                self.exit,
+            )
+        else:
+            self.exit(0)
+
+    def get_system_commands(self, screen: Screen[Any]) -> Iterable[SystemCommand]:
+        """The command palette: the console's actions next to Textual's own."""
+        yield from super().get_system_commands(screen)
+        yield SystemCommand("ABORT", "Stop the card, vehicle to its safe state", self.action_abort)
+        yield SystemCommand("Arm", "Arm the vehicle (asks first)", self.action_arm)
+        yield SystemCommand("Disarm", "Disarm the vehicle", self.action_disarm)
+        yield SystemCommand("Hold", "Level hold mode", self.action_hold)
+        yield SystemCommand(
+            "Start card", "Fly the chosen card (asks first)", self.action_start_card
+        )
+        yield SystemCommand("Refresh parameters", "Download the table", self.action_refresh_params)
+        yield SystemCommand(
+            "Upload gains", "Controller gains to the vehicle", self.action_upload_gains
+        )
+        yield SystemCommand("Help", "Keys and what abort does", self.action_help)

@@ -1,0 +1,296 @@
+"""One card flown from the console: the session's :class:`FlightRunner` on a worker thread.
+
+The flight logic is the session package's (:mod:`coaxgcs.session.runner`); this module only
+watches it for the console. :class:`ObservedSession` and :class:`ObservedLoop` subclass the
+session machine and the off-board loop to copy out, on the link thread, what the console shows
+(marks, samples for per-step numbers, the last control cycle); :class:`CardRun` gives the card
+its own MCAP log (swapped into the link runner for the duration of the card), runs the flight,
+then has replay draw Figure 9 from that log.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coaxgcs import __version__
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.recorder.writer import Recorder
+from coaxgcs.session.card import StepCard
+from coaxgcs.session.events import AttitudeSample, Mark, SessionAction, SessionEvent
+from coaxgcs.session.machine import Phase, Session
+from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop
+from coaxgcs.session.runner import FlightResult, FlightRunner, StepResult, step_results
+from coaxgcs.ui.state import CheckLine, ControllerView, StepRow
+from replay.schema import META_CARD, META_RECORDING
+
+MarkSink = Callable[[Mark], None]
+
+
+class ObservedSession(Session):
+    """The session machine, also keeping what the console shows (link thread only)."""
+
+    def __init__(self, card: StepCard, on_mark: MarkSink, on_reference: Callable[..., None]):
+        super().__init__(card)
+        self._on_mark = on_mark
+        self._on_reference = on_reference
+        self.marks: list[str] = []
+        self.samples: list[tuple[float, float, float, float]] = []
+        self.steps_ended = 0
+
+    def start(self, now_s: float) -> list[SessionAction]:
+        """See :meth:`Session.start`; marks are copied out."""
+        return self._observe(super().start(now_s))
+
+    def handle(self, event: SessionEvent) -> list[SessionAction]:
+        """See :meth:`Session.handle`; samples and marks are copied out."""
+        if isinstance(event, AttitudeSample):
+            t = self.run_time_s(event.now_s)
+            if t is not None and self.phase in (Phase.SETTLING, Phase.RUNNING):
+                a = event.angles_rad
+                self.samples.append((t, float(a[0]), float(a[1]), float(a[2])))
+                if self.card.mode == "offboard":
+                    self._on_reference(event.vehicle_time_s, self.sequence.reference_rad(t)[0])
+        return self._observe(super().handle(event))
+
+    def _observe(self, actions: list[SessionAction]) -> list[SessionAction]:
+        for a in actions:
+            if isinstance(a, Mark):
+                if a.kind.startswith("step_"):
+                    self.marks.append(a.text)
+                    if a.kind == "step_end":
+                        self.steps_ended += 1
+                self._on_mark(a)
+        return actions
+
+
+class ObservedLoop(OffboardLoop):
+    """The off-board loop, also keeping its last control cycle for the console."""
+
+    last: CycleRecord | None = None
+
+    def on_attitude(
+        self, sample: AttitudeSample, reference_rad: Any, run_time_s: float
+    ) -> tuple[ActuatorCommand | None, CycleRecord | None]:
+        """See :meth:`OffboardLoop.on_attitude`."""
+        cmd, rec = super().on_attitude(sample, reference_rad, run_time_s)
+        if rec is not None:
+            self.last = rec
+        return cmd, rec
+
+    def view(self) -> ControllerView:
+        """The loop's counters and its last cycle."""
+        c = self.counters
+        r = self.last
+        if r is None:
+            return ControllerView(True, c.cycles, c.sent, c.stale, c.fallbacks, c.guarded)
+        return ControllerView(
+            active=True,
+            cycles=c.cycles,
+            sent=c.sent,
+            stale=c.stale,
+            fallbacks=c.fallbacks,
+            guarded=c.guarded,
+            solve_time_ms=r.solve_time_s * 1e3,
+            latency_ms=r.latency_s * 1e3,
+            status=r.status if not r.reason else f"{r.status} ({r.reason})",
+            ok=r.ok,
+            d_hat_rad_s2=tuple(float(v) for v in r.d_hat_rad_s2),  # type: ignore[arg-type]
+            x_s=tuple(float(v) for v in r.x_s),
+            u_Nm=tuple(float(v) for v in r.u_Nm),  # type: ignore[arg-type]
+        )
+
+
+def step_rows(results: list[StepResult]) -> tuple[StepRow, ...]:
+    """The session's per-step results in the console's units (degrees)."""
+    deg = 180.0 / math.pi
+
+    def val(r: StepResult, name: str, scale: float = 1.0) -> float | None:
+        v = r.values.get(name)
+        return None if v is None or not math.isfinite(v) else v * scale
+
+    return tuple(
+        StepRow(
+            label=r.label,
+            start_s=r.start_s,
+            size_deg=r.size_rad * deg,
+            rise_time_s=val(r, "rise_time_s"),
+            overshoot_pct=val(r, "overshoot_pct"),
+            settling_5pct_s=val(r, "settling_5pct_s"),
+            steady_state_error_deg=val(r, "steady_state_error_rad", deg),
+            rms_error_deg=val(r, "rms_error_rad", deg),
+            note="; ".join(f"{k}: {v}" for k, v in sorted(r.reasons.items())),
+        )
+        for r in results
+    )
+
+
+class CardRun:
+    """One flight of ``card`` over ``link``, on its own thread; see the module docstring."""
+
+    def __init__(
+        self,
+        link: LinkRunner,
+        card: StepCard,
+        card_path: str,
+        *,
+        log_path: Path,
+        make_loop: Callable[[StepCard], ObservedLoop | None],
+        checks: dict[str, Callable[[], tuple[bool, str]]],
+        on_mark: MarkSink,
+        on_reference: Callable[..., None],
+        on_done: Callable[[CardRun], None],
+        figures: bool = True,
+    ) -> None:
+        self.link = link
+        self.card = card
+        self.card_path = card_path
+        self.log_path = log_path
+        self.session = ObservedSession(card, on_mark, on_reference)
+        self.loop = make_loop(card)
+        self.recorder = Recorder(log_path)
+        self._write_metadata()
+        self.runner = FlightRunner(
+            link,
+            self.session,
+            self._airframe_of(),
+            loop=self.loop,
+            recorder=self.recorder,
+            checks=checks,
+        )
+        self.result: FlightResult | None = None
+        self.error: str | None = None
+        self.figure_paths: tuple[str, ...] = ()
+        self.figure_error: str = ""
+        self._figures = figures
+        self._on_done = on_done
+        self._steps_cache: tuple[int, tuple[StepRow, ...]] = (0, ())
+        self._previous_recorder: Recorder | None = None
+        self.finished = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="card-run", daemon=True)
+
+    def _airframe_of(self) -> Any:
+        from coaxgcs.config import load_airframe
+
+        return load_airframe()
+
+    def _write_metadata(self) -> None:
+        v = self.link.vehicle
+        self.recorder.add_metadata(
+            META_RECORDING,
+            {
+                "software_version": __version__,
+                "connection": str(self.link.endpoint),
+                "vehicle_system_id": v.system_id if v else "",
+                "vehicle_component_id": v.component_id if v else "",
+                "vehicle_type": v.mav_type if v else "",
+                "vehicle_autopilot": v.autopilot if v else "",
+                "sitl": "unknown",
+                "started_unix_ns": time.time_ns(),
+                "host": socket.gethostname(),
+            },
+        )
+        c = self.card
+        self.recorder.add_metadata(
+            META_CARD,
+            {"name": c.name, "path": self.card_path, "mode": c.mode, "description": c.description},
+        )
+
+    # ------------------------------------------------------------------ control
+
+    def start(self) -> None:
+        """Swap the card's log into the link and fly (returns at once)."""
+        swapped = threading.Event()
+
+        def swap(_now: float) -> None:
+            self._previous_recorder = self.link.recorder
+            self.link.recorder = self.recorder
+            swapped.set()
+
+        self.link.call_soon(swap)
+        swapped.wait(2.0)
+        self._thread.start()
+
+    def abort(self, reason: str) -> None:
+        """Operator abort (any thread): the session goes to its safe state."""
+        self.runner.abort(reason)
+
+    def join(self, timeout_s: float) -> bool:
+        """Wait for the run (and its figures) to end."""
+        return self.finished.wait(timeout_s)
+
+    # ------------------------------------------------------------------ views (any thread)
+
+    @property
+    def phase(self) -> str:
+        """The session's phase name."""
+        return self.session.phase.value
+
+    def check_lines(self) -> tuple[CheckLine, ...]:
+        """Each preflight check with its result (None: not run yet)."""
+        done = {name: (ok, detail) for name, ok, detail in list(self.session.check_results)}
+        return tuple(
+            CheckLine(n, done[n][0], done[n][1]) if n in done else CheckLine(n, None)
+            for n in self.session.checks
+        )
+
+    def step_rows(self) -> tuple[StepRow, ...]:
+        """Results of the steps that have ended (recomputed when another one ends)."""
+        if self.result is not None:
+            return step_rows(self.result.steps)
+        ended = self.session.steps_ended
+        if ended != self._steps_cache[0]:
+            samples = np.array(list(self.session.samples)).reshape(-1, 4)
+            rows = step_results(self.session, samples)
+            # step_results lists every step maneuver; keep the ones already over.
+            t_now = samples[-1, 0] if len(samples) else 0.0
+            over = [r for r, m in zip(rows, self._step_maneuvers(), strict=False) if m <= t_now]
+            self._steps_cache = (ended, step_rows(over))
+        return self._steps_cache[1]
+
+    def _step_maneuvers(self) -> list[float]:
+        return [m.end_s for m in self.session.sequence.maneuvers if m.kind == "step"]
+
+    # ------------------------------------------------------------------ worker thread
+
+    def _run(self) -> None:
+        try:
+            self.result = self.runner.run()
+        except Exception as exc:  # shown as a notification; the traceback goes to the log
+            self.error = f"{type(exc).__name__}: {exc}"
+            self.runner.abort("console error")
+        finally:
+            restored = threading.Event()
+
+            def restore(_now: float) -> None:
+                self.link.recorder = self._previous_recorder
+                restored.set()
+
+            self.link.call_soon(restore)
+            restored.wait(2.0)
+            try:
+                self.recorder.close()
+            except Exception as exc:
+                self.error = self.error or f"log: {exc}"
+        if self._figures and self.result is not None and self.session.armed_at_s is not None:
+            self._draw_figures()
+        self.finished.set()
+        self._on_done(self)
+
+    def _draw_figures(self) -> None:
+        try:
+            from replay.figures import write_figure9
+            from replay.mcap_log import load_mcap
+
+            log = load_mcap(self.log_path)
+            paths = write_figure9(log, self.log_path.parent, formats=("png", "svg"))
+            self.figure_paths = tuple(str(p) for p in paths)
+        except Exception as exc:  # replay's own errors name the file; keep the card's result
+            self.figure_error = f"Figure 9 not drawn: {type(exc).__name__}: {exc}"

@@ -1,0 +1,618 @@
+"""The console's headless core: owns the link, the recorder, the SITL and the card runs.
+
+:class:`Engine` starts (optionally) the built-in SITL, the :class:`LinkRunner` (its own thread),
+the :class:`Recorder` (its own thread) and, for a card, a :class:`CardRun` (its own thread).
+The UI calls :meth:`Engine.snapshot` from a worker thread to get an immutable
+:class:`~coaxgcs.ui.state.Snapshot` and calls the command methods, which never block: the slow
+ones (parameter traffic, gain upload) run on the engine's job thread and report through the
+event log and :attr:`Engine.notices`. Nothing here imports textual, so the same engine runs
+under the benchmark without a UI.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import queue
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from coaxgcs.errors import CoaxgcsError, FlightTestError, LinkError
+from coaxgcs.link import signing
+from coaxgcs.link.codec import mavlink
+from coaxgcs.link.events import LinkLost, LinkRegained, StatusText, VehicleFound
+from coaxgcs.link.protocol import LinkConfig
+from coaxgcs.link.runner import LinkRunner, event_record
+from coaxgcs.recorder.writer import Recorder
+from coaxgcs.session.card import StepCard, load_card
+from coaxgcs.session.events import Mark
+from coaxgcs.session.runner import MODE_IDS
+from coaxgcs.session.timeline import StepSequence
+from coaxgcs.ui.card_run import CardRun, ObservedLoop
+from coaxgcs.ui.params_model import ParamModel
+from coaxgcs.ui.state import (
+    CardView,
+    CheckLine,
+    ControllerView,
+    EventLine,
+    LinkView,
+    RecordingView,
+    Snapshot,
+)
+from coaxgcs.ui.telemetry import TelemetryStore
+
+log = logging.getLogger("coaxgcs.ui")
+
+CARD_DIR = Path(__file__).resolve().parents[2] / "configs" / "cards"
+MAX_EVENTS = 500
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    """How the console connects and records."""
+
+    connect: str | None = None  # None: start the built-in SITL on a free loopback port
+    card_path: Path | None = None
+    signing_key_path: Path | None = None
+    log_dir: Path = Path("logs")
+    telemetry_hz: float = 100.0
+    link_timeout_s: float = 3.0
+    sitl_speedup: float = 1.0
+    #: Abort outside a card: "disarm" (hold, then disarm) or "hold". None: disarm on the
+    #: built-in SITL, hold on a real vehicle (which may be in the air).
+    abort_action: str | None = None
+    figures: bool = True
+    plot_window_s: float = 10.0
+
+
+def _enum_name(enum: str, value: int | None) -> str:
+    if value is None:
+        return "-"
+    entry = mavlink.enums[enum].get(value)
+    if entry is None:
+        return str(value)
+    name: str = entry.name
+    return name.removeprefix(enum + "_")
+
+
+class Engine:
+    """The console's core; see the module docstring. Call :meth:`start`, then :meth:`close`."""
+
+    def __init__(self, options: EngineOptions) -> None:
+        self.options = options
+        self.telemetry = TelemetryStore(options.plot_window_s)
+        self.sitl: Any = None
+        self.link: LinkRunner | None = None
+        self.recorder: Recorder | None = None
+        self.card: StepCard | None = None
+        self.card_path = ""
+        self.card_error = ""
+        self.run: CardRun | None = None
+        self.params = ParamModel()
+        self.notices: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()  # (severity, text)
+        self._events: deque[EventLine] = deque(maxlen=MAX_EVENTS)
+        self._events_lock = threading.Lock()
+        self._link_events: queue.SimpleQueue[tuple[int, Any]] | None = None
+        self._jobs = ThreadPoolExecutor(max_workers=1, thread_name_prefix="console-job")
+        self._busy = ""
+        self._seq = 0
+        self._outages = 0
+        self._link_state = "starting"
+        self._signing = "off"
+        self._connection = options.connect or "built-in SITL"
+        self._closed = False
+        self._last_controller = ControllerView()
+        self._last_card_view: CardView | None = None
+        self._pending_notices: list[tuple[str, str]] = []
+        self._timelines: dict[int, Any] = {}
+        if options.card_path is not None:
+            self.choose_card(options.card_path)
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self) -> Engine:
+        """Start the SITL (without ``connect``), the recorder and the link (non-blocking)."""
+        opts = self.options
+        key = None
+        if opts.signing_key_path is not None:
+            key = signing.load_key(opts.signing_key_path)
+            self._signing = f"on ({opts.signing_key_path.name})"
+        connect = opts.connect
+        if connect is None:
+            from coaxgcs.sitl.launcher import SitlProcess
+
+            self.event("console", "starting the built-in SITL on a free loopback port")
+            self.sitl = SitlProcess(
+                "udpin:127.0.0.1:0",
+                speedup=opts.sitl_speedup,
+                signing_key=opts.signing_key_path,
+            ).start()
+            connect = self.sitl.gcs_link
+            self._connection = f"{connect} (built-in SITL)"
+        try:
+            opts.log_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise LinkError(
+                f"{opts.log_dir}: cannot create the log folder: {exc.strerror}"
+            ) from None
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.recorder = Recorder(opts.log_dir / f"console-{stamp}.mcap")
+        intervals = {
+            "ATTITUDE": opts.telemetry_hz,
+            "SERVO_OUTPUT_RAW": opts.telemetry_hz,
+            "ATTITUDE_TARGET": min(opts.telemetry_hz, 50.0),
+        }
+        cfg = LinkConfig(link_timeout_s=opts.link_timeout_s, intervals_hz=intervals)
+        sitl_meta = {"sitl": "true"} if self.sitl is not None else {}
+        self.link = LinkRunner(
+            connect, link_config=cfg, signing_key=key, recorder=self.recorder, metadata=sitl_meta
+        )
+        self.link.add_listener(self.telemetry.on_message)
+        self.link.add_listener(self._on_ack)
+        self._link_events = self.link.subscribe()
+        self.link.start()
+        self._link_state = "connecting"
+        self.event("console", f"connecting to {connect}; recording to {self.recorder.path}")
+        return self
+
+    def close(self) -> None:
+        """Abort any card, stop the link, finish the log, stop the SITL."""
+        if self._closed:
+            return
+        self._closed = True
+        if self.run is not None and not self.run.finished.is_set():
+            self.run.abort("console closed")
+            self.run.join(10.0)
+        self._jobs.shutdown(wait=False, cancel_futures=True)
+        if self.link is not None:
+            self.link.close()
+        if self.recorder is not None:
+            with contextlib.suppress(CoaxgcsError):
+                self.recorder.close()
+        if self.sitl is not None:
+            self.sitl.stop()
+
+    # ------------------------------------------------------------------ events and notices
+
+    def event(self, kind: str, text: str, severity: int = 6) -> None:
+        """Add a line to the event log (any thread)."""
+        with self._events_lock:
+            self._events.append(EventLine(time.time(), kind, text, severity))
+
+    def notify(self, text: str, severity: str = "information") -> None:
+        """A notification for the UI (``information``, ``warning`` or ``error``)."""
+        self.notices.put((severity, text))
+        if severity == "error":
+            log.error(text)
+
+    def _on_ack(self, msg: Any, _ground_ns: int) -> None:
+        if msg.get_type() != "COMMAND_ACK":
+            return
+        cmd = _enum_name("MAV_CMD", int(msg.command))
+        result = _enum_name("MAV_RESULT", int(msg.result))
+        ok = msg.result == mavlink.MAV_RESULT_ACCEPTED
+        self.event("ack", f"{cmd}: {result}", 6 if ok else 4)
+
+    def _on_mark(self, mark: Mark) -> None:
+        self.event(mark.kind, mark.text, mark.severity)
+
+    def _drain_link_events(self) -> None:
+        q = self._link_events
+        if q is None:
+            return
+        while True:
+            try:
+                ground_ns, ev = q.get_nowait()
+            except queue.Empty:
+                return
+            if isinstance(ev, VehicleFound):
+                self._link_state = "up"
+            elif isinstance(ev, LinkLost):
+                self._link_state = "lost"
+                self._outages += 1
+                self.notify(f"LINK LOST: no heartbeat for {ev.silence_s:.1f} s", "error")
+            elif isinstance(ev, LinkRegained):
+                self._link_state = "up"
+                self.notify(f"link back after {ev.outage_s:.1f} s", "information")
+            rec = event_record(ev)
+            if rec is not None:
+                kind = "statustext" if isinstance(ev, StatusText) else rec["kind"]
+                with self._events_lock:
+                    self._events.append(
+                        EventLine(ground_ns / 1e9, kind, rec["text"], int(rec["severity"]))
+                    )
+
+    # ------------------------------------------------------------------ commands (non-blocking)
+
+    def _require_link(self) -> LinkRunner:
+        if self.link is None or self.link.vehicle is None:
+            raise LinkError("no vehicle yet: the link has not heard a heartbeat")
+        return self.link
+
+    def arm(self) -> None:
+        """Arm in the current mode (the UI asked the operator first)."""
+        if self.run is not None and self.run.session.phase.value not in ("idle", "done"):
+            raise FlightTestError("a card is running: it arms by itself")
+        self._require_link().command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        self.event("command", "arm requested")
+
+    def disarm(self) -> None:
+        """Disarm."""
+        self._require_link().command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
+        self.event("command", "disarm requested")
+
+    def set_mode(self, mode: str) -> None:
+        """Switch to a contract mode by name (``neutral``, ``onboard``, ``offboard``, ``hold``)."""
+        if mode not in MODE_IDS:
+            raise FlightTestError(f"unknown mode {mode!r}; expected one of {', '.join(MODE_IDS)}")
+        self._require_link().command_long(
+            mavlink.MAV_CMD_DO_SET_MODE,
+            float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+            float(MODE_IDS[mode]),
+        )
+        self.event("command", f"mode {mode} requested")
+
+    def abort(self, reason: str = "operator abort (console)") -> None:
+        """Stop the card and off-board commands and put the vehicle in its safe state.
+
+        Never raises: an abort must always do as much as it can.
+        """
+        self.event("abort", reason, 2)
+        run = self.run
+        flying = run is not None and run.session.phase.value in (
+            "arming",
+            "settling",
+            "running",
+            "safing",
+        )
+        if run is not None and not run.finished.is_set():
+            run.abort(reason)
+        if flying or self.link is None or self.link.vehicle is None:
+            return  # the session's safing does it (and a vehicle we never heard cannot be told)
+        try:
+            self.set_mode("hold")
+            action = self.options.abort_action or ("disarm" if self.sitl is not None else "hold")
+            if action == "disarm" and self.telemetry.vehicle.armed:
+                self.disarm()
+        except CoaxgcsError as exc:
+            self.notify(f"abort: {exc}", "error")
+
+    # ------------------------------------------------------------------ cards
+
+    def card_files(self) -> list[Path]:
+        """The cards in ``configs/cards/``."""
+        return sorted(CARD_DIR.glob("*.toml"))
+
+    def choose_card(self, path: Path | str) -> StepCard:
+        """Load and validate a card (:class:`ConfigError` naming file and key if bad)."""
+        try:
+            card = load_card(path)
+        except CoaxgcsError as exc:
+            self.card_error = str(exc)
+            raise
+        self.card, self.card_path, self.card_error = card, str(path), ""
+        self._last_card_view = None
+        self.event("card", f"card {card.name!r} chosen ({path})")
+        return card
+
+    def start_card(self) -> None:
+        """Fly the chosen card (the UI asked the operator first); preflight runs first."""
+        if self.card is None:
+            raise FlightTestError("choose a card first")
+        if self.run is not None and not self.run.finished.is_set():
+            raise FlightTestError("a card is already running")
+        link = self._require_link()
+        if not link.link_up:
+            raise FlightTestError("the link is down: not starting")
+        card = self.card
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        log_path = self.options.log_dir / f"{card.name}-{stamp}.mcap"
+        self.telemetry.external_reference = card.mode == "offboard"
+        self.run = CardRun(
+            link,
+            card,
+            self.card_path,
+            log_path=log_path,
+            make_loop=self._make_loop,
+            checks=self._checks(link, card),
+            on_mark=self._on_mark,
+            on_reference=self.telemetry.add_reference,
+            on_done=self._card_done,
+            figures=self.options.figures,
+        )
+        self._last_card_view = None
+        self.run.start()
+        self.event("card", f"card {card.name!r} started; log {log_path}")
+
+    def _make_loop(self, card: StepCard) -> ObservedLoop | None:
+        if card.mode != "offboard":
+            return None
+        from coaxgcs.config import load_airframe, load_controller
+        from coaxgcs.session.offboard import offboard_controller
+
+        airframe = load_airframe()
+        controller = offboard_controller(airframe, load_controller())
+        return ObservedLoop(
+            controller,
+            airframe,
+            telemetry_period_s=1.0 / card.telemetry_rate_hz,
+            clock=time.monotonic,
+        )
+
+    def _checks(
+        self, link: LinkRunner, card: StepCard
+    ) -> dict[str, Callable[[], tuple[bool, str]]]:
+        from coaxgcs.config import load_airframe, load_controller
+        from coaxgcs.params.gains import upload_gains
+        from coaxgcs.session.checks import set_disturbance, verify_parameters
+
+        airframe = load_airframe()
+        controller = load_controller()
+        period = controller.sample_time_s
+
+        def gains() -> tuple[bool, str]:
+            report = upload_gains(link, controller, airframe)
+            return report.ok, report.summary()
+
+        return {
+            "parameters_verified": lambda: verify_parameters(link, airframe, card, period),
+            "gains_uploaded": gains,
+            "disturbance_set": lambda: set_disturbance(link, card.disturbance),
+        }
+
+    def _card_done(self, run: CardRun) -> None:
+        self.telemetry.external_reference = False
+        if run.error:
+            self.notify(f"card: {run.error}", "error")
+        res = run.result
+        if res is not None:
+            sev = "information" if res.outcome == "completed" else "warning"
+            self.notify(f"card {run.card.name!r}: {res.outcome}: {res.reason}", sev)
+        if run.figure_error:
+            self.notify(run.figure_error, "warning")
+        for p in run.figure_paths:
+            self.event("figure", f"Figure 9: {p}")
+
+    # ------------------------------------------------------------------ parameters (jobs)
+
+    def _job(self, what: str, fn: Callable[[], Any]) -> Future[Any]:
+        def wrapped() -> Any:
+            self._busy = what
+            try:
+                return fn()
+            except CoaxgcsError as exc:
+                self.notify(f"{what}: {exc}", "error")
+                return None
+            except Exception as exc:  # a bug: say it, keep the console alive, log the trace
+                log.exception("%s failed", what)
+                self.notify(f"{what}: internal error {type(exc).__name__}: {exc}", "error")
+                return None
+            finally:
+                self._busy = ""
+
+        return self._jobs.submit(wrapped)
+
+    def refresh_params(self) -> Future[Any]:
+        """Download the whole parameter table (job)."""
+
+        def run() -> None:
+            link = self._require_link()
+            self.params.begin_download()
+            done = link.pull_params(timeout_s=60.0, progress=self.params.progress)
+            self.params.downloaded(done, sitl=self.sitl is not None)
+            missing = f", {len(done.missing)} missing" if done.missing else ""
+            self.event("params", f"{len(done.values)} parameters downloaded{missing}")
+
+        return self._job("parameter download", run)
+
+    def upload_params(self, values: Mapping[str, float]) -> Future[Any]:
+        """Range-check, then set with read-back; the result per parameter in the snapshot."""
+
+        def run() -> None:
+            link = self._require_link()
+            allowed, refused = self.params.check(values)
+            results = link.set_params(allowed, timeout_s=30.0) if allowed else {}
+            rows = self.params.record_results(refused, results)
+            bad = [r for r in rows if not r.ok]
+            for r in rows:
+                self.event("param_set", f"{r.name}: {r.reason}", 6 if r.ok else 4)
+            if bad:
+                self.notify(
+                    f"{len(bad)} of {len(rows)} parameters not set: {bad[0].reason}", "warning"
+                )
+            else:
+                self.notify(f"{len(rows)} parameters set and verified")
+
+        return self._job("parameter upload", run)
+
+    def upload_gains(self) -> Future[Any]:
+        """Upload the controller config's gains to the vehicle and switch (job)."""
+
+        def run() -> None:
+            from coaxgcs.config import load_airframe, load_controller
+            from coaxgcs.params.gains import upload_gains
+
+            report = upload_gains(self._require_link(), load_controller(), load_airframe())
+            self.params.record_results([], report.results)
+            self.event("gains", report.summary(), 6 if report.ok else 4)
+            self.notify(report.summary(), "information" if report.ok else "warning")
+
+        return self._job("gain upload", run)
+
+    def save_params(self, path: Path | str) -> None:
+        """Write the downloaded table to a ``.parm`` file."""
+        from coaxgcs.params import parmfile
+
+        values = self.params.values()
+        if not values:
+            raise FlightTestError("no parameters downloaded yet")
+        parmfile.save(path, values, header=f"coaxgcs console, {self._connection}")
+        self.event("params", f"{len(values)} parameters saved to {path}")
+
+    def diff_params(self, path: Path | str) -> list[str]:
+        """The differences from the vehicle's table to a ``.parm`` file, one per line."""
+        from coaxgcs.params import parmfile
+
+        return parmfile.diff(self.params.values(), parmfile.load(path)).lines()
+
+    def load_params(self, path: Path | str) -> Future[Any]:
+        """Upload every value of a ``.parm`` file that differs from the vehicle (job)."""
+        from coaxgcs.params import parmfile
+
+        d = parmfile.diff(self.params.values(), parmfile.load(path))
+        wanted = {k: new for k, (_old, new) in d.changed.items()}
+        wanted.update(d.added)
+        self.event("params", f"{path}: {len(wanted)} values differ from the vehicle")
+        return self.upload_params(wanted)
+
+    # ------------------------------------------------------------------ snapshot (any thread)
+
+    def snapshot(self) -> Snapshot:
+        """Everything the console shows now (cheap: copies, no I/O)."""
+        self._drain_link_events()
+        while True:
+            try:
+                sev, text = self.notices.get_nowait()
+            except queue.Empty:
+                break
+            self._pending_notices.append((sev, text))
+        self._seq += 1
+        with self._events_lock:
+            # Marks arrive at once, link events when drained: order by time for the log.
+            events = tuple(sorted(self._events, key=lambda e: e.unix_s))
+        rec = self.recorder
+        recording = RecordingView()
+        source = (
+            self.run.recorder if self.run is not None and not self.run.finished.is_set() else rec
+        )
+        if source is not None:
+            st = source.stats()
+            recording = RecordingView(
+                str(source.path), st.bytes_written, st.written, st.dropped, st.queued
+            )
+        return Snapshot(
+            seq=self._seq,
+            link=self._link_view(),
+            vehicle=self.telemetry.vehicle,
+            plots=self.telemetry.window(),
+            controller=self._controller_view(),
+            card=self._card_view(),
+            params=self.params.view(),
+            recording=recording,
+            events=events,
+            busy=self._busy,
+        )
+
+    def take_notices(self) -> list[tuple[str, str]]:
+        """Notifications gathered by :meth:`snapshot` since the last call."""
+        out, self._pending_notices = self._pending_notices, []
+        return out
+
+    def _link_view(self) -> LinkView:
+        link = self.link
+        if link is None:
+            return LinkView(connection=self._connection, state="starting", signing=self._signing)
+        h = link.health()
+        v = link.vehicle
+        state = self._link_state
+        if state == "up" and not link.link_up:
+            state = "lost"
+        detail = link.last_error or ""
+        return LinkView(
+            connection=self._connection,
+            state=state,  # type: ignore[arg-type]
+            vehicle=(v.system_id, v.component_id) if v else None,
+            vehicle_type=_enum_name("MAV_TYPE", v.mav_type if v else None),
+            autopilot=_enum_name("MAV_AUTOPILOT", v.autopilot if v else None),
+            heartbeat_age_s=h.heartbeat_age_s,
+            rates_hz=dict(h.rates_hz),
+            requested_hz=dict(h.requested_hz),
+            rx_msgs_per_s=h.rx_msgs_per_s,
+            seq_lost=h.seq_lost_total,
+            loss_percent=h.seq_loss_percent,
+            bad_crc=h.bad_crc_total,
+            bad_signature=h.bad_signature_total,
+            latency_ms=None if h.latency_s is None else h.latency_s * 1e3,
+            signing=self._signing,
+            reconnects=h.reconnects_total,
+            outages=self._outages,
+            detail=detail if state != "up" else "",
+        )
+
+    def _controller_view(self) -> ControllerView:
+        run = self.run
+        if run is None or run.loop is None:
+            return self._last_controller
+        view = run.loop.view()
+        if run.finished.is_set():
+            view = replace(view, active=False)
+        self._last_controller = view
+        return view
+
+    def _card_view(self) -> CardView:
+        card = self.card
+        run = self.run
+        if run is not None and (card is None or run.card is card):
+            res = run.result
+            return CardView(
+                path=run.card_path,
+                name=run.card.name,
+                description=run.card.description,
+                mode=run.card.mode,
+                phase=run.phase,
+                run_time_s=run.session.run_time_s(time.monotonic())
+                if run.session.armed_at_s is not None and run.phase != "done"
+                else (run.session.sequence.end_s if res and res.outcome == "completed" else None),
+                end_s=run.session.sequence.end_s,
+                checks=run.check_lines(),
+                marks=tuple(run.session.marks[-12:]),
+                steps=run.step_rows(),
+                outcome=run.session.outcome,
+                reason=run.session.reason,
+                timeline=self._timeline(run.card),
+                maneuvers=self._maneuvers(run.card),
+                log_path=str(run.log_path),
+                figure_paths=run.figure_paths,
+            )
+        if card is None:
+            return CardView(reason=self.card_error)
+        if self._last_card_view is None:
+            from coaxgcs.session.machine import preflight_checks
+
+            self._last_card_view = CardView(
+                path=self.card_path,
+                name=card.name,
+                description=card.description,
+                mode=card.mode,
+                end_s=StepSequence(card).end_s,
+                checks=tuple(CheckLine(n, None) for n in preflight_checks(card)),
+                timeline=self._timeline(card),
+                maneuvers=self._maneuvers(card),
+            )
+        return self._last_card_view
+
+    def _timeline(self, card: StepCard) -> Any:
+        import numpy as np
+
+        key = id(card)
+        if key not in self._timelines:
+            seq = StepSequence(card)
+            t = np.linspace(0.0, max(seq.end_s, 0.1), 400)
+            self._timelines[key] = np.column_stack([t, np.degrees(seq.sample(t)[:, 0])])
+        return self._timelines[key]
+
+    @staticmethod
+    def _maneuvers(card: StepCard) -> tuple[str, ...]:
+        seq = StepSequence(card)
+        return tuple(
+            f"{m.start_s:6.2f}-{m.end_s:6.2f} s  {m.label}  "
+            f"{math.degrees(m.from_rad):+.1f} -> {math.degrees(m.to_rad):+.1f} deg"
+            for m in seq.maneuvers
+        )

@@ -1,0 +1,1 @@
+"""The console's screens: flight, card, parameters, log, and the modal dialogs."""

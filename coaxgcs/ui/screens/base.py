@@ -1,0 +1,46 @@
+"""What every console screen has: the status bar with the abort key, the link banner, the footer."""
+
+from __future__ import annotations
+
+from textual.app import ComposeResult
+from textual.screen import Screen
+from textual.widgets import Footer
+
+from coaxgcs.ui.state import Snapshot
+from coaxgcs.ui.widgets.status import LinkBanner, StatusBar
+
+
+class ConsoleScreen(Screen[None]):
+    """A screen drawn from snapshots: subclasses compose :meth:`body` and draw :meth:`show_body`."""
+
+    NAME = "screen"
+
+    def compose(self) -> ComposeResult:
+        """Status bar, banner, the body, the footer."""
+        self.status_bar = StatusBar(self.NAME)
+        self.banner = LinkBanner()
+        yield self.status_bar
+        yield self.banner
+        yield from self.body()
+        yield Footer()
+
+    def body(self) -> ComposeResult:
+        """The screen's own widgets."""
+        yield from ()
+
+    def show(self, s: Snapshot) -> None:
+        """Draw ``s`` (called by the app for each snapshot while this screen is shown)."""
+        if not self.is_mounted:
+            return
+        self.status_bar.show(s)
+        self.banner.show(s)
+        self.show_body(s)
+
+    def show_body(self, s: Snapshot) -> None:
+        """Draw the screen's own widgets from ``s``."""
+
+    def on_screen_resume(self) -> None:
+        """Draw the latest snapshot at once when the screen comes back."""
+        snap = getattr(self.app, "snapshot", None)
+        if isinstance(snap, Snapshot):
+            self.show(snap)

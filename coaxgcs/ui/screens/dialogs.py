@@ -1,0 +1,124 @@
+"""Modal dialogs: confirmation, a validated text prompt, and the help screen."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import ClassVar
+
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.screen import ModalScreen
+from textual.widgets import Button, Input, Label, Static
+
+
+class ConfirmScreen(ModalScreen[bool]):
+    """Ask yes or no; ``y`` confirms, ``n`` or Escape refuses."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("y", "answer(True)", "Yes"),
+        Binding("n,escape", "answer(False)", "No"),
+    ]
+
+    def __init__(self, question: str, detail: str = "") -> None:
+        super().__init__()
+        self.question = question
+        self.detail = detail
+
+    def compose(self) -> ComposeResult:
+        """The question, the detail, two buttons."""
+        with Vertical(id="dialog"):
+            yield Label(self.question, id="question")
+            if self.detail:
+                yield Static(self.detail, id="detail")
+            with Horizontal(id="buttons"):
+                yield Button("Yes (y)", variant="error", id="yes")
+                yield Button("No (n)", variant="primary", id="no")
+
+    def on_mount(self) -> None:
+        """Focus No: Enter alone never confirms."""
+        self.query_one("#no", Button).focus()
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        """Yes or No."""
+        self.dismiss(event.button.id == "yes")
+
+    def action_answer(self, yes: bool) -> None:
+        """The key's answer."""
+        self.dismiss(yes)
+
+
+class PromptScreen(ModalScreen[str | None]):
+    """Ask for a value; ``check`` returns why it is refused (None: accepted). Escape cancels."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("escape", "cancel", "Cancel")]
+
+    def __init__(
+        self, question: str, value: str = "", check: Callable[[str], str | None] | None = None
+    ) -> None:
+        super().__init__()
+        self.question = question
+        self.value = value
+        self.check = check
+
+    def compose(self) -> ComposeResult:
+        """The question, the input, the error line."""
+        with Vertical(id="dialog"):
+            yield Label(self.question, id="question")
+            yield Input(self.value, id="answer")
+            yield Static("", id="error")
+
+    def on_mount(self) -> None:
+        """Focus the input."""
+        self.query_one(Input).focus()
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        """Check and return the value, or say why not and stay."""
+        why = self.check(event.value) if self.check is not None else None
+        if why:
+            self.query_one("#error", Static).update(f"[b red]refused:[/] {why}")
+            return
+        self.dismiss(event.value)
+
+    def action_cancel(self) -> None:
+        """No value."""
+        self.dismiss(None)
+
+
+HELP = """\
+[b]coaxgcs flight-test console[/b]
+
+[b]Ctrl+X[/b]  ABORT: works on every screen and in every state. Stops the card and
+        off-board commands and puts the vehicle in its safe state (level HOLD,
+        then disarm on the SITL or as the card says).
+
+[b]Screens[/b]  1 flight · 2 card · 3 parameters · 4 log
+[b]Vehicle[/b]  A arm (asks) · D disarm · H hold mode
+[b]Card[/b]     Enter choose · S start (asks; preflight must pass, else it says why)
+[b]Params[/b]   / search · E edit (range-checked) · U upload staged edits with read-back
+         R refresh · G upload gains · W save .parm · L load .parm · F diff with a file
+[b]Other[/b]    Ctrl+P command palette · Ctrl+T light/dark · ? help · Q quit
+
+Errors are shown as notifications and written to the console log file.
+Times are UTC, plots use the vehicle's own clock.
+"""
+
+
+class HelpScreen(ModalScreen[None]):
+    """The key bindings and what the abort does."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("escape,q,question_mark,f1", "close", "Close")]
+
+    def compose(self) -> ComposeResult:
+        """The help text."""
+        with Vertical(id="dialog"):
+            yield Static(HELP, id="help-text")
+            yield Button("Close (Esc)", id="close")
+
+    def on_button_pressed(self, _event: Button.Pressed) -> None:
+        """Close."""
+        self.dismiss(None)
+
+    def action_close(self) -> None:
+        """Close."""
+        self.dismiss(None)

@@ -1,0 +1,184 @@
+"""The parameter screen: search, edit with range checks, upload with read-back, files, gains."""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.widgets import DataTable, Input, Static
+
+from coaxgcs.params.parmfile import format_value
+from coaxgcs.ui.params_model import problem
+from coaxgcs.ui.screens.base import ConsoleScreen
+from coaxgcs.ui.screens.dialogs import PromptScreen
+from coaxgcs.ui.state import ParamResult, ParamRow, ParamsView, Snapshot
+
+
+def _range(r: ParamRow) -> str:
+    if math.isinf(r.lo) and math.isinf(r.hi):
+        return "-"
+    return f"[{r.lo:g}, {r.hi:g}]"
+
+
+def results_text(v: ParamsView, staged: dict[str, float]) -> Text:
+    """Download state, staged edits, and the last upload's result per parameter."""
+    t = Text(no_wrap=True, overflow="ellipsis")
+    if v.downloading:
+        t.append(f"downloading {v.received}/{v.total or '?'}\n", style="yellow")
+    elif not v.rows:
+        t.append("no parameters yet: R downloads the table\n", style="dim")
+    else:
+        t.append(f"{len(v.rows)} parameters  ")
+    if staged:
+        t.append(
+            "staged: " + ", ".join(f"{k}={format_value(x)}" for k, x in staged.items()),
+            style="bold yellow",
+        )
+        t.append("  (U uploads)")
+    for r in v.results[-6:]:
+        t.append("\n")
+        t.append(" ✔ " if r.ok else " ✘ ", style="green" if r.ok else "bold red")
+        t.append(f"{r.name} = {format_value(r.requested)} ")
+        got = "-" if r.actual is None else format_value(r.actual)
+        t.append(f"read back {got}: {r.reason}", style="" if r.ok else "red")
+    return t
+
+
+class ParamsScreen(ConsoleScreen):
+    """The vehicle's parameter table."""
+
+    NAME = "parameters"
+    AUTO_FOCUS = "#param-table"
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("slash", "search", "Search"),
+        Binding("e", "edit", "Edit"),
+        Binding("u", "upload", "Upload"),
+        Binding("r", "app.refresh_params", "Refresh"),
+        Binding("g", "app.upload_gains", "Gains"),
+        Binding("w", "save", "Save"),
+        Binding("l", "load", "Load"),
+        Binding("f", "diff", "Diff"),
+    ]
+
+    def body(self) -> ComposeResult:
+        """Search box, table, results."""
+        self.search = Input(placeholder="search parameters (/)", id="param-search")
+        self.table: DataTable[str] = DataTable(
+            id="param-table", cursor_type="row", zebra_stripes=True
+        )
+        self.results = Static("", id="param-results")
+        yield self.search
+        yield self.table
+        yield self.results
+
+    def on_mount(self) -> None:
+        """Columns; nothing staged."""
+        self.table.add_columns("name", "value", "range", "meaning")
+        self.staged: dict[str, float] = {}
+        self._key: tuple[object, ...] = ()
+        self._view = ParamsView()
+
+    def on_input_submitted(self, _event: Input.Submitted) -> None:
+        """Enter in the search box goes back to the table."""
+        self.table.focus()
+
+    def on_input_changed(self, _event: Input.Changed) -> None:
+        """Filter the table as the operator types."""
+        self._key = ()
+        self._draw(self._view)
+
+    def show_body(self, s: Snapshot) -> None:
+        """Redraw when the table, the filter or the staged edits changed."""
+        self._view = s.params
+        self._draw(s.params)
+
+    def _draw(self, v: ParamsView) -> None:
+        key = (v.generation, v.received, self.search.value, tuple(self.staged.items()))
+        if key == self._key:
+            return
+        self._key = key
+        needle = self.search.value.strip().upper()
+        rows = [r for r in v.rows if needle in r.name or needle.lower() in r.doc.lower()]
+        cursor = self.table.cursor_row
+        self.table.clear()
+        for r in rows:
+            value = format_value(r.value)
+            if r.name in self.staged:
+                value = f"{value} → {format_value(self.staged[r.name])}"
+            self.table.add_row(r.name, value, _range(r), r.doc, key=r.name)
+        if rows:
+            self.table.move_cursor(row=min(cursor, len(rows) - 1))
+        self.results.update(results_text(v, self.staged))
+
+    def _current(self) -> ParamRow | None:
+        if self.table.row_count == 0:
+            return None
+        name = self.table.coordinate_to_cell_key(self.table.cursor_coordinate).row_key.value
+        return next((r for r in self._view.rows if r.name == name), None)
+
+    def action_search(self) -> None:
+        """Focus the search box."""
+        self.search.focus()
+
+    def action_edit(self) -> None:
+        """Edit the selected parameter; the value is range-checked before it is staged."""
+        row = self._current()
+        if row is None:
+            self.app.notify("no parameter selected (R downloads the table)", severity="warning")
+            return
+
+        def check(text: str) -> str | None:
+            try:
+                value = float(text)
+            except ValueError:
+                return f"{text!r} is not a number"
+            return problem(row, value)
+
+        def staged(text: str | None) -> None:
+            if text is not None:
+                self.staged[row.name] = float(text)
+                self._draw(self._view)
+
+        rng = "" if _range(row) == "-" else f" range {_range(row)}"
+        self.app.push_screen(
+            PromptScreen(
+                f"{row.name}{rng} (now {format_value(row.value)})", format_value(row.value), check
+            ),
+            staged,
+        )
+
+    def action_upload(self) -> None:
+        """Upload the staged edits with read-back (results appear below the table)."""
+        if not self.staged:
+            self.app.notify("nothing staged: E edits a parameter", severity="warning")
+            return
+        values, self.staged = dict(self.staged), {}
+        self.app.upload_params(values)  # type: ignore[attr-defined]
+        self._key = ()
+
+    def _ask_path(self, question: str, then: str) -> None:
+        def done(path: str | None) -> None:
+            if path:
+                getattr(self.app, then)(path)
+
+        self.app.push_screen(PromptScreen(question, "params.parm"), done)
+
+    def action_save(self) -> None:
+        """Save the table to a .parm file."""
+        self._ask_path("Save parameters to file:", "save_params")
+
+    def action_load(self) -> None:
+        """Upload the values of a .parm file that differ from the vehicle."""
+        self._ask_path("Load and upload parameters from file:", "load_params")
+
+    def action_diff(self) -> None:
+        """Show the differences against a .parm file."""
+        self._ask_path("Diff the vehicle against file:", "diff_params")
+
+
+def result_line(r: ParamResult) -> str:
+    """One result as plain text (for notifications)."""
+    return f"{r.name}: {'verified' if r.ok else r.reason}"

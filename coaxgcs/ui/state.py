@@ -1,0 +1,192 @@
+"""The immutable snapshots the engine hands the UI: everything a screen renders, nothing live.
+
+Widgets render one :class:`Snapshot`; they never reach into the link, the recorder or the
+session. Tests build snapshots by hand (see ``tests/coaxgcs/ui/fixtures.py``) to draw the
+screens with fixed data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from coaxgcs.ui.telemetry import FloatArray, PlotWindow, VehicleView
+
+LinkState = Literal["starting", "connecting", "up", "lost"]
+
+
+@dataclass(frozen=True)
+class LinkView:
+    """The link as the console shows it."""
+
+    connection: str = "-"
+    state: LinkState = "starting"
+    vehicle: tuple[int, int] | None = None
+    vehicle_type: str = "-"
+    autopilot: str = "-"
+    heartbeat_age_s: float | None = None
+    rates_hz: dict[str, float] = field(default_factory=dict)
+    requested_hz: dict[str, float] = field(default_factory=dict)
+    rx_msgs_per_s: float = 0.0
+    seq_lost: int = 0
+    loss_percent: float = 0.0
+    bad_crc: int = 0
+    bad_signature: int = 0
+    latency_ms: float | None = None
+    signing: str = "off"
+    reconnects: int = 0
+    outages: int = 0
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class ControllerView:
+    """The off-board loop (only while an off-board card runs)."""
+
+    active: bool = False
+    cycles: int = 0
+    sent: int = 0
+    stale: int = 0
+    fallbacks: int = 0
+    guarded: int = 0
+    solve_time_ms: float | None = None
+    latency_ms: float | None = None
+    status: str = "-"
+    ok: bool = True
+    d_hat_rad_s2: tuple[float, float, float] | None = None
+    x_s: tuple[float, ...] | None = None  # artificial steady state (6,)
+    u_Nm: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class CheckLine:
+    """One preflight check: ``ok`` None while it has not run."""
+
+    name: str
+    ok: bool | None
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class StepRow:
+    """A finished step maneuver's numbers (None: could not be computed, see ``note``)."""
+
+    label: str
+    start_s: float
+    size_deg: float
+    rise_time_s: float | None
+    overshoot_pct: float | None
+    settling_5pct_s: float | None
+    steady_state_error_deg: float | None
+    rms_error_deg: float | None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class CardView:
+    """The chosen card, its timeline and the state of its run."""
+
+    path: str = ""
+    name: str = ""
+    description: str = ""
+    mode: str = ""
+    phase: str = "idle"
+    run_time_s: float | None = None
+    end_s: float = 0.0
+    checks: tuple[CheckLine, ...] = ()
+    marks: tuple[str, ...] = ()  # step starts and ends so far, newest last
+    steps: tuple[StepRow, ...] = ()
+    outcome: str | None = None
+    reason: str = ""
+    timeline: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))  # (t, roll_deg)
+    maneuvers: tuple[str, ...] = ()
+    log_path: str = ""
+    figure_paths: tuple[str, ...] = ()
+    step_table: str = ""
+
+    @property
+    def running(self) -> bool:
+        """Between the start and the end of a session."""
+        return self.phase not in ("idle", "done")
+
+    @property
+    def progress(self) -> float:
+        """Share of the card flown, 0..1."""
+        if self.run_time_s is None or self.end_s <= 0:
+            return 1.0 if self.phase == "done" and self.outcome == "completed" else 0.0
+        return max(0.0, min(1.0, self.run_time_s / self.end_s))
+
+
+@dataclass(frozen=True)
+class ParamRow:
+    """A vehicle parameter and what the console knows of its range."""
+
+    name: str
+    value: float
+    param_type: int
+    lo: float = -math.inf
+    hi: float = math.inf
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class ParamResult:
+    """The outcome of one parameter upload (local refusal or the vehicle's read-back)."""
+
+    name: str
+    requested: float
+    actual: float | None
+    ok: bool
+    reason: str
+
+
+@dataclass(frozen=True)
+class ParamsView:
+    """The parameter table and the last upload's results."""
+
+    received: int = 0
+    total: int = 0
+    downloading: bool = False
+    rows: tuple[ParamRow, ...] = ()
+    results: tuple[ParamResult, ...] = ()
+    generation: int = 0  # changes whenever rows change (widgets skip identical redraws)
+
+
+@dataclass(frozen=True)
+class RecordingView:
+    """The MCAP log being written."""
+
+    path: str = ""
+    size_bytes: int = 0
+    written: int = 0
+    dropped: int = 0
+    queued: int = 0
+
+
+@dataclass(frozen=True)
+class EventLine:
+    """One line of the event log: STATUSTEXT, acks, marks, aborts, link changes."""
+
+    unix_s: float
+    kind: str
+    text: str
+    severity: int = 6
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Everything the console shows, at one instant."""
+
+    seq: int = 0
+    link: LinkView = field(default_factory=LinkView)
+    vehicle: VehicleView = field(default_factory=VehicleView)
+    plots: PlotWindow | None = None
+    controller: ControllerView = field(default_factory=ControllerView)
+    card: CardView = field(default_factory=CardView)
+    params: ParamsView = field(default_factory=ParamsView)
+    recording: RecordingView = field(default_factory=RecordingView)
+    events: tuple[EventLine, ...] = ()
+    busy: str = ""  # what a long operation is doing now ("" when idle)

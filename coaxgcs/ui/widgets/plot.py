@@ -1,0 +1,150 @@
+"""A rolling line plot drawn with braille dots: several series, a y scale, a legend.
+
+Textual's Sparkline draws one series without a scale; Figure 9 needs roll against its
+reference on one axis, so this widget plots up to a few series on a 2x4 dot grid per cell.
+Rendering is numpy plus one pass over the cells: well under a millisecond for 80x8 cells, so
+the console redraws at its snapshot rate whatever the telemetry rate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from rich.text import Text
+from textual.widget import Widget
+
+FloatArray = NDArray[np.float64]
+
+#: Braille dot bits by (row 0..3, column 0..1) inside a cell.
+_BITS = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.int32)
+_LABEL_WIDTH = 7
+
+
+@dataclass(frozen=True)
+class Series:
+    """One line: rows of (x, y), a name for the legend and a Rich colour."""
+
+    name: str
+    xy: FloatArray
+    color: str
+
+
+def _dots(xy: FloatArray, x0: float, x1: float, y0: float, y1: float, w: int, h: int) -> FloatArray:
+    """Dot coordinates (column, row) of the points, joined column to column."""
+    ok = np.isfinite(xy).all(axis=1) & (xy[:, 0] >= x0) & (xy[:, 0] <= x1)
+    pts = xy[ok]
+    if len(pts) == 0:
+        return np.zeros((0, 2))
+    cx = np.clip(((pts[:, 0] - x0) / (x1 - x0) * (w - 1)).round(), 0, w - 1).astype(int)
+    ry = np.clip(((y1 - pts[:, 1]) / (y1 - y0) * (h - 1)).round(), 0, h - 1).astype(int)
+    # One vertical run per dot column, from the previous column's level to this one's.
+    lo = np.full(w, h, dtype=int)
+    hi = np.full(w, -1, dtype=int)
+    np.minimum.at(lo, cx, ry)
+    np.maximum.at(hi, cx, ry)
+    cols = np.flatnonzero(hi >= 0)
+    out: list[tuple[int, int]] = []
+    prev: int | None = None
+    for c in cols:
+        a, b = int(lo[c]), int(hi[c])
+        if prev is not None:
+            a, b = min(a, prev), max(b, prev)
+        out.extend((int(c), r) for r in range(a, b + 1))
+        prev = int(ry[cx == c][-1])
+    return np.array(out, dtype=float).reshape(-1, 2)
+
+
+def y_range(series: Sequence[Series], min_span: float) -> tuple[float, float]:
+    """The y range covering every finite value, at least ``min_span`` wide, padded 5 %."""
+    vals = [s.xy[:, 1][np.isfinite(s.xy[:, 1])] for s in series if len(s.xy)]
+    vals = [v for v in vals if len(v)]
+    if not vals:
+        return -min_span / 2, min_span / 2
+    lo = float(min(v.min() for v in vals))
+    hi = float(max(v.max() for v in vals))
+    mid, span = (lo + hi) / 2, max(hi - lo, min_span) * 1.1
+    return mid - span / 2, mid + span / 2
+
+
+class TracePlot(Widget):
+    """Plot the series given to :meth:`show` over an x window; see the module docstring."""
+
+    DEFAULT_CSS = """
+    TracePlot { height: 7; min-height: 4; text-wrap: nowrap; text-overflow: clip; }
+    """
+
+    def __init__(
+        self,
+        title: str,
+        *,
+        min_span: float = 1.0,
+        value_format: str = "+.2f",
+        id: str | None = None,
+    ) -> None:
+        super().__init__(id=id)
+        self.title = title
+        self.value_format = value_format
+        self.min_span = min_span
+        self._series: tuple[Series, ...] = ()
+        self._x: tuple[float, float] = (0.0, 1.0)
+        self._note = ""
+
+    def show(self, series: Sequence[Series], x0: float, x1: float, note: str = "") -> None:
+        """Plot ``series`` between ``x0`` and ``x1`` (the vehicle's seconds)."""
+        self._series = tuple(series)
+        self._x = (x0, x1) if math.isfinite(x0) and math.isfinite(x1) and x1 > x0 else (0.0, 1.0)
+        self._note = note
+        self.refresh()
+
+    def render(self) -> Text:
+        """The legend line, then the dot rows with the y scale on the left."""
+        width = max(self.size.width - _LABEL_WIDTH, 4)
+        rows = max(self.size.height - 1, 1)
+        out = Text(no_wrap=True, overflow="crop")
+        out.append(f"{self.title:<{_LABEL_WIDTH + 1}}", style="bold")
+        for s in self._series:
+            last = s.xy[-1, 1] if len(s.xy) else math.nan
+            out.append("━ ", style=s.color)
+            value = format(last, self.value_format) if math.isfinite(last) else "-"
+            out.append(f"{s.name} {value}  ")
+        if self._note:
+            out.append(self._note, style="dim")
+        out.append("\n")
+        y0, y1 = y_range(self._series, self.min_span)
+        x0, x1 = self._x
+        codes = np.zeros((rows, width), dtype=np.int32)
+        owner = np.full((rows, width), -1, dtype=np.int32)
+        for k, s in enumerate(self._series):
+            d = _dots(s.xy, x0, x1, y0, y1, 2 * width, 4 * rows).astype(int)
+            if len(d) == 0:
+                continue
+            cr, cc = d[:, 1] // 4, d[:, 0] // 2
+            np.bitwise_or.at(codes, (cr, cc), _BITS[d[:, 1] % 4, d[:, 0] % 2])
+            owner[cr, cc] = k
+        colors = [s.color for s in self._series]
+        for r in range(rows):
+            if r == 0:
+                label = f"{y1:>{_LABEL_WIDTH - 1}.1f}┤"
+            elif r == rows - 1:
+                label = f"{y0:>{_LABEL_WIDTH - 1}.1f}┤"
+            else:
+                label = " " * (_LABEL_WIDTH - 1) + "│"
+            out.append(label, style="dim")
+            run_owner, run = -2, list[str]()
+            for c in range(width):
+                ch = chr(0x2800 + int(codes[r, c])) if codes[r, c] else " "
+                o = int(owner[r, c])
+                if o != run_owner and run:
+                    out.append("".join(run), style=colors[run_owner] if run_owner >= 0 else "")
+                    run = []
+                run_owner = o
+                run.append(ch)
+            if run:
+                out.append("".join(run), style=colors[run_owner] if run_owner >= 0 else "")
+            if r < rows - 1:
+                out.append("\n")
+        return out
