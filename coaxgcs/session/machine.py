@@ -465,9 +465,9 @@ class Session:
         out: list[SessionAction] = [SetMode("hold")]
         if not disarm:
             return out + self._finish(now, outcome, self.reason or "card complete")
+        # Always wait for the disarm's ACK or a disarmed heartbeat: the last heartbeat may
+        # predate an arm confirmed by ACK.
         out.append(Disarm())
-        if self._vehicle is not None and not self._vehicle.armed:
-            return out + self._finish(now, outcome, self.reason or "card complete")
         return out
 
     def _safing(self, event: SessionEvent) -> list[SessionAction]:

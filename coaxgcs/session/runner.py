@@ -70,6 +70,7 @@ _MODE_NAMES: dict[int, VehicleMode] = {
 TICK_S = 0.005
 LINK_REPORT_S = 0.25
 STATUS_S = 0.2
+FINAL_WINDOW_S = 0.5
 
 #: A preflight check the caller performs: returns ``(ok, detail)``.
 CheckFn = Callable[[], tuple[bool, str]]
@@ -84,6 +85,9 @@ class StepResult:
     size_rad: float
     values: Mapping[str, float | None]
     reasons: Mapping[str, str]
+    #: Mean of reference - angle over the step's last ``FINAL_WINDOW_S`` (NaN: no samples).
+    #: Defined even while gusts keep the response from a strict steady state.
+    final_error_rad: float = math.nan
 
 
 @dataclass
@@ -401,7 +405,9 @@ def step_results(session: Session, samples: np.ndarray) -> list[StepResult]:
         before = (t < m.start_s) & (t >= m.start_s - 0.2)
         y0 = float(np.mean(samples[before, k])) if before.any() else m.from_rad
         values, reasons = response_metrics(t[inside] - m.start_s, samples[inside, k], m.to_rad, y0)
-        out.append(StepResult(m.label, m.start_s, m.to_rad - m.from_rad, values, reasons))
+        final = inside & (t >= m.end_s - FINAL_WINDOW_S)
+        err = float(np.mean(m.to_rad - samples[final, k])) if final.any() else math.nan
+        out.append(StepResult(m.label, m.start_s, m.to_rad - m.from_rad, values, reasons, err))
     return out
 
 
@@ -409,7 +415,7 @@ def format_steps(steps: list[StepResult]) -> str:
     """The per-step table for the terminal."""
     head = (
         f"{'step':<14} {'start_s':>7} {'size_deg':>8} {'rise_s':>7} {'overshoot_%':>11} "
-        f"{'settle5_s':>9} {'ss_err_deg':>10} {'rms_deg':>8}"
+        f"{'settle5_s':>9} {'ss_err_deg':>10} {'rms_deg':>8} {'end_err_deg':>11}"
     )
     lines = [head]
 
@@ -424,7 +430,8 @@ def format_steps(steps: list[StepResult]) -> str:
             f"{cell(v.get('rise_time_s'), 7)} {cell(v.get('overshoot_pct'), 11)} "
             f"{cell(v.get('settling_5pct_s'), 9)} "
             f"{cell(v.get('steady_state_error_rad'), 10, deg)} "
-            f"{cell(v.get('rms_error_rad'), 8, deg)}"
+            f"{cell(v.get('rms_error_rad'), 8, deg)} "
+            f"{cell(r.final_error_rad if math.isfinite(r.final_error_rad) else None, 11, deg)}"
         )
         for name, why in sorted(r.reasons.items()):
             if name in (

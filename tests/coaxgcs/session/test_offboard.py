@@ -11,7 +11,7 @@ import pytest
 from coaxgcs.config import load_airframe, load_controller
 from coaxgcs.session.events import AttitudeSample
 from coaxgcs.session.offboard import OffboardLoop, expected_pwm_us, guard, offboard_controller
-from controller.types import ControlOutput, Measurement
+from tests.coaxgcs.session.broken_controller import BrokenController
 
 AIRFRAME = load_airframe()
 CFG = load_controller()
@@ -108,35 +108,13 @@ def test_command_ready_too_late_is_not_sent() -> None:
     assert cmd is None and rec is not None and "command ready" in rec.reason
 
 
-class BrokenController:
-    """A controller whose output turns bad after ``good_steps``: NaN, then out of range."""
-
-    def __init__(self, good_steps: int, bad: np.ndarray) -> None:
-        self.inner = offboard_controller(AIRFRAME, CFG)
-        self.name = "broken"
-        self.sample_time_s = self.inner.sample_time_s
-        self.good_steps = good_steps
-        self.bad = bad
-        self.n = 0
-
-    def reset(self, x0: np.ndarray) -> None:
-        self.inner.reset(x0)
-
-    def step(self, measurement: Measurement, reference_rad: np.ndarray) -> ControlOutput:
-        out = self.inner.step(measurement, reference_rad)
-        self.n += 1
-        if self.n > self.good_steps:
-            return dataclasses.replace(out, u_Nm=self.bad.copy(), ok=True, status="solved")
-        return out
-
-
 @pytest.mark.parametrize(
     "bad",
     [np.array([np.nan, 0.0, 0.0]), np.array([0.0, np.inf, 0.0]), np.array([4.5, 0.0, 0.0])],
     ids=["nan", "inf", "out-of-range"],
 )
 def test_injected_solver_failure_never_reaches_the_vehicle(bad: np.ndarray) -> None:
-    loop, clock = _loop(BrokenController(good_steps=4, bad=bad))
+    loop, clock = _loop(BrokenController(AIRFRAME, CFG, good_steps=4, bad=bad))
     results = _feed(loop, clock, 60)
     cmds = [cmd for cmd, _ in results if cmd is not None]
     recs = [rec for _, rec in results if rec is not None]
