@@ -60,11 +60,11 @@ def test_link_lost_and_regained_after_a_sitl_restart(sitl_link: str) -> None:
         # the restarted vehicle forgot the intervals: they are asked again and granted
         assert _wait_for(events, IntervalRequestResult, 5.0).accepted
         seen = _attitude_counter(runner)
-        time.sleep(0.3)
+        time.sleep(0.2)
         before = seen[0]
-        time.sleep(2.0)
-        # ATTITUDE flows again at the requested 100 Hz (measured over 2 s of wall time)
-        assert (seen[0] - before) / 2.0 == pytest.approx(100.0, rel=0.2)
+        time.sleep(1.5)
+        # ATTITUDE flows again at the requested 100 Hz (150 frames over 1.5 s of wall time)
+        assert (seen[0] - before) / 1.5 == pytest.approx(100.0, rel=0.2)
         assert runner.protocol.reconnects == 1
         if sitl_link.startswith("tcpin"):
             assert runner.opened >= 2  # the TCP connection itself was opened again

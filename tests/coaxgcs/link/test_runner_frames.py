@@ -32,6 +32,9 @@ def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent() -> N
         LinkRunner(f"udpin:127.0.0.1:{port}", link_config=LinkConfig(intervals_hz={})) as runner,
     ):
         sock.settimeout(3.0)
+        deadline = time.monotonic() + 5.0
+        while runner.opened == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)  # the link thread binds the socket
         sock.sendto(_heartbeat(other_gcs, mavlink.MAV_TYPE_GCS, 8), ("127.0.0.1", port))
         good = _heartbeat(vehicle, mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4)
         sock.sendto(good, ("127.0.0.1", port))

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from coaxgcs.cli import main
 from coaxgcs.config import load_airframe, load_controller
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
@@ -23,22 +22,32 @@ from tests.coaxgcs.link.lossy_relay import LossyUdpRelay
 pytestmark = pytest.mark.slow
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "coaxgcs.cli", *args], capture_output=True, text=True, timeout=60
-    )
+@dataclasses.dataclass
+class Outcome:
+    returncode: int
+    stdout: str
+    stderr: str
 
 
-def test_pull_diff_push_from_the_command_line(tmp_path: Path) -> None:
+def _cli(capsys: pytest.CaptureFixture[str], *args: str) -> Outcome:
+    """The real command line, in this process (no interpreter start-up per call)."""
+    code = main(list(args))
+    out = capsys.readouterr()
+    return Outcome(code, out.out, out.err)
+
+
+def test_pull_diff_push_from_the_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     pulled = tmp_path / "vehicle.parm"
     with SitlProcess("udpin:127.0.0.1:0", speedup=1.0) as sitl:
         link = ["--connect", sitl.gcs_link]
-        out = _cli("params", "pull", "--out", str(pulled), *link)
+        out = _cli(capsys, "params", "pull", "--out", str(pulled), *link)
         assert out.returncode == 0, out.stderr
         values = parmfile.load(pulled)
         assert len(values) > 100 and values["MPC_N"] == 4.0 and "CTRL_REV" in values
 
-        out = _cli("params", "diff", str(pulled), *link)
+        out = _cli(capsys, "params", "diff", str(pulled), *link)
         assert out.returncode == 0 and out.stdout == "" and "no differences" in out.stderr
 
         edited = tmp_path / "edited.parm"
@@ -48,34 +57,34 @@ def test_pull_diff_push_from_the_command_line(tmp_path: Path) -> None:
             if not line.startswith("SR_ATT_TARGET ")
         ]
         edited.write_text("\n".join(lines) + "\n# a comment line\nSR_ATT_TARGET, 10\n")
-        out = _cli("params", "diff", str(edited), *link)
+        out = _cli(capsys, "params", "diff", str(edited), *link)
         assert out.returncode == 0
         was = parmfile.format_value(values["SR_ATT_TARGET"])
         assert out.stdout.splitlines() == ["~ MPC_Q1 100 -> 123.25", f"~ SR_ATT_TARGET {was} -> 10"]
 
-        out = _cli("params", "push", str(edited), *link)
+        out = _cli(capsys, "params", "push", str(edited), *link)
         assert out.returncode == 0, out.stderr
         assert "ok   MPC_Q1 = 123.25 verified" in out.stdout
         assert "2 set and verified" in out.stderr
-        out = _cli("params", "diff", str(edited), *link)
+        out = _cli(capsys, "params", "diff", str(edited), *link)
         assert out.returncode == 0 and out.stdout == ""  # the vehicle now holds the file
 
         refused = tmp_path / "refused.parm"
         refused.write_text("MPC_N 50\nNOT_A_PARAM 1\n")
-        out = _cli("params", "push", str(refused), *link)
+        out = _cli(capsys, "params", "push", str(refused), *link)
         assert out.returncode == 1
         (line,) = out.stderr.strip().splitlines()[-1:]
         assert line.startswith("coaxgcs params: error: 2 parameters not set")
         assert "MPC_N: refused: sent 50, vehicle reports 4" in line and "NOT_A_PARAM" in line
         assert "Traceback" not in out.stderr
 
-        out = _cli("params", "upload-gains", *link)
+        out = _cli(capsys, "params", "upload-gains", *link)
         assert out.returncode == 0, out.stderr
         assert "switched to controller revision 1" in out.stdout
 
     bad = tmp_path / "bad.parm"
     bad.write_text("MPC_N\n")
-    out = _cli("params", "push", str(bad), "--connect", "udpin:127.0.0.1:9")
+    out = _cli(capsys, "params", "push", str(bad), "--connect", "udpin:127.0.0.1:9")
     assert out.returncode == 1 and "bad.parm: line 1: expected 'NAME VALUE'" in out.stderr
 
 

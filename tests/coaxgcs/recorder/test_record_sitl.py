@@ -51,7 +51,7 @@ def _rate(log: Path, topic: str, skip_s: float = 1.0) -> float:
 def test_record_finds_every_topic_at_the_expected_rates(tmp_path: Path) -> None:
     log = tmp_path / "rec.mcap"
     with SitlProcess("udpin:127.0.0.1:0", speedup=1.0) as sitl:
-        proc = _record(sitl.gcs_link, log, "--duration", "4")
+        proc = _record(sitl.gcs_link, log, "--duration", "3")
         _, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     assert "link UP" in err and "dropped" in err  # the status line was printed
@@ -101,7 +101,7 @@ def test_kill_9_of_record_then_repair_and_read_back(tmp_path: Path) -> None:
             if log.exists() and log.stat().st_size > 20_000:
                 break
             time.sleep(0.1)
-        time.sleep(2.0)
+        time.sleep(1.5)
         kill_ns = time.time_ns()
         os.kill(proc.pid, signal.SIGKILL)
         proc.communicate(timeout=10)
