@@ -1,29 +1,71 @@
-"""``coaxgcs demo``: the project's main job.
+"""``coaxgcs demo``: the project's main job, the paper's Figure 9 flight test against the SITL.
 
-For now it runs the paper's first numerical study and prints its table (the same as
-``coaxgcs sim configs/scenarios/paper-disturbance.toml``); a later issue turns it into the
-Figure 9 flight test against the built-in SITL.
+Starts the built-in SITL on a free loopback UDP port, flies ``configs/cards/figure9.toml``
+off-board (the ESO + MPC on the ground station) with the fan disturbance along roll, writes the
+MCAP log into ``--out``, prints the per-step results and writes Figure 9 (PNG, PDF, SVG and CSV)
+from that log through ``replay``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
+import tempfile
 from pathlib import Path
 
-HELP = "run the main demo (today: the paper's disturbance study, as `coaxgcs sim` prints it)"
+HELP = "fly the paper's Figure 9 roll steps off-board against the built-in SITL, log and plot"
+
+#: The SITL's off-board timeout for the demo (its default is 100 ms): with a 50 ms control
+#: period, 100 ms leaves a single period of margin, and a busy laptop stalls longer than that.
+DEMO_OFFBOARD_TIMEOUT_MS = 300
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``coaxgcs demo``."""
-    parser.add_argument("--plot", type=Path, metavar="DIR", help="also write the figures into DIR")
+    parser.add_argument("--out", type=Path, default=Path("."), metavar="DIR",
+                        help="folder for the log and the figures (default: current folder)")  # fmt: skip
+    parser.add_argument("--card", type=Path, metavar="FILE",
+                        help="another card instead of configs/cards/figure9.toml")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``configs/scenarios/paper-disturbance.toml`` and print its table."""
-    from coaxgcs.commands import sim
+    """Run the demo; non-zero (with the reason) when the card did not complete."""
+    from coaxgcs.commands.fly import print_result, status_printer
     from coaxgcs.config import CONFIG_DIR
+    from coaxgcs.errors import CoaxgcsError
+    from coaxgcs.session.flight import fly, load_setup, raise_on_abort
+    from coaxgcs.sitl.launcher import SitlProcess
 
-    sim_args = argparse.Namespace(
-        scenario=CONFIG_DIR / "scenarios" / "paper-disturbance.toml", json=False, plot=args.plot
-    )
-    return sim.run(sim_args)
+    card = args.card or CONFIG_DIR / "cards" / "figure9.toml"
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CoaxgcsError(f"{out}: cannot create the output folder: {exc.strerror}") from None
+    log = out / f"{card.stem}.mcap"
+    setup = load_setup(card, mode="offboard", log_path=log, sitl=True)
+    with tempfile.TemporaryDirectory(prefix="coaxgcs-demo-") as tmp:
+        params = Path(tmp) / "sitl.parm"
+        params.write_text(f"FS_OFFB_TO_MS {DEMO_OFFBOARD_TIMEOUT_MS}\n")
+        print(f"starting the SITL; flying {card} off-board (log: {log})", flush=True)
+        with SitlProcess("udpin:127.0.0.1:0", speedup=1.0, params_file=params) as sitl:
+            result = fly(sitl.gcs_link, setup, on_status=status_printer())  # type: ignore[arg-type]
+    print_result(result)
+    print(f"log: {log}")
+    _figure9(log, out)
+    raise_on_abort(result)
+    return 0
+
+
+def _figure9(log: Path, out: Path) -> None:
+    from replay.errors import ReplayError
+    from replay.figures import write_figure9
+    from replay.log import load
+
+    try:
+        paths = write_figure9(load(log), out, stem="demo")
+    except ReplayError as exc:  # the flight's result stands; say why the figure is missing
+        print(f"figure 9 not written: {exc}", file=sys.stderr)
+        return
+    for p in paths:
+        print(f"figure 9: {p}")
