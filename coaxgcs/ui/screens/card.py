@@ -38,31 +38,36 @@ def step_cells(r: StepRow) -> tuple[str, ...]:
 
 
 def card_text(c: CardView) -> Text:
-    """Name, mode, phase, outcome, preflight checks with reasons, step marks, files."""
-    t = Text(no_wrap=False)
+    """Name, mode, phase, outcome, step marks, log and figure files."""
+    t = Text()
     if not c.name:
         t.append(c.reason or "no card chosen: pick one on the left (Enter)", style="yellow")
         return t
     t.append(f"{c.name}", style="bold")
-    t.append(f" ({c.mode}, {c.end_s:.1f} s) {c.description}\n")
+    t.append(f" {c.mode}, {c.end_s:.1f} s: {c.description}\n")
     t.append(f"phase {c.phase}")
     if c.outcome:
         style = "bold green" if c.outcome == "completed" else "bold red"
         t.append(f"  {c.outcome.upper()}", style=style)
         t.append(f": {c.reason}")
-    t.append("\npreflight:\n", style="bold")
+    if c.marks:
+        t.append("\n" + " · ".join(c.marks[-3:]), style="dim")
+    if c.log_path:
+        t.append(f"\nlog {c.log_path}")
+    for p in c.figure_paths:
+        t.append(f"\nfigure {p}", style="green")
+    return t
+
+
+def checks_text(c: CardView) -> Text:
+    """The preflight checks with their reasons (a failed one says why the card did not start)."""
+    t = Text()
+    t.append("preflight", style="bold")
     for chk in c.checks:
         mark, style = {True: ("✔", "green"), False: ("✘", "bold red"), None: ("·", "dim")}[chk.ok]
-        t.append(f" {mark} {chk.name}", style=style)
-        t.append(
-            f"  {chk.detail}\n" if chk.detail else "\n", style="" if chk.ok is not False else "red"
-        )
-    if c.marks:
-        t.append("steps: " + " · ".join(c.marks[-4:]) + "\n", style="dim")
-    if c.log_path:
-        t.append(f"log {c.log_path}\n")
-    for p in c.figure_paths:
-        t.append(f"figure {p}\n", style="green")
+        t.append(f"\n{mark} {chk.name}", style=style)
+        if chk.detail:
+            t.append(f" {chk.detail}", style="" if chk.ok is not False else "red")
     return t
 
 
@@ -79,6 +84,8 @@ class CardScreen(ConsoleScreen):
             with Vertical(id="card-left"):
                 self.card_list = OptionList(id="card-list")
                 yield self.card_list
+                self.checks = Static("", id="card-checks")
+                yield self.checks
                 self.maneuvers = Static("", id="card-maneuvers")
                 yield self.maneuvers
             with Vertical(id="card-right"):
@@ -124,6 +131,7 @@ class CardScreen(ConsoleScreen):
             return
         self._last = key
         self.info.update(card_text(c))
+        self.checks.update(checks_text(c))
         self.maneuvers.update("\n".join(c.maneuvers) if c.maneuvers else "")
         self.progress.update(progress=100 * c.progress)
         # The plan (drawn before the start); the live roll is on the flight screen.

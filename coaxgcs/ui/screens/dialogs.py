@@ -86,21 +86,17 @@ class PromptScreen(ModalScreen[str | None]):
 
 
 HELP = """\
-[b]coaxgcs flight-test console[/b]
+[b]Ctrl+X  ABORT[/b] on every screen, in every state: stops the card and off-board
+commands, vehicle to its safe state (level HOLD; disarm on the SITL or per card).
 
-[b]Ctrl+X[/b]  ABORT: works on every screen and in every state. Stops the card and
-        off-board commands and puts the vehicle in its safe state (level HOLD,
-        then disarm on the SITL or as the card says).
+[b]1[/b] flight  [b]2[/b] card  [b]3[/b] parameters  [b]4[/b] log     [b]?[/b] help  [b]Ctrl+P[/b] palette  [b]Q[/b] quit
+[b]A[/b] arm (asks)  [b]D[/b] disarm  [b]H[/b] hold mode  [b]Ctrl+T[/b] light/dark
+Card: [b]Enter[/b] choose, [b]S[/b] start (asks; a failed preflight blocks it and says why)
+Params: [b]/[/b] search  [b]E[/b] edit (range-checked)  [b]U[/b] upload with read-back
+        [b]R[/b] refresh  [b]G[/b] gains  [b]W[/b] save  [b]L[/b] load  [b]F[/b] diff (.parm files)
 
-[b]Screens[/b]  1 flight · 2 card · 3 parameters · 4 log
-[b]Vehicle[/b]  A arm (asks) · D disarm · H hold mode
-[b]Card[/b]     Enter choose · S start (asks; preflight must pass, else it says why)
-[b]Params[/b]   / search · E edit (range-checked) · U upload staged edits with read-back
-         R refresh · G upload gains · W save .parm · L load .parm · F diff with a file
-[b]Other[/b]    Ctrl+P command palette · Ctrl+T light/dark · ? help · Q quit
-
-Errors are shown as notifications and written to the console log file.
-Times are UTC, plots use the vehicle's own clock.
+Errors become notifications and go to the log file; times are UTC;
+plots use the vehicle's own clock.
 """
 
 

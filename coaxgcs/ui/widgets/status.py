@@ -83,9 +83,9 @@ class LinkBanner(Static):
         now = time.monotonic()
         if lost:
             age = s.link.heartbeat_age_s
-            why = f" for {age:.1f} s" if age is not None else ""
+            why = f" {age:.1f} s" if age is not None else ""
             extra = f" ({s.link.detail})" if s.link.detail else ""
-            self.update(f" LINK LOST: no heartbeat{why}{extra}. Ctrl+X still sends abort. ")
+            self.update(f" LINK LOST: no heartbeat{why}{extra} ")
             self.set_class(True, "lost")
             self.set_class(False, "back")
             self._was_lost = True
