@@ -23,6 +23,7 @@ included), so that ``d_hat`` holds only what that model leaves out.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from typing import Literal, NamedTuple
@@ -131,6 +132,36 @@ def _bandwidth_gain(Phi: FloatArray, Ts: float, eso: EsoConfig) -> FloatArray:
     return L
 
 
+@functools.lru_cache(maxsize=32)
+def _place_gain_cached(inertia_kg_m2: tuple[float, ...], Ts: float, eso_cfg: EsoConfig) -> FloatArray:
+    """``L_c`` at the origin: pole placement ("poles") or per-axis bandwidth ("bandwidth").
+
+    Cached (the configuration is frozen, so hashable); callers get a copy through
+    :meth:`ExtendedStateObserver.place_gain`.
+
+    "poles" uses ``scipy.signal.place_poles`` (method "YT") on the dual of the predictor
+    problem and checks the poles it reports; the MIMO gain is not unique, YT's is recorded
+    here. Tens to hundreds of milliseconds: call once, on the ground, not in the loop.
+    """
+    model = CoaxialAttitudeModel(np.array(inertia_kg_m2))
+    Phi = extended_model(model, Ts)
+    if eso_cfg.tuning == "bandwidth":
+        return _bandwidth_gain(Phi, Ts, eso_cfg)
+    z = np.exp(continuous_poles(eso_cfg) * Ts)
+    C = output_matrix(eso_cfg.measured)
+    with warnings.catch_warnings():
+        # YT may warn that it stopped early although the poles are exact: checked below.
+        warnings.simplefilter("ignore", UserWarning)
+        placed = scipy.signal.place_poles(Phi.T, C.T, z, method="YT")  # maxiter 30
+    got = np.sort_complex(np.asarray(placed.computed_poles))
+    want = np.sort_complex(z)
+    if not np.allclose(got, want, atol=1e-6):
+        raise ValueError(f"eso.poles: placement failed, asked {want}, got {got}")
+    L_p = np.asarray(placed.gain_matrix, dtype=float).T
+    L_c = scipy.linalg.solve(Phi, L_p)
+    return np.asarray(L_c, dtype=float)
+
+
 class ExtendedStateObserver:
     """Discrete current-estimator ESO on the ZOH model (module docstring).
 
@@ -171,28 +202,8 @@ class ExtendedStateObserver:
 
     @staticmethod
     def place_gain(model: CoaxialAttitudeModel, Ts: float, eso_cfg: EsoConfig) -> FloatArray:
-        """``L_c`` for ``eso_cfg`` at the origin: pole placement ("poles") or per-axis bandwidth.
-
-        "poles" uses ``scipy.signal.place_poles`` (method "YT") on the dual of the predictor
-        problem and checks the poles it reports; the MIMO gain is not unique, YT's is recorded
-        here. Tens of milliseconds: call once, on the ground, not in the loop.
-        """
-        Phi = extended_model(model, Ts)
-        if eso_cfg.tuning == "bandwidth":
-            return _bandwidth_gain(Phi, Ts, eso_cfg)
-        z = np.exp(continuous_poles(eso_cfg) * Ts)
-        C = output_matrix(eso_cfg.measured)
-        with warnings.catch_warnings():
-            # YT may warn that it stopped early although the poles are exact: checked below.
-            warnings.simplefilter("ignore", UserWarning)
-            placed = scipy.signal.place_poles(Phi.T, C.T, z, method="YT", maxiter=100)
-        got = np.sort_complex(np.asarray(placed.computed_poles))
-        want = np.sort_complex(z)
-        if not np.allclose(got, want, atol=1e-6):
-            raise ValueError(f"eso.poles: placement failed, asked {want}, got {got}")
-        L_p = np.asarray(placed.gain_matrix, dtype=float).T
-        L_c = scipy.linalg.solve(Phi, L_p)
-        return np.asarray(L_c, dtype=float)
+        """``L_c`` for ``eso_cfg`` (see :func:`_place_gain_cached`; cached, a copy returned)."""
+        return _place_gain_cached(tuple(model.J.tolist()), float(Ts), eso_cfg).copy()
 
     def reset(self, x0: FloatArray, d0: FloatArray | None = None) -> None:
         """Start again from ``x0`` (6,) and ``d0`` (3,, default zero)."""
