@@ -133,7 +133,9 @@ def _bandwidth_gain(Phi: FloatArray, Ts: float, eso: EsoConfig) -> FloatArray:
 
 
 @functools.lru_cache(maxsize=32)
-def _place_gain_cached(inertia_kg_m2: tuple[float, ...], Ts: float, eso_cfg: EsoConfig) -> FloatArray:
+def _place_gain_cached(
+    inertia_kg_m2: tuple[float, ...], Ts: float, eso_cfg: EsoConfig
+) -> FloatArray:
     """``L_c`` at the origin: pole placement ("poles") or per-axis bandwidth ("bandwidth").
 
     Cached (the configuration is frozen, so hashable); callers get a copy through
