@@ -24,7 +24,9 @@ import io
 import json
 import math
 import struct
+from collections import deque
 from collections.abc import Callable, Iterable
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -74,19 +76,46 @@ class McapContent:
 # Decoding one channel's batch of JSON messages
 
 
+Block = tuple[list[str], np.ndarray, list[dict[str, Any]]]
+
+
+class _BoundedPool:
+    """One decoding thread, with at most ``depth`` batches in flight: the reader waits rather
+    than holding the whole file's JSON in memory when parsing is the slower side."""
+
+    def __init__(self, pool: Executor, depth: int = 2) -> None:
+        self.pool = pool
+        self.depth = depth
+        self.inflight: deque[Future[Block]] = deque()
+
+    def submit(self, fn: Callable[[list[bytes]], Block], messages: list[bytes]) -> Future[Block]:
+        while len(self.inflight) >= self.depth:
+            self.inflight.popleft().result()
+        fut = self.pool.submit(fn, messages)
+        self.inflight.append(fut)
+        return fut
+
+
 class _Channel:
-    """Accumulates one channel's messages and decodes them in batches of a few MB."""
+    """Accumulates one channel's messages and decodes them in batches of a few MB.
+
+    Batches are decoded on ``pool`` (pyarrow releases the GIL while it parses, so parsing
+    overlaps with reading and decompressing the next chunks); results keep their order.
+    """
 
     BATCH_BYTES = 4 << 20
 
-    def __init__(self, topic: str, schema_name: str, keep_text: bool) -> None:
+    def __init__(
+        self, topic: str, schema_name: str, keep_text: bool, pool: _BoundedPool | None = None
+    ) -> None:
         self.topic = topic
         self.schema_name = schema_name
         self.keep_text = keep_text
+        self.pool = pool
         self.types: dict[str, str] | None = None
+        self.learned = False
         self.times: list[FloatArray] = []
-        self.blocks: list[tuple[list[str], np.ndarray]] = []
-        self.records: list[dict[str, Any]] = []
+        self.blocks: list[Future[Block] | Block] = []
         self.pending: list[bytes] = []
         self.pending_bytes = 0
         self.count = 0
@@ -96,8 +125,9 @@ class _Channel:
             return
         self.count += len(messages)
         self.times.append(log_time_ns.astype(np.float64) * 1e-9)
-        if self.types is None and not self.blocks and not self.pending:
+        if not self.learned:
             self.types = _field_types(messages[0])
+            self.learned = True
         self.pending.extend(messages)
         self.pending_bytes += sum(map(len, messages))
         if self.pending_bytes >= self.BATCH_BYTES:
@@ -107,16 +137,19 @@ class _Channel:
         if not self.pending:
             return
         messages, self.pending, self.pending_bytes = self.pending, [], 0
+        if self.pool is not None:
+            self.blocks.append(self.pool.submit(self._decode, messages))
+        else:
+            self.blocks.append(self._decode(messages))
+
+    def _decode(self, messages: list[bytes]) -> Block:
         if self.types is not None:
             fast = _decode_arrow(messages, self.types, self.keep_text)
             if fast is not None:
-                names, values, records = fast
-                self.blocks.append((names, values))
-                self.records.extend(records)
-                return
-        self._slow(messages)
+                return fast
+        return self._slow(messages)
 
-    def _slow(self, messages: list[bytes]) -> None:
+    def _slow(self, messages: list[bytes]) -> Block:
         objs: list[Any]
         try:
             objs = json.loads(b"[" + b",".join(messages) + b"]")
@@ -146,30 +179,34 @@ class _Channel:
             ],
             dtype=np.float64,
         ).reshape(len(objs), len(numeric))
-        self.blocks.append((numeric, cols))
+        records: list[dict[str, Any]] = []
         if self.keep_text:
             other = [key for key in keys if key not in numeric]
-            self.records.extend(
+            records = [
                 {key: o.get(key) for key in other} if isinstance(o, dict) else {} for o in objs
-            )
+            ]
+        return numeric, cols, records
 
     def topic_result(self) -> Topic:
         self.flush()
         t = np.concatenate(self.times) if self.times else np.zeros(0)
+        done = [b.result() if isinstance(b, Future) else b for b in self.blocks]
+        self.blocks = []
         names: dict[str, None] = {}
-        for keys, _ in self.blocks:
+        records: list[dict[str, Any]] = []
+        for keys, _, recs in done:
             names.update(dict.fromkeys(keys))
+            records.extend(recs)
         columns: dict[str, FloatArray] = {}
         for name in names:
             parts = []
-            for keys, block in self.blocks:
+            for keys, block, _ in done:
                 if name in keys:
                     parts.append(block[:, keys.index(name)])
                 else:
                     parts.append(np.full(block.shape[0], np.nan))
             columns[name] = np.concatenate(parts) if parts else np.zeros(0)
-        self.blocks = []
-        return Topic(self.topic, self.schema_name, t, columns, self.records)
+        return Topic(self.topic, self.schema_name, t, columns, records)
 
 
 def _field_types(first: bytes) -> dict[str, str] | None:
@@ -258,14 +295,24 @@ def _decompress(path: Path, compression: str, data: bytes, size: int) -> bytes:
     if compression == "":
         return data
     if compression == "zstd":
-        import zstandard
-
-        return bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
+        return bytes(_zstd().decompress(data, max_output_size=size))
     if compression == "lz4":
         import lz4.frame  # type: ignore[import-untyped]
 
         return bytes(lz4.frame.decompress(data))
     raise LogReadError(path, f"unsupported chunk compression {compression!r}")
+
+
+_ZSTD: list[Any] = []
+
+
+def _zstd() -> Any:
+    """One decompressor for the whole file (making one per chunk costs more than the chunk)."""
+    import zstandard
+
+    if not _ZSTD:
+        _ZSTD.append(zstandard.ZstdDecompressor())
+    return _ZSTD[0]
 
 
 def _cut(buf: bytes, offsets: np.ndarray) -> tuple[np.ndarray, list[bytes]]:
@@ -309,6 +356,10 @@ class _Reader:
         self.warnings: list[str] = []
         self.counts: dict[str, int] = {}
         self.topic_of: dict[int, str] = {}
+        self.pool: _BoundedPool | None = None
+
+    def decompress(self, compression: str, data: bytes, size: int) -> bytes:
+        return _decompress(self.path, compression, data, size)
 
     def channel(self, cid: int, topic: str, schema_id: int, encoding: str) -> None:
         if cid in self.channels:
@@ -320,7 +371,7 @@ class _Reader:
         )
         keep_text = self.text_topics is None or topic in self.text_topics
         schema = self.schemas.get(schema_id, "")
-        self.channels[cid] = _Channel(topic, schema, keep_text) if wanted else None
+        self.channels[cid] = _Channel(topic, schema, keep_text, self.pool) if wanted else None
         self.topic_of[cid] = topic
         self.counts.setdefault(topic, 0)
 
@@ -340,12 +391,48 @@ class _Reader:
         return McapContent(topics, self.metadata, self.warnings, truncated, self.counts)
 
 
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
+
+
+def _chunk_records(
+    path: Path, body: bytes, decompress: Callable[[str, bytes, int], bytes]
+) -> bytes:
+    """The uncompressed records of a Chunk record's body (layout of the MCAP specification)."""
+    _, _, size, _, clen = _CHUNK_HEAD.unpack_from(body, 0)
+    pos = _CHUNK_HEAD.size
+    compression = body[pos : pos + clen].decode()
+    pos += clen
+    (dlen,) = struct.unpack_from("<Q", body, pos)
+    pos += 8
+    return decompress(compression, body[pos : pos + dlen], size)
+
+
+def _split_messages(buf: bytes, offs: np.ndarray) -> list[bytes] | None:
+    """The data of every message record in ``buf`` (records at ``offs``, sorted), or None when
+    ``buf`` holds other records too. Each 31-byte record header is overwritten with a newline
+    and spaces, then one C-level ``split`` cuts the messages apart: JSON never holds a raw
+    newline, and leading spaces are whitespace to a JSON parser."""
+    u8 = np.frombuffer(buf, dtype=np.uint8)
+    lengths = u8[offs[:, None] + 1 + np.arange(8)].copy().view("<u8").ravel().astype(np.int64)
+    ends = offs + 9 + lengths
+    if offs[0] != 0 or ends[-1] != len(buf) or not np.array_equal(offs[1:], ends[:-1]):
+        return None
+    if not (u8[offs] == _OP_MESSAGE).all():
+        return None
+    work = u8.copy()
+    work[(offs[:, None] + np.arange(31)).ravel()] = np.tile(_HEADER_BLANK, offs.size)
+    return work.tobytes().split(b"\n")[1:]
+
+
+_HEADER_BLANK = np.frombuffer(b"\n" + b" " * 30, dtype=np.uint8)
+
+
 def _read_indexed(f: BinaryIO, r: _Reader, progress: Progress | None) -> bool:
     """The fast path; False when the file has no usable summary (then nothing was consumed)."""
-    from mcap.data_stream import ReadDataStream
+    from operator import itemgetter
+
     from mcap.exceptions import McapError
     from mcap.reader import SeekingReader
-    from mcap.records import Chunk
 
     try:
         reader = SeekingReader(f)
@@ -361,31 +448,46 @@ def _read_indexed(f: BinaryIO, r: _Reader, progress: Progress | None) -> bool:
         r.channel(cid, ch.topic, ch.schema_id, ch.message_encoding)
     for m in metadata:
         r.metadata[m.name] = dict(m.metadata)
-    wanted = {cid for cid, c in r.channels.items() if c is not None}
     chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     for k, ci in enumerate(chunks):
-        todo = {cid: off for cid, off in ci.message_index_offsets.items() if cid in wanted}
-        skipped = {cid for cid in ci.message_index_offsets if cid not in wanted}
-        if todo:
-            f.seek(ci.chunk_start_offset + 9)
-            chunk = Chunk.read(ReadDataStream(f))
-            buf = _decompress(r.path, chunk.compression, chunk.data, chunk.uncompressed_size)
-            for cid, off in sorted(todo.items(), key=lambda kv: kv[1]):
-                f.seek(off)
-                op, length = _REC_HEAD.unpack(f.read(9))
-                body = f.read(length)
-                if op != _OP_MESSAGE_INDEX or len(body) != length:
-                    raise LogReadError(r.path, f"bad message index at byte {off}")
-                entries = np.frombuffer(body, dtype="<u8", offset=6).reshape(-1, 2)
-                if entries.size:
-                    times, data = _cut(buf, entries[:, 1])
-                    r.messages(cid, times, data)
-        for cid in skipped:
-            # Counted from the index alone: these channels are not decoded.
-            f.seek(ci.message_index_offsets[cid])
-            _, length = _REC_HEAD.unpack(f.read(9))
-            topic = summary.channels[cid].topic
-            r.counts[topic] = r.counts.get(topic, 0) + max(0, (length - 6) // 16)
+        f.seek(ci.chunk_start_offset)
+        raw = f.read(ci.chunk_length + ci.message_index_length)
+        if len(raw) != ci.chunk_length + ci.message_index_length:
+            raise LogReadError(r.path, f"chunk at byte {ci.chunk_start_offset} is cut short")
+        # Message indexes follow their chunk: per channel, (log_time, offset) pairs.
+        ids, times, offsets = [], [], []
+        for op, start, end in _walk_records(raw[ci.chunk_length :]):
+            if op != _OP_MESSAGE_INDEX:
+                continue
+            base = ci.chunk_length + start
+            (cid,) = struct.unpack_from("<H", raw, base)
+            entries = np.frombuffer(raw, dtype="<u8", count=(end - start - 6) // 8, offset=base + 6)
+            entries = entries.reshape(-1, 2)
+            ids.append(np.full(entries.shape[0], cid, dtype=np.int64))
+            times.append(entries[:, 0])
+            offsets.append(entries[:, 1].astype(np.int64))
+        if not ids:
+            continue
+        cid_all, t_all, off_all = (np.concatenate(x) for x in (ids, times, offsets))
+        order = np.argsort(off_all, kind="stable")
+        cid_all, t_all, off_all = cid_all[order], t_all[order], off_all[order]
+        wanted = [c for c in np.unique(cid_all).tolist() if r.channels.get(c) is not None]
+        for c in set(np.unique(cid_all).tolist()) - set(wanted):
+            topic = r.topic_of.get(c)
+            if topic is not None:
+                r.counts[topic] = r.counts.get(topic, 0) + int((cid_all == c).sum())
+        if not wanted:
+            continue
+        buf = _chunk_records(r.path, raw[9 : ci.chunk_length], r.decompress)
+        parts = _split_messages(buf, off_all)
+        for c in wanted:
+            sel = np.nonzero(cid_all == c)[0]
+            if parts is not None:
+                picked = itemgetter(*sel.tolist())(parts)
+                data = [picked] if sel.size == 1 else list(picked)
+            else:
+                _, data = _cut(buf, off_all[sel])
+            r.messages(c, t_all[sel], data)
         if progress is not None:
             progress((k + 1) / len(chunks))
     return True
@@ -483,9 +585,12 @@ def read_mcap(
             raise LogReadError(p, "not an MCAP file (bad magic bytes)")
         f.seek(0)
         skip = set(skip_topics)
-        r = _Reader(p, want, skip, texts)
-        if _read_indexed(f, r, progress):
-            return r.result(truncated=False)
-        r = _Reader(p, want, skip, texts)
-        truncated = _read_sequential(f, r, size, progress)
-        return r.result(truncated=truncated)
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="replay-json") as pool:
+            r = _Reader(p, want, skip, texts)
+            r.pool = _BoundedPool(pool)
+            if _read_indexed(f, r, progress):
+                return r.result(truncated=False)
+            r = _Reader(p, want, skip, texts)
+            r.pool = _BoundedPool(pool)
+            truncated = _read_sequential(f, r, size, progress)
+            return r.result(truncated=truncated)

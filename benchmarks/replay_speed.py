@@ -1,0 +1,289 @@
+#!/usr/bin/env python3
+"""Replay speed: load + step analysis of a one-hour 100 Hz log, memory, and pymavlink's .tlog.
+
+1. Writes a synthetic one-hour flight at 100 Hz through the project's own recorder
+   (``coaxgcs.recorder.Recorder``, its default chunking and zstd): ATTITUDE (attitude and rates
+   topics), SERVO_OUTPUT_RAW, the session's reference (``/session/reference``) and the
+   off-board loop's controller internals (``/offboard/cycle``, every field of its schema),
+   with a roll step every 5 s: 1.8 million messages.
+2. Times ``replay.load`` + ``replay.analyze(log, "roll")`` in a fresh process, ``--repeat``
+   times (median reported), and reports that process's peak RSS growth (peak RSS minus RSS
+   after the imports) over the file size.
+3. Writes the equivalent ``.tlog`` (ATTITUDE, SERVO_OUTPUT_RAW and the ground's
+   SET_ATTITUDE_TARGET as the reference, 8-byte timestamp + frame; MAVLink has no message for
+   the controller internals) and times pymavlink reading it as a user would
+   (``mavutil.mavlogfile`` + ``recv_match`` into per-field lists), for ``--tlog-minutes`` of
+   flight, scaled linearly to one hour (its cost is per message).
+
+The last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+RATE_HZ = 100
+STEP_EVERY_S = 5.0
+
+
+def _signals(n: int) -> dict[str, list[float]]:
+    import numpy as np
+    from scipy import signal
+
+    t = np.arange(n) / RATE_HZ
+    level = np.where((np.floor(t / STEP_EVERY_S) % 2) == 1, 0.1, -0.1)
+    level[t < STEP_EVERY_S] = 0.0
+    _, roll, _ = signal.lsim(([64.0], [1.0, 8.0, 64.0]), level, t)
+    roll = np.asarray(roll) + 0.001 * np.random.default_rng(0).standard_normal(n)
+    rate = np.gradient(roll, t)
+    pwm = np.clip(1540 + 4000 * (level - roll), 1000, 2000)
+    return {
+        "t": t.tolist(),
+        "ref": level.tolist(),
+        "roll": roll.tolist(),
+        "rate": rate.tolist(),
+        "pwm": pwm.tolist(),
+    }
+
+
+def write_mcap(path: Path, seconds: float) -> int:
+    """The synthetic flight through the recorder; returns the number of messages."""
+    from coaxgcs.recorder import Recorder
+    from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE
+    from replay import schema
+
+    n = int(seconds * RATE_HZ)
+    s = _signals(n)
+    boot_ns = 1_765_000_000 * 10**9
+    cycle_numbers = [
+        f
+        for f in OFFBOARD_CYCLE.fields
+        if OFFBOARD_CYCLE.schema["properties"][f]["type"] != "string"
+    ]
+    count = 0
+    with Recorder(path) as rec:
+        rec.register_topic(REFERENCE)
+        rec.register_topic(OFFBOARD_CYCLE)
+        for k in range(n):
+            vt = 30.0 + s["t"][k]
+            ns = boot_ns + int((vt + 0.004) * 1e9)
+            roll, rate, pwm, ref = s["roll"][k], s["rate"][k], s["pwm"][k], s["ref"][k]
+            rec.write(
+                schema.ATTITUDE.topic,
+                ns,
+                {"vehicle_time_s": vt, "roll_rad": roll, "pitch_rad": 0.001, "yaw_rad": 0.002},
+            )
+            rec.write(
+                schema.RATES.topic,
+                ns,
+                {"vehicle_time_s": vt, "p_rad_s": rate, "q_rad_s": 0.0, "r_rad_s": 0.0},
+            )
+            servo = {"vehicle_time_s": vt, "port": 0, "servo1_us": pwm}
+            servo.update({f"servo{i}_us": 1540.0 if i < 5 else 0.0 for i in range(2, 17)})
+            rec.write(schema.SERVO_OUTPUT.topic, ns, servo)
+            rec.write(
+                REFERENCE.topic,
+                ns,
+                {
+                    "vehicle_time_s": vt,
+                    "run_time_s": s["t"][k],
+                    "roll_rad": ref,
+                    "pitch_rad": 0.0,
+                    "yaw_rad": 0.0,
+                },
+            )
+            cycle: dict[str, object] = {
+                f: roll * 0.5 + 0.01 * j for j, f in enumerate(cycle_numbers)
+            }
+            cycle.update(
+                vehicle_time_s=vt,
+                reason="",
+                status="solved",
+                expected_p_rad_s=rate,
+                expected_pwm_roll_us=pwm,
+            )
+            rec.write(OFFBOARD_CYCLE.topic, ns, cycle)
+            count += 5
+            if k % 2000 == 0:
+                while rec.stats().queued > 50_000:  # never let the recorder drop
+                    time.sleep(0.01)
+        stats = rec.close()
+    if stats.dropped:
+        raise SystemExit(f"the recorder dropped {stats.dropped} records")
+    return count
+
+
+def write_tlog(path: Path, seconds: float) -> int:
+    """The equivalent telemetry log; returns the number of frames."""
+    from coaxgcs.link.codec import mavlink
+
+    n = int(seconds * RATE_HZ)
+    s = _signals(n)
+    vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    ground = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    boot = 1_765_000_000.0
+    with path.open("wb") as out:
+        for k in range(n):
+            vt = 30.0 + s["t"][k]
+            ms = int(vt * 1000)
+            stamp = struct.pack(">Q", int((boot + vt + 0.004) * 1e6))
+            half = s["ref"][k] / 2
+            q = [math.cos(half), math.sin(half), 0.0, 0.0]
+            out.write(stamp)
+            out.write(
+                mavlink.MAVLink_set_attitude_target_message(ms, 1, 1, 7, q, 0, 0, 0, 0.5).pack(
+                    ground
+                )
+            )
+            out.write(stamp)
+            out.write(
+                mavlink.MAVLink_attitude_message(
+                    ms, s["roll"][k], 0.001, 0.002, s["rate"][k], 0.0, 0.0
+                ).pack(vehicle)
+            )
+            servos = [int(s["pwm"][k]), 1540, 1540, 1540] + [0] * 12
+            out.write(stamp)
+            out.write(
+                mavlink.MAVLink_servo_output_raw_message(int(vt * 1e6), 0, *servos).pack(vehicle)
+            )
+    return 3 * n
+
+
+def child_load(path: str) -> None:
+    """In a fresh process: time load + analysis, measure peak RSS growth; print JSON."""
+    import resource
+
+    import psutil
+
+    import replay
+    from replay.metrics import analyze
+
+    base = psutil.Process().memory_info().rss
+    t0 = time.perf_counter()
+    log = replay.load(path)
+    t1 = time.perf_counter()
+    ms = analyze(log, "roll")
+    t2 = time.perf_counter()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
+    print(
+        json.dumps(
+            {
+                "load_s": t1 - t0,
+                "analyze_s": t2 - t1,
+                "steps": len(ms),
+                "samples": len(log),
+                "peak_rss_growth_bytes": peak - base,
+                "rss_after_imports_bytes": base,
+            }
+        )
+    )
+
+
+def child_pymavlink(path: str) -> None:
+    """In a fresh process: pymavlink reading the .tlog into per-field lists; print JSON."""
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    t0 = time.perf_counter()
+    mlog = mavutil.mavlogfile(path, robust_parsing=True)
+    fields: dict[str, dict[str, list[float]]] = {}
+    n = 0
+    while True:
+        m = mlog.recv_match()
+        if m is None:
+            break
+        cols = fields.setdefault(m.get_type(), {})
+        for k, v in m.to_dict().items():
+            if isinstance(v, int | float):
+                cols.setdefault(k, []).append(v)
+        n += 1
+    print(json.dumps({"read_s": time.perf_counter() - t0, "messages": n}))
+
+
+def _child(kind: str, path: Path) -> dict[str, float]:
+    out = subprocess.run(
+        [sys.executable, __file__, f"--child-{kind}", str(path)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    result: dict[str, float] = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=3600.0, help="flight length (1 h)")
+    parser.add_argument("--repeat", type=int, default=3, help="load+analyze repetitions")
+    parser.add_argument("--tlog-minutes", type=float, default=10.0, help="pymavlink sample")
+    parser.add_argument("--child-load", help=argparse.SUPPRESS)
+    parser.add_argument("--child-pymavlink", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child_load:
+        child_load(args.child_load)
+        return 0
+    if args.child_pymavlink:
+        child_pymavlink(args.child_pymavlink)
+        return 0
+
+    hours = args.seconds / 3600.0
+    with tempfile.TemporaryDirectory(prefix="replay-bench-") as tmp:
+        mcap = Path(tmp) / "hour.mcap"
+        t0 = time.perf_counter()
+        messages = write_mcap(mcap, args.seconds)
+        write_s = time.perf_counter() - t0
+        size = mcap.stat().st_size
+        print(
+            f"wrote {messages} messages ({args.seconds:.0f} s at {RATE_HZ} Hz) through the "
+            f"recorder in {write_s:.1f} s: {size / 1e6:.1f} MB"
+        )
+        runs = [_child("load", mcap) for _ in range(args.repeat)]
+        for r in runs:
+            print(
+                f"  load {r['load_s']:.2f} s + analyze {r['analyze_s']:.2f} s "
+                f"({r['steps']:.0f} steps, {r['samples']:.0f} samples), "
+                f"peak RSS growth {r['peak_rss_growth_bytes'] / 1e6:.0f} MB"
+            )
+        total = statistics.median(r["load_s"] + r["analyze_s"] for r in runs)
+        rss = statistics.median(r["peak_rss_growth_bytes"] for r in runs)
+
+        tlog = Path(tmp) / "sample.tlog"
+        tlog_seconds = min(args.seconds, args.tlog_minutes * 60.0)
+        frames = write_tlog(tlog, tlog_seconds)
+        pm = _child("pymavlink", tlog)
+        pm_hour = pm["read_s"] * (3600.0 / tlog_seconds)
+        print(
+            f"pymavlink read {pm['messages']:.0f} of {frames} frames ({tlog_seconds:.0f} s of "
+            f"flight, {tlog.stat().st_size / 1e6:.1f} MB) in {pm['read_s']:.2f} s: "
+            f"{pm_hour:.1f} s per hour of flight"
+        )
+    per_hour = total / hours
+    result = {
+        "load_analyze_s_1h": round(per_hour, 3),
+        "peak_rss_over_file_size": round(rss / size, 3),
+        "speedup_vs_pymavlink_tlog": round(pm_hour / per_hour, 2),
+        "mcap_bytes": size,
+        "messages": messages,
+        "pymavlink_tlog_s_1h": round(pm_hour, 2),
+        "pymavlink_sample_s": tlog_seconds,
+        "repeats": args.repeat,
+        "machine": f"{platform.machine()} {os.cpu_count()} cpu, {platform.python_version()}",
+        "date": time.strftime("%Y-%m-%d", time.gmtime()),
+    }
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
