@@ -11,7 +11,12 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from coaxgcs.session.runner import FlightResult
 
 HELP = "fly the paper's Figure 9 roll steps off-board against the built-in SITL, log and plot"
 
@@ -22,22 +27,28 @@ DEMO_OFFBOARD_TIMEOUT_MS = 300
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``coaxgcs demo``."""
-    parser.add_argument("--out", type=Path, default=Path("."), metavar="DIR",
-                        help="folder for the log and the figures (default: current folder)")  # fmt: skip
-    parser.add_argument("--card", type=Path, metavar="FILE",
-                        help="another card instead of configs/cards/figure9.toml")  # fmt: skip
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("."),
+        metavar="DIR",
+        help="folder for the log and the figures (default: the current folder)",
+    )
+    parser.add_argument(
+        "--card", type=Path, metavar="FILE", help="another card instead of figure9.toml"
+    )
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the demo; non-zero (with the reason) when the card did not complete."""
-    from coaxgcs.commands.fly import print_result, status_printer
+def run_demo(
+    out: Path, card: Path | None = None, on_status: Callable[[str], None] | None = None
+) -> tuple[FlightResult, Path, list[Path]]:
+    """Fly the demo; returns the result, the log's path and the Figure 9 files written."""
     from coaxgcs.config import CONFIG_DIR
     from coaxgcs.errors import CoaxgcsError
-    from coaxgcs.session.flight import fly, load_setup, raise_on_abort
+    from coaxgcs.session.flight import fly, load_setup
     from coaxgcs.sitl.launcher import SitlProcess
 
-    card = args.card or CONFIG_DIR / "cards" / "figure9.toml"
-    out: Path = args.out
+    card = card or CONFIG_DIR / "cards" / "figure9.toml"
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -49,23 +60,31 @@ def run(args: argparse.Namespace) -> int:
         params.write_text(f"FS_OFFB_TO_MS {DEMO_OFFBOARD_TIMEOUT_MS}\n")
         print(f"starting the SITL; flying {card} off-board (log: {log})", flush=True)
         with SitlProcess("udpin:127.0.0.1:0", speedup=1.0, params_file=params) as sitl:
-            result = fly(sitl.gcs_link, setup, on_status=status_printer())  # type: ignore[arg-type]
+            result = fly(sitl.gcs_link, setup, on_status=on_status)
+    return result, log, _figure9(log, out)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the demo; non-zero (with the reason) when the card did not complete."""
+    from coaxgcs.commands.fly import print_result, status_printer
+    from coaxgcs.session.flight import raise_on_abort
+
+    result, log, figures = run_demo(args.out, args.card, status_printer())
     print_result(result)
     print(f"log: {log}")
-    _figure9(log, out)
+    for p in figures:
+        print(f"figure 9: {p}")
     raise_on_abort(result)
     return 0
 
 
-def _figure9(log: Path, out: Path) -> None:
+def _figure9(log: Path, out: Path) -> list[Path]:
     from replay.errors import ReplayError
     from replay.figures import write_figure9
     from replay.log import load
 
     try:
-        paths = write_figure9(load(log), out, stem="demo")
+        return write_figure9(load(log), out, stem="demo")
     except ReplayError as exc:  # the flight's result stands; say why the figure is missing
         print(f"figure 9 not written: {exc}", file=sys.stderr)
-        return
-    for p in paths:
-        print(f"figure 9: {p}")
+        return []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 HELP = "fly a step card (off-board ESO+MPC or on-board) against a vehicle, and log it"
@@ -27,7 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="airframe config (default configs/airframe.toml)")  # fmt: skip
 
 
-def status_printer() -> object:
+def status_printer() -> Callable[[str], None]:
     """A callback that rewrites one status line on stderr (plain lines when not a terminal)."""
     tty = sys.stderr.isatty()
     last = [0.0]
@@ -73,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         log_path=args.log,
         signing_key_path=args.signing_key,
     )
-    result = fly(args.connect, setup, on_status=status_printer())  # type: ignore[arg-type]
+    result = fly(args.connect, setup, on_status=status_printer())
     print_result(result)
     if args.log is not None:
         print(f"log: {args.log}")

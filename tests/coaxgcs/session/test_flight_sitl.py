@@ -129,11 +129,14 @@ def _fly(sitl: SitlProcess, setup: FlightSetup, **kw: Any) -> FlightResult:
     return fly(sitl.gcs_link, setup, **kw)
 
 
-def test_figure9_offboard_completes_tracks_and_logs_everything(tmp_path: Path) -> None:
-    log = tmp_path / "figure9.mcap"
-    with _sitl(tmp_path) as sitl:
-        result = _fly(sitl, load_setup(FIGURE9, log_path=log, sitl=True))
+def test_demo_flies_figure9_offboard_tracks_and_logs_everything(tmp_path: Path) -> None:
+    from coaxgcs.commands.demo import run_demo
+
+    result, log, figures = run_demo(tmp_path / "demo")
     assert result.outcome == "completed", result.reason
+    assert log == tmp_path / "demo" / "figure9.mcap"
+    assert sorted(p.suffix for p in figures) == [".csv", ".pdf", ".png", ".svg"]
+    assert all(p.stat().st_size > 1000 for p in figures)
     assert [name for name, ok, _ in result.checks if ok] == [
         "link_healthy",
         "message_rates",
