@@ -4,7 +4,9 @@
 Closed loop on the paper's plant (RK4 substeps, d(t) = [4 sin t, 4, 4] rad/s², Ts = 0.05 s)
 with the reference stepping every 5 s, for ``--steps`` steps (default 6000). Prints:
 
-1. p50/p99 of ``EsoMpcController.step()`` as called by the simulator and the SITL;
+1. p50/p99 of ``EsoMpcController.step()`` as called by the simulator and the SITL, in wall
+   time and in this thread's CPU time (the difference is other processes on a shared machine;
+   the 1-minute load average is printed with it);
 2. p50/p99 of each stage, from a second closed loop that runs the same stages one by one with
    timers in between (checked to give the same inputs as ``step()``, to 1e-12 N·m);
 3. on the same QP sequence: a version that rebuilds the OSQP problem each step from
@@ -78,17 +80,20 @@ def run_step_loop(model: CoaxialAttitudeModel, cfg: ControllerConfig, steps: int
     x = np.zeros(6)
     ctrl.reset(x)
     times = np.zeros(steps)
+    cpu = np.zeros(steps)
     us = np.zeros((steps, 3))
-    clock = time.perf_counter
+    clock, cpu_clock = time.perf_counter, time.thread_time
     for k in range(steps):
         meas = Measurement(x[:3].copy(), x[3:].copy())
         y_ref = reference(k)
+        c0 = cpu_clock()
         t0 = clock()
         out = ctrl.step(meas, y_ref)
         times[k] = clock() - t0
+        cpu[k] = cpu_clock() - c0
         us[k] = out.u_Nm
         x = plant_step(model, x, out.u_Nm, k)
-    return times, us, ctrl.failures
+    return times, us, ctrl.failures, cpu
 
 
 def run_staged_loop(model: CoaxialAttitudeModel, cfg: ControllerConfig, steps: int) -> tuple:
@@ -256,7 +261,8 @@ def main() -> int:
     with threadpool_limits(limits=1):
         # warm-up (imports, caches), then the two closed loops
         run_step_loop(model, cfg, 200)
-        step_t, step_u, failures = run_step_loop(model, cfg, args.steps)
+        load_before = os.getloadavg()[0]
+        step_t, step_u, failures, step_cpu = run_step_loop(model, cfg, args.steps)
         stages, staged_u, seq = run_staged_loop(model, cfg, args.steps)
         same = float(np.max(np.abs(staged_u - step_u)))
         if same > 1e-12:
@@ -281,7 +287,13 @@ def main() -> int:
     names = ["eso update", "linearize", "discretize (ZOH)", "qp update", "qp solve"]
     print(f"closed loop: {args.steps} steps, Ts {TS} s, solver failures {failures}")
     print(f"{'stage':<26}{'p50 µs':>10}{'p99 µs':>10}")
-    print(f"{'whole step()':<26}{pct(step_t, 50):>10.1f}{pct(step_t, 99):>10.1f}")
+    print(f"{'whole step()':<26}{pct(step_t, 50):>10.1f}{pct(step_t, 99):>10.1f}"
+          f"   (load average {load_before:.2f}; {np.mean(step_t > 300e-6) * 100:.1f} % of steps"
+          f" over 300 µs)")  # fmt: skip
+    print(
+        f"{'whole step(), CPU time':<26}{pct(step_cpu, 50):>10.1f}{pct(step_cpu, 99):>10.1f}"
+        "   (this thread's CPU time: without the time other processes took the core)"
+    )
     for j, name in enumerate(names):
         print(f"{'  ' + name:<26}{pct(stages[:, j], 50):>10.1f}{pct(stages[:, j], 99):>10.1f}")
     print(f"{'  qp update + solve':<26}{pct(qp_ours, 50):>10.1f}{pct(qp_ours, 99):>10.1f}")
@@ -301,6 +313,9 @@ def main() -> int:
     result = {
         "step_us_p50": round(pct(step_t, 50), 1),
         "step_us_p99": round(pct(step_t, 99), 1),
+        "step_cpu_us_p50": round(pct(step_cpu, 50), 1),
+        "step_cpu_us_p99": round(pct(step_cpu, 99), 1),
+        "load_average_1min": round(load_before, 2),
         "stages_us_p50": {n: round(pct(stages[:, j], 50), 1) for j, n in enumerate(names)},
         "stages_us_p99": {n: round(pct(stages[:, j], 99), 1) for j, n in enumerate(names)},
         "qp_us_p50": round(pct(qp_ours, 50), 1),
