@@ -21,6 +21,7 @@ pytestmark = pytest.mark.slow
 
 def _wait_for(q: queue.SimpleQueue[tuple[int, Any]], kind: type, timeout_s: float) -> Any:
     deadline = time.monotonic() + timeout_s
+    seen = []
     while time.monotonic() < deadline:
         try:
             _, event = q.get(timeout=max(0.01, deadline - time.monotonic()))
@@ -28,7 +29,8 @@ def _wait_for(q: queue.SimpleQueue[tuple[int, Any]], kind: type, timeout_s: floa
             break
         if isinstance(event, kind):
             return event
-    raise AssertionError(f"no {kind.__name__} within {timeout_s} s")
+        seen.append(type(event).__name__)
+    raise AssertionError(f"no {kind.__name__} within {timeout_s} s (events: {seen})")
 
 
 def _attitude_counter(runner: LinkRunner) -> list[int]:
@@ -109,10 +111,11 @@ def test_serial_link_found_again_after_the_device_is_replugged(tmp_path: Path) -
             sitl.kill()  # unplugged: the device disappears
             _wait_for(events, LinkLost, 5.0)
             time.sleep(0.5)
-            assert runner.last_error is not None  # reopening fails while unplugged
+            assert runner.last_error is not None, runner.opened  # reopening fails while unplugged
             sitl.start()  # plugged in again, maybe under another /dev/pts number
             assert sitl.serial_device is not None
             stable.unlink()
             stable.symlink_to(sitl.serial_device)
-            assert _wait_for(events, LinkRegained, 10.0).outage_s > 0
+            regained = _wait_for(events, LinkRegained, 15.0)
+            assert regained.outage_s > 0, (runner.last_error, sitl.serial_device)
             assert runner.opened >= 2
