@@ -113,7 +113,7 @@ class EsoMpcController:
         d_hat = est.d_hat
         d_used = d_hat if self.use_disturbance_estimate else self._zero_d
         dm: DiscreteModel | None = None
-        if est.corrected and np.isfinite(x_t).all():
+        if est.corrected and math.isfinite(float(x_t @ x_t)):
             dm = discretize(self.model.linearize(x_t), self.sample_time_s)
             sol = self.mpc.solve(x_t, d_used, reference_rad, dm)
             status = sol.status
@@ -126,9 +126,22 @@ class EsoMpcController:
         self._u_prev = sol.u
         # The model the ESO predicts with next: the MPC's, or (None) its own at x_hat.
         self._dm_prev = dm
+        if sol.ok:  # a solved plan and the state it started from are finite (checked)
+            return ControlOutput(
+                u_Nm=sol.u,
+                ok=True,
+                status=status,
+                solve_time_s=sol.solve_time_s,
+                x_hat=x_t,
+                d_hat=d_hat,
+                x_s=sol.x_s,
+                u_s=sol.u_s,
+                y_s=sol.y_s,
+                x_pred=sol.x_plan[1],
+            )
         return ControlOutput(
             u_Nm=sol.u,
-            ok=sol.ok and est.corrected,
+            ok=False,
             status=status,
             solve_time_s=sol.solve_time_s,
             x_hat=_finite_or_none(x_t),
