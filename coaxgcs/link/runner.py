@@ -191,12 +191,14 @@ class LinkRunner:
     def subscribe(self) -> queue.SimpleQueue[tuple[int, AnyEvent]]:
         """A queue that receives every later event as ``(ground Unix ns, event)``."""
         q: queue.SimpleQueue[tuple[int, AnyEvent]] = queue.SimpleQueue()
-        self.call_soon(lambda _now: self._subscribers.append(q))
+        # Appended here, not via the inbox, so no event after this call is missed (the link
+        # thread only iterates the list; appending while it does is safe).
+        self._subscribers.append(q)
         return q
 
     def add_listener(self, listener: Listener) -> None:
         """Call ``listener(msg, ground_unix_ns)`` on the link thread for each vehicle message."""
-        self.call_soon(lambda _now: self._listeners.append(listener))
+        self._listeners.append(listener)
 
     def call_soon(self, fn: Callable[[float], None]) -> None:
         """Run ``fn(now)`` on the link thread (``now``: the runner's monotonic clock)."""
