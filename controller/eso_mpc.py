@@ -107,6 +107,8 @@ class EsoMpcController:
         """One sample; see the module docstring."""
         angles = np.asarray(measurement.angles_rad, dtype=float)
         rates = np.asarray(measurement.rates_rad_s, dtype=float)
+        if angles.shape != (3,) or rates.shape != (3,):  # treated as not finite, not raised
+            angles, rates = np.full(3, np.nan), np.full(3, np.nan)
         y = np.concatenate([angles, rates]) if self._rates_measured else angles
         est = self.eso.update(y, self._u_prev, self._dm_prev)
         x_t = np.concatenate([angles, rates]) if self._x_from_measurement else est.x_hat

@@ -138,6 +138,9 @@ def test_nan_from_the_first_sample_gives_the_safe_input_and_no_nan(
         assert np.isfinite(out.u_Nm).all() and np.all(np.abs(out.u_Nm) <= 8.0)
         assert out.x_s is None and out.y_s is None and out.x_pred is None
     assert ctrl.failures == 3
+    # a malformed sample (wrong length) is handled the same way, not raised in the loop
+    out = ctrl.step(Measurement(np.zeros(2), np.zeros(3)), Y_REF)
+    assert not out.ok and np.isfinite(out.u_Nm).all() and ctrl.failures == 4
 
 
 def test_a_nan_measurement_gives_a_status_and_a_safe_input(model: CoaxialAttitudeModel) -> None:
