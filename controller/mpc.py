@@ -14,15 +14,18 @@ The steady-state set (``mpc.steady_state_set``): "linearized" (the paper's ``Z^s
 is the nonlinear plant's set, zero body rates and ``u^s = -J d_hat`` (NOTES.md).
 
 The problem is built once: every step writes new values into the same sparsity pattern
-(:mod:`controller.qp`), and OSQP is warm-started from the previous solution.
+(:mod:`controller.qp`), and OSQP is warm-started from the previous solution. In the form given to
+OSQP, ``x_0``, ``y^s`` and (with the hard terminal constraint) ``x_N`` are substituted: the same
+optimum with 39 variables and 45 rows instead of 54 and 60 at N = 4.
 
 When the QP is not solved (infeasible, iteration limit, invalid data), :meth:`SteadyStateMPC.solve`
 never raises and never returns a non-finite input: it counts the failure in ``failures`` and
 returns the input of the configured fallback chain (``mpc.fallback``):
 
 1. ``"soft_terminal"``: the same problem with ``x_N = x^s`` replaced by
-   ``soft_terminal_weight * |x_N - x^s|^2`` (the paper's own alternative to (10c)); it stays
-   feasible when a body rate is too large to stop within the horizon.
+   ``soft_terminal_weight * |x_N - x^s|^2`` (the paper's own alternative to (10c)), a second QP
+   built at set-up; it stays feasible when a body rate is too large to stop within the horizon
+   (about ``N Ts u_max / J``, 21 rad/s on roll with the defaults). Not tried for invalid data.
 2. ``"shifted_plan"``: the last solved plan, one step further along per failed step, then its
    ``u^s`` once the plan is used up.
 3. ``"safe_input"``: ``-J d_hat`` (the input that holds the model still), clipped to the bounds;
