@@ -66,8 +66,8 @@ def test_record_finds_every_topic_at_the_expected_rates(tmp_path: Path) -> None:
         assert counts.get(spec.topic, 0) > 0, spec.topic
     assert _rate(log, ATTITUDE.topic) == pytest.approx(100.0, rel=0.15)
     assert _rate(log, SERVO_OUTPUT.topic) == pytest.approx(100.0, rel=0.15)
-    assert _rate(log, HEARTBEAT.topic) == pytest.approx(1.0, rel=0.3)
-    assert _rate(log, LINK_HEALTH.topic) == pytest.approx(2.0, rel=0.3)
+    assert _rate(log, HEARTBEAT.topic, skip_s=0.0) == pytest.approx(1.0, rel=0.3)
+    assert _rate(log, LINK_HEALTH.topic, skip_s=0.0) == pytest.approx(2.0, rel=0.3)
     assert counts[ATTITUDE.topic] == counts[RATES.topic]
     # the raw channel holds every frame both ways; rx frames are at least the decoded ones
     raw = [(t, d) for _, t, d in read_messages(log, MAVLINK_RAW.topic)]
