@@ -13,6 +13,7 @@ free port (no race); :attr:`SitlProcess.link` is the resolved one, and :meth:`re
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -92,6 +93,7 @@ class SitlProcess:
         self._proc: subprocess.Popen[str] | None = None
         self._stderr: IO[bytes] | None = None
         self._ready = threading.Event()
+        self._got_ready = False
         self._reader: threading.Thread | None = None
 
     # ------------------------------------------------------------------
@@ -120,6 +122,7 @@ class SitlProcess:
                 self.serial_device = line.split(" ", 1)[1]
             elif line.startswith("SITL READY "):
                 self.link = line.split(" ", 2)[2]
+                self._got_ready = True
                 self._ready.set()
         self._ready.set()  # EOF: the process ended; start() looks at why
 
@@ -131,6 +134,7 @@ class SitlProcess:
         env.setdefault("OPENBLAS_NUM_THREADS", "1")
         env.setdefault("OMP_NUM_THREADS", "1")
         self._ready.clear()
+        self._got_ready = False
         if self._stderr is not None:
             self._stderr.close()
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 - lives as long as the process
@@ -147,7 +151,12 @@ class SitlProcess:
             target=self._read_stdout, args=(self._proc.stdout,), daemon=True
         )
         self._reader.start()
-        if not self._ready.wait(self.ready_timeout_s) or self._proc.poll() is not None:
+        self._ready.wait(self.ready_timeout_s)
+        if not self._got_ready or self._proc.poll() is not None:
+            if not self._got_ready:
+                # stdout closed: let it finish writing stderr and exit
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    self._proc.wait(5.0)
             err = self.stderr_text()
             self.kill()
             raise LinkError(

@@ -79,6 +79,8 @@ class UdpLink:
         self._dropped = 0
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setblocking(False)
+        # Room for bursts (a parameter upload, a flood of junk) while a physics chunk runs.
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._peer: tuple[str, int] | None
         try:
             if listen:

@@ -93,7 +93,9 @@ class SitlServer:
         self.lag_resets = 0
         self._datagrams = isinstance(link, UdpLink)
         self.stopped = False
-        self._selector = selectors.DefaultSelector()
+        # select(2) sleeps with µs resolution; epoll and poll round timeouts up to whole ms,
+        # which showed as ±1.5 ms jitter of a 100 Hz stream.
+        self._selector = selectors.SelectSelector()
         self._watched: set[int] = set()
         self._wall0 = clock()
         self._sim0 = vehicle.time_s

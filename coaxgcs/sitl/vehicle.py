@@ -40,6 +40,7 @@ from coaxgcs.sitl.plant import OutputMapping, Plant, Sensor
 from controller.params import InvalidParameter, PwmMapping
 from controller.types import Measurement
 
+_ATTITUDE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE
 _SEV_INFO = mavlink.MAV_SEVERITY_INFO
 _SEV_WARN = mavlink.MAV_SEVERITY_WARNING
 _SEV_CRIT = mavlink.MAV_SEVERITY_CRITICAL
@@ -154,7 +155,7 @@ class Vehicle:
         return out
 
     def _next_event_tick(self) -> int:
-        nxt = self.heartbeat.due_tick(self.tick_us) or self.tick + 1
+        nxt = self.heartbeat.due_tick(self.tick_us) or 0
         for st in self.streams.values():
             t = st.due_tick(self.tick_us)
             if t is not None and t < nxt:
@@ -182,21 +183,29 @@ class Vehicle:
             self._process_events()
 
     def _process_events(self) -> None:
+        now_us = self.tick * self.tick_us
         deadline = self._offboard_deadline()
         if deadline is not None and self.tick >= deadline:
             timeout = self.params.get_int("FS_OFFB_TO_MS")
             self._failsafe(f"Failsafe: no offboard command for {timeout} ms, HOLD")
+        # ATTITUDE goes out before the control step, so its timing never waits for the solver;
+        # the streams that show the controller's output follow the step.
+        self._fire_stream(_ATTITUDE_ID, now_us)
         if self.armed and self.mode in CONTROLLED_MODES and self.tick >= self.next_ctrl_tick:
             self._control_step()
-        now_us = self.tick * self.tick_us
-        if self.tick >= (self.heartbeat.due_tick(self.tick_us) or 0):
+        if self.tick >= self.heartbeat.due_tick(self.tick_us):  # type: ignore[operator]
             self._out.append(tm.heartbeat(self.armed, self.mode))
             self.heartbeat.fire(now_us)
-        for mid, st in self.streams.items():
-            due = st.due_tick(self.tick_us)
-            if due is not None and self.tick >= due:
-                self._out.append(self._stream_message(mid))
-                st.fire(now_us)
+        for mid in self.streams:
+            if mid != _ATTITUDE_ID:
+                self._fire_stream(mid, now_us)
+
+    def _fire_stream(self, mid: int, now_us: float) -> None:
+        st = self.streams[mid]
+        due = st.due_tick(self.tick_us)
+        if due is not None and self.tick >= due:
+            self._out.append(self._stream_message(mid))
+            st.fire(now_us)
 
     # ------------------------------------------------------------------ plant and control
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import random
 import struct
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -70,6 +71,8 @@ def test_random_and_corrupted_bytes_leave_it_running_and_answering(start_sitl: S
             other = mavlink.MAVLink_command_long_message(42, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0)
             data = other.pack(mavlink.MAVLink(None, 255, 190))
         conn.write(data)
+        if i % 100 == 99:
+            time.sleep(0.05)  # bursts of 100: a flood, but not one the kernel drops on the floor
     assert command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mavlink.MAV_RESULT_ACCEPTED
     hb = wait_for(conn, lambda m: m.get_type() == "HEARTBEAT")
     assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # system 42's arm was ignored
