@@ -37,6 +37,8 @@ from controller.params import ControllerConfig, EsoConfig
 
 Measured = Literal["angles", "angles_and_rates"]
 N_EXT = N_STATE + 3
+#: An estimate beyond this (rad, rad/s, rad/s²) is a diverged observer, not a state.
+ESTIMATE_LIMIT = 1.0e4
 
 
 class EsoUpdate(NamedTuple):
@@ -48,6 +50,7 @@ class EsoUpdate(NamedTuple):
     x_hat: FloatArray
     d_hat: FloatArray
     corrected: bool  # False when y was not finite: prediction only
+    reinitialized: bool = False  # the estimate had diverged and was restarted from y
 
 
 def n_measured(measured: Measured) -> int:
@@ -193,6 +196,7 @@ class ExtendedStateObserver:
         self._p = p
         self.x_hat: FloatArray = np.zeros(N_STATE)
         self.d_hat: FloatArray = np.zeros(3)
+        self._prior_is_current = True  # x_hat is the estimate at the next sample (no predict)
 
     @classmethod
     def from_config(
@@ -208,7 +212,11 @@ class ExtendedStateObserver:
         return _place_gain_cached(tuple(model.J.tolist()), float(Ts), eso_cfg).copy()
 
     def reset(self, x0: FloatArray, d0: FloatArray | None = None) -> None:
-        """Start again from ``x0`` (6,) and ``d0`` (3,, default zero)."""
+        """Start again from ``x0`` (6,) and ``d0`` (3,, default zero).
+
+        ``x0`` is the state at the next measurement: the first :meth:`update` after a reset
+        corrects it without predicting.
+        """
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (N_STATE,) or not np.isfinite(x0).all():
             raise ValueError(f"x0: expected 6 finite numbers, got {x0!r}")
@@ -217,6 +225,7 @@ class ExtendedStateObserver:
             raise ValueError(f"d0: expected 3 finite numbers, got {d0!r}")
         self.x_hat = x0.copy()
         self.d_hat = d.copy()
+        self._prior_is_current = True
 
     def predict(self, u_prev: FloatArray, discrete: DiscreteModel | None = None) -> FloatArray:
         """``x_bar`` from the current estimate under ``u_prev`` with the model ``discrete``."""
@@ -236,21 +245,49 @@ class ExtendedStateObserver:
         ``u_prev`` is the input applied over the last period; ``discrete`` is the model the MPC
         used to plan ``u_prev`` (linearized at the previous ``x_t``); without it the model is
         linearized at the previous estimate here. A non-finite ``y`` skips the correction; a
-        non-finite ``u_prev`` or a prediction that is not finite keeps the previous estimate.
-        Never raises for bad values (wrong shapes are programming errors and do raise).
+        prediction that is not finite (e.g. from a non-finite ``u_prev``) keeps the previous
+        estimate. An estimate beyond ``ESTIMATE_LIMIT`` (a diverged observer) is re-initialized
+        from ``y`` (unmeasured rates and ``d_hat`` zero; ``reinitialized`` says so). Never
+        raises or warns for bad values (wrong shapes are programming errors and do raise).
         """
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self._update(y, u_prev, discrete)
+
+    def _update(
+        self, y: FloatArray, u_prev: FloatArray, discrete: DiscreteModel | None
+    ) -> EsoUpdate:
+        """:meth:`update` without its floating-point guard (the caller holds one)."""
         y = np.asarray(y, dtype=float)
         if y.shape != (self._p,):
             raise ValueError(f"y: expected shape ({self._p},) for {self.measured!r}, got {y.shape}")
-        x_bar = self.predict(np.asarray(u_prev, dtype=float), discrete)
-        # x_bar @ x_bar is not finite when anything in it (or in u_prev) was not
-        if not math.isfinite(float(x_bar @ x_bar)):
-            return EsoUpdate(self.x_hat, self.d_hat, False)
-        corrected = math.isfinite(float(y @ y))
-        if corrected:
-            corr = self.gain @ (y - x_bar[: self._p])
-            self.x_hat = x_bar + corr[:N_STATE]
-            self.d_hat = self.d_hat + corr[N_STATE:]
+        if self._prior_is_current:
+            x_bar = self.x_hat
         else:
+            x_bar = self.predict(np.asarray(u_prev, dtype=float), discrete)
+            # abs().max() is NaN (not < limit) where anything was not finite
+            if not float(np.abs(x_bar).max()) < ESTIMATE_LIMIT:
+                return self._reinitialize(y)
+        if not float(np.abs(y).max()) < ESTIMATE_LIMIT:
             self.x_hat = x_bar
-        return EsoUpdate(self.x_hat, self.d_hat, corrected)
+            self._prior_is_current = False
+            return EsoUpdate(self.x_hat, self.d_hat, False)
+        corr = self.gain @ (y - x_bar[: self._p])
+        x_hat = x_bar + corr[:N_STATE]
+        d_hat = self.d_hat + corr[N_STATE:]
+        if not (
+            float(np.abs(x_hat).max()) < ESTIMATE_LIMIT
+            and float(np.abs(d_hat).max()) < ESTIMATE_LIMIT
+        ):
+            return self._reinitialize(y)
+        self.x_hat, self.d_hat = x_hat, d_hat
+        self._prior_is_current = False
+        return EsoUpdate(x_hat, d_hat, True)
+
+    def _reinitialize(self, y: FloatArray) -> EsoUpdate:
+        if not float(np.abs(y).max()) < ESTIMATE_LIMIT:
+            return EsoUpdate(self.x_hat, self.d_hat, False)  # nothing better to start from
+        x = np.zeros(N_STATE)
+        x[: self._p] = y
+        self.x_hat, self.d_hat = x, np.zeros(3)
+        self._prior_is_current = False
+        return EsoUpdate(self.x_hat, self.d_hat, True, reinitialized=True)

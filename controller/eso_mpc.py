@@ -104,25 +104,33 @@ class EsoMpcController:
         self.last_solution = None
 
     def step(self, measurement: Measurement, reference_rad: FloatArray) -> ControlOutput:
-        """One sample; see the module docstring."""
+        """One sample; see the module docstring. Never raises or warns for bad values."""
+        # One floating-point guard for the whole step: an overflow becomes a non-finite value
+        # that the checks turn into a status, never a warning (an error under the test suite).
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self._step(measurement, reference_rad)
+
+    def _step(self, measurement: Measurement, reference_rad: FloatArray) -> ControlOutput:
         angles = np.asarray(measurement.angles_rad, dtype=float)
         rates = np.asarray(measurement.rates_rad_s, dtype=float)
         if angles.shape != (3,) or rates.shape != (3,):  # treated as not finite, not raised
             angles, rates = np.full(3, np.nan), np.full(3, np.nan)
         y = np.concatenate([angles, rates]) if self._rates_measured else angles
-        est = self.eso.update(y, self._u_prev, self._dm_prev)
+        est = self.eso._update(y, self._u_prev, self._dm_prev)
         x_t = np.concatenate([angles, rates]) if self._x_from_measurement else est.x_hat
         d_hat = est.d_hat
         d_used = d_hat if self.use_disturbance_estimate else self._zero_d
         dm: DiscreteModel | None = None
         if est.corrected and math.isfinite(float(x_t @ x_t)):
             dm = discretize(self.model.linearize(x_t), self.sample_time_s)
-            sol = self.mpc.solve(x_t, d_used, reference_rad, dm)
+            sol = self.mpc._solve(x_t, d_used, reference_rad, dm)
             status = sol.status
+            if est.reinitialized:
+                status = "observer re-initialized from the measurement; " + status
         else:
             # Never plan from a bad measurement: the MPC refuses the state, counts the failure
             # and gives its fallback input.
-            sol = self.mpc.solve(np.full(6, np.nan), d_used, reference_rad, None)
+            sol = self.mpc._solve(np.full(6, np.nan), d_used, reference_rad, None)
             status = "invalid measurement: not finite; " + sol.status
         self.last_solution = sol
         self._u_prev = sol.u

@@ -318,8 +318,19 @@ class SteadyStateMPC:
         """One step from the state ``x`` (6,), with ``d_hat`` (3,, rad/s²) and ``y_ref`` (3,, rad).
 
         ``discrete`` is the model linearized at ``x`` (affine term included) and discretized;
-        it is computed here when not given.
+        it is computed here when not given. Never raises or warns for bad values.
         """
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self._solve(x, d_hat, y_ref, discrete)
+
+    def _solve(
+        self,
+        x: FloatArray,
+        d_hat: FloatArray,
+        y_ref: FloatArray,
+        discrete: DiscreteModel | None,
+    ) -> MpcSolution:
+        """:meth:`solve` without its floating-point guard (the caller holds one)."""
         x = np.asarray(x, dtype=float)
         d_hat = np.asarray(d_hat, dtype=float)
         y_ref = np.asarray(y_ref, dtype=float)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -114,17 +116,47 @@ def test_non_finite_measurement_only_predicts(model: CoaxialAttitudeModel) -> No
     x0 = np.array([0.1, 0.0, 0.0, 0.5, 0.0, 0.0])
     eso.reset(x0, np.array([0.0, 1.0, 0.0]))
     u = np.array([0.1, 0.0, 0.0])
+    first = eso.update(x0[:3], u)  # x0 is the state at this sample: corrected, not predicted
+    np.testing.assert_allclose(first.x_hat, x0, atol=1e-12)
     expect = eso.predict(u)
     est = eso.update(np.array([np.nan, 0.0, 0.0]), u)
     assert not est.corrected
     np.testing.assert_allclose(est.x_hat, expect)
     np.testing.assert_allclose(est.d_hat, [0.0, 1.0, 0.0])
-    # a non-finite input keeps the estimate
-    est = eso.update(np.zeros(3), np.array([np.inf, 0.0, 0.0]))
-    assert not est.corrected
-    np.testing.assert_allclose(est.x_hat, expect)
-    # a good sample corrects again
-    assert eso.update(np.zeros(3), u).corrected
+    assert eso.update(np.zeros(3), u).corrected  # a good sample corrects again
+
+
+def test_a_diverged_or_non_finite_prediction_restarts_from_the_measurement(
+    model: CoaxialAttitudeModel,
+) -> None:
+    eso = ExtendedStateObserver.from_config(model, ControllerConfig())
+    eso.reset(np.zeros(6))
+    eso.update(np.zeros(3), np.zeros(3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no RuntimeWarning either
+        est = eso.update(np.array([0.1, 0.2, 0.3]), np.array([np.inf, 0.0, 0.0]))
+    assert est.reinitialized and est.corrected
+    np.testing.assert_array_equal(est.x_hat, [0.1, 0.2, 0.3, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(est.d_hat, np.zeros(3))
+    eso.x_hat = np.array([0.0, 0.0, 0.0, 5e3, 0.0, 0.0])  # a run-away estimate
+    est = eso.update(np.zeros(3), np.zeros(3))
+    assert est.reinitialized and np.abs(est.x_hat).max() == 0.0
+    # and with nothing to restart from, the estimate is kept
+    eso.x_hat = np.full(6, 2e4)
+    est = eso.update(np.full(3, np.nan), np.zeros(3))
+    assert not est.corrected and not est.reinitialized
+
+
+def test_reset_state_with_body_rates_is_the_first_samples_estimate(
+    model: CoaxialAttitudeModel,
+) -> None:
+    """After reset(x0) the first measurement belongs to x0 itself: no spurious innovation."""
+    eso = ExtendedStateObserver.from_config(model, ControllerConfig())
+    x0 = np.array([0.0, 0.0, 0.0, 10.0, -5.0, 3.0])
+    eso.reset(x0)
+    est = eso.update(x0[:3], np.zeros(3))
+    np.testing.assert_allclose(est.x_hat, x0, atol=1e-12)
+    np.testing.assert_allclose(est.d_hat, np.zeros(3), atol=1e-12)
 
 
 def test_bad_gain_and_state_are_refused(model: CoaxialAttitudeModel) -> None:

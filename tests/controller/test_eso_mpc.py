@@ -167,3 +167,24 @@ def test_a_nan_measurement_gives_a_status_and_a_safe_input(model: CoaxialAttitud
     good = ctrl.step(Measurement(x[:3].copy(), x[3:].copy()), Y_REF)
     assert good.ok and np.isfinite(good.u_Nm).all()
     assert ctrl.failures == 1
+
+
+def test_recovers_from_a_body_rate_beyond_the_horizons_reach(model: CoaxialAttitudeModel) -> None:
+    """p = 40 rad/s: Problem (10) is infeasible (reach N Ts u_max / J_x = 21 rad/s) at first.
+
+    The soft-terminal fallback brakes at the bound until the hard problem is feasible again.
+    """
+    ctrl = EsoMpcController(model, ControllerConfig())
+    x = np.array([0.0, 0.0, 0.0, 40.0, 0.0, 0.0])
+    ctrl.reset(x)
+    fallbacks = []
+    for _ in range(100):
+        out = ctrl.step(Measurement(x[:3].copy(), x[3:].copy()), np.zeros(3))
+        assert np.isfinite(out.u_Nm).all() and np.all(np.abs(out.u_Nm) <= 8.0)
+        assert ctrl.last_solution is not None
+        fallbacks.append(ctrl.last_solution.fallback)
+        x = model.rk4_step(x, out.u_Nm, None, TS, 10)
+    assert fallbacks[0] == "soft_terminal"
+    assert 1 <= ctrl.failures <= 10 and set(fallbacks) == {"soft_terminal", None}
+    assert all(f is None for f in fallbacks[10:])  # back to Problem (10) itself
+    assert np.abs(x).max() < 1e-3  # and at rest at the origin after 5 s
