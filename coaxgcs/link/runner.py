@@ -56,7 +56,7 @@ from coaxgcs.params.client import (
 )
 from coaxgcs.recorder.topics import param_change_record, raw_frame_record, telemetry_records
 from coaxgcs.recorder.writer import Recorder
-from replay.schema import EVENTS, LINK_HEALTH, META_PARAMS, META_RECORDING
+from replay.schema import EVENTS, LINK_HEALTH, META_PARAMS, META_RECORDING, TOPICS
 
 Listener = Callable[[Any, int], None]
 AnyEvent = LinkEvent | ParamEvent
@@ -125,10 +125,14 @@ class LinkRunner:
         self.config = runner_config or RunnerConfig()
         self.signing_key = signing_key
         self.recorder = recorder
+        if recorder is not None:
+            for spec in TOPICS.values():  # idempotent; the link thread must never hit a refusal
+                recorder.register_topic(spec)
         self.extra_metadata = dict(metadata or {})
         self.params: ParamClient | None = None
         self.vehicle: VehicleFound | None = None
         self.last_error: str | None = None
+        self.failed = False  # the link thread stopped on an unexpected exception
         self.opened = 0
         self._conn: Any = None
         self._next_open = 0.0
@@ -195,6 +199,11 @@ class LinkRunner:
         # thread only iterates the list; appending while it does is safe).
         self._subscribers.append(q)
         return q
+
+    def unsubscribe(self, q: queue.SimpleQueue[tuple[int, AnyEvent]]) -> None:
+        """Stop delivering events to ``q`` (a queue from :meth:`subscribe`)."""
+        with contextlib.suppress(ValueError):
+            self._subscribers.remove(q)
 
     def add_listener(self, listener: Listener) -> None:
         """Call ``listener(msg, ground_unix_ns)`` on the link thread for each vehicle message."""
@@ -352,8 +361,14 @@ class LinkRunner:
         try:
             while not self._stop.is_set():
                 self._step()
+        except Exception as exc:  # a bug: keep its traceback, and say so to the waiting threads
+            traceback.print_exc(file=sys.stderr)
+            self._drop_connection(f"the link thread failed: {type(exc).__name__}: {exc}")
+            self.failed = True
+            self._link_up.clear()
         finally:
-            self._drop_connection("closed")
+            if not self.failed:
+                self._drop_connection("closed")
 
     def _step(self) -> None:
         now = time.monotonic()

@@ -109,6 +109,8 @@ class ParamPort(Protocol):
 
     def subscribe(self) -> queue.SimpleQueue[tuple[int, Any]]: ...
 
+    def unsubscribe(self, q: queue.SimpleQueue[tuple[int, Any]]) -> None: ...
+
 
 @dataclass
 class GainUploadReport:
@@ -159,8 +161,20 @@ def upload_gains(
     the report says what happened; :class:`ParameterError` only when the vehicle lacks the
     controller parameters altogether or stops answering."""
     planned = gain_parameters(controller, airframe)
-    report = GainUploadReport(planned=planned)
     texts = link.subscribe()
+    try:
+        return _upload(link, planned, texts, timeout_s)
+    finally:
+        link.unsubscribe(texts)
+
+
+def _upload(
+    link: ParamPort,
+    planned: dict[str, float],
+    texts: queue.SimpleQueue[tuple[int, Any]],
+    timeout_s: float,
+) -> GainUploadReport:
+    report = GainUploadReport(planned=planned)
     current = link.pull_params(timeout_s)
     if not current.complete:
         raise ParameterError(
