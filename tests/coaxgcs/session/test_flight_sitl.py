@@ -219,11 +219,13 @@ def test_link_loss_mid_card_aborts_in_time_and_the_vehicle_falls_back_itself(
                          on_status=on_status)  # fmt: skip
             assert cut.is_set()
             assert result.outcome == "aborted" and "link lost" in result.reason, result.reason
-            # The abort came within the card's silence plus one telemetry period (and one 5 ms
-            # tick of the runner) after the last ATTITUDE.
+            # The abort came after the card's 0.3 s silence and within one telemetry period
+            # (10 ms) plus one runner tick (5 ms) more -- the bound the fake-clock test pins
+            # exactly -- plus 50 ms for the scheduler of this shared 2-core machine, where
+            # threads were seen stalled that long.
             last_att = max(t for _, t, _ in read_messages(log, "/vehicle/attitude"))
             abort_t = next(t for t, rec in _events(log) if rec["kind"] == "abort")
-            assert 0.3 < (abort_t - last_att) / 1e9 <= 0.3 + 0.01 + 0.005
+            assert 0.3 < (abort_t - last_att) / 1e9 <= 0.3 + 0.01 + 0.005 + 0.05
             # The disarm never arrived: reconnecting shows the vehicle in HOLD on its own.
             relay.loss = 0.0
             with LinkRunner(f"udpout:127.0.0.1:{relay.gcs_port}") as link:
