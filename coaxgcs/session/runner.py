@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from coaxgcs.errors import CoaxgcsError
 from coaxgcs.link.codec import mavlink, quaternion_from_euler
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
@@ -139,7 +140,6 @@ class FlightRunner:
         self._check_requests: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._pending_commands: dict[int, str] = {}
         self._last_sample: AttitudeSample | None = None
-        self._last_text = ""
         self._unix_minus_mono = time.time() - time.monotonic()
         self._next_link_report = 0.0
         self._samples: list[tuple[float, float, float, float]] = []  # run time, angles
@@ -231,8 +231,8 @@ class FlightRunner:
             else:
                 try:
                     ok, detail = fn()
-                except Exception as exc:  # an expected failure of the check, reported by name
-                    ok, detail = False, f"{type(exc).__name__}: {exc}"
+                except CoaxgcsError as exc:  # a parameter or link failure fails the check
+                    ok, detail = False, str(exc)
             result = CheckResult(time.monotonic(), name, ok, detail)
             self.link.call_soon(lambda _now, r=result: self._feed(r))  # type: ignore[misc]
 
@@ -280,7 +280,6 @@ class FlightRunner:
         elif kind == "STATUSTEXT":
             text = msg.text.decode(errors="replace") if isinstance(msg.text, bytes) else msg.text
             event = VehicleText(now, int(msg.severity), str(text).rstrip("\x00"))
-            self._last_text = event.text
         else:
             return
         self._feed(event)
