@@ -297,3 +297,20 @@ def test_sigint_mid_card_leaves_the_vehicle_safe_and_the_log_valid(tmp_path: Pat
     texts = [rec["text"] for _, rec in _events(log) if rec["kind"] == "statustext"]
     assert texts[-1] == "Disarmed"
     assert summarize(log).complete
+
+
+def test_preflight_refuses_a_vehicle_whose_airframe_differs_and_never_arms(
+    tmp_path: Path,
+) -> None:
+    log = tmp_path / "preflight.mcap"
+    parm = tmp_path / "sitl.parm"
+    parm.write_text("FS_OFFB_TO_MS 300\nAF_TLIM_R 3.0\n")  # the commands would mean 3/4 the torque
+    with SitlProcess("udpin:127.0.0.1:0", speedup=1.0, params_file=parm) as sitl:
+        result = _fly(sitl, _setup(_card(), log))
+    assert result.outcome == "preflight_failed"
+    assert "parameters_verified failed" in result.reason
+    assert "AF_TLIM_R is 3, ground station assumes 4" in result.reason
+    kinds = _kinds(log)
+    assert "armed" not in kinds and "arming" not in kinds
+    texts = [rec["text"] for _, rec in _events(log) if rec["kind"] == "statustext"]
+    assert not any(t.startswith("Armed") for t in texts)
