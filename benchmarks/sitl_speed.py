@@ -25,6 +25,7 @@ from typing import Any
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
+import psutil
 
 from coaxgcs.link.codec import mavlink, quaternion_from_euler
 from coaxgcs.sitl.launcher import SitlProcess
@@ -88,15 +89,30 @@ def _attitudes(gcs: RawGcs, window_s: float) -> list[tuple[float, int]]:
     return out
 
 
+def _cpu_s(proc: psutil.Process) -> float:
+    t = proc.cpu_times()
+    return float(t.user + t.system)
+
+
 def realtime_factor(window_s: float) -> dict[str, float]:
+    """Flat out: simulated per wall second, and per CPU second of the SITL process (what it
+    would reach with a core of its own: the machine is shared)."""
     with SitlProcess("udpin:127.0.0.1:0", speedup=0) as sitl:
         gcs = RawGcs(int(sitl.link.rsplit(":", 1)[1]))
         gcs.start_flight()
         _attitudes(gcs, 1.0)  # warm-up
+        proc = psutil.Process(sitl.pid)
+        cpu0 = _cpu_s(proc)
         att = _attitudes(gcs, window_s)
+        cpu1 = _cpu_s(proc)
         gcs.close()
     (w0, s0), (w1, s1) = att[0], att[-1]
-    return {"realtime_factor": (s1 - s0) / 1000.0 / (w1 - w0), "sim_s": (s1 - s0) / 1000.0}
+    sim_s = (s1 - s0) / 1000.0
+    return {
+        "realtime_factor": sim_s / (w1 - w0),
+        "realtime_factor_per_cpu_s": sim_s / max(1e-9, cpu1 - cpu0),
+        "sim_s": sim_s,
+    }
 
 
 def in_process_factor(sim_s: float) -> float:
@@ -145,7 +161,8 @@ def main() -> None:
     args = parser.parse_args()
     rtf = realtime_factor(args.window_s)
     print(f"realtime factor over UDP (speedup 0): {rtf['realtime_factor']:.1f}x "
-          f"({rtf['sim_s']:.1f} sim s in {args.window_s:g} wall s)")  # fmt: skip
+          f"({rtf['sim_s']:.1f} sim s in {args.window_s:g} wall s); per CPU second of the SITL "
+          f"process: {rtf['realtime_factor_per_cpu_s']:.1f}x")  # fmt: skip
     ip = in_process_factor(20.0)
     print(f"realtime factor in process (no socket): {ip:.1f}x")
     jt = jitter(args.window_s)
@@ -156,6 +173,7 @@ def main() -> None:
           f"max {jt['attitude_interval_jitter_ms_max']:.3f} ms")  # fmt: skip
     result = {
         "realtime_factor": round(rtf["realtime_factor"], 2),
+        "realtime_factor_per_cpu_s": round(rtf["realtime_factor_per_cpu_s"], 2),
         "realtime_factor_in_process": round(ip, 2),
         **{k: round(v, 4) for k, v in jt.items()},
         "machine": f"{platform.machine()} {os.cpu_count()} cpu, {platform.python_version()}",
