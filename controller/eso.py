@@ -37,8 +37,9 @@ from controller.params import ControllerConfig, EsoConfig
 
 Measured = Literal["angles", "angles_and_rates"]
 N_EXT = N_STATE + 3
-#: An estimate beyond this (rad, rad/s, rad/s²) is a diverged observer, not a state.
+#: An estimate beyond this norm (rad, rad/s, rad/s²) is a diverged observer, not a state.
 ESTIMATE_LIMIT = 1.0e4
+_LIMIT_SQ = ESTIMATE_LIMIT**2
 
 
 class EsoUpdate(NamedTuple):
@@ -264,28 +265,24 @@ class ExtendedStateObserver:
             x_bar = self.x_hat
         else:
             x_bar = self.predict(np.asarray(u_prev, dtype=float), discrete)
-            # abs().max() is NaN (not < limit) where anything was not finite
-            if not float(np.abs(x_bar).max()) < ESTIMATE_LIMIT:
-                return self._reinitialize(y)
-        if not float(np.abs(y).max()) < ESTIMATE_LIMIT:
-            self.x_hat = x_bar
-            self._prior_is_current = False
+        # Squared norms against LIMIT^2: NaN or inf (also from an overflow, silenced by the
+        # caller's errstate) fail the comparison, so one test covers all of them.
+        if not float(y @ y) < _LIMIT_SQ:
+            if float(x_bar @ x_bar) < _LIMIT_SQ:  # prediction only
+                self.x_hat = x_bar
+                self._prior_is_current = False
             return EsoUpdate(self.x_hat, self.d_hat, False)
         corr = self.gain @ (y - x_bar[: self._p])
         x_hat = x_bar + corr[:N_STATE]
         d_hat = self.d_hat + corr[N_STATE:]
-        if not (
-            float(np.abs(x_hat).max()) < ESTIMATE_LIMIT
-            and float(np.abs(d_hat).max()) < ESTIMATE_LIMIT
-        ):
+        if not (float(x_hat @ x_hat) < _LIMIT_SQ and float(d_hat @ d_hat) < _LIMIT_SQ):
             return self._reinitialize(y)
         self.x_hat, self.d_hat = x_hat, d_hat
         self._prior_is_current = False
         return EsoUpdate(x_hat, d_hat, True)
 
     def _reinitialize(self, y: FloatArray) -> EsoUpdate:
-        if not float(np.abs(y).max()) < ESTIMATE_LIMIT:
-            return EsoUpdate(self.x_hat, self.d_hat, False)  # nothing better to start from
+        """Restart from the measurement ``y`` (known finite and within the limit)."""
         x = np.zeros(N_STATE)
         x[: self._p] = y
         self.x_hat, self.d_hat = x, np.zeros(3)
