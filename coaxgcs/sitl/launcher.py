@@ -236,3 +236,63 @@ class SitlProcess:
         if self._stderr is not None:
             self._stderr.close()
             self._stderr = None
+
+
+class SitlThread:
+    """A SITL in a background thread of this process: no subprocess start-up, shares the GIL.
+
+    For tools and tests that want a vehicle cheaply; :class:`SitlProcess` is the faithful one
+    (own process, killable). ``signing_key`` is the 32-byte key itself.
+    """
+
+    def __init__(
+        self,
+        link: str = "udpin:127.0.0.1:0",
+        *,
+        config: Path | str | None = None,
+        speedup: float = 1.0,
+        seed: int = 0,
+        signing_key: bytes | None = None,
+        params_file: Path | str | None = None,
+    ) -> None:
+        from coaxgcs.sitl.config import load_sitl
+        from coaxgcs.sitl.links import open_link
+        from coaxgcs.sitl.server import SitlServer
+        from coaxgcs.sitl.vehicle import Vehicle
+
+        setup = load_sitl(config)
+        store = Path(params_file) if params_file is not None else None
+        self.vehicle = Vehicle(setup, seed=seed, params_file=store, signing=signing_key is not None)
+        self._link = open_link(link)
+        self.link = self._link.description
+        self.serial_device: str | None = getattr(self._link, "device", None)
+        self.server = SitlServer(self.vehicle, self._link, speedup=speedup, signing_key=signing_key)
+        self._thread = threading.Thread(target=self.server.run, name="sitl", daemon=True)
+
+    @property
+    def gcs_link(self) -> str:
+        """The connection string a ground station uses for this SITL."""
+        return gcs_side(self.link, self.serial_device)
+
+    def start(self) -> SitlThread:
+        """Start serving in the background."""
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the loop and close the link."""
+        self.server.stop()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        self.server.close()
+
+    def __enter__(self) -> SitlThread:
+        return self.start()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()

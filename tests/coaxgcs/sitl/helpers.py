@@ -6,12 +6,12 @@ import time
 from typing import Any
 
 from coaxgcs.link.codec import mavlink, mavutil, quaternion_from_euler
-from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.sitl.launcher import SitlProcess, SitlThread
 
 GCS_SYS, GCS_COMP = 255, 190
 
 
-def connect(sitl: SitlProcess, timeout_s: float = 10.0, **kw: Any) -> Any:
+def connect(sitl: SitlProcess | SitlThread, timeout_s: float = 10.0, **kw: Any) -> Any:
     """A pymavlink connection to ``sitl`` that has seen its heartbeat."""
     conn = mavutil.mavlink_connection(
         sitl.gcs_link, source_system=GCS_SYS, source_component=GCS_COMP, **kw

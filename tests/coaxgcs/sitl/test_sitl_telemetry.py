@@ -7,7 +7,7 @@ from collections.abc import Callable
 import pytest
 
 from coaxgcs.link.codec import mavlink
-from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.sitl.launcher import SitlProcess, SitlThread
 from tests.coaxgcs.sitl.helpers import collect, command, connect, of_type, wait_for
 
 pytestmark = pytest.mark.slow
@@ -104,3 +104,11 @@ def test_tcp_server_link(start_sitl: StartSitl) -> None:
     conn.close()
     conn = connect(sitl)  # a second client is served after the first left
     assert command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+
+
+def test_in_process_sitl_thread() -> None:
+    with SitlThread("udpin:127.0.0.1:0", speedup=5) as sitl:
+        conn = connect(sitl)
+        assert command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        wait_for(conn, lambda m: m.get_type() == "HEARTBEAT" and m.base_mode & 128)
+        assert sitl.vehicle.armed
