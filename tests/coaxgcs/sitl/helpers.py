@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import time
 from typing import Any
 
@@ -16,6 +17,9 @@ def connect(sitl: SitlProcess | SitlThread, timeout_s: float = 10.0, **kw: Any) 
     conn = mavutil.mavlink_connection(
         sitl.gcs_link, source_system=GCS_SYS, source_component=GCS_COMP, **kw
     )
+    if isinstance(getattr(conn, "port", None), socket.socket):
+        # flat-out SITLs send thousands of messages a second: room for a descheduled test
+        conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -127,3 +131,11 @@ def collect(conn: Any, sim_duration_s: float, wall_timeout_s: float = 30.0) -> l
 
 def of_type(msgs: list[Any], kind: str) -> list[Any]:
     return [m for m in msgs if m.get_type() == kind]
+
+
+def quiet_streams(conn: Any, attitude_hz: float = 50.0) -> None:
+    """Only ATTITUDE (at ``attitude_hz``) and SYS_STATUS: for flat-out runs, so a loaded test
+    process does not fall behind the SITL."""
+    for name, value in (("SR_SERVO", 0), ("SR_ATT_TARGET", 0), ("SR_CTRL", 0),
+                        ("SR_ATTITUDE", attitude_hz)):  # fmt: skip
+        set_param(conn, name, value)

@@ -17,6 +17,7 @@ from tests.coaxgcs.sitl.helpers import (
     connect,
     disarm,
     of_type,
+    quiet_streams,
     send_attitude_target,
     send_torques,
     set_mode,
@@ -79,11 +80,12 @@ def test_onboard_roll_step_settles_without_offset_under_constant_disturbance(
     start_sitl: StartSitl,
 ) -> None:
     conn = connect(start_sitl(speedup=0))
+    quiet_streams(conn)
     set_param(conn, "DIST_MODE", 2)
     set_param(conn, "DIST_ROLL", 3.0)  # rad/s²: 0.23 N·m of steady push on roll
     resp = _step_response(conn, 0.2, 9.0)
     tail = [r for t, r in resp if t >= 8.0]
-    assert len(tail) > 50
+    assert len(tail) > 25  # 50 Hz over the last second
     assert abs(mean(tail) - 0.2) < 0.005  # no steady offset
     assert max(abs(r - 0.2) for r in tail) < 0.01  # settled
     assert max(r for _, r in resp) < 0.2 * 1.15  # no large overshoot
@@ -91,6 +93,7 @@ def test_onboard_roll_step_settles_without_offset_under_constant_disturbance(
 
 def test_mpc_weight_change_by_param_set_changes_the_step_response(start_sitl: StartSitl) -> None:
     conn = connect(start_sitl(speedup=0, extra_args=["--config", "configs/sitl.toml"]))
+    quiet_streams(conn)
     base = _step_response(conn, 0.2, 2.5)
     assert set_param(conn, "MPC_R1", 20.0).param_value == pytest.approx(20.0)
     echo = apply_controller(conn)
