@@ -84,6 +84,8 @@ def _download(runner: Any, args: argparse.Namespace) -> dict[str, float]:
         print(file=sys.stderr)
     if not done.complete:
         shown = ", ".join(str(i) for i in done.missing[:8])
+        if done.total == 0:
+            raise ParameterError(f"the vehicle sent no parameters{runner.signing_hint()}")
         raise ParameterError(
             f"download incomplete: {done.total - len(done.missing)} of {done.total} parameters "
             f"(missing indices {shown}{' ...' if len(done.missing) > 8 else ''})"

@@ -133,6 +133,8 @@ class LinkRunner:
         self.vehicle: VehicleFound | None = None
         self.last_error: str | None = None
         self.failed = False  # the link thread stopped on an unexpected exception
+        #: The vehicle's last frame was signed (with no key of ours, it will refuse our commands).
+        self.vehicle_signs = False
         self.opened = 0
         self._conn: Any = None
         self._next_open = 0.0
@@ -250,8 +252,16 @@ class LinkRunner:
 
         self._param_operation(handler, lambda client, now: client.download(now))
         if not finished.wait(timeout_s):
-            raise ParameterError(f"parameter download did not finish within {timeout_s:g} s")
+            raise ParameterError(
+                f"parameter download did not finish within {timeout_s:g} s{self.signing_hint()}"
+            )
         return done[0]
+
+    def signing_hint(self) -> str:
+        """A hint for error messages when a signing vehicle ignores our unsigned commands."""
+        if self.vehicle_signs and self.signing_key is None:
+            return " (the vehicle signs its frames: it ignores unsigned commands; --signing-key?)"
+        return ""
 
     def read_param(self, name: str, timeout_s: float = 30.0) -> ParamValue:
         """Read one parameter; :class:`ParameterError` naming it if the vehicle never answers."""
@@ -267,7 +277,7 @@ class LinkRunner:
 
         self._param_operation(handler, lambda client, now: client.read(name, now))
         if not finished.wait(timeout_s) or result[0].value is None:
-            raise ParameterError(f"{name}: no answer from the vehicle")
+            raise ParameterError(f"{name}: no answer from the vehicle{self.signing_hint()}")
         value = result[0].value
         assert value is not None
         return value
@@ -458,6 +468,10 @@ class LinkRunner:
         vehicle = self.protocol.vehicle
         if vehicle is None or (msg.get_srcSystem(), msg.get_srcComponent()) != vehicle:
             return
+        buf = msg.get_msgbuf()
+        # incompat_flags bit 0 marks a signed MAVLink 2 frame (get_signed() is only True when
+        # we checked the signature, i.e. when we have a key)
+        self.vehicle_signs = len(buf) > 2 and buf[0] == 0xFD and bool(buf[2] & 0x01)
         if self.params is not None:
             self._dispatch(self.params.receive(msg, now))
         if rec is not None:

@@ -14,6 +14,7 @@ from coaxgcs.link.events import IntervalRequestResult, LinkLost, LinkRegained
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.link.signing import load_key
+from coaxgcs.params.client import ParamConfig
 from coaxgcs.sitl.launcher import SitlProcess
 
 pytestmark = pytest.mark.slow
@@ -95,6 +96,13 @@ def test_signing_with_the_same_key_and_refusal_with_another(tmp_path: Path) -> N
             with pytest.raises(LinkError, match=r"bad signature.*signing keys"):
                 runner.wait_for_vehicle(2.0)
             assert runner.protocol.bad_signature > 0 and runner.vehicle is None
+        # no key at all: the vehicle's signed frames are heard, our unsigned commands ignored
+        quick = ParamConfig(attempts=1, list_idle_s=0.3)
+        with LinkRunner(sitl.gcs_link, param_config=quick) as runner:
+            runner.wait_for_vehicle(5.0)
+            done = runner.pull_params(timeout_s=10.0)
+            assert not done.complete and done.total == 0
+            assert runner.vehicle_signs and "--signing-key" in runner.signing_hint()
 
 
 def test_serial_link_found_again_after_the_device_is_replugged(tmp_path: Path) -> None:
