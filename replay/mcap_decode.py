@@ -65,6 +65,47 @@ class BoundedPool:
         return fut
 
 
+class GrowingColumns:
+    """Float64 columns that grow by doubling into large allocations.
+
+    Large arrays are mapped memory: the untouched tail of the capacity is never resident, and
+    an outgrown array goes back to the system at once. Many small per-batch arrays would
+    instead leave the heap fragmented (RSS measured at about 2x the data without this).
+    """
+
+    MIN_CAPACITY = 1 << 16
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.capacity = 0
+        self.cols: dict[str, FloatArray] = {}
+
+    def append(self, n: int, names: list[str], arrays: list[FloatArray]) -> None:
+        end = self.n + n
+        if end > self.capacity:
+            self._grow(max(end, 2 * self.capacity, self.MIN_CAPACITY))
+        given = dict(zip(names, arrays, strict=True))
+        for name in given:
+            if name not in self.cols:
+                col = np.empty(self.capacity)
+                col[: self.n] = np.nan
+                self.cols[name] = col
+        for name, col in self.cols.items():
+            col[self.n : end] = given.get(name, np.nan)
+        self.n = end
+
+    def _grow(self, capacity: int) -> None:
+        for name, col in self.cols.items():
+            new = np.empty(capacity)
+            new[: self.n] = col[: self.n]
+            self.cols[name] = new
+        self.capacity = capacity
+
+    def result(self) -> dict[str, FloatArray]:
+        """The columns, each exactly ``n`` long (views: no copy)."""
+        return {name: col[: self.n] for name, col in self.cols.items()}
+
+
 class ChannelDecoder:
     """Accumulates one channel's messages and decodes them in batches of a few MB.
 
@@ -72,7 +113,7 @@ class ChannelDecoder:
     overlaps with reading and decompressing the next chunks); results keep their order.
     """
 
-    BATCH_BYTES = 4 << 20
+    BATCH_BYTES = 2 << 20
 
     def __init__(
         self, topic: str, schema_name: str, keep_text: bool, pool: BoundedPool | None = None
@@ -83,8 +124,10 @@ class ChannelDecoder:
         self.pool = pool
         self.types: dict[str, str] | None = None
         self.learned = False
-        self.times: list[FloatArray] = []
-        self.blocks: list[Future[Block] | Block] = []
+        self.times = GrowingColumns()
+        self.columns = GrowingColumns()
+        self.records: list[dict[str, Any]] = []
+        self.blocks: deque[Future[Block] | Block] = deque()
         self.pending: list[bytes] = []
         self.pending_bytes = 0
         self.count = 0
@@ -93,7 +136,7 @@ class ChannelDecoder:
         if not messages:
             return
         self.count += len(messages)
-        self.times.append(log_time_ns.astype(np.float64) * 1e-9)
+        self.times.append(len(messages), ["t"], [log_time_ns.astype(np.float64) * 1e-9])
         if not self.learned:
             self.types = field_types(messages[0])
             self.learned = True
@@ -110,6 +153,20 @@ class ChannelDecoder:
             self.blocks.append(self.pool.submit(self._decode, messages))
         else:
             self.blocks.append(self._decode(messages))
+        self._collect(wait=False)
+
+    def _collect(self, wait: bool) -> None:
+        """Move decoded batches, in order, into the columns (all of them with ``wait``)."""
+        while self.blocks:
+            head = self.blocks[0]
+            if isinstance(head, Future):
+                if not wait and not head.done():
+                    return
+                head = head.result()
+            self.blocks.popleft()
+            n, names, arrays, records = head
+            self.columns.append(n, names, arrays)
+            self.records.extend(records)
 
     def _decode(self, messages: list[bytes]) -> Block:
         if self.types is not None:
@@ -156,27 +213,9 @@ class ChannelDecoder:
     def topic(self) -> Topic:
         """Everything decoded so far, as one :class:`Topic` (waits for pending batches)."""
         self.flush()
-        t = np.concatenate(self.times) if self.times else np.zeros(0)
-        self.times = []
-        done = [b.result() if isinstance(b, Future) else b for b in self.blocks]
-        self.blocks = []
-        names: dict[str, None] = {}
-        records: list[dict[str, Any]] = []
-        rows = [n for n, _, _, _ in done]
-        for _, keys, _, recs in done:
-            names.update(dict.fromkeys(keys))
-            records.extend(recs)
-        per_block = [dict(zip(keys, cols, strict=True)) for _, keys, cols, _ in done]
-        del done
-        columns: dict[str, FloatArray] = {}
-        for name in names:
-            # Pop each part as it is joined, so memory peaks at one column's worth of copies.
-            parts = [
-                blk.pop(name) if name in blk else np.full(n, np.nan)
-                for blk, n in zip(per_block, rows, strict=True)
-            ]
-            columns[name] = np.concatenate(parts) if parts else np.zeros(0)
-        return Topic(self.topic_name, self.schema_name, t, columns, records)
+        self._collect(wait=True)
+        t = self.times.result().get("t", np.zeros(0))
+        return Topic(self.topic_name, self.schema_name, t, self.columns.result(), self.records)
 
 
 def field_types(first: bytes) -> dict[str, str] | None:
@@ -234,8 +273,10 @@ def decode_arrow(messages: list[bytes], types: dict[str, str], keep_text: bool) 
             text.append(name)
         else:
             return None
+    # Copied out, so that arrow's buffers for the batch are freed at once (a zero-copy view
+    # would pin them until the end of the file).
     out = [
-        table.column(name).to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
+        np.array(table.column(name).to_numpy(zero_copy_only=False), dtype=np.float64)
         for name in numeric
     ]
     records: list[dict[str, Any]] = []
