@@ -41,6 +41,10 @@ from controller.params import InvalidParameter, PwmMapping
 from controller.types import Measurement
 
 _ATTITUDE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE
+#: The largest |roll| / |pitch| reference the on-board controller accepts, rad.
+MAX_TILT_RAD = 1.0
+#: |pitch| at which the simulated airframe counts as crashed (Euler kinematics turn singular).
+CRASH_PITCH_RAD = 1.45
 _SEV_INFO = mavlink.MAV_SEVERITY_INFO
 _SEV_WARN = mavlink.MAV_SEVERITY_WARNING
 _SEV_CRIT = mavlink.MAV_SEVERITY_CRITICAL
@@ -63,6 +67,7 @@ class Counters:
     controller_fallbacks: int = 0  # on-board steps whose QP was not solved
     params_refused: int = 0
     controller_rebuilds: int = 0
+    crashes: int = 0  # the airframe tumbled: disarmed by the simulation
 
 
 class Vehicle:
@@ -180,7 +185,18 @@ class Vehicle:
             if self.armed:
                 self.plant.run(steps, (self.tick - self.arm_tick) * self.dt_s)
             self.tick = nxt
+            if self.armed:
+                self._crash_check()
             self._process_events()
+
+    def _crash_check(self) -> None:
+        """A tumbling airframe (pitch near the Euler singularity, or non-finite) has crashed."""
+        x = self.plant.x
+        if all(math.isfinite(v) for v in x) and abs(x[1]) < CRASH_PITCH_RAD:
+            return
+        self.counters.crashes += 1
+        commands.disarm(self, 0)
+        self._text(_SEV_CRIT, "Crash: attitude out of range, disarmed")
 
     def _process_events(self) -> None:
         now_us = self.tick * self.tick_us
@@ -436,7 +452,12 @@ class Vehicle:
             self.counters.invalid_commands += 1
             self._text(_SEV_WARN, "SET_ATTITUDE_TARGET refused: q not a unit quaternion")
             return
-        self.reference_rad = euler_from_quaternion(q)
+        ref = euler_from_quaternion(q)
+        if abs(ref[0]) > MAX_TILT_RAD or abs(ref[1]) > MAX_TILT_RAD:
+            self.counters.invalid_commands += 1
+            self._text(_SEV_WARN, f"SET_ATTITUDE_TARGET refused: tilt beyond {MAX_TILT_RAD} rad")
+            return
+        self.reference_rad = ref
 
     def _on_set_actuator_control_target(self, msg: Any) -> None:
         if not (self.armed and self.mode == MODE_OFFBOARD):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import pytest
@@ -110,3 +111,23 @@ def test_disarmed_outputs_neutral_and_holds_level(setup: Any) -> None:
     assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == 0
     v.advance_to(3.0)
     assert v.plant.x[:2] == (0.0, 0.0)
+
+
+def test_a_tumbling_airframe_crashes_and_disarms_instead_of_going_nan(setup: Any) -> None:
+    v = Vehicle(setup, seed=1)
+    _set(v, "DIST_MODE", 2)
+    _set(v, "DIST_PITCH", 60.0)
+    assert _cmd(v, mavlink.MAV_CMD_DO_SET_MODE, 1, 0) == 0  # NEUTRAL: nothing resists
+    assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    v.advance_to(3.0)
+    assert not v.armed and v.counters.crashes == 1
+    texts = [m.text for m in v.take_outgoing() if m.get_type() == "STATUSTEXT"]
+    assert any(t.startswith("Crash") for t in texts)
+    assert all(math.isfinite(x) for x in v.measurement())
+
+
+def test_attitude_references_beyond_the_tilt_limit_are_refused(setup: Any) -> None:
+    v = Vehicle(setup, seed=1)
+    q = quaternion_from_euler(1.2, 0.0, 0.0)
+    _send(v, mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 0, q, 0, 0, 0, 0))
+    assert v.reference_rad == (0.0, 0.0, 0.0) and v.counters.invalid_commands == 1
