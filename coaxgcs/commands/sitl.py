@@ -7,6 +7,7 @@ link is open and the vehicle is built, so launchers can wait for it.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import signal
 import sys
@@ -83,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _stop)
     if isinstance(link, PtyLink):
         print(f"SERIAL {link.device}", flush=True)
+    # Everything built so far lives as long as the process: keep it out of the collector's
+    # full passes, which otherwise walk numpy/scipy's objects in the middle of the loop.
+    gc.collect()
+    gc.freeze()
     print(f"SITL READY {link.description}", flush=True)
     try:
         server.run(duration_s=args.duration)
