@@ -10,12 +10,13 @@ Three pitfalls of osqp 1.x shape this module (``shared/LIBRARY-NOTES.md``):
   keeps the old data and may still report "solved". :meth:`FixedPatternQP.update` checks every
   array first and applies nothing (returning the reason) when one is bad.
 - Every matrix update makes OSQP recompute its Ruiz scaling. With ``own_scaling=True`` the
-  scaling is computed once here, on the matrices given at set-up, OSQP runs with ``scaling=0``
-  on the pre-scaled problem, and each update is scaled by a fixed per-entry multiplier.
-  Tolerances then apply to the scaled problem (as OSQP's own ``scaled_termination`` would).
+  scaling is computed once here, on the matrices given at set-up (so give representative
+  values there, not placeholders), OSQP runs with ``scaling=0`` on the pre-scaled problem, and
+  each update is scaled by a fixed per-entry multiplier. Tolerances then apply to the scaled
+  problem (as OSQP's own ``scaled_termination`` would).
 
-The ``osqp`` interface object is used through its documented ``setup``/``update``/``solve``
-calls, except on the hot path where the compiled solver object behind it is called directly
+The problem is set up through ``osqp.OSQP.setup`` (with copies, since osqp may alias what it is
+given); updates and solves call the compiled solver object behind it directly
 (``update_data_vec``, ``update_data_mat``, ``solve``, ``info``, ``solution``): the Python
 wrapper's bookkeeping (a copy of the matrix for derivatives, a namespace of every info field)
 costs more than the solve of a small QP. The arrays passed there are validated and owned here.
@@ -192,8 +193,10 @@ def _bounds_reason(lower: FloatArray, upper: FloatArray) -> str:
 class FixedPatternQP:
     """``min 1/2 x'Px + q'x  s.t.  lower <= Ax <= upper`` on OSQP, with a fixed sparsity pattern.
 
-    ``P`` (upper triangle) stays fixed; ``q``, ``l``, ``u`` and the values of ``A`` (in its CSC
-    data order, see :class:`SparsityPattern`) are updated. Bounds may be ``±OSQP_INFTY``.
+    ``P`` (upper triangle) stays fixed; ``q``, the bounds and the values of ``A`` (in its CSC
+    data order, see :class:`SparsityPattern`) are updated with :meth:`update`. Bounds may be
+    infinite. OSQP settings come from :class:`~controller.params.SolverConfig`; warm starting is
+    always on (each solve starts from the previous solution).
     """
 
     def __init__(
