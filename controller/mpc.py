@@ -64,6 +64,8 @@ class MpcSolution:
     itself was solved; otherwise ``status`` says why (OSQP's status text, or the reason the data
     was refused) and ``fallback`` names the fallback that produced ``u``. ``x_plan``/``u_plan``
     are the plan behind ``u`` (NaN where none exists, e.g. for the safe input with invalid data).
+    ``solve_time_s`` is the wall time of the step's QP work (update, solve and any fallback);
+    ``iterations`` OSQP's count for the QP that produced ``u`` (0 for the non-QP fallbacks).
     """
 
     u: FloatArray
