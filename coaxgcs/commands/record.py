@@ -44,9 +44,7 @@ def _human_bytes(n: int) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Record until ``--duration`` passes, Ctrl-C or SIGTERM; the file is finished cleanly."""
-    from coaxgcs.errors import ParameterError
-    from coaxgcs.link.options import open_link, parse_rates
-    from coaxgcs.recorder.writer import Recorder
+    from coaxgcs.link.options import parse_rates
 
     rates = parse_rates(args.rate)
     stop = threading.Event()
@@ -54,7 +52,18 @@ def run(args: argparse.Namespace) -> int:
     def on_term(_sig: int, _frame: FrameType | None) -> None:
         stop.set()
 
-    signal.signal(signal.SIGTERM, on_term)
+    previous_handler = signal.signal(signal.SIGTERM, on_term)
+    try:
+        return _record(args, rates, stop)
+    finally:
+        signal.signal(signal.SIGTERM, previous_handler)
+
+
+def _record(args: argparse.Namespace, rates: dict[str, float] | None, stop: Any) -> int:
+    from coaxgcs.errors import ParameterError
+    from coaxgcs.link.options import open_link
+    from coaxgcs.recorder.writer import Recorder
+
     recorder = Recorder(args.log)
     try:
         runner = open_link(args, recorder=recorder, intervals_hz=rates)

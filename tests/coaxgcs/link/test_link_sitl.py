@@ -62,15 +62,16 @@ def test_link_lost_and_regained_after_a_sitl_restart(sitl_link: str) -> None:
         assert regained.outage_s > 0 and runner.link_up
         # the restarted vehicle forgot the intervals: they are asked again and granted
         assert _wait_for(events, IntervalRequestResult, 5.0).accepted
+        assert runner.protocol.reconnects == 1
+        if sitl_link.startswith("tcpin"):
+            assert runner.opened >= 2  # the TCP connection itself was opened again
+            return  # the rates after a regain are measured once, on UDP
         seen = _attitude_counter(runner)
         time.sleep(0.2)
         before = seen[0]
         time.sleep(1.5)
         # ATTITUDE flows again at the requested 100 Hz (150 frames over 1.5 s of wall time)
         assert (seen[0] - before) / 1.5 == pytest.approx(100.0, rel=0.2)
-        assert runner.protocol.reconnects == 1
-        if sitl_link.startswith("tcpin"):
-            assert runner.opened >= 2  # the TCP connection itself was opened again
 
 
 def _key_file(tmp_path: Path, name: str, text: str) -> Path:

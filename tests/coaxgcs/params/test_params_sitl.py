@@ -47,9 +47,6 @@ def test_pull_diff_push_from_the_command_line(
         values = parmfile.load(pulled)
         assert len(values) > 100 and values["MPC_N"] == 4.0 and "CTRL_REV" in values
 
-        out = _cli(capsys, "params", "diff", str(pulled), *link)
-        assert out.returncode == 0 and out.stdout == "" and "no differences" in out.stderr
-
         edited = tmp_path / "edited.parm"
         lines = [
             "MPC_Q1 123.25" if line == "MPC_Q1 100" else line
@@ -68,6 +65,7 @@ def test_pull_diff_push_from_the_command_line(
         assert "2 set and verified" in out.stderr
         out = _cli(capsys, "params", "diff", str(edited), *link)
         assert out.returncode == 0 and out.stdout == ""  # the vehicle now holds the file
+        assert "no differences" in out.stderr
 
         refused = tmp_path / "refused.parm"
         refused.write_text("MPC_N 50\nNOT_A_PARAM 1\n")

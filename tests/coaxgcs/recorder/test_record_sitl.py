@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+from coaxgcs.cli import main
 from coaxgcs.recorder import repair, summarize
 from coaxgcs.recorder.repair import read_messages
 from coaxgcs.sitl.launcher import SitlProcess
@@ -48,12 +49,15 @@ def _rate(log: Path, topic: str, skip_s: float = 1.0) -> float:
     return (len(times) - 1) / ((times[-1] - times[0]) / 1e9)
 
 
-def test_record_finds_every_topic_at_the_expected_rates(tmp_path: Path) -> None:
+def test_record_finds_every_topic_at_the_expected_rates(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = tmp_path / "rec.mcap"
     with SitlProcess("udpin:127.0.0.1:0", speedup=1.0) as sitl:
-        proc = _record(sitl.gcs_link, log, "--duration", "3")
-        _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0, err
+        # the real command line, in this process (the kill -9 test below runs it as a program)
+        code = main(["record", "--connect", sitl.gcs_link, "--log", str(log), "--duration", "3"])
+    err = capsys.readouterr().err
+    assert code == 0, err
     assert "link UP" in err and "dropped" in err  # the status line was printed
     with log.open("rb") as fh:  # a finished file: the indexed reader takes it
         summary = make_reader(fh).get_summary()
