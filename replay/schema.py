@@ -264,7 +264,10 @@ MAVLINK_RAW = TopicSpec(
     schema=object_schema(
         "coaxgcs.MavlinkFrame",
         {
-            "direction": string('"rx" (from the vehicle) or "tx" (from the ground station)'),
+            "direction": string(
+                '"rx" (received), "tx" (sent by the ground station), or "rx_bad" (received '
+                "but dropped: bad CRC or signature; msg_id -1, ids and seq 0 when unreadable)"
+            ),
             "msg_id": integer("MAVLink message id"),
             "msg_name": string("MAVLink message name"),
             "system_id": integer("sender's system id"),

@@ -54,7 +54,12 @@ from coaxgcs.params.client import (
     ReadDone,
     SetDone,
 )
-from coaxgcs.recorder.topics import param_change_record, raw_frame_record, telemetry_records
+from coaxgcs.recorder.topics import (
+    bad_frame_record,
+    param_change_record,
+    raw_frame_record,
+    telemetry_records,
+)
 from coaxgcs.recorder.writer import Recorder
 from replay.schema import EVENTS, LINK_HEALTH, META_PARAMS, META_RECORDING, TOPICS
 
@@ -454,10 +459,12 @@ class LinkRunner:
 
     def _on_message(self, msg: Any, now: float) -> None:
         ground_ns = time.time_ns()
+        rec = self.recorder
         if msg.get_type() == "BAD_DATA":
             self.protocol.bad_frame(str(getattr(msg, "reason", "")))
+            if rec is not None and self.config.record_raw:
+                rec.write(*_with_time(bad_frame_record(msg), ground_ns))
             return
-        rec = self.recorder
         if rec is not None and self.config.record_raw:
             rec.write(*_with_time(raw_frame_record("rx", msg), ground_ns))
         previous = None

@@ -169,3 +169,21 @@ def raw_frame_record(direction: str, msg: Any) -> Record:
             "frame_b64": bytes(msg.get_msgbuf()),
         },
     )
+
+
+def bad_frame_record(msg: Any) -> Record:
+    """A frame pymavlink could not accept (BAD_DATA), kept raw for ``/mavlink/raw``."""
+    data = bytes(getattr(msg, "data", b"") or b"")
+    v2 = len(data) >= 10 and data[0] == 0xFD
+    return (
+        MAVLINK_RAW.topic,
+        {
+            "direction": "rx_bad",
+            "msg_id": int.from_bytes(data[7:10], "little") if v2 else -1,
+            "msg_name": f"BAD_DATA: {getattr(msg, 'reason', '')}"[:120],
+            "system_id": data[5] if v2 else 0,
+            "component_id": data[6] if v2 else 0,
+            "seq": data[4] if v2 else 0,
+            "frame_b64": data,
+        },
+    )

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import socket
 import time
+from pathlib import Path
 
 import pytest
 
@@ -13,7 +14,10 @@ from coaxgcs.link.codec import mavlink
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.link.transport import parse_connection
+from coaxgcs.recorder import Recorder
+from coaxgcs.recorder.repair import read_messages
 from coaxgcs.sitl.launcher import free_udp_port
+from replay.schema import MAVLINK_RAW
 
 
 def _heartbeat(mav: mavlink.MAVLink, mav_type: int, autopilot: int) -> bytes:
@@ -23,13 +27,16 @@ def _heartbeat(mav: mavlink.MAVLink, mav_type: int, autopilot: int) -> bytes:
     return buf
 
 
-def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent() -> None:
+def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent(tmp_path: Path) -> None:
     port = free_udp_port()
+    recorder = Recorder(tmp_path / "frames.mcap")
     vehicle = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
     other_gcs = mavlink.MAVLink(None, srcSystem=200, srcComponent=190)
     with (
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
-        LinkRunner(f"udpin:127.0.0.1:{port}", link_config=LinkConfig(intervals_hz={})) as runner,
+        LinkRunner(
+            f"udpin:127.0.0.1:{port}", link_config=LinkConfig(intervals_hz={}), recorder=recorder
+        ) as runner,
     ):
         sock.settimeout(3.0)
         deadline = time.monotonic() + 5.0
@@ -61,6 +68,12 @@ def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent() -> N
         # 5 corrupted frames lost their sequence numbers too: counted as gaps, not as frames
         assert h.seq_lost_total == 5
         assert runner.params is not None and runner.params.config.bytewise  # PX4 spotted
+    recorder.close()
+    raw = [d for _, _, d in read_messages(tmp_path / "frames.mcap", MAVLINK_RAW.topic)]
+    bad = [d for d in raw if d["direction"] == "rx_bad"]
+    assert len(bad) == 5  # the dropped frames are kept raw, with what their header says
+    assert all(d["msg_id"] == 0 and d["system_id"] == 7 and "CRC" in d["msg_name"] for d in bad)
+    assert {d["system_id"] for d in raw if d["direction"] == "rx"} == {7, 200}
 
 
 @pytest.mark.parametrize(
