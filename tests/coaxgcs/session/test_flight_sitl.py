@@ -39,6 +39,7 @@ from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.repair import read_messages, summarize
 from coaxgcs.session.card import StepCard
 from coaxgcs.session.flight import FlightSetup, fly, load_setup
+from coaxgcs.session.machine import SessionTiming
 from coaxgcs.session.runner import FlightResult
 from coaxgcs.sitl.launcher import SitlProcess
 from coaxgcs.sitl.modes import MODE_HOLD
@@ -185,7 +186,9 @@ def _card(**changes: Any) -> StepCard:
 
 def _setup(card: StepCard, log: Path) -> FlightSetup:
     s = load_setup(SHORT, log_path=log, sitl=True)
-    return FlightSetup(card, SHORT, s.airframe, s.controller, log, None, True)
+    # A vehicle that cannot answer (link cut, killed) is waited for 1 s instead of 3 s.
+    timing = SessionTiming(disarm_timeout_s=1.0)
+    return FlightSetup(card, SHORT, s.airframe, s.controller, log, None, True, timing)
 
 
 def test_limit_exceedance_aborts_into_the_safe_state(tmp_path: Path) -> None:
