@@ -104,6 +104,7 @@ def run_staged_loop(model: CoaxialAttitudeModel, cfg: ControllerConfig, steps: i
     x = np.zeros(6)
     ctrl.reset(x)
     stages = np.zeros((steps, 5))  # eso, linearize, discretize, qp update, qp solve
+    iterations = np.zeros(steps, dtype=int)
     us = np.zeros((steps, 3))
     seq: list[QpInstance] = []
     u_prev = np.zeros(3)
@@ -128,11 +129,12 @@ def run_staged_loop(model: CoaxialAttitudeModel, cfg: ControllerConfig, steps: i
             raise SystemExit(f"step {k}: the QP failed ({reason or res.status}); cannot time it")
         u = np.minimum(np.maximum(res.x[prob.sl_u][:3], -mpc.umax), mpc.umax)
         stages[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)
+        iterations[k] = res.iterations
         us[k] = u
         seq.append(QpInstance(est.x_hat, est.d_hat, y_ref, dm, u))
         u_prev, dm_prev = u, dm
         x = plant_step(model, x, u, k)
-    return stages, us, seq
+    return stages, us, seq, iterations
 
 
 # ---------------------------------------------------------------------------------------------
@@ -264,7 +266,7 @@ def main() -> int:
         run_step_loop(model, cfg, 200)
         load_before = os.getloadavg()[0]
         step_t, step_u, failures, step_cpu = run_step_loop(model, cfg, args.steps)
-        stages, staged_u, seq = run_staged_loop(model, cfg, args.steps)
+        stages, staged_u, seq, iterations = run_staged_loop(model, cfg, args.steps)
         same = float(np.max(np.abs(staged_u - step_u)))
         if same > 1e-12:
             raise SystemExit(f"the staged loop differs from step() by {same:.2e} N·m")
@@ -298,6 +300,9 @@ def main() -> int:
     for j, name in enumerate(names):
         print(f"{'  ' + name:<26}{pct(stages[:, j], 50):>10.1f}{pct(stages[:, j], 99):>10.1f}")
     print(f"{'  qp update + solve':<26}{pct(qp_ours, 50):>10.1f}{pct(qp_ours, 99):>10.1f}")
+    print(f"OSQP iterations: median {np.median(iterations):.0f}, p99 "
+          f"{np.percentile(iterations, 99):.0f}, max {iterations.max()} (the first, cold solve: "
+          f"{iterations[0]})")  # fmt: skip
     step_other = step_t - np.median(qp_ours)  # the step without its QP stage
     rb_ratio = pct(rebuild_t, 50) / pct(qp_ours, 50)
     cvx_ratio = pct(cvx_t, 50) / pct(qp_ours, 50)
@@ -320,6 +325,7 @@ def main() -> int:
         "stages_us_p50": {n: round(pct(stages[:, j], 50), 1) for j, n in enumerate(names)},
         "stages_us_p99": {n: round(pct(stages[:, j], 99), 1) for j, n in enumerate(names)},
         "qp_us_p50": round(pct(qp_ours, 50), 1),
+        "osqp_iterations_p50": float(np.median(iterations)),
         "rebuild_ratio": round(rb_ratio, 2),
         "cvxpy_ratio": round(cvx_ratio, 2),
         "rebuild_step_ratio": round(float(rb_step), 2),
