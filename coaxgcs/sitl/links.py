@@ -181,6 +181,9 @@ class TcpServerLink:
         self._client: socket.socket | None = None
         self._queue = _StreamQueue()
         self._dropped_closed = 0
+        #: Clients accepted so far: a new one starts a new byte stream (the server resets its
+        #: parser so a half frame of the old client cannot swallow the new one's first frame).
+        self.connections = 0
 
     @property
     def dropped_bytes(self) -> int:
@@ -205,6 +208,7 @@ class TcpServerLink:
             except OSError:
                 return []
             self._drop_client()
+            self.connections += 1
             conn.setblocking(False)
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._client = conn

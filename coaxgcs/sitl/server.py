@@ -92,6 +92,7 @@ class SitlServer:
         self.mav.file = _LinkWriter(link)
         self.lag_resets = 0
         self._datagrams = isinstance(link, UdpLink)
+        self._connections = 0
         self.stopped = False
         # select(2) sleeps with µs resolution; epoll and poll round timeouts up to whole ms,
         # which showed as ±1.5 ms jitter of a 100 Hz stream.
@@ -136,6 +137,10 @@ class SitlServer:
             self.mav.send(msg)
 
     def _receive(self, chunks: list[bytes]) -> None:
+        connections = getattr(self.link, "connections", 0)
+        if connections != self._connections:
+            self._connections = connections
+            self._reset_parser()
         for data in chunks:
             try:
                 msgs = self.mav.parse_buffer(data) or []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import pytest
@@ -101,9 +102,14 @@ def test_tcp_server_link(start_sitl: StartSitl) -> None:
     assert sitl.gcs_link.startswith("tcp:127.0.0.1:")
     conn = connect(sitl)
     assert wait_for(conn, lambda m: m.get_type() == "ATTITUDE") is not None
+    half = mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    conn.write(half.pack(mavlink.MAVLink(None, 255, 190))[:12])  # leaves mid-frame
+    time.sleep(0.2)
     conn.close()
-    conn = connect(sitl)  # a second client is served after the first left
+    conn = connect(sitl)  # a second client is served after the first left, from a clean parser
     assert command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    status = wait_for(conn, lambda m: m.get_type() == "SYS_STATUS")
+    assert status.errors_comm == 0  # the old half frame did not corrupt the new client's frames
 
 
 def test_in_process_sitl_thread() -> None:
