@@ -23,7 +23,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,6 +61,7 @@ from coaxgcs.recorder.topics import (
     telemetry_records,
 )
 from coaxgcs.recorder.writer import Recorder
+from controller.params import InvalidParameter
 from replay.schema import EVENTS, LINK_HEALTH, META_PARAMS, META_RECORDING, TOPICS
 
 Listener = Callable[[Any, int], None]
@@ -270,6 +271,7 @@ class LinkRunner:
 
     def read_param(self, name: str, timeout_s: float = 30.0) -> ParamValue:
         """Read one parameter; :class:`ParameterError` naming it if the vehicle never answers."""
+        _check_names([name])  # refused here, in the caller's thread
         result: list[ReadDone] = []
         finished = threading.Event()
 
@@ -295,6 +297,8 @@ class LinkRunner:
         Raises :class:`ParameterError` only when outcomes are missing after ``timeout_s``.
         """
         wanted = dict(values)
+        for name in wanted:
+            _check_names([name])  # refused here, in the caller's thread
         results: dict[str, SetDone] = {}
         finished = threading.Event()
         if not wanted:
@@ -392,7 +396,10 @@ class LinkRunner:
                 fn = self._inbox.get_nowait()
             except queue.Empty:
                 break
-            fn(now)
+            try:
+                fn(now)
+            except Exception:  # a caller's bug must not stop the link: keep its traceback
+                traceback.print_exc(file=sys.stderr)
         if self._conn is None:
             if now >= self._next_open:
                 self._open(now)
@@ -568,6 +575,14 @@ class LinkRunner:
             }.items()
         }
         self.recorder.add_metadata(META_RECORDING, self._recording_metadata)
+
+
+def _check_names(names: Iterable[str]) -> None:
+    for name in names:
+        try:
+            ParamClient.check_name(name)
+        except InvalidParameter as exc:
+            raise ParameterError(exc.problem) from None
 
 
 def _with_time(record: tuple[str, dict[str, Any]], ground_ns: int) -> tuple[str, int, Any]:

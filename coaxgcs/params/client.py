@@ -160,13 +160,13 @@ class ParamClient:
 
     def read(self, name: str, now: float) -> None:
         """Ask for one parameter by name; a :class:`ReadDone` follows."""
-        self._check_name(name)
+        self.check_name(name)
         self._queue.append(_Pending("read", name))
         self._pump(now)
 
     def set(self, name: str, value: float, now: float, param_type: int | None = None) -> None:
         """Set one parameter; a :class:`SetDone` follows. The type defaults to the known one."""
-        self._check_name(name)
+        self.check_name(name)
         known = self.values.get(name)
         if param_type is None:
             param_type = known.param_type if known else mavlink.MAV_PARAM_TYPE_REAL32
@@ -252,7 +252,8 @@ class ParamClient:
     # ------------------------------------------------------------------ internals
 
     @staticmethod
-    def _check_name(name: str) -> None:
+    def check_name(name: str) -> None:
+        """Refuse (:class:`InvalidParameter`) what cannot be a MAVLink parameter id."""
         if not name or len(name) > 16 or not name.isascii():
             raise InvalidParameter("name", f"{name!r} is not a MAVLink parameter id (1-16 ASCII)")
 
