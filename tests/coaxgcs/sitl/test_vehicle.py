@@ -131,3 +131,21 @@ def test_attitude_references_beyond_the_tilt_limit_are_refused(setup: Any) -> No
     q = quaternion_from_euler(1.2, 0.0, 0.0)
     _send(v, mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 0, q, 0, 0, 0, 0))
     assert v.reference_rad == (0.0, 0.0, 0.0) and v.counters.invalid_commands == 1
+
+
+def _fan_flight(setup: Any, seed: int) -> list[tuple[float, ...]]:
+    v = Vehicle(setup, seed=seed)
+    for name, value in (("DIST_MODE", 4), ("DIST_ROLL", 3.0), ("DIST_GUST", 1.5)):
+        _set(v, name, value)
+    assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    trace = []
+    for k in range(1, 101):
+        v.advance_to(k * 0.01)
+        trace.append(v.measurement())
+    return trace
+
+
+def test_runs_are_deterministic_for_a_seed(setup: Any) -> None:
+    a, b, c = _fan_flight(setup, 4), _fan_flight(setup, 4), _fan_flight(setup, 5)
+    assert a == b
+    assert a != c
