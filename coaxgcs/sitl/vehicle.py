@@ -49,9 +49,6 @@ _SEV_INFO = mavlink.MAV_SEVERITY_INFO
 _SEV_WARN = mavlink.MAV_SEVERITY_WARNING
 _SEV_CRIT = mavlink.MAV_SEVERITY_CRITICAL
 
-_SENSOR_PARAMS = {"SIM_NOISE_ANG", "SIM_NOISE_RATE", "SIM_BIAS_R", "SIM_BIAS_P"}
-_OUTPUT_PARAMS_PREFIX = ("AF_TLIM_", "PWM_")
-
 
 @dataclass
 class Counters:
@@ -104,7 +101,6 @@ class Vehicle:
         if params_file is not None:
             self.params.load(params_file)
         self.onboard: OnboardController = self._build_controller_or_config_error()
-        self._pending_problem: str | None = None
 
         true_inertia = tuple(j * k for j, k in zip(inertia, s.plant.inertia_scale, strict=True))
         self._dist_serial = 0
@@ -123,7 +119,12 @@ class Vehicle:
             se.rate_bias_rad_s,
             seed + 1,
         )
-        self.output = self._output_mapping(self.params.snapshot())
+        try:
+            self.output = self._output_mapping(self.params.snapshot())
+        except InvalidParameter as exc:
+            raise ConfigError(
+                params_file or "parameters", f"PWM_*: {exc.field}", exc.problem
+            ) from None
         self.armed = False
         self.mode = MODE_ONBOARD_ATTITUDE
         self.arm_tick = 0

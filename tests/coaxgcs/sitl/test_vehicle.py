@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import pytest
 
+from coaxgcs.errors import ConfigError
 from coaxgcs.link.codec import mavlink, quaternion_from_euler
 from coaxgcs.sitl.config import load_sitl
 from coaxgcs.sitl.modes import MODE_HOLD, MODE_OFFBOARD
@@ -149,3 +151,12 @@ def test_runs_are_deterministic_for_a_seed(setup: Any) -> None:
     a, b, c = _fan_flight(setup, 4), _fan_flight(setup, 4), _fan_flight(setup, 5)
     assert a == b
     assert a != c
+
+
+def test_a_params_file_with_an_inconsistent_pwm_mapping_is_refused(
+    setup: Any, tmp_path: Path
+) -> None:
+    store = tmp_path / "v.params"
+    store.write_text("PWM_MIN 1600\n")  # each value in range, but above the 1540 µs neutral
+    with pytest.raises(ConfigError, match="PWM"):
+        Vehicle(setup, params_file=store)
