@@ -118,3 +118,14 @@ def test_in_process_sitl_thread() -> None:
         assert command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
         wait_for(conn, lambda m: m.get_type() == "HEARTBEAT" and m.base_mode & 128)
         assert sitl.vehicle.armed
+
+
+def test_launcher_kill_and_restart_keep_the_link(start_sitl: StartSitl) -> None:
+    sitl = start_sitl(speedup=5)
+    link, pid = sitl.link, sitl.pid
+    sitl.kill()
+    assert not sitl.alive and sitl.returncode == -9
+    sitl.restart()
+    assert sitl.alive and sitl.link == link and sitl.pid != pid
+    conn = connect(sitl)
+    assert wait_for(conn, lambda m: m.get_type() == "ATTITUDE") is not None
