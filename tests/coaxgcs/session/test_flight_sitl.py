@@ -94,7 +94,7 @@ def _assert_log(log: Path, result: FlightResult, *, offboard: bool) -> None:
     if offboard:
         assert topics["/offboard/cycle"].rate_hz == pytest.approx(20.0, rel=0.1)
         cycles = [rec for _, _, rec in read_messages(log, "/offboard/cycle")]
-        assert all(c["sent"] == 1 for c in cycles)
+        assert all(c["sent"] == 1 or c["reason"].startswith("stale") for c in cycles)
         for key in (
             "d_hat_roll_rad_s2",
             "x_s_roll_rad",
@@ -145,8 +145,11 @@ def test_demo_flies_figure9_offboard_tracks_and_logs_everything(tmp_path: Path) 
         "disturbance_set",
         "vehicle_state",
     ]
-    assert result.counters["sent"] == result.counters["cycles"] >= 230  # 20 Hz for 12 s
-    assert result.counters["guarded"] == 0
+    # 20 Hz for 12 s. A command the machine stalled past one period is held back as stale
+    # (correct behaviour): seen for 0-2 of 240 here; more than 3 % would be a real problem.
+    c = result.counters
+    assert c["cycles"] >= 230 and c["guarded"] == 0 and c["fallbacks"] == 0
+    assert c["sent"] + c["stale"] == c["cycles"] and c["stale"] <= 0.03 * c["cycles"]
     _assert_tracks(result)
     _assert_log(log, result, offboard=True)
     # replay reads the same log into Figure 9 with the same steps
