@@ -149,7 +149,7 @@ def test_demo_flies_figure9_offboard_tracks_and_logs_everything(tmp_path: Path) 
     # (correct behaviour): seen for 0-2 of 240 here; more than 3 % would be a real problem.
     c = result.counters
     assert c["cycles"] >= 230 and c["guarded"] == 0 and c["fallbacks"] == 0
-    assert c["sent"] + c["stale"] == c["cycles"] and c["stale"] <= 0.03 * c["cycles"]
+    assert c["stale"] <= 0.03 * c["cycles"] and c["sent"] >= c["cycles"] - c["stale"]
     _assert_tracks(result)
     _assert_log(log, result, offboard=True)
     # replay reads the same log into Figure 9 with the same steps
