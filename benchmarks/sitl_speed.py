@@ -133,6 +133,20 @@ def in_process_factor(sim_s: float) -> float:
     return sim_s / (time.perf_counter() - t0)
 
 
+def physics_step_us(steps: int = 50_000) -> float:
+    """One 1 kHz RK4 physics step with servo dynamics and the fan disturbance, in µs."""
+    from coaxgcs.sitl.disturbance import DisturbanceModel, DisturbanceSpec
+    from coaxgcs.sitl.plant import Plant
+    from controller.params import Actuator
+
+    spec = DisturbanceSpec(mode="fan", constant_rad_s2=(3.0, 0.0, 0.0), gust_std_rad_s2=1.0)
+    plant = Plant((0.0768, 0.0775, 0.0361), Actuator(), 1000, DisturbanceModel(spec, 1e-3, 0))
+    plant.x, plant.servo_target_Nm = (0.1, 0.05, 0.0, 0.3, -0.2, 0.1), (0.5, -0.2, 0.1)
+    t0 = time.perf_counter()
+    plant.run(steps, 0.0)
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
 def jitter(window_s: float) -> dict[str, float]:
     with SitlProcess("udpin:127.0.0.1:0", speedup=1) as sitl:
         gcs = RawGcs(int(sitl.link.rsplit(":", 1)[1]))
@@ -165,6 +179,8 @@ def main() -> None:
           f"process: {rtf['realtime_factor_per_cpu_s']:.1f}x")  # fmt: skip
     ip = in_process_factor(20.0)
     print(f"realtime factor in process (no socket): {ip:.1f}x")
+    phys = physics_step_us()
+    print(f"physics step (RK4, servos, fan gusts): {phys:.2f} µs")
     jt = jitter(args.window_s)
     print(f"ATTITUDE at 1x: {jt['attitude_rate_hz']:.2f} Hz, interval p50 "
           f"{jt['attitude_interval_ms_p50']:.3f} ms, p99 {jt['attitude_interval_ms_p99']:.3f} ms; "
@@ -175,6 +191,7 @@ def main() -> None:
         "realtime_factor": round(rtf["realtime_factor"], 2),
         "realtime_factor_per_cpu_s": round(rtf["realtime_factor_per_cpu_s"], 2),
         "realtime_factor_in_process": round(ip, 2),
+        "physics_step_us": round(phys, 3),
         **{k: round(v, 4) for k, v in jt.items()},
         "machine": f"{platform.machine()} {os.cpu_count()} cpu, {platform.python_version()}",
         "load_avg_1min": round(os.getloadavg()[0], 2),
