@@ -158,8 +158,10 @@ def hold(
     shape = (t_dst.size, *v_src.shape[1:])
     if t_src.size == 0:
         return np.full(shape, np.nan)
-    order = np.argsort(t_src, kind="stable")
-    ts, vs = t_src[order], v_src[order]
+    if t_src.size > 1 and not bool(np.all(np.diff(t_src) >= 0)):
+        order = np.argsort(t_src, kind="stable")
+        t_src, v_src = t_src[order], v_src[order]
+    ts, vs = t_src, v_src
     idx = np.searchsorted(ts, t_dst, side="right") - 1
     out = vs[np.clip(idx, 0, None)].astype(np.float64, copy=True)
     stale = (idx < 0) | ((t_dst - ts[np.clip(idx, 0, None)]) > max_age_s)
@@ -246,10 +248,15 @@ def build(
     """
     vt = np.asarray(vehicle_time_s, dtype=np.float64)
     n0 = vt.size
-    order = np.argsort(vt, kind="stable")
-    keep = order[np.concatenate(([True], np.diff(vt[order]) > 0))] if n0 else order
-    origin = float(vt[keep[0]]) if keep.size else 0.0
-    t = vt[keep] - origin
+    keep: slice | NDArray[np.intp]
+    if n0 < 2 or bool(np.all(np.diff(vt) > 0)):
+        keep = slice(None)  # already in order: no copies
+    else:
+        order = np.argsort(vt, kind="stable")
+        keep = order[np.concatenate(([True], np.diff(vt[order]) > 0))]
+    t = vt[keep]
+    origin = float(t[0]) if t.size else 0.0
+    t = t - origin
     n = t.size
 
     def col(a: FloatArray | None) -> FloatArray:

@@ -66,7 +66,7 @@ class BoundedPool:
 
 
 class GrowingColumns:
-    """Float64 columns that grow by doubling into large allocations.
+    """Float64 columns that grow geometrically (x1.5) into large allocations.
 
     Large arrays are mapped memory: the untouched tail of the capacity is never resident, and
     an outgrown array goes back to the system at once. Many small per-batch arrays would
@@ -83,7 +83,7 @@ class GrowingColumns:
     def append(self, n: int, names: list[str], arrays: list[FloatArray]) -> None:
         end = self.n + n
         if end > self.capacity:
-            self._grow(max(end, 2 * self.capacity, self.MIN_CAPACITY))
+            self._grow(max(end, self.capacity + self.capacity // 2, self.MIN_CAPACITY))
         given = dict(zip(names, arrays, strict=True))
         for name in given:
             if name not in self.cols:
@@ -102,8 +102,15 @@ class GrowingColumns:
         self.capacity = capacity
 
     def result(self) -> dict[str, FloatArray]:
-        """The columns, each exactly ``n`` long (views: no copy)."""
-        return {name: col[: self.n] for name, col in self.cols.items()}
+        """The columns, each exactly ``n`` long; copied one by one to their size (numpy maps
+        large arrays with transparent huge pages, so an unused tail can still be resident)."""
+        out: dict[str, FloatArray] = {}
+        for name in list(self.cols):
+            col = self.cols.pop(name)
+            out[name] = col[: self.n].copy() if col.size > self.n else col
+            del col
+        self.capacity = 0
+        return out
 
 
 class ChannelDecoder:

@@ -70,11 +70,18 @@ def _last_boot(vt: FloatArray) -> tuple[slice, str | None]:
 
 
 def _vehicle_times(topic: Topic, clock: Callable[[FloatArray], FloatArray]) -> FloatArray:
+    """The topic's own ``vehicle_time_s`` where it has one, else its receive time mapped."""
     vt = topic.columns.get("vehicle_time_s")
+    if vt is not None and bool(np.isfinite(vt).all()):
+        return vt
     mapped = clock(topic.log_time_s)
-    if vt is None:
-        return mapped
-    return np.where(np.isfinite(vt), vt, mapped)
+    return mapped if vt is None else np.where(np.isfinite(vt), vt, mapped)
+
+
+def _shift(t: FloatArray, origin: float) -> FloatArray:
+    """``t - origin`` in place: the topic's vehicle-time column becomes its stream's time."""
+    t -= origin
+    return t
 
 
 def _reference_topic(topics: dict[str, Topic]) -> Topic | None:
@@ -131,7 +138,7 @@ def flightlog_from_content(
     boot, note = _last_boot(vt_all)
     if note:
         warnings.append(f"{p}: {note}")
-    vt = vt_all[boot]
+    vt = vt_all[boot].copy()  # the streams below shift the topics' own time columns in place
 
     def on_base(topic: Topic | None, fields: Sequence[FloatArray | None]) -> FloatArray | None:
         if topic is None or all(f is None for f in fields):
@@ -165,17 +172,18 @@ def flightlog_from_content(
     expected_pwm = on_base(*found_pwm) if found_pwm else None
 
     origin = float(np.min(vt)) if vt.size else 0.0
-    streams: dict[str, Stream] = {}
-    for name, topic in topics.items():
-        if not topic.columns or len(topic) == 0:
-            continue
-        t = _vehicle_times(topic, clock) - origin
-        cols = {k: v for k, v in topic.columns.items() if k != "vehicle_time_s"}
-        streams[name] = Stream(name, t, cols)
     markers = [
         StepMarker(m.t_s - origin, m.kind, m.axis, m.target_rad, m.text)
         for m in _markers(topics.get(schema.EVENTS.topic), clock)
     ]
+    streams: dict[str, Stream] = {}
+    for name, topic in topics.items():
+        if not topic.columns or len(topic) == 0:
+            continue
+        t = _vehicle_times(topic, clock)
+        t = t - origin if t is not topic.columns.get("vehicle_time_s") else _shift(t, origin)
+        cols = {k: v for k, v in topic.columns.items() if k != "vehicle_time_s"}
+        streams[name] = Stream(name, t, cols)
     health = topics.get(schema.LINK_HEALTH.topic)
     if health is not None and "seq_lost_total" in health.columns:
         lost = health.columns["seq_lost_total"]

@@ -63,7 +63,7 @@ class _Decompressor:
         self.path = path
         self.zstd: Any = None
 
-    def __call__(self, compression: str, data: bytes, size: int) -> bytes:
+    def __call__(self, compression: str, data: bytes | memoryview, size: int) -> Any:
         if compression == "":
             return data
         if compression == "zstd":
@@ -78,13 +78,28 @@ class _Decompressor:
             return bytes(lz4.frame.decompress(data))
         raise LogReadError(self.path, f"unsupported chunk compression {compression!r}")
 
+    def many(self, chunks: list[tuple[str, memoryview, int]]) -> list[Any]:
+        """Decompress several chunks; zstd ones in one C call on up to two threads."""
+        if len(chunks) > 1 and all(c == "zstd" for c, _, _ in chunks):
+            if self.zstd is None:
+                import zstandard
+
+                self.zstd = zstandard.ZstdDecompressor()
+            sizes = struct.pack(f"={len(chunks)}Q", *(n for _, _, n in chunks))
+            out = self.zstd.multi_decompress_to_buffer(
+                [d for _, d, _ in chunks], decompressed_sizes=sizes, threads=2
+            )
+            return [out[i] for i in range(len(out))]
+        return [self(c, d, n) for c, d, n in chunks]
+
 
 @dataclass
 class _Chunk:
-    body: bytes
-    ids: list[np.ndarray]
-    times: list[np.ndarray]
-    offsets: list[np.ndarray]
+    """A Chunk record's body and the (log_time, offset) entries of its message indexes."""
+
+    body: memoryview
+    channels: list[int]
+    entries: list[np.ndarray]  # (n, 2) uint64 per channel
 
 
 class _Reader:
@@ -110,7 +125,7 @@ class _Reader:
         self.metadata: dict[str, dict[str, str]] = {}
         self.warnings: list[str] = []
         self.counts: dict[str, int] = {}
-        self.batch: list[tuple[list[bytes], np.ndarray, np.ndarray]] = []
+        self.pending: list[_Chunk] = []
 
     # ---------------------------------------------------------------- records
 
@@ -154,29 +169,54 @@ class _Reader:
 
     # ---------------------------------------------------------------- chunks
 
-    def chunk_buffer(self, body: bytes) -> bytes:
-        _, _, size, _, clen = _CHUNK_HEAD.unpack_from(body, 0)
-        pos = _CHUNK_HEAD.size
-        compression = body[pos : pos + clen].decode()
-        pos += clen
-        (dlen,) = struct.unpack_from("<Q", body, pos)
-        pos += 8
-        return self.decompress(compression, body[pos : pos + dlen], size)
-
     def chunk(self, c: _Chunk, indexed: bool) -> None:
-        buf = self.chunk_buffer(c.body)
-        if indexed and c.ids:
-            ids, times, offs = (np.concatenate(x) for x in (c.ids, c.times, c.offsets))
-            order = np.argsort(offs, kind="stable")
-            parts = _split_messages(buf, offs[order])
-            if parts is not None:
-                self.batch.append((parts, ids[order], times[order]))
-                if len(self.batch) >= BATCH_CHUNKS:
-                    self.flush()
-                return
-        # Records other than messages in the chunk (channel definitions), or no usable index.
+        """Queue a chunk whose message indexes are complete; walk any other at once."""
+        if indexed and c.entries:
+            self.pending.append(c)
+            if len(self.pending) >= BATCH_CHUNKS:
+                self.flush()
+            return
         self.flush()
-        self.walk_chunk(buf)
+        (buf,) = self.decompress.many([_chunk_data(c.body)])
+        self.walk_chunk(bytes(buf))
+
+    def flush(self) -> None:
+        """Cut the queued chunks' messages apart (as one buffer) and hand them to decoders."""
+        chunks, self.pending = self.pending, []
+        if not chunks:
+            return
+        bufs = self.decompress.many([_chunk_data(c.body) for c in chunks])
+        sizes = np.array([len(memoryview(b)) for b in bufs], dtype=np.int64)
+        bases = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+        counts = [e.shape[0] for c in chunks for e in c.entries]
+        ids = np.repeat(np.array([cid for c in chunks for cid in c.channels]), counts)
+        entries = np.concatenate([e for c in chunks for e in c.entries])
+        chunk_of = np.repeat(
+            np.arange(len(chunks)), [sum(e.shape[0] for e in c.entries) for c in chunks]
+        )
+        offs = entries[:, 1].astype(np.int64) + bases[chunk_of]
+        order = np.argsort(offs, kind="stable")
+        parts = _split_messages(b"".join(bufs), offs[order])
+        if parts is not None:
+            self.assign(parts, ids[order], entries[order, 0])
+            return
+        # Some chunk holds other records too (channel definitions): one at a time, in order.
+        for c, buf in zip(chunks, bufs, strict=True):
+            ids_c = np.repeat(np.array(c.channels), [e.shape[0] for e in c.entries])
+            ent = np.concatenate(c.entries)
+            order_c = np.argsort(ent[:, 1], kind="stable")
+            data = bytes(buf)
+            parts_c = _split_messages(data, ent[order_c, 1].astype(np.int64))
+            if parts_c is None:
+                self.walk_chunk(data)
+            else:
+                self.assign(parts_c, ids_c[order_c], ent[order_c, 0])
+
+    def assign(self, parts: list[bytes], ids: np.ndarray, times: np.ndarray) -> None:
+        for cid in np.unique(ids).tolist():
+            sel = np.nonzero(ids == cid)[0]
+            picked = itemgetter(*sel.tolist())(parts)
+            self.messages(cid, times[sel], [picked] if sel.size == 1 else list(picked))
 
     def walk_chunk(self, buf: bytes) -> None:
         per: dict[int, tuple[list[int], list[bytes]]] = {}
@@ -195,25 +235,21 @@ class _Reader:
             times, data = per[cid]
             self.messages(cid, np.array(times, dtype=np.uint64), data)
 
-    def flush(self) -> None:
-        """Hand the batched chunks' messages to their channels' decoders."""
-        if not self.batch:
-            return
-        parts: list[bytes] = []
-        for p, _, _ in self.batch:
-            parts.extend(p)
-        ids = np.concatenate([b[1] for b in self.batch])
-        times = np.concatenate([b[2] for b in self.batch])
-        self.batch = []
-        for cid in np.unique(ids).tolist():
-            sel = np.nonzero(ids == cid)[0]
-            picked = itemgetter(*sel.tolist())(parts)
-            self.messages(cid, times[sel], [picked] if sel.size == 1 else list(picked))
-
     def result(self, truncated: bool) -> McapContent:
         self.flush()
         topics = {d.topic_name: d.topic() for d in self.decoders.values() if d is not None}
         return McapContent(topics, self.metadata, self.warnings, truncated, dict(self.counts))
+
+
+def _chunk_data(body: memoryview) -> tuple[str, memoryview, int]:
+    """Compression, compressed records and uncompressed size of a Chunk record's body."""
+    _, _, size, _, clen = _CHUNK_HEAD.unpack_from(body, 0)
+    pos = _CHUNK_HEAD.size
+    compression = bytes(body[pos : pos + clen]).decode()
+    pos += clen
+    (dlen,) = struct.unpack_from("<Q", body, pos)
+    pos += 8
+    return compression, body[pos : pos + dlen], size
 
 
 def _walk_records(buf: bytes) -> Iterable[tuple[int, int, int]]:
@@ -247,47 +283,64 @@ def _split_messages(buf: bytes, offs: np.ndarray) -> list[bytes] | None:
     return work.tobytes().split(b"\n")[1:]
 
 
+BLOCK_BYTES = 8 << 20
+
+
+def _records(f: BinaryIO, size: int) -> Iterable[tuple[int, memoryview, int]]:
+    """``(opcode, body, end position)`` of each complete top-level record after the magic,
+    reading the file in large blocks; stops at the first incomplete record."""
+    f.seek(len(MAGIC))
+    buf, pos, base = b"", 0, len(MAGIC)  # base: file position of buf[0]
+    while True:
+        if len(buf) - pos < 9:
+            buf, base, pos = buf[pos:] + f.read(BLOCK_BYTES), base + pos, 0
+            if len(buf) < 9:
+                return
+        op, length = _REC_HEAD.unpack_from(buf, pos)
+        end = pos + 9 + length
+        if end > len(buf):
+            if base + end > size:
+                return
+            buf, base, pos = buf[pos:] + f.read(max(BLOCK_BYTES, end - len(buf))), base + pos, 0
+            end = 9 + length
+            if end > len(buf):
+                return
+        yield op, memoryview(buf)[pos + 9 : end], base + end
+        pos = end
+
+
 def _walk_file(f: BinaryIO, r: _Reader, size: int, progress: Progress | None) -> bool:
     """Every top-level record in order; True when the file ends before its footer."""
-    f.seek(len(MAGIC))
-    pos = last_complete = len(MAGIC)
+    last_complete = len(MAGIC)
     current: _Chunk | None = None
     truncated = True
-    while True:
-        head = f.read(9)
-        if len(head) < 9:
-            break
-        op, length = _REC_HEAD.unpack(head)
-        if length > size - pos - 9:
-            break
-        body = f.read(length)
-        pos += 9 + length
-        last_complete = pos
+    for op, body, end in _records(f, size):
+        last_complete = end
         if op == _OP_MESSAGE_INDEX and current is not None:
             (cid,) = struct.unpack_from("<H", body, 0)
-            entries = np.frombuffer(body, dtype="<u8", count=(length - 6) // 8, offset=6)
-            entries = entries.reshape(-1, 2)
-            current.ids.append(np.full(entries.shape[0], cid, dtype=np.int64))
-            current.times.append(entries[:, 0])
-            current.offsets.append(entries[:, 1].astype(np.int64))
+            count = (len(body) - 6) // 16
+            current.channels.append(cid)
+            current.entries.append(
+                np.frombuffer(body, dtype="<u8", count=2 * count, offset=6).reshape(-1, 2)
+            )
             continue
         if current is not None:
             # Its index block is complete: a record other than a message index follows.
             r.chunk(current, indexed=True)
             current = None
         if op == _OP_CHUNK:
-            current = _Chunk(body, [], [], [])
+            current = _Chunk(body, [], [])
+            if progress is not None and not r.pending:
+                progress(end / size)
         elif op == _OP_MESSAGE:
             r.flush()
-            r.walk_chunk(head + body)
+            r.walk_chunk(_REC_HEAD.pack(op, len(body)) + bytes(body))
         elif op in (_OP_DATA_END, _OP_FOOTER):
             truncated = False
             break
         else:
             r.flush()
-            r.record(op, body)
-        if progress is not None and r.batch == []:
-            progress(pos / size)
+            r.record(op, bytes(body))
     if current is not None:
         # The file ended in or right after this chunk's indexes: trust only its records.
         r.chunk(current, indexed=False)
