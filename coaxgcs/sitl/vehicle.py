@@ -41,6 +41,8 @@ from controller.params import InvalidParameter, PwmMapping
 from controller.types import Measurement
 
 _ATTITUDE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE
+#: Entries of the controller internals that come from the ControlOutput (d_hat .. x_pred).
+_CTRL_HEAD_LEN = sum(n for name, n in tm.CTRL_ARRAY_LAYOUT[:8])
 #: The largest |roll| / |pitch| reference the on-board controller accepts, rad.
 MAX_TILT_RAD = 1.0
 #: |pitch| at which the simulated airframe counts as crashed (Euler kinematics turn singular).
@@ -336,14 +338,13 @@ class Vehicle:
         return tm.controller_internals(self.time_usec, self._internals())
 
     def _internals(self) -> list[float]:
-        nan3 = [math.nan] * 3
         out = self.last_output
 
         def vec(v: Any, n: int) -> list[float]:
             return [float(x) for x in v] if v is not None else [math.nan] * n
 
         if out is None:
-            head = [*nan3, math.nan, *vec(None, 3), math.nan, *vec(None, 21)]
+            head = [math.nan] * _CTRL_HEAD_LEN
         else:
             head = [
                 *vec(out.d_hat, 3),

@@ -160,3 +160,31 @@ def test_a_params_file_with_an_inconsistent_pwm_mapping_is_refused(
     store.write_text("PWM_MIN 1600\n")  # each value in range, but above the 1540 µs neutral
     with pytest.raises(ConfigError, match="PWM"):
         Vehicle(setup, params_file=store)
+
+
+def test_controller_internals_follow_the_documented_layout(setup: Any) -> None:
+    from coaxgcs.sitl.telemetry import CTRL_ARRAY_LAYOUT
+
+    v = Vehicle(setup, seed=1)
+    size = sum(n for _, n in CTRL_ARRAY_LAYOUT)
+    before = v._internals()
+    assert len(before) == size and math.isnan(before[0])  # no control step yet
+    _send(v, mavlink.MAVLink_set_attitude_target_message(
+        0, 1, 1, 0, quaternion_from_euler(0.1, 0, 0), 0, 0, 0, 0))  # fmt: skip
+    assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    _send(v, mavlink.MAVLink_set_attitude_target_message(
+        0, 1, 1, 0, quaternion_from_euler(0.1, 0, 0), 0, 0, 0, 0))  # fmt: skip
+    v.advance_to(0.5)
+    values = v._internals()
+    assert len(values) == size
+    offsets, at = {}, 0
+    for name, n in CTRL_ARRAY_LAYOUT:
+        offsets[name] = at
+        at += n
+    out = v.last_output
+    assert values[offsets["u_Nm"]] == pytest.approx(float(out.u_Nm[0]))
+    assert values[offsets["ok"]] == 1.0
+    assert values[offsets["reference_rad"]] == pytest.approx(0.1)
+    assert values[offsets["mode"]] == 1.0
+    msg = [m for m in v.take_outgoing() if m.get_type() == "DEBUG_FLOAT_ARRAY"][-1]
+    assert msg.name == "ESOMPC" and msg.data[offsets["reference_rad"]] == pytest.approx(0.1)
