@@ -139,6 +139,7 @@ class Session:
         self._check_detail = ""
         self._phase_started_s = 0.0
         self._mode_confirmed = False
+        self._onboard_acked = False  # the SetMode("onboard") sent with Arm was accepted
         self._next_ref_s = 0.0
         self._marks_done_s = -math.inf
         self._safing_outcome: Outcome = "aborted"
@@ -306,6 +307,8 @@ class Session:
 
     def _arming(self, event: SessionEvent) -> list[SessionAction]:
         now = event.now_s
+        if isinstance(event, CommandResult) and event.command == "mode:onboard" and event.accepted:
+            self._onboard_acked = True
         armed_ack = isinstance(event, CommandResult) and event.command == "arm" and event.accepted
         if (isinstance(event, VehicleReport) and event.armed) or armed_ack:
             self.armed_at_s = now
@@ -315,7 +318,8 @@ class Session:
                 out.append(SetMode("offboard"))
             else:
                 vehicle = self._vehicle
-                self._mode_confirmed = vehicle is not None and vehicle.mode == "onboard"
+                in_onboard = vehicle is not None and vehicle.mode == "onboard"
+                self._mode_confirmed = self._onboard_acked or in_onboard
             self._next_ref_s = now
             return out + self._flying(event)
         if isinstance(event, CommandResult) and event.command == "arm" and not event.accepted:

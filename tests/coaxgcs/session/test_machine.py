@@ -236,3 +236,23 @@ def test_hold_on_abort_stays_armed_in_onboard_hold() -> None:
     assert run.finished is not None and run.finished.outcome == "aborted"
     assert not run.of(Disarm)
     assert vehicle.armed and vehicle.mode == "hold"
+
+
+def test_onboard_mode_is_confirmed_by_the_ack_sent_with_arming() -> None:
+    # The vehicle boots in another mode; its 1 Hz heartbeat would confirm on-board only later.
+    vehicle = FakeVehicle(heartbeat_hz=0.2)
+    vehicle.mode = "neutral"
+    run = drive(Session(_card(mode="onboard")), vehicle)
+    assert run.finished is not None and run.finished.outcome == "completed", run.finished
+
+
+def test_vehicle_that_never_enters_offboard_aborts() -> None:
+    class StubbornVehicle(FakeVehicle):
+        def apply(self, action, now):  # type: ignore[no-untyped-def]
+            if isinstance(action, SetMode) and action.mode == "offboard":
+                return []  # neither switches nor answers
+            return super().apply(action, now)
+
+    run = drive(Session(_card()), StubbornVehicle())
+    assert run.finished is not None and run.finished.outcome == "aborted"
+    assert "did not enter offboard mode within 1.5 s" in run.finished.reason
