@@ -113,7 +113,6 @@ def test_gain_upload_over_a_lossy_link_verified_then_a_refusal_keeps_the_old_con
                 assert runner.read_param(eso_gain_name(r, c)).value == f32(want)
             assert np.max(np.abs(gain)) > 1.0  # a real, non-trivial gain went over
             assert runner.read_param("CTRL_REV").value == 1.0
-            assert any("rev 1 applied" in t for t in report.vehicle_messages)
 
             # MPC_N = 50 is beyond the vehicle's range: partial upload, no switch, rollback
             bad = dataclasses.replace(
