@@ -8,7 +8,9 @@ file, never a traceback on screen.
 
 from __future__ import annotations
 
+import gc
 import logging
+import sys
 import time
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
@@ -32,6 +34,26 @@ from coaxgcs.ui.source import Source
 from coaxgcs.ui.state import Snapshot
 
 log = logging.getLogger("coaxgcs.ui")
+
+
+#: How long a thread may hold the GIL while another waits (CPython's default is 5 ms).
+SWITCH_INTERVAL_S = 0.0005
+
+
+def tune_interpreter() -> None:
+    """Keep the UI thread from holding up the link thread (and the off-board loop on it).
+
+    They share one interpreter. A full garbage collection of a Textual app's objects held the
+    GIL for 100-280 ms here, longer than the vehicle's 100 ms off-board failsafe; freezing
+    what exists and collecting young objects less often brought that to about 30 ms. And a
+    control step that wants the GIL back waits up to the switch interval while the UI draws:
+    5 ms by default, which was the loop's p99 latency with the UI running.
+    (Running the link in its own process would remove the coupling altogether.)
+    """
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(20_000, 50, 1000)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
 
 
 class ConsoleApp(App[int]):
@@ -68,7 +90,8 @@ class ConsoleApp(App[int]):
         self.redraws = 0
 
     def on_mount(self) -> None:
-        """Start feeding snapshots."""
+        """Start feeding snapshots; keep the garbage collector from pausing the link thread."""
+        tune_interpreter()
         self.pump()
 
     @work(thread=True, exclusive=True, group="pump")

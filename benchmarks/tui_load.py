@@ -1,0 +1,211 @@
+"""The console under load: the SITL streaming 250 Hz telemetry, an off-board card flying, with
+and without the TUI running headless in the same process.
+
+Prints the redraw rate the UI achieved, the off-board loop's latency (p50/p99, with and without
+the UI), the recorder's drops and the vehicle's failsafe trips; the last line is JSON::
+
+    {"redraw_hz": ..., "latency_ms_p99_with_ui": ..., "latency_ms_p99_without_ui": ...,
+     "recorder_drops": ..., ...}
+
+Two latencies per cycle, both from the card's MCAP log (``/offboard/cycle``):
+
+- ``latency``: the loop's own figure, the ATTITUDE sample taken off the socket -> command
+  ready (:class:`coaxgcs.session.offboard.CycleRecord.latency_s`);
+- ``e2e``: the vehicle's timestamp of the sample -> command ready, with the clock offset
+  estimated as the smallest (receive time - vehicle time) over 2 s windows; this one also
+  counts time the sample waited in the socket while the link thread could not run.
+
+Targets (issue 7): redraw >= 10 Hz, p99 with the UI within 1.5x of without, zero drops.
+
+Usage: ``python benchmarks/tui_load.py [--seconds 30] [--rate 250]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+FAILSAFE_MS = 500
+
+
+def write_card(path: Path, seconds: float) -> Path:
+    """An off-board card of about ``seconds``: roll doublets of 6 deg, 2 s each."""
+    n = max(1, int((seconds - 1.0) / 2.0))
+    segs = "".join(
+        '\n[[roll]]\nkind = "doublet"\namplitude_deg = 6.0\nduration_s = 2.0\n' for _ in range(n)
+    )
+    path.write_text(
+        'name = "bench-doublets"\ndescription = "benchmark: roll doublets"\nmode = "offboard"\n'
+        "telemetry_rate_hz = 100.0\nsettle_s = 1.0\n"
+        "[limits]\nmax_abs_roll_deg = 25.0\nmax_tracking_error_deg = 15.0\n"
+        "max_link_silence_s = 0.5\n" + segs
+    )
+    return path
+
+
+def cycle_latencies(log: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(loop latency, end-to-end latency) in ms of every control cycle in ``log``."""
+    from coaxgcs.recorder.repair import read_messages
+
+    rows = [
+        (t / 1e9, r["vehicle_time_s"], r) for _topic, t, r in read_messages(log, "/offboard/cycle")
+    ]
+    att = np.array(
+        [(t / 1e9, r["vehicle_time_s"]) for _topic, t, r in read_messages(log, "/vehicle/attitude")]
+    )
+    loop = np.array([r["latency_s"] * 1e3 for *_x, r in rows])
+    if len(att) == 0 or not rows:
+        return loop, np.array([])
+    # Offset ground - vehicle clock: the smallest in each 2 s window (the least-delayed frames).
+    offset = att[:, 0] - att[:, 1]
+    win = np.floor((att[:, 1] - att[0, 1]) / 2.0).astype(int)
+    mins = {w: offset[win == w].min() for w in np.unique(win)}
+    e2e = []
+    for t_log, vt, r in rows:
+        # The cycle is logged when its control step starts; add the step's own latency.
+        w = int(np.floor((vt - att[0, 1]) / 2.0))
+        off = mins.get(w, min(mins.values()))
+        e2e.append((t_log - (vt + off)) * 1e3 + r["latency_s"] * 1e3)
+    return loop, np.array(e2e)
+
+
+def quick_idle() -> None:
+    """The pilot's idle wait would stall 1 s per key (the link thread keeps the process busy)."""
+    import textual.app
+    import textual.pilot
+
+    async def short(min_sleep: float = 0.0, max_sleep: float = 1.0) -> None:
+        await asyncio.sleep(0.02)
+
+    textual.app.wait_for_idle = short
+    textual.pilot.wait_for_idle = short
+
+
+def run_phase(
+    link: str, card: Path, log_dir: Path, rate_hz: float, with_ui: bool
+) -> dict[str, Any]:
+    """Fly ``card`` once; with ``with_ui`` the console runs headless and switches screens."""
+    from coaxgcs.ui.app import ConsoleApp
+    from coaxgcs.ui.engine import Engine, EngineOptions
+
+    engine = Engine(
+        EngineOptions(connect=link, card_path=card, log_dir=log_dir, telemetry_hz=rate_hz,
+                      figures=False)
+    ).start()  # fmt: skip
+    out: dict[str, Any] = {}
+    try:
+        assert engine.link is not None
+        engine.link.wait_for_vehicle(30.0)
+        deadline = time.monotonic() + 15.0
+        while engine.link.health().rates_hz.get("ATTITUDE", 0.0) < 0.9 * rate_hz:
+            if time.monotonic() > deadline:
+                raise SystemExit(f"ATTITUDE never reached {0.9 * rate_hz:.0f} Hz")
+            time.sleep(0.2)
+        if with_ui:
+            app = ConsoleApp(engine, redraw_hz=30.0)
+
+            async def drive() -> None:
+                async with app.run_test(size=(120, 40)) as pilot:
+                    await pilot.pause(1.0)
+                    engine.start_card()
+                    assert engine.run is not None
+                    r0, t0 = app.redraws, time.monotonic()
+                    keys = ["1", "2", "3", "4"]
+                    i = 0
+                    while not engine.run.finished.is_set():
+                        await pilot.press(keys[i % 4])
+                        i += 1
+                        await pilot.pause(1.0)
+                    out["redraw_hz"] = (app.redraws - r0) / (time.monotonic() - t0)
+
+            quick_idle()
+            asyncio.run(drive())
+        else:
+            engine.start_card()
+            assert engine.run is not None
+            engine.run.finished.wait(600.0)
+        run = engine.run
+        assert run is not None and run.result is not None
+        out["outcome"] = run.result.outcome
+        out["reason"] = run.result.reason
+        out["log"] = str(run.log_path)
+        out["card_drops"] = run.recorder.stats().dropped
+        out["counters"] = run.result.counters
+    finally:
+        engine.close()
+    assert engine.recorder is not None
+    out["console_drops"] = engine.recorder.stats().dropped
+    loop, e2e = cycle_latencies(Path(out["log"]))
+    out["loop_ms"] = loop
+    out["e2e_ms"] = e2e
+    return out
+
+
+def main() -> int:
+    """Run both phases and print the figures."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=30.0, help="card length (default 30 s)")
+    ap.add_argument("--rate", type=float, default=250.0, help="telemetry rate, Hz (default 250)")
+    args = ap.parse_args()
+
+    from coaxgcs.sitl.launcher import SitlProcess
+
+    tmp = Path(tempfile.mkdtemp(prefix="tui-load-"))
+    card = write_card(tmp / "bench.toml", args.seconds)
+    results: dict[str, dict[str, Any]] = {}
+    # The SITL catches up on a lag of up to 250 ms of simulated time in one go without reading
+    # its socket, so on a loaded machine its 100 ms off-board failsafe trips although the
+    # commands are waiting in its buffer; a longer timeout keeps the run going, and the
+    # ground station's latency is what is measured here.
+    params = tmp / "sitl.parm"
+    params.write_text(f"FS_OFFB_TO_MS {FAILSAFE_MS}\n")
+    with SitlProcess("udpin:127.0.0.1:0", params_file=params) as sitl:
+        for name, with_ui in (("without_ui", False), ("with_ui", True)):
+            r = run_phase(sitl.gcs_link, card, tmp / name, args.rate, with_ui)
+            results[name] = r
+            lp, ee = r["loop_ms"], r["e2e_ms"]
+            print(
+                f"{name:>10}: {r['outcome']} ({r['reason']}); {len(lp)} cycles; loop latency "
+                f"p50 {np.percentile(lp, 50):.2f} p99 {np.percentile(lp, 99):.2f} "
+                f"max {lp.max():.2f} ms; e2e p50 {np.percentile(ee, 50):.2f} "
+                f"p99 {np.percentile(ee, 99):.2f} max {ee.max():.2f} ms; drops "
+                f"{r['card_drops'] + r['console_drops']}; counters {r['counters']}"
+            )
+    wo, wi = results["without_ui"], results["with_ui"]
+    figures = {
+        "redraw_hz": round(float(wi["redraw_hz"]), 1),
+        "latency_ms_p99_with_ui": round(float(np.percentile(wi["loop_ms"], 99)), 3),
+        "latency_ms_p99_without_ui": round(float(np.percentile(wo["loop_ms"], 99)), 3),
+        "e2e_latency_ms_p99_with_ui": round(float(np.percentile(wi["e2e_ms"], 99)), 3),
+        "e2e_latency_ms_p99_without_ui": round(float(np.percentile(wo["e2e_ms"], 99)), 3),
+        "recorder_drops": int(sum(r["card_drops"] + r["console_drops"] for r in results.values())),
+        "outcome_with_ui": wi["outcome"],
+        "outcome_without_ui": wo["outcome"],
+        "telemetry_hz": args.rate,
+        "sitl_failsafe_ms": FAILSAFE_MS,
+        "seconds": args.seconds,
+    }
+    print(
+        f"redraw {figures['redraw_hz']} Hz (target >= 10); p99 with/without UI "
+        f"{figures['latency_ms_p99_with_ui']}/{figures['latency_ms_p99_without_ui']} ms "
+        "(target within 1.5x); drops "
+        f"{figures['recorder_drops']} (target 0)"
+    )
+    print(json.dumps(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,344 @@
+"""Pilot tests: the console driven by keys against the real SITL over loopback.
+
+One SITL serves the module (the link-loss test kills and restarts it, so it runs last); each
+test builds its own engine (link, recorder, card runs) and app.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import re
+import time
+from collections.abc import Callable, Coroutine, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from coaxgcs.recorder.repair import read_messages
+from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.ui.app import ConsoleApp
+from coaxgcs.ui.engine import Engine, EngineOptions
+from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen, PromptScreen
+from coaxgcs.ui.screens.params import ParamsScreen
+from replay.schema import ATTITUDE
+from tests.coaxgcs.ui.fixtures import CARD
+
+SIZE = (100, 30)
+
+
+def sync(fn: Callable[..., Coroutine[Any, Any, None]]) -> Callable[..., None]:
+    """Run an async test body in its own event loop (no pytest-asyncio needed)."""
+
+    @functools.wraps(fn)
+    def run(*args: Any, **kwargs: Any) -> None:
+        asyncio.run(fn(*args, **kwargs))
+
+    return run
+
+
+async def _short_idle(min_sleep: float = 0.0, max_sleep: float = 1.0) -> None:
+    await asyncio.sleep(0.02)
+
+
+@pytest.fixture(autouse=True)
+def quick_keys(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Textual's pilot waits after each key until the process is idle (CPU time stops
+    advancing), at most 1 s twice; the link thread keeps this process busy all the time,
+    so every key would cost 2 s. A short fixed pause is enough here: the tests wait for the
+    state they need explicitly."""
+    monkeypatch.setattr("textual.app.wait_for_idle", _short_idle)
+    monkeypatch.setattr("textual.pilot.wait_for_idle", _short_idle)
+
+
+@pytest.fixture(scope="module")
+def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SitlProcess]:
+    # The SITL catches up on a lag of up to 250 ms of simulated time without reading its
+    # socket, so on a loaded machine its 100 ms off-board failsafe trips although our commands
+    # wait in its buffer. These tests are about the console, so the timeout is longer.
+    params = tmp_path_factory.mktemp("sitl") / "sitl.parm"
+    params.write_text("FS_OFFB_TO_MS 500\n")
+    with SitlProcess("udpin:127.0.0.1:0", params_file=params) as proc:
+        yield proc
+
+
+def make_engine(sitl: SitlProcess | None, tmp: Path, **kw: Any) -> Engine:
+    opts = EngineOptions(
+        connect=sitl.gcs_link if sitl is not None else None,
+        card_path=kw.pop("card_path", CARD),
+        log_dir=tmp,
+        link_timeout_s=kw.pop("link_timeout_s", 3.0),
+        figures=kw.pop("figures", False),
+        **kw,
+    )
+    return Engine(opts).start()
+
+
+async def wait_for(pilot: Any, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        await pilot.pause(0.05)
+
+
+async def connected(pilot: Any, app: ConsoleApp) -> None:
+    await wait_for(pilot, lambda: app.snapshot.link.state == "up", 15.0, "the link")
+    await wait_for(pilot, lambda: app.snapshot.vehicle.attitude_deg is not None, 5.0, "ATTITUDE")
+
+
+def text_of(app: ConsoleApp, selector: str) -> str:
+    return str(app.screen.query_one(selector).render())
+
+
+@sync
+async def test_builtin_sitl_connects_and_shows_the_vehicle(tmp_path: Path) -> None:
+    engine = make_engine(None, tmp_path)
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await connected(pilot, app)
+            await wait_for(pilot, lambda: "COAXIAL" in text_of(app, "#link-panel"), 3.0, "draw")
+            link = text_of(app, "#link-panel")
+            assert "UP" in link and "built-in SITL" in link
+            await wait_for(
+                pilot,
+                lambda: app.snapshot.link.rates_hz.get("ATTITUDE", 0) > 80,
+                5.0,
+                "ATTITUDE at its rate",
+            )
+            shown = re.compile(r"att (\d+)/100")  # achieved/requested, in Hz
+
+            def rate_drawn() -> bool:
+                m = shown.search(text_of(app, "#link-panel"))
+                return m is not None and int(m[1]) > 80
+
+            await wait_for(pilot, rate_drawn, 3.0, "the rate drawn")
+            assert "PWM 15" in text_of(app, "#vehicle-panel")
+            assert app.redraws > 10
+    finally:
+        engine.close()
+    assert not engine.sitl.alive  # the console stops the SITL it started
+
+
+@sync
+async def test_arm_asks_for_confirmation(sitl: SitlProcess, tmp_path: Path) -> None:
+    engine = make_engine(sitl, tmp_path)
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            await pilot.press("A")
+            assert isinstance(app.screen, ConfirmScreen)
+            await pilot.press("n")
+            assert not isinstance(app.screen, ConfirmScreen)
+            await pilot.pause(1.0)
+            assert not app.snapshot.vehicle.armed  # refused: nothing was sent
+            await pilot.press("A", "y")
+            await wait_for(pilot, lambda: app.snapshot.vehicle.armed, 5.0, "armed")
+            await pilot.press("D")
+            await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarmed")
+            kinds = [e.text for e in app.snapshot.events if e.kind == "ack"]
+            assert any("COMPONENT_ARM_DISARM: ACCEPTED" in k for k in kinds)
+    finally:
+        engine.close()
+
+
+@sync
+async def test_card_runs_to_the_end_with_results_and_figure(
+    sitl: SitlProcess, tmp_path: Path
+) -> None:
+    engine = make_engine(sitl, tmp_path, card_path=None, figures=True)
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            await pilot.press("2")
+            options = app.screen.query_one("#card-list")
+            names = [options.get_option_at_index(i).prompt for i in range(options.option_count)]  # type: ignore[attr-defined]
+            options.highlighted = names.index(CARD.stem)  # type: ignore[attr-defined]
+            await pilot.press("enter")
+            await wait_for(pilot, lambda: app.snapshot.card.name == CARD.stem, 3.0, "the card")
+            assert len(app.snapshot.card.timeline) > 0  # the timeline exists before the start
+            await pilot.press("s")
+            assert isinstance(app.screen, ConfirmScreen)
+            await pilot.press("y")
+            await wait_for(pilot, lambda: app.snapshot.card.phase == "running", 15.0, "running")
+            await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 15.0, "the end")
+            card = app.snapshot.card
+            assert card.outcome == "completed", card.reason
+            assert all(c.ok for c in card.checks)
+            assert [r.label for r in card.steps] == ["roll[0] step", "roll[1] step"]
+            assert card.steps[0].rise_time_s is not None and card.steps[0].rise_time_s < 1.0
+            assert abs(card.steps[0].size_deg - 8.0) < 1e-9
+            assert app.snapshot.controller.sent > 40  # 20 Hz for about 3.5 s
+            await wait_for(pilot, lambda: bool(app.snapshot.card.figure_paths), 30.0, "Figure 9")
+            paths = [Path(p) for p in app.snapshot.card.figure_paths]
+            assert any(p.suffix == ".png" and p.stat().st_size > 10_000 for p in paths)
+            await wait_for(pilot, lambda: "figure" in text_of(app, "#card-info"), 3.0, "draw")
+            assert "COMPLETED" in text_of(app, "#card-info")
+    finally:
+        engine.close()
+
+
+async def _start_card(pilot: Any, app: ConsoleApp) -> None:
+    await pilot.press("2", "s", "y")
+    await wait_for(
+        pilot,
+        lambda: app.snapshot.card.phase in ("settling", "running"),
+        20.0,
+        "the card in flight",
+    )
+
+
+@pytest.mark.parametrize("where", ["1", "3", "4", "question_mark", "A"])
+@sync
+async def test_abort_mid_card(sitl: SitlProcess, tmp_path: Path, where: str) -> None:
+    """Ctrl+X from the flight, params and log screens, the help screen and a dialog."""
+    engine = make_engine(sitl, tmp_path)
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            await _start_card(pilot, app)
+            await pilot.press(where)
+            if where == "question_mark":
+                assert isinstance(app.screen, HelpScreen)
+            if where == "A":
+                assert isinstance(app.screen, ConfirmScreen)
+            await pilot.press("ctrl+x")
+            await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
+            card = app.snapshot.card
+            log = [f"{e.unix_s % 100:.2f} {e.kind} {e.text}" for e in app.snapshot.events]
+            assert card.outcome == "aborted", log
+            assert "operator abort" in card.reason, log
+            await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarm")
+            assert app.snapshot.vehicle.mode == "HOLD"
+            assert any(e.kind == "abort" for e in app.snapshot.events)
+    finally:
+        engine.close()
+
+
+@sync
+async def test_abort_from_the_card_screen(sitl: SitlProcess, tmp_path: Path) -> None:
+    engine = make_engine(sitl, tmp_path)
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            await _start_card(pilot, app)
+            await pilot.press("ctrl+x")  # still on the card screen
+            await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
+            assert app.snapshot.card.outcome == "aborted"
+            await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarm")
+    finally:
+        engine.close()
+
+
+@sync
+async def test_edit_and_upload_a_parameter(sitl: SitlProcess, tmp_path: Path) -> None:
+    engine = make_engine(sitl, tmp_path)
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            await pilot.press("3", "r")
+            await wait_for(pilot, lambda: len(app.snapshot.params.rows) > 100, 20.0, "table")
+            await pilot.press("slash", *"ARM_LEVEL", "enter")
+            screen = app.screen
+            assert isinstance(screen, ParamsScreen)
+            await wait_for(pilot, lambda: screen.table.row_count == 1, 3.0, "the filter")
+            await pilot.press("e")
+            assert isinstance(app.screen, PromptScreen)
+            box = app.screen.query_one("#answer")
+            box.value = "500"  # type: ignore[attr-defined]
+            await pilot.press("enter")
+            assert isinstance(app.screen, PromptScreen)  # refused: the dialog stays
+            assert "out of range [0.5, 90]" in text_of(app, "#error")
+            box.value = "7.5"  # type: ignore[attr-defined]
+            await pilot.press("enter")
+            assert isinstance(app.screen, ParamsScreen)
+            assert screen.staged == {"ARM_LEVEL_DEG": 7.5}
+            await pilot.press("u")
+
+            def verified() -> bool:
+                return any(r.name == "ARM_LEVEL_DEG" and r.ok for r in app.snapshot.params.results)
+
+            await wait_for(pilot, verified, 10.0, "the upload result")
+            assert "read back 7.5: verified" in text_of(app, "#param-results")
+            assert engine.link is not None
+            value = await asyncio.to_thread(engine.link.read_param, "ARM_LEVEL_DEG", 5.0)
+            assert value.value == 7.5  # what the vehicle holds now
+            # A value refused here is never sent; the result says why.
+            engine.upload_params({"ARM_LEVEL_DEG": 5.0, "DIST_MODE": 9.0}).result(15.0)
+            results = {r.name: r for r in engine.snapshot().params.results}
+            assert results["ARM_LEVEL_DEG"].ok
+            assert not results["DIST_MODE"].ok and "out of range" in results["DIST_MODE"].reason
+            value = await asyncio.to_thread(engine.link.read_param, "DIST_MODE", 5.0)
+            assert value.value == 0.0
+    finally:
+        engine.close()
+
+
+@sync
+async def test_250hz_telemetry_recorded_without_drops(sitl: SitlProcess, tmp_path: Path) -> None:
+    engine = make_engine(sitl, tmp_path, telemetry_hz=250.0)
+    seen: list[int] = []
+    try:
+        app = ConsoleApp(engine, redraw_hz=30.0)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            await wait_for(
+                pilot,
+                lambda: app.snapshot.link.rates_hz.get("ATTITUDE", 0) > 225,
+                10.0,
+                "ATTITUDE at 250 Hz",
+            )
+            assert engine.link is not None
+            engine.link.add_listener(
+                lambda msg, _ns: (
+                    seen.append(msg.time_boot_ms) if msg.get_type() == "ATTITUDE" else None
+                )
+            )
+            redraws = app.redraws
+            for key in ("2", "3", "4", "1") * 2:  # the UI busy redrawing meanwhile
+                await pilot.press(key)
+                await pilot.pause(0.4)
+            drawn_hz = (app.redraws - redraws) / 3.2
+    finally:
+        engine.close()
+    assert engine.recorder is not None
+    stats = engine.recorder.stats()
+    assert stats.dropped == 0
+    recorded = {
+        round(rec["vehicle_time_s"] * 1000)
+        for _topic, _t, rec in read_messages(engine.recorder.path, ATTITUDE.topic)
+    }
+    assert len(seen) > 0.9 * 250 * 3.2
+    missing = [t for t in seen if t not in recorded]
+    assert missing == []
+    assert drawn_hz > 10  # a measurement, not a speed target: the UI kept redrawing
+
+
+@sync
+async def test_link_lost_and_restored(sitl: SitlProcess, tmp_path: Path) -> None:
+    engine = make_engine(sitl, tmp_path, link_timeout_s=2.0)
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            sitl.kill()
+            await wait_for(pilot, lambda: app.snapshot.link.state == "lost", 5.0, "link lost")
+            banner = app.screen.query_one("#link-banner")
+            await wait_for(pilot, lambda: banner.has_class("lost"), 2.0, "the lost banner")
+            assert "LINK LOST" in str(banner.render())
+            sitl.start()
+            await wait_for(pilot, lambda: app.snapshot.link.state == "up", 20.0, "link back")
+            await wait_for(pilot, lambda: banner.has_class("back"), 2.0, "the back banner")
+            assert "LINK BACK" in str(banner.render())
+            assert app.snapshot.link.outages == 1
+            kinds = [e.kind for e in app.snapshot.events]
+            assert "link_lost" in kinds and "link_regained" in kinds
+    finally:
+        engine.close()
