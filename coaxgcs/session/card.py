@@ -208,7 +208,8 @@ class StepCard:
     name: str = ""
     description: str = ""
     mode: Mode = "offboard"
-    #: On-board: SET_ATTITUDE_TARGET rate. Off-board: the rate the reference is logged at.
+    #: On-board: the SET_ATTITUDE_TARGET rate. Off-board the loop evaluates the reference at
+    #: each sample instead; this rate then only bounds a chirp's frequency (below half of it).
     reference_rate_hz: float = 50.0
     #: ATTITUDE rate asked of the vehicle (MAV_CMD_SET_MESSAGE_INTERVAL).
     telemetry_rate_hz: float = 100.0
