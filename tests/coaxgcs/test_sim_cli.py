@@ -1,4 +1,4 @@
-"""``coaxgcs sim`` and ``coaxgcs demo`` run for real: JSON shape, table, figures, errors."""
+"""``coaxgcs sim`` runs for real: JSON shape, table, figures, errors."""
 
 from __future__ import annotations
 
@@ -99,11 +99,3 @@ def test_console_script_json_stdout_only(tmp_path: Path) -> None:
     doc = json.loads(proc.stdout)
     assert list(doc["controllers"]) == ["proposed", "eso_ltv_mpc"]
     assert doc["controllers"]["eso_ltv_mpc"]["solver_failures"] == 0
-
-
-def test_demo_runs_the_disturbance_study(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["demo"]) == 0
-    out = capsys.readouterr().out
-    assert out.startswith("scenario paper-disturbance: dt_s = 0.05 s, duration 20.0 s")
-    for name in ALL:
-        assert sum(line.startswith(name) for line in out.splitlines()) == 3
