@@ -187,8 +187,9 @@ def fit_clock(receive_s: FloatArray, vehicle_s: FloatArray) -> tuple[float, floa
 
 
 def nan3(n: int) -> FloatArray:
-    """An ``(n, 3)`` column of NaN: what a log without that signal gets."""
-    return np.full((n, 3), np.nan)
+    """An ``(n, 3)`` column of NaN: what a log without that signal gets (a read-only view of
+    one value, so an absent signal costs no memory)."""
+    return np.broadcast_to(np.float64(np.nan), (n, 3))
 
 
 def find_gaps(
