@@ -102,21 +102,41 @@ def test_truncated_log_reads_up_to_last_record(
     assert any("truncated" in m for m in log.warnings)
     n = len(log)
     # mcap's own StreamReader, record by record, is the reference for what the cut file holds.
+    assert n == _complete_attitude_messages(cut) and 0.3 * w["t"].size < n < w["t"].size
+    np.testing.assert_array_equal(log.angle_rad[:, 0], w["roll"][:n])
+    ms = analyze(log, "roll")
+    assert len(ms) >= 2 and ms[0].reason is None
+
+
+def _complete_attitude_messages(path: Path) -> int:
+    """Attitude messages mcap's own StreamReader recovers from a cut file, record by record."""
     channels: dict[int, str] = {}
-    expected = 0
-    with cut.open("rb") as f:
+    count = 0
+    with path.open("rb") as f:
         try:
             for record in StreamReader(f).records:
                 if isinstance(record, Channel):
                     channels[record.id] = record.topic
                 elif isinstance(record, Message):
-                    expected += channels.get(record.channel_id) == schema.ATTITUDE.topic
+                    count += channels.get(record.channel_id) == schema.ATTITUDE.topic
         except Exception:  # the reader fails at the cut; everything before it counts
             pass
-    assert n == expected and 0.3 * w["t"].size < n < w["t"].size
-    np.testing.assert_array_equal(log.angle_rad[:, 0], w["roll"][:n])
-    ms = analyze(log, "roll")
-    assert len(ms) >= 2 and ms[0].reason is None
+    return count
+
+
+def test_every_cut_point_reads_what_the_file_holds(
+    flight: tuple[Path, dict[str, np.ndarray]], tmp_path: Path
+) -> None:
+    path, w = flight
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    # Cuts anywhere: inside a chunk, inside its message indexes, in the summary.
+    for share in np.linspace(0.05, 0.999, 23):
+        cut.write_bytes(data[: int(len(data) * share)])
+        log = load(cut)
+        n = len(log)
+        assert n == _complete_attitude_messages(cut), share
+        np.testing.assert_array_equal(log.angle_rad[:, 0], w["roll"][:n])
 
 
 def test_link_gap_is_visible_and_named(tmp_path: Path) -> None:
