@@ -1,8 +1,10 @@
-"""The console under load: the SITL streaming 250 Hz telemetry, an off-board card flying, with
-and without the TUI running headless in the same process.
+"""The console under load: the SITL streaming 250 Hz telemetry while an off-board card flies.
 
-Prints the redraw rate the UI achieved, the off-board loop's latency (p50/p99, with and without
-the UI), the recorder's drops and the vehicle's failsafe trips; the last line is JSON::
+Three runs of the same card: the engine alone (``without_ui``); the console as ``coaxgcs tui``
+runs it, the UI in this process and the engine in its own (``with_ui``); and both in one
+interpreter (``same_process``, for comparison). Prints the redraw rate the UI achieved, the
+off-board loop's latency (p50/p99/max) in each run and the recorders' drops; the last line is
+JSON::
 
     {"redraw_hz": ..., "latency_ms_p99_with_ui": ..., "latency_ms_p99_without_ui": ...,
      "recorder_drops": ..., ...}
@@ -93,60 +95,63 @@ def quick_idle() -> None:
     textual.pilot.wait_for_idle = short
 
 
-def run_phase(
-    link: str, card: Path, log_dir: Path, rate_hz: float, with_ui: bool
-) -> dict[str, Any]:
-    """Fly ``card`` once; with ``with_ui`` the console runs headless and switches screens."""
+def _wait_rate(snapshot: Any, rate_hz: float) -> None:
+    deadline = time.monotonic() + 30.0
+    while True:
+        snap = snapshot()
+        if snap.link.state == "up" and snap.link.rates_hz.get("ATTITUDE", 0.0) >= 0.9 * rate_hz:
+            return
+        if time.monotonic() > deadline:
+            raise SystemExit(f"ATTITUDE never reached {0.9 * rate_hz:.0f} Hz")
+        time.sleep(0.2)
+
+
+def run_phase(link: str, card: Path, log_dir: Path, rate_hz: float, mode: str) -> dict[str, Any]:
+    """Fly ``card`` once. ``mode``: ``without_ui`` (the engine alone), ``with_ui`` (the console
+    as ``coaxgcs tui`` runs it: UI here, engine in its own process) or ``same_process`` (UI
+    and engine threads in one interpreter)."""
     from coaxgcs.ui.app import ConsoleApp
     from coaxgcs.ui.engine import Engine, EngineOptions
+    from coaxgcs.ui.remote import RemoteEngine
 
-    engine = Engine(
-        EngineOptions(connect=link, card_path=card, log_dir=log_dir, telemetry_hz=rate_hz,
-                      figures=False)
-    ).start()  # fmt: skip
+    opts = EngineOptions(
+        connect=link, card_path=card, log_dir=log_dir, telemetry_hz=rate_hz, figures=False
+    )
+    engine: Any = RemoteEngine(opts).start() if mode == "with_ui" else Engine(opts).start()
     out: dict[str, Any] = {}
     try:
-        assert engine.link is not None
-        engine.link.wait_for_vehicle(30.0)
-        deadline = time.monotonic() + 15.0
-        while engine.link.health().rates_hz.get("ATTITUDE", 0.0) < 0.9 * rate_hz:
-            if time.monotonic() > deadline:
-                raise SystemExit(f"ATTITUDE never reached {0.9 * rate_hz:.0f} Hz")
-            time.sleep(0.2)
-        if with_ui:
+        _wait_rate(engine.snapshot, rate_hz)
+        if mode == "without_ui":
+            engine.start_card()
+            while engine.snapshot().card.phase != "done":
+                time.sleep(0.5)  # the snapshot is what a UI would take, at 2 Hz
+        else:
             app = ConsoleApp(engine, redraw_hz=30.0)
 
             async def drive() -> None:
                 async with app.run_test(size=(120, 40)) as pilot:
                     await pilot.pause(1.0)
                     engine.start_card()
-                    assert engine.run is not None
+                    await pilot.pause(0.5)
                     r0, t0 = app.redraws, time.monotonic()
                     keys = ["1", "2", "3", "4"]
                     i = 0
-                    while not engine.run.finished.is_set():
-                        await pilot.press(keys[i % 4])
+                    while app.snapshot.card.phase != "done":
+                        await pilot.press(keys[i % 4])  # a new screen now and then
                         i += 1
                         await pilot.pause(1.0)
                     out["redraw_hz"] = (app.redraws - r0) / (time.monotonic() - t0)
 
             quick_idle()
             asyncio.run(drive())
-        else:
-            engine.start_card()
-            assert engine.run is not None
-            engine.run.finished.wait(600.0)
-        run = engine.run
-        assert run is not None and run.result is not None
-        out["outcome"] = run.result.outcome
-        out["reason"] = run.result.reason
-        out["log"] = str(run.log_path)
-        out["card_drops"] = run.recorder.stats().dropped
-        out["counters"] = run.result.counters
+        snap = engine.snapshot()
+        out["outcome"] = snap.card.outcome
+        out["reason"] = snap.card.reason
+        out["log"] = snap.card.log_path
+        out["sent"] = snap.controller.sent
+        out["drops"] = engine.recorder_drops()
     finally:
         engine.close()
-    assert engine.recorder is not None
-    out["console_drops"] = engine.recorder.stats().dropped
     loop, e2e = cycle_latencies(Path(out["log"]))
     out["loop_ms"] = loop
     out["e2e_ms"] = e2e
@@ -172,8 +177,8 @@ def main() -> int:
     params = tmp / "sitl.parm"
     params.write_text(f"FS_OFFB_TO_MS {FAILSAFE_MS}\n")
     with SitlProcess("udpin:127.0.0.1:0", params_file=params) as sitl:
-        for name, with_ui in (("without_ui", False), ("with_ui", True)):
-            r = run_phase(sitl.gcs_link, card, tmp / name, args.rate, with_ui)
+        for name in ("without_ui", "with_ui", "same_process"):
+            r = run_phase(sitl.gcs_link, card, tmp / name, args.rate, name)
             results[name] = r
             lp, ee = r["loop_ms"], r["e2e_ms"]
             print(
@@ -181,18 +186,23 @@ def main() -> int:
                 f"p50 {np.percentile(lp, 50):.2f} p99 {np.percentile(lp, 99):.2f} "
                 f"max {lp.max():.2f} ms; e2e p50 {np.percentile(ee, 50):.2f} "
                 f"p99 {np.percentile(ee, 99):.2f} max {ee.max():.2f} ms; drops "
-                f"{r['card_drops'] + r['console_drops']}; counters {r['counters']}"
+                f"{r['drops']}; commands sent {r['sent']}"
+                + (f"; redraw {r['redraw_hz']:.1f} Hz" if "redraw_hz" in r else "")
             )
-    wo, wi = results["without_ui"], results["with_ui"]
+    wo, wi, sp = results["without_ui"], results["with_ui"], results["same_process"]
     figures = {
         "redraw_hz": round(float(wi["redraw_hz"]), 1),
         "latency_ms_p99_with_ui": round(float(np.percentile(wi["loop_ms"], 99)), 3),
         "latency_ms_p99_without_ui": round(float(np.percentile(wo["loop_ms"], 99)), 3),
         "e2e_latency_ms_p99_with_ui": round(float(np.percentile(wi["e2e_ms"], 99)), 3),
         "e2e_latency_ms_p99_without_ui": round(float(np.percentile(wo["e2e_ms"], 99)), 3),
-        "recorder_drops": int(sum(r["card_drops"] + r["console_drops"] for r in results.values())),
+        "recorder_drops": int(sum(r["drops"] for r in results.values())),
+        "redraw_hz_same_process": round(float(sp["redraw_hz"]), 1),
+        "latency_ms_p99_same_process": round(float(np.percentile(sp["loop_ms"], 99)), 3),
+        "e2e_latency_ms_p99_same_process": round(float(np.percentile(sp["e2e_ms"], 99)), 3),
         "outcome_with_ui": wi["outcome"],
         "outcome_without_ui": wo["outcome"],
+        "outcome_same_process": sp["outcome"],
         "telemetry_hz": args.rate,
         "sitl_failsafe_ms": FAILSAFE_MS,
         "seconds": args.seconds,

@@ -48,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
     from coaxgcs.errors import ConfigError
     from coaxgcs.link.transport import parse_connection
     from coaxgcs.ui.app import ConsoleApp
-    from coaxgcs.ui.engine import Engine, EngineOptions
+    from coaxgcs.ui.engine import EngineOptions
+    from coaxgcs.ui.remote import RemoteEngine
 
     if args.connect is not None:
         parse_connection(args.connect)  # a bad string is refused before anything starts
@@ -60,7 +61,9 @@ def run(args: argparse.Namespace) -> int:
         level=logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
-    engine = Engine(
+    # The engine (link, recorder, SITL, card runs) in its own process: the UI never holds the
+    # GIL the off-board loop needs (see coaxgcs.ui.remote).
+    engine = RemoteEngine(
         EngineOptions(
             connect=args.connect,
             card_path=args.card,

@@ -111,6 +111,7 @@ class Engine:
         self._last_controller = ControllerView()
         self._last_card_view: CardView | None = None
         self._pending_notices: list[tuple[str, str]] = []
+        self._card_drops = 0
         self._timelines: dict[int, Any] = {}
         if options.card_path is not None:
             self.choose_card(options.card_path)
@@ -367,7 +368,18 @@ class Engine:
             "disturbance_set": lambda: set_disturbance(link, card.disturbance),
         }
 
+    def recorder_drops(self) -> int:
+        """Records dropped so far by the console log and every card log."""
+        total = self._card_drops
+        if self.recorder is not None:
+            total += self.recorder.dropped
+        run = self.run
+        if run is not None and not run.finished.is_set():
+            total += run.recorder.dropped
+        return total
+
     def _card_done(self, run: CardRun) -> None:
+        self._card_drops += run.recorder.dropped
         self.telemetry.external_reference = False
         if run.error:
             self.notify(f"card: {run.error}", "error")

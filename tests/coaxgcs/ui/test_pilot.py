@@ -20,6 +20,7 @@ from coaxgcs.recorder.repair import read_messages
 from coaxgcs.sitl.launcher import SitlProcess
 from coaxgcs.ui.app import ConsoleApp
 from coaxgcs.ui.engine import Engine, EngineOptions
+from coaxgcs.ui.remote import RemoteEngine
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen, PromptScreen
 from coaxgcs.ui.screens.params import ParamsScreen
 from replay.schema import ATTITUDE
@@ -93,8 +94,10 @@ def text_of(app: ConsoleApp, selector: str) -> str:
 
 
 @sync
-async def test_builtin_sitl_connects_and_shows_the_vehicle(tmp_path: Path) -> None:
-    engine = make_engine(None, tmp_path)
+async def test_console_as_the_cli_runs_it(tmp_path: Path) -> None:
+    """Engine in its own process starting the built-in SITL: connect, show, fly, abort."""
+    engine = RemoteEngine(EngineOptions(card_path=CARD, log_dir=tmp_path, figures=False))
+    engine.start()
     try:
         app = ConsoleApp(engine)
         async with app.run_test(size=(80, 24)) as pilot:
@@ -102,24 +105,23 @@ async def test_builtin_sitl_connects_and_shows_the_vehicle(tmp_path: Path) -> No
             await wait_for(pilot, lambda: "COAXIAL" in text_of(app, "#link-panel"), 3.0, "draw")
             link = text_of(app, "#link-panel")
             assert "UP" in link and "built-in SITL" in link
-            await wait_for(
-                pilot,
-                lambda: app.snapshot.link.rates_hz.get("ATTITUDE", 0) > 80,
-                5.0,
-                "ATTITUDE at its rate",
-            )
             shown = re.compile(r"att (\d+)/100")  # achieved/requested, in Hz
 
             def rate_drawn() -> bool:
                 m = shown.search(text_of(app, "#link-panel"))
                 return m is not None and int(m[1]) > 80
 
-            await wait_for(pilot, rate_drawn, 3.0, "the rate drawn")
+            await wait_for(pilot, rate_drawn, 5.0, "the rate drawn")
             assert "PWM 15" in text_of(app, "#vehicle-panel")
+            await _start_card(pilot, app)
+            await pilot.press("1", "ctrl+x")
+            await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
+            assert app.snapshot.card.outcome == "aborted"
+            assert "operator abort" in app.snapshot.card.reason
             assert app.redraws > 10
     finally:
         engine.close()
-    assert not engine.sitl.alive  # the console stops the SITL it started
+    assert engine._proc.exitcode == 0  # closed cleanly (its SITL stopped with it)
 
 
 @sync

@@ -1,0 +1,233 @@
+"""The engine in its own process: the UI never shares an interpreter (or its GIL) with the link
+thread and the off-board loop.
+
+In one process, a Textual redraw or a garbage collection of the UI's objects holds the GIL
+while the link thread waits with a fresh ATTITUDE: the loop's p99 latency tripled in
+``benchmarks/tui_load.py``. :class:`RemoteEngine` starts :func:`serve` in a child process (spawned,
+so it inherits no threads) that owns an :class:`~coaxgcs.ui.engine.Engine`, and forwards the
+:class:`~coaxgcs.ui.source.Source` calls over a pipe. Snapshots come back pickled, their plot
+windows thinned to what a terminal can draw.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import multiprocessing
+import threading
+from collections.abc import Mapping
+from concurrent.futures import Future
+from dataclasses import replace
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coaxgcs.errors import CoaxgcsError, LinkError
+from coaxgcs.ui.state import Snapshot
+from coaxgcs.ui.telemetry import PlotWindow
+
+#: Points per plotted series sent to the UI (a wide terminal draws about 300 dot columns).
+MAX_PLOT_POINTS = 600
+CALL_TIMEOUT_S = 10.0
+#: Engine methods whose return value goes back to the UI.
+RETURNS_VALUE = frozenset({"diff_params", "recorder_drops"})
+START_TIMEOUT_S = 90.0
+
+
+class RemoteError(CoaxgcsError):
+    """An expected failure raised in the engine process (the message is the original's)."""
+
+
+def thin(rows: np.ndarray, max_points: int = MAX_PLOT_POINTS) -> np.ndarray:
+    """Every k-th row so that at most about ``max_points`` remain (the newest always kept)."""
+    n = len(rows)
+    if n <= max_points:
+        return rows
+    step = int(np.ceil(n / max_points))
+    return rows[(n - 1) % step :: step]
+
+
+def thin_window(w: PlotWindow | None) -> PlotWindow | None:
+    """The plot window with each series thinned."""
+    if w is None:
+        return None
+    return replace(w, roll=thin(w.roll), reference=thin(w.reference), rate=thin(w.rate),
+                   pwm=thin(w.pwm))  # fmt: skip
+
+
+def serve(options: Any, conn: Connection) -> None:
+    """The engine process: answer ``(method, args)`` requests until ``close``."""
+    from coaxgcs.ui.engine import Engine
+
+    log_dir = Path(options.log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    logging.basicConfig(
+        filename=log_dir / "engine.log",
+        level=logging.INFO,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    engine = Engine(options)
+    while True:
+        try:
+            name, args = conn.recv()
+        except EOFError:  # the UI went away: stop flying, close the log
+            engine.close()
+            return
+        try:
+            if name == "snapshot":
+                snap = engine.snapshot()
+                value: Any = (replace(snap, plots=thin_window(snap.plots)), engine.take_notices())
+            else:
+                value = getattr(engine, name)(*args)
+                # Jobs run here (their outcome comes back in snapshots); objects stay here.
+                if name not in RETURNS_VALUE:
+                    value = None
+            conn.send((True, value))
+        except Exception as exc:  # reported to the UI as one line; bugs also to the log file
+            if not isinstance(exc, CoaxgcsError):
+                logging.getLogger("coaxgcs.ui").exception("%s failed", name)
+            conn.send((False, f"{type(exc).__name__}: {exc}" if not isinstance(exc, CoaxgcsError)
+                       else str(exc)))  # fmt: skip
+        if name == "close":
+            conn.close()
+            return
+
+
+def _done() -> Future[Any]:
+    f: Future[Any] = Future()
+    f.set_result(None)
+    return f
+
+
+class RemoteEngine:
+    """A :class:`~coaxgcs.ui.source.Source` whose engine runs in a child process."""
+
+    def __init__(self, options: Any) -> None:
+        ctx = multiprocessing.get_context("spawn")
+        self.options = options
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(
+            target=serve, args=(options, child), name="coaxgcs-engine", daemon=True
+        )
+        self._lock = threading.Lock()
+        self._notices: list[tuple[str, str]] = []
+        self._closed = False
+
+    def _call(self, name: str, *args: Any, timeout_s: float = CALL_TIMEOUT_S) -> Any:
+        with self._lock:
+            if self._closed:
+                raise LinkError("the engine process is closed")
+            try:
+                self._conn.send((name, args))
+                if not self._conn.poll(timeout_s):
+                    raise LinkError(f"the engine process did not answer {name} in {timeout_s:g} s")
+                ok, value = self._conn.recv()
+            except (EOFError, OSError, BrokenPipeError):
+                raise LinkError(
+                    f"the engine process has ended (exit {self._proc.exitcode})"
+                ) from None
+        if not ok:
+            raise RemoteError(value)
+        return value
+
+    def start(self) -> RemoteEngine:
+        """Start the process and, in it, the engine (the SITL, the link, the recorder)."""
+        self._proc.start()
+        self._call("start", timeout_s=START_TIMEOUT_S)
+        return self
+
+    @property
+    def pid(self) -> int | None:
+        """The engine process's id."""
+        return self._proc.pid
+
+    def snapshot(self) -> Snapshot:
+        """The engine's latest snapshot."""
+        snap, notices = self._call("snapshot")
+        self._notices.extend(notices)
+        assert isinstance(snap, Snapshot)
+        return snap
+
+    def take_notices(self) -> list[tuple[str, str]]:
+        """Notifications received with the snapshots since the last call."""
+        out, self._notices = self._notices, []
+        return out
+
+    def card_files(self) -> list[Path]:
+        """The cards in ``configs/cards/``."""
+        from coaxgcs.ui.engine import CARD_DIR
+
+        return sorted(CARD_DIR.glob("*.toml"))
+
+    def choose_card(self, path: Path | str) -> None:
+        """Load a card in the engine (its errors name file and key)."""
+        self._call("choose_card", str(path))
+
+    def start_card(self) -> None:
+        """Fly the chosen card."""
+        self._call("start_card", timeout_s=30.0)
+
+    def arm(self) -> None:
+        """Arm."""
+        self._call("arm")
+
+    def disarm(self) -> None:
+        """Disarm."""
+        self._call("disarm")
+
+    def set_mode(self, mode: str) -> None:
+        """Switch mode."""
+        self._call("set_mode", mode)
+
+    def abort(self, reason: str = "operator abort (console)") -> None:
+        """Abort (the engine process does it even if this process dies right after)."""
+        self._call("abort", reason, timeout_s=3.0)
+
+    def refresh_params(self) -> Future[Any]:
+        """Download the parameter table (in the engine process)."""
+        self._call("refresh_params")
+        return _done()
+
+    def upload_params(self, values: Mapping[str, float]) -> Future[Any]:
+        """Upload values with read-back (in the engine process)."""
+        self._call("upload_params", dict(values))
+        return _done()
+
+    def upload_gains(self) -> Future[Any]:
+        """Upload the controller gains (in the engine process)."""
+        self._call("upload_gains")
+        return _done()
+
+    def save_params(self, path: Path | str) -> None:
+        """Save the table to a file."""
+        self._call("save_params", str(path))
+
+    def diff_params(self, path: Path | str) -> list[str]:
+        """Differences against a file."""
+        lines: list[str] = self._call("diff_params", str(path))
+        return lines
+
+    def load_params(self, path: Path | str) -> Future[Any]:
+        """Upload a file's differing values."""
+        self._call("load_params", str(path))
+        return _done()
+
+    def recorder_drops(self) -> int:
+        """Records the recorders dropped so far (console log and card logs)."""
+        drops: int = self._call("recorder_drops")
+        return drops
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """Abort any card, close the engine, end the process."""
+        if self._closed:
+            return
+        if self._proc.is_alive():
+            with contextlib.suppress(CoaxgcsError):
+                self._call("close", timeout_s=timeout_s)
+        self._closed = True
+        self._proc.join(timeout_s)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(5.0)
