@@ -133,9 +133,9 @@ def of_type(msgs: list[Any], kind: str) -> list[Any]:
     return [m for m in msgs if m.get_type() == kind]
 
 
-def quiet_streams(conn: Any, attitude_hz: float = 50.0) -> None:
-    """Only ATTITUDE (at ``attitude_hz``) and SYS_STATUS: for flat-out runs, so a loaded test
-    process does not fall behind the SITL."""
-    for name, value in (("SR_SERVO", 0), ("SR_ATT_TARGET", 0), ("SR_CTRL", 0),
+def quiet_streams(conn: Any, attitude_hz: float = 50.0, target_hz: float = 0.0) -> None:
+    """Only ATTITUDE (at ``attitude_hz``), ATTITUDE_TARGET (``target_hz``) and SYS_STATUS: for
+    flat-out runs, so a loaded test process does not fall behind the SITL."""
+    for name, value in (("SR_SERVO", 0), ("SR_ATT_TARGET", target_hz), ("SR_CTRL", 0),
                         ("SR_ATTITUDE", attitude_hz)):  # fmt: skip
         set_param(conn, name, value)

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from statistics import mean
 from typing import Any
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
+from coaxgcs.link.codec import euler_from_quaternion, mavlink
 from coaxgcs.sitl.launcher import SitlProcess
 from tests.coaxgcs.sitl.helpers import (
     apply_controller,
@@ -63,13 +64,29 @@ def test_arm_disarm_and_prearm_refusals(start_sitl: StartSitl) -> None:
 
 
 def _step_response(conn: Any, roll: float, seconds: float) -> list[tuple[float, float]]:
+    """Roll after the reference step, timed from the instant the vehicle took the reference
+    (its ATTITUDE_TARGET), so a test process that is slow to send does not shift the clock."""
     assert arm(conn) == ACCEPTED
     send_attitude_target(conn, roll)
-    msgs = collect(conn, seconds, wall_timeout_s=60)
-    att = of_type(msgs, "ATTITUDE")
-    t0 = att[0].time_boot_ms
+    t_step: float | None = None
+    att: list[tuple[float, float]] = []
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        m = conn.recv_match(blocking=True, timeout=0.2)
+        if m is None:
+            continue
+        t = m.time_boot_ms / 1000.0 if hasattr(m, "time_boot_ms") else None
+        if t_step is None and m.get_type() == "ATTITUDE_TARGET":
+            if abs(euler_from_quaternion(m.q)[0] - roll) < 1e-3:
+                t_step = t
+        elif t_step is not None and m.get_type() == "ATTITUDE" and t is not None:
+            if t >= t_step:
+                att.append((t - t_step, m.roll))
+            if t - t_step >= seconds:
+                break
+    assert att and att[-1][0] >= seconds, "the step response was not received"
     assert disarm(conn) == ACCEPTED
-    return [((a.time_boot_ms - t0) / 1000.0, a.roll) for a in att]
+    return att
 
 
 def _at(resp: list[tuple[float, float]], t: float) -> float:
@@ -80,7 +97,7 @@ def test_onboard_roll_step_settles_without_offset_under_constant_disturbance(
     start_sitl: StartSitl,
 ) -> None:
     conn = connect(start_sitl(speedup=0))
-    quiet_streams(conn)
+    quiet_streams(conn, target_hz=50.0)
     set_param(conn, "DIST_MODE", 2)
     set_param(conn, "DIST_ROLL", 3.0)  # rad/s²: 0.23 N·m of steady push on roll
     resp = _step_response(conn, 0.2, 9.0)
@@ -93,7 +110,7 @@ def test_onboard_roll_step_settles_without_offset_under_constant_disturbance(
 
 def test_mpc_weight_change_by_param_set_changes_the_step_response(start_sitl: StartSitl) -> None:
     conn = connect(start_sitl(speedup=0, extra_args=["--config", "configs/sitl.toml"]))
-    quiet_streams(conn)
+    quiet_streams(conn, target_hz=50.0)
     base = _step_response(conn, 0.2, 2.5)
     assert set_param(conn, "MPC_R1", 20.0).param_value == pytest.approx(20.0)
     echo = apply_controller(conn)
