@@ -124,6 +124,7 @@ def test_mpc_weight_change_by_param_set_changes_the_step_response(start_sitl: St
 def test_offboard_torques_are_mapped_to_pwm(start_sitl: StartSitl) -> None:
     conn = connect(start_sitl(speedup=1))
     set_param(conn, "SR_SERVO", 200)
+    set_param(conn, "FS_OFFB_TO_MS", 1000)  # a loaded test machine must not trip the failsafe
     assert set_mode(conn, 2) == ACCEPTED
     assert arm(conn) == ACCEPTED
     # torque = control * AF_TLIM (4, 4, 2 N·m); pwm = 1540 + us_per_Nm (100, 100, 200) * torque
@@ -147,16 +148,21 @@ def test_offboard_torques_are_mapped_to_pwm(start_sitl: StartSitl) -> None:
 
 
 def test_offboard_timeout_falls_back_to_level_hold(start_sitl: StartSitl) -> None:
-    """Silence after the last command -> HOLD within timeout + one control period (vehicle time)."""
+    """Silence after the last command -> HOLD within timeout + one control period (vehicle time).
+
+    The timeout is 300 ms rather than the 100 ms default so that a test process descheduled
+    between two commands (seen: 90 ms on a loaded machine) does not trip it early.
+    """
     conn = connect(start_sitl(speedup=1))
     set_param(conn, "SR_SERVO", 500)  # 2 ms resolution on when the last command took effect
+    assert set_param(conn, "FS_OFFB_TO_MS", 300).param_value == 300
     assert set_mode(conn, 2) == ACCEPTED
     assert arm(conn) == ACCEPTED
     for k in range(15):
         send_torques(conn, 0.05 if k % 2 else -0.05)
         collect(conn, 0.02)
     send_torques(conn, 0.3)  # the last command, unique PWM 1540 + 100 * 1.2 = 1660
-    msgs = collect(conn, 0.5)
+    msgs = collect(conn, 0.7)
     servo = of_type(msgs, "SERVO_OUTPUT_RAW")
     applied = [s.time_usec for s in servo if s.servo1_raw == 1660]
     assert applied, "the last command never showed in SERVO_OUTPUT_RAW"
@@ -167,8 +173,8 @@ def test_offboard_timeout_falls_back_to_level_hold(start_sitl: StartSitl) -> Non
     assert after, "the output never left the last command"
     t_fs = after[0]
     # the command took effect within 2 ms before t_last; one control period is 10 ms
-    assert 0.100 - 0.003 <= t_fs - t_last <= 0.100 + 0.010, t_fs - t_last
-    assert any(t.startswith("Failsafe: no offboard command") for t in _texts(msgs))
+    assert 0.300 - 0.003 <= t_fs - t_last <= 0.300 + 0.010, t_fs - t_last
+    assert any(t.startswith("Failsafe: no offboard command for 300 ms") for t in _texts(msgs))
     hb = wait_for(conn, lambda m: m.get_type() == "HEARTBEAT")
     assert hb.custom_mode == 3  # HOLD
     status = wait_for(conn, lambda m: m.get_type() == "SYS_STATUS")
