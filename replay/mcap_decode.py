@@ -292,7 +292,12 @@ def decode_arrow(messages: list[bytes], types: dict[str, str], keep_text: bool) 
         records = [dict(zip(text, row, strict=True)) for row in zip(*values, strict=True)]
     elif keep_text:
         records = [{} for _ in range(table.num_rows)]
-    return table.num_rows, numeric, out, records
+    n = table.num_rows
+    del table
+    # Hand arrow's freed pages back now: its allocator otherwise keeps them (about 25 MB of
+    # peak RSS on a one-hour log, measured).
+    pa.default_memory_pool().release_unused()
+    return n, numeric, out, records
 
 
 def _is_number(v: Any) -> bool:
