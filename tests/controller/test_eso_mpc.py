@@ -7,7 +7,6 @@ The plant is the nonlinear model of Eq. (3) integrated here with RK4 substeps, t
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -15,7 +14,7 @@ import pytest
 
 from controller.eso_mpc import EsoMpcController
 from controller.model import CoaxialAttitudeModel
-from controller.params import ControllerConfig, EsoConfig, RigidBody
+from controller.params import ControllerConfig, EsoConfig, MpcConfig, RigidBody
 from controller.types import Measurement
 
 TS = 0.05
@@ -109,14 +108,20 @@ def test_model_based_mpc_shows_a_visible_offset(
 
 
 @pytest.mark.parametrize(
-    "eso",
-    [EsoConfig(measured="angles_and_rates"), EsoConfig(tuning="bandwidth")],
-    ids=["angles_and_rates", "bandwidth"],
+    "cfg",
+    [
+        ControllerConfig(eso=EsoConfig(measured="angles_and_rates")),
+        ControllerConfig(eso=EsoConfig(tuning="bandwidth")),
+        ControllerConfig(
+            eso=EsoConfig(measured="angles_and_rates"),
+            mpc=MpcConfig(steady_state_set="exact"),
+        ),
+    ],
+    ids=["angles_and_rates", "bandwidth", "exact_steady_state_set"],
 )
-def test_other_observer_settings_settle_on_every_axis(
-    model: CoaxialAttitudeModel, eso: EsoConfig
+def test_other_settings_settle_on_every_axis(
+    model: CoaxialAttitudeModel, cfg: ControllerConfig
 ) -> None:
-    cfg = dataclasses.replace(ControllerConfig(), eso=eso)
     res = closed_loop(EsoMpcController(model, cfg), model)
     assert res["ok"].all()
     t, X = res["t"], res["x"]
