@@ -139,6 +139,11 @@ async def test_arm_asks_for_confirmation(sitl: SitlProcess, tmp_path: Path) -> N
             assert not app.snapshot.vehicle.armed  # refused: nothing was sent
             await pilot.press("A", "y")
             await wait_for(pilot, lambda: app.snapshot.vehicle.armed, 5.0, "armed")
+            # Abort with no card: the safe state; a vehicle reached with --connect may be in
+            # the air, so it is held level rather than disarmed.
+            await pilot.press("ctrl+x")
+            await wait_for(pilot, lambda: app.snapshot.vehicle.mode == "HOLD", 5.0, "HOLD")
+            assert app.snapshot.vehicle.armed
             await pilot.press("D")
             await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarmed")
             kinds = [e.text for e in app.snapshot.events if e.kind == "ack"]
@@ -180,6 +185,46 @@ async def test_card_runs_to_the_end_with_results_and_figure(
             assert any(p.suffix == ".png" and p.stat().st_size > 10_000 for p in paths)
             await wait_for(pilot, lambda: "figure" in text_of(app, "#card-info"), 3.0, "draw")
             assert "COMPLETED" in text_of(app, "#card-info")
+    finally:
+        engine.close()
+
+
+@sync
+async def test_failed_preflight_blocks_the_start_and_says_why(
+    sitl: SitlProcess, tmp_path: Path
+) -> None:
+    engine = make_engine(sitl, tmp_path)
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            await asyncio.to_thread(engine.refresh_params().result, 20.0)
+            # The vehicle's torque limit no longer matches the ground station's airframe.
+            await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 3.0}).result, 20.0)
+            assert engine.params.row("AF_TLIM_R").value == 3.0  # type: ignore[union-attr]
+            armed_seen = False
+
+            def over() -> bool:
+                nonlocal armed_seen
+                armed_seen = armed_seen or app.snapshot.vehicle.armed
+                return app.snapshot.card.phase == "done"
+
+            await pilot.press("2", "s", "y")
+            await wait_for(pilot, over, 20.0, "the preflight verdict")
+            card = app.snapshot.card
+            assert card.outcome == "preflight_failed"
+            failed = [c for c in card.checks if c.ok is False]
+            assert [c.name for c in failed] == ["parameters_verified"]
+            assert "AF_TLIM_R is 3" in failed[0].detail
+            assert not armed_seen and not app.snapshot.vehicle.armed
+            await wait_for(
+                pilot,
+                lambda: "AF_TLIM_R is 3" in text_of(app, "#card-checks"),
+                3.0,
+                "the reason drawn",
+            )
+            await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 4.0}).result, 20.0)
+            assert engine.params.row("AF_TLIM_R").value == 4.0  # type: ignore[union-attr]
     finally:
         engine.close()
 
