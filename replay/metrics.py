@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from replay.flightlog import FlightLog, FloatArray, axis_index
-from replay.steps import Step
+from replay.steps import Step, find_steps
 
 #: The numbers of one step, in the order tables and JSON list them.
 METRIC_NAMES: tuple[str, ...] = (
@@ -235,8 +235,6 @@ def analyze(
     log: FlightLog, axis: str = "roll", thresholds: Thresholds = Thresholds()
 ) -> list[StepMetrics]:
     """Find the steps of ``axis`` and compute their metrics."""
-    from replay.steps import find_steps
-
     return [step_metrics(log, s, thresholds) for s in find_steps(log, axis)]
 
 
