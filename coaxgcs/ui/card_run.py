@@ -10,6 +10,8 @@ then has replay draw Figure 9 from that log.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import socket
 import threading
@@ -29,7 +31,8 @@ from coaxgcs.session.machine import Phase, Session
 from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop
 from coaxgcs.session.runner import FlightResult, FlightRunner, StepResult, step_results
 from coaxgcs.ui.state import CheckLine, ControllerView, StepRow
-from replay.schema import META_CARD, META_RECORDING
+from controller.params import Airframe, ControllerConfig
+from replay.schema import META_CARD, META_CONTROLLER_CONFIG, META_RECORDING
 
 MarkSink = Callable[[Mark], None]
 
@@ -143,6 +146,8 @@ class CardRun:
         *,
         log_path: Path,
         make_loop: Callable[[StepCard], ObservedLoop | None],
+        airframe: Airframe,
+        controller_config: ControllerConfig | None = None,
         checks: dict[str, Callable[[], tuple[bool, str]]],
         on_mark: MarkSink,
         on_reference: Callable[..., None],
@@ -154,13 +159,17 @@ class CardRun:
         self.card_path = card_path
         self.log_path = log_path
         self.session = ObservedSession(card, on_mark, on_reference)
+        self.airframe = airframe
+        self.controller_config = controller_config
         self.loop = make_loop(card)
+        if self.loop is not None:
+            self.loop.reset()
         self.recorder = Recorder(log_path)
         self._write_metadata()
         self.runner = FlightRunner(
             link,
             self.session,
-            self._airframe_of(),
+            airframe,
             loop=self.loop,
             recorder=self.recorder,
             checks=checks,
@@ -175,11 +184,6 @@ class CardRun:
         self._previous_recorder: Recorder | None = None
         self.finished = threading.Event()
         self._thread = threading.Thread(target=self._run, name="card-run", daemon=True)
-
-    def _airframe_of(self) -> Any:
-        from coaxgcs.config import load_airframe
-
-        return load_airframe()
 
     def _write_metadata(self) -> None:
         v = self.link.vehicle
@@ -198,10 +202,34 @@ class CardRun:
             },
         )
         c = self.card
+        try:
+            toml_text = Path(self.card_path).read_text()
+        except OSError:
+            toml_text = ""
+        # The same keys as ``coaxgcs fly`` writes (coaxgcs.session.flight).
         self.recorder.add_metadata(
             META_CARD,
-            {"name": c.name, "path": self.card_path, "mode": c.mode, "description": c.description},
+            {
+                "name": c.name,
+                "path": self.card_path,
+                "mode": c.mode,
+                "reference_rate_hz": repr(c.reference_rate_hz),
+                "telemetry_rate_hz": repr(c.telemetry_rate_hz),
+                "settle_s": repr(c.settle_s),
+                "disturbance": c.disturbance.kind,
+                "card_json": json.dumps(dataclasses.asdict(c)),
+                "card_toml": toml_text,
+            },
         )
+        if self.controller_config is not None:
+            self.recorder.add_metadata(
+                META_CONTROLLER_CONFIG,
+                {
+                    "config": json.dumps(dataclasses.asdict(self.controller_config)),
+                    "airframe": json.dumps(dataclasses.asdict(self.airframe)),
+                    "software_version": __version__,
+                },
+            )
 
     # ------------------------------------------------------------------ control
 
@@ -267,6 +295,7 @@ class CardRun:
             self.error = f"{type(exc).__name__}: {exc}"
             self.runner.abort("console error")
         finally:
+            time.sleep(0.2)  # the last commands and acks reach the card's log
             restored = threading.Event()
 
             def restore(_now: float) -> None:

@@ -316,12 +316,16 @@ class Engine:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         log_path = self.options.log_dir / f"{card.name}-{stamp}.mcap"
         self.telemetry.external_reference = card.mode == "offboard"
+        from coaxgcs.config import load_airframe, load_controller
+
         self.run = CardRun(
             link,
             card,
             self.card_path,
             log_path=log_path,
             make_loop=self._make_loop,
+            airframe=load_airframe(),
+            controller_config=load_controller(),
             checks=self._checks(link, card),
             on_mark=self._on_mark,
             on_reference=self.telemetry.add_reference,
