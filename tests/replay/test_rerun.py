@@ -45,6 +45,15 @@ def test_rrd_reads_back_with_entities_and_blueprint(
     # attitude 3 + rates 3 + servo 17 + reference 4 + off-board cycle 11 + events 2
     assert checked == 40
     assert rows["/events/steps"] == 2
+    # The blueprint: Figure 9's three time-series panels for roll.
+    origins = []
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if "ViewBlueprint:class_identifier" in names:
+            assert batch.column("ViewBlueprint:class_identifier").to_pylist() == [["TimeSeries"]]
+            origins += batch.column("ViewBlueprint:space_origin").to_pylist()
+    assert sorted(o[0] for o in origins) == ["/roll/angle", "/roll/pwm", "/roll/rate"]
 
 
 def test_disabled_rerun_is_an_error_not_an_empty_file(
