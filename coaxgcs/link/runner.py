@@ -8,8 +8,9 @@ socket simply hears the vehicle again; TCP and serial connections are reopened e
 
 Other threads talk to it through thread-safe calls: :meth:`LinkRunner.send`,
 :meth:`LinkRunner.call_soon`, the blocking parameter helpers, :meth:`LinkRunner.subscribe` for
-events, and :meth:`LinkRunner.add_listener` for every decoded message (called on the link thread:
-listeners must be quick and must not block).
+events (dropped with :meth:`LinkRunner.unsubscribe`), and :meth:`LinkRunner.add_listener` for
+every decoded message (called on the link thread: listeners must be quick and must not block;
+dropped with :meth:`LinkRunner.remove_listener`).
 """
 
 from __future__ import annotations
@@ -149,6 +150,7 @@ class LinkRunner:
         #: Each returns True once its operation is over (and is then dropped).
         self._param_handlers: list[Callable[[ParamEvent], bool]] = []
         self._subscribers: list[queue.SimpleQueue[tuple[int, AnyEvent]]] = []
+        self._attach_lock = threading.Lock()  # writers of the two lists above (any thread)
         self._health = self.protocol.health(time.monotonic())
         self._vehicle_found = threading.Event()
         self._link_up = threading.Event()
@@ -203,19 +205,48 @@ class LinkRunner:
     def subscribe(self) -> queue.SimpleQueue[tuple[int, AnyEvent]]:
         """A queue that receives every later event as ``(ground Unix ns, event)``."""
         q: queue.SimpleQueue[tuple[int, AnyEvent]] = queue.SimpleQueue()
-        # Appended here, not via the inbox, so no event after this call is missed (the link
-        # thread only iterates the list; appending while it does is safe).
-        self._subscribers.append(q)
+        # Set here, not via the inbox, so no event after this call is missed. Subscribers and
+        # listeners are copied on write: the link thread iterates whichever list it picked up,
+        # and removing from a list while it is iterated would skip *another* entry's turn.
+        with self._attach_lock:
+            self._subscribers = [*self._subscribers, q]
         return q
 
     def unsubscribe(self, q: queue.SimpleQueue[tuple[int, AnyEvent]]) -> None:
-        """Stop delivering events to ``q`` (a queue from :meth:`subscribe`)."""
-        with contextlib.suppress(ValueError):
-            self._subscribers.remove(q)
+        """Stop delivering events to ``q`` (a queue from :meth:`subscribe`; unknown: no-op)."""
+        with self._attach_lock:
+            self._subscribers = [s for s in self._subscribers if s is not q]
 
     def add_listener(self, listener: Listener) -> None:
-        """Call ``listener(msg, ground_unix_ns)`` on the link thread for each vehicle message."""
-        self._listeners.append(listener)
+        """Call ``listener(msg, ground_unix_ns)`` on the link thread for each vehicle message.
+
+        Whoever adds a listener removes it with :meth:`remove_listener` when done (a console
+        session runs many cards on one link).
+        """
+        with self._attach_lock:
+            self._listeners = [*self._listeners, listener]
+
+    def remove_listener(self, listener: Listener) -> None:
+        """Stop calling ``listener`` (one added with :meth:`add_listener`; unknown: no-op).
+
+        Compared with ``==``, so a bound method passed again as ``obj.method`` matches. A message
+        being dispatched on the link thread at this moment may still reach it once.
+        """
+        with self._attach_lock:
+            kept = list(self._listeners)
+            with contextlib.suppress(ValueError):
+                kept.remove(listener)
+            self._listeners = kept
+
+    @property
+    def listener_count(self) -> int:
+        """How many listeners are attached (for leak checks and diagnostics)."""
+        return len(self._listeners)
+
+    @property
+    def subscriber_count(self) -> int:
+        """How many event queues are subscribed (for leak checks and diagnostics)."""
+        return len(self._subscribers)
 
     def call_soon(self, fn: Callable[[float], None]) -> None:
         """Run ``fn(now)`` on the link thread (``now``: the runner's monotonic clock)."""

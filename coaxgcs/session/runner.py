@@ -167,7 +167,14 @@ class FlightRunner:
             sys.setswitchinterval(switch_interval)
 
     def _run(self, timeout_s: float | None) -> FlightResult:
+        # One link serves many cards in the console: the listener goes when the card does.
         self.link.add_listener(self._on_message)
+        try:
+            return self._fly(timeout_s)
+        finally:
+            self.link.remove_listener(self._on_message)
+
+    def _fly(self, timeout_s: float | None) -> FlightResult:
         self.link.call_soon(lambda _now: self._act(self.session.start(time.monotonic())))
         limit = (
             timeout_s

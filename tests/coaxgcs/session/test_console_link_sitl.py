@@ -1,0 +1,107 @@
+"""Many cards on one link, as the console runs them: against the real SITL over loopback UDP.
+
+Each card attaches a listener to the shared :class:`LinkRunner` and each gain upload subscribes
+an event queue; a long console session must not pile them up. The cards are short (one 5 deg
+step and back) so the whole file stays near half a minute on the shared machine.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from coaxgcs.config import from_mapping, load_airframe, load_controller
+from coaxgcs.link.protocol import LinkConfig
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.params.gains import upload_gains
+from coaxgcs.session.card import StepCard
+from coaxgcs.session.checks import set_disturbance, verify_parameters
+from coaxgcs.session.machine import Session
+from coaxgcs.session.offboard import OffboardLoop, offboard_controller
+from coaxgcs.session.runner import FlightResult, FlightRunner
+from coaxgcs.sitl.launcher import SitlProcess
+
+pytestmark = pytest.mark.slow
+
+#: What the console asks for when it connects (coaxgcs.ui.engine, default telemetry rate).
+CONSOLE_INTERVALS_HZ = {"ATTITUDE": 100.0, "SERVO_OUTPUT_RAW": 100.0, "ATTITUDE_TARGET": 50.0}
+
+
+def _card(mode: str, telemetry_rate_hz: float) -> StepCard:
+    return from_mapping(
+        StepCard,
+        {
+            "name": f"console-{mode}-{telemetry_rate_hz:g}",
+            "mode": mode,
+            "telemetry_rate_hz": telemetry_rate_hz,
+            "settle_s": 0.5,
+            "limits": {"max_link_silence_s": 0.3, "max_abs_roll_deg": 20.0},
+            "roll": [
+                {"kind": "step", "angle_deg": 5.0, "duration_s": 1.5},
+                {"kind": "step", "angle_deg": 0.0, "duration_s": 1.0},
+            ],
+        },
+    )
+
+
+def _fly_card(link: LinkRunner, card: StepCard) -> FlightResult:
+    airframe, controller = load_airframe(), load_controller()
+    loop = None
+    if card.mode == "offboard":
+        loop = OffboardLoop(
+            offboard_controller(airframe, controller),
+            airframe,
+            telemetry_period_s=1.0 / card.telemetry_rate_hz,
+            clock=time.monotonic,
+        )
+        loop.reset()
+    period = controller.sample_time_s
+
+    def gains() -> tuple[bool, str]:
+        report = upload_gains(link, controller, airframe)
+        return report.ok, report.summary()
+
+    checks: dict[str, Any] = {
+        "parameters_verified": lambda: verify_parameters(link, airframe, card, period),
+        "disturbance_set": lambda: set_disturbance(link, card.disturbance),
+        "gains_uploaded": gains,
+    }
+    runner = FlightRunner(link, Session(card), airframe, loop=loop, checks=checks)
+    return runner.run(timeout_s=60.0)
+
+
+def test_cards_and_gain_uploads_on_one_link_leave_no_listener_or_subscriber_behind(
+    tmp_path: Path,
+) -> None:
+    parm = tmp_path / "sitl.parm"
+    parm.write_text("FS_OFFB_TO_MS 300\n")  # as tests/coaxgcs/session/test_flight_sitl.py
+    with (
+        SitlProcess("udpin:127.0.0.1:0", speedup=1.0, params_file=parm) as sitl,
+        LinkRunner(
+            sitl.gcs_link, link_config=LinkConfig(intervals_hz=CONSOLE_INTERVALS_HZ)
+        ) as link,
+    ):
+        link.wait_for_vehicle(15.0)
+        # the console's own: telemetry for the plots, acks for the event log, link events
+        link.add_listener(lambda _m, _t: None)
+        console_events = link.subscribe()
+        base = (link.listener_count, link.subscriber_count)
+        assert base == (1, 1)
+
+        offboard = _fly_card(link, _card("offboard", 50.0))
+        assert offboard.outcome == "completed", offboard.reason
+        assert (link.listener_count, link.subscriber_count) == base
+
+        onboard = _fly_card(link, _card("onboard", 100.0))  # uploads the gains in preflight
+        assert onboard.outcome == "completed", onboard.reason
+        assert "gains_uploaded" in [name for name, ok, _ in onboard.checks if ok]
+        assert (link.listener_count, link.subscriber_count) == base
+
+        # a second upload, straight from the console's parameter screen
+        report = upload_gains(link, load_controller(), load_airframe())
+        assert report.ok, report.summary()
+        assert (link.listener_count, link.subscriber_count) == base
+        assert not console_events.empty()  # the console's own subscription kept working
