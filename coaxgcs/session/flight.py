@@ -81,7 +81,7 @@ def fly(
     recorder = Recorder(setup.log_path) if setup.log_path is not None else None
     try:
         if recorder is not None:
-            recorder.add_metadata(META_CARD, _card_metadata(setup))
+            recorder.add_metadata(META_CARD, card_metadata(setup.card, setup.card_path))
             recorder.add_metadata(
                 META_CONTROLLER_CONFIG,
                 {"config": json.dumps(dataclasses.asdict(setup.controller)),
@@ -139,15 +139,21 @@ def _upload_gains(link: LinkRunner, setup: FlightSetup) -> tuple[bool, str]:
     return bool(report.ok), str(report.summary())
 
 
-def _card_metadata(setup: FlightSetup) -> dict[str, str]:
-    card = setup.card
+def card_metadata(card: StepCard, card_path: Path | str) -> dict[str, str]:
+    """The ``META_CARD`` metadata record of a flight log: what replay and a reader need.
+
+    The card's name, path, mode, rates (``repr`` of the float, so they read back exactly),
+    settle time and disturbance kind, the whole validated card as JSON (``card_json``) and the
+    card file's text as written (``card_toml``; empty when it can no longer be read). ``coaxgcs
+    fly``/``demo`` and the console write the same record through this function.
+    """
     try:
-        text = setup.card_path.read_text()
+        text = Path(card_path).read_text()
     except OSError:
         text = ""
     return {
         "name": card.name,
-        "path": str(setup.card_path),
+        "path": str(card_path),
         "mode": card.mode,
         "reference_rate_hz": repr(card.reference_rate_hz),
         "telemetry_rate_hz": repr(card.telemetry_rate_hz),

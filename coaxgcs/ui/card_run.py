@@ -27,6 +27,7 @@ from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.card import StepCard
 from coaxgcs.session.events import AttitudeSample, Mark, SessionAction, SessionEvent
+from coaxgcs.session.flight import card_metadata
 from coaxgcs.session.machine import Phase, Session
 from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop
 from coaxgcs.session.runner import FlightResult, FlightRunner, StepResult, step_results
@@ -201,26 +202,7 @@ class CardRun:
                 "host": socket.gethostname(),
             },
         )
-        c = self.card
-        try:
-            toml_text = Path(self.card_path).read_text()
-        except OSError:
-            toml_text = ""
-        # The same keys as ``coaxgcs fly`` writes (coaxgcs.session.flight).
-        self.recorder.add_metadata(
-            META_CARD,
-            {
-                "name": c.name,
-                "path": self.card_path,
-                "mode": c.mode,
-                "reference_rate_hz": repr(c.reference_rate_hz),
-                "telemetry_rate_hz": repr(c.telemetry_rate_hz),
-                "settle_s": repr(c.settle_s),
-                "disturbance": c.disturbance.kind,
-                "card_json": json.dumps(dataclasses.asdict(c)),
-                "card_toml": toml_text,
-            },
-        )
+        self.recorder.add_metadata(META_CARD, card_metadata(self.card, self.card_path))
         if self.controller_config is not None:
             self.recorder.add_metadata(
                 META_CONTROLLER_CONFIG,
