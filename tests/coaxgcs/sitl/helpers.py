@@ -63,40 +63,15 @@ def set_mode(conn: Any, custom_mode: int) -> int:
     return command(conn, mavlink.MAV_CMD_DO_SET_MODE, flag, custom_mode)
 
 
-def set_param(conn: Any, name: str, value: float, timeout_s: float = 5.0) -> Any:
-    """PARAM_SET and the PARAM_VALUE echo for ``name``.
+def _param_exchange(conn: Any, send: Any, name: str, timeout_s: float) -> Any:
+    """Call ``send()`` every 0.5 s until a PARAM_VALUE for ``name`` comes back.
 
-    Re-sent every 0.5 s until the echo comes, as the parameter protocol has a ground station
-    do: a flat-out SITL floods a loaded test process, and a lost datagram is not the vehicle's
-    refusal.
+    The parameter protocol has a ground station re-send: a flat-out SITL floods a loaded test
+    process, and a lost datagram is not the vehicle's refusal.
     """
     deadline = time.monotonic() + timeout_s
     while True:
-        conn.mav.param_set_send(
-            conn.target_system,
-            conn.target_component,
-            name.encode(),
-            float(value),
-            mavlink.MAV_PARAM_TYPE_REAL32,
-        )
-        try:
-            return wait_for(
-                conn,
-                lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name,
-                min(0.5, max(0.0, deadline - time.monotonic())),
-            )
-        except AssertionError:
-            if time.monotonic() >= deadline:
-                raise AssertionError(f"no PARAM_VALUE echo for {name}") from None
-
-
-def read_param(conn: Any, name: str, timeout_s: float = 5.0) -> Any:
-    """PARAM_REQUEST_READ by name, re-sent every 0.5 s until the PARAM_VALUE comes."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        conn.mav.param_request_read_send(
-            conn.target_system, conn.target_component, name.encode(), -1
-        )
+        send()
         try:
             return wait_for(
                 conn,
@@ -106,6 +81,32 @@ def read_param(conn: Any, name: str, timeout_s: float = 5.0) -> Any:
         except AssertionError:
             if time.monotonic() >= deadline:
                 raise AssertionError(f"no PARAM_VALUE for {name}") from None
+
+
+def set_param(conn: Any, name: str, value: float, timeout_s: float = 5.0) -> Any:
+    """PARAM_SET and the PARAM_VALUE echo for ``name``."""
+
+    def send() -> None:
+        conn.mav.param_set_send(
+            conn.target_system,
+            conn.target_component,
+            name.encode(),
+            float(value),
+            mavlink.MAV_PARAM_TYPE_REAL32,
+        )
+
+    return _param_exchange(conn, send, name, timeout_s)
+
+
+def read_param(conn: Any, name: str, timeout_s: float = 5.0) -> Any:
+    """PARAM_REQUEST_READ by name and the PARAM_VALUE."""
+
+    def send() -> None:
+        conn.mav.param_request_read_send(
+            conn.target_system, conn.target_component, name.encode(), -1
+        )
+
+    return _param_exchange(conn, send, name, timeout_s)
 
 
 def apply_controller(conn: Any) -> Any:
