@@ -1,7 +1,8 @@
 """The MCAP recorder: one writer thread behind a bounded queue, so callers never block.
 
 Callers (the link thread, a session, the off-board loop) hand over plain dicts with
-:meth:`Recorder.write`; the writer thread encodes them as JSON and appends them to the MCAP file.
+:meth:`Recorder.write`; the writer thread encodes them as JSON (floats with the digits their
+source holds, :mod:`coaxgcs.recorder.compact`) and appends them to the MCAP file.
 When the queue is full the record is dropped and counted, never waited for: a slow disk must not
 slow the thread that reads the link.
 
@@ -26,6 +27,8 @@ from typing import IO, Any
 
 from coaxgcs import __version__
 from coaxgcs.errors import LogError
+from coaxgcs.recorder.compact import FloatPrecision, TopicEncoder
+from coaxgcs.recorder.precision import TOPIC_PRECISION
 from replay.schema import (
     LIBRARY,
     MESSAGE_ENCODING,
@@ -121,6 +124,7 @@ class Recorder:
         self._queue: deque[tuple[Any, ...]] = deque()
         self._topics: dict[str, TopicSpec] = {}
         self._channel_ids: dict[str, int] = {}
+        self._encoders: dict[str, TopicEncoder] = {}
         self._per_topic: dict[str, int] = {}
         self._written = 0
         self._dropped = 0
@@ -136,8 +140,12 @@ class Recorder:
 
     # ---------------------------------------------------------------- caller side (any thread)
 
-    def register_topic(self, spec: TopicSpec) -> None:
-        """Declare a topic and its JSON schema; registering the same topic twice is a no-op."""
+    def register_topic(self, spec: TopicSpec, precision: FloatPrecision | None = None) -> None:
+        """Declare a topic and its JSON schema; registering the same topic twice is a no-op.
+
+        ``precision`` says how its floats are written; by default the topic's entry in
+        :data:`coaxgcs.recorder.precision.TOPIC_PRECISION`, else exactly (``repr``).
+        """
         with self._lock:
             known = self._topics.get(spec.topic)
             if known is not None:
@@ -145,6 +153,9 @@ class Recorder:
                     raise LogError(f"topic {spec.topic} already registered with another schema")
                 return
             self._topics[spec.topic] = spec
+            precision = precision or TOPIC_PRECISION.get(spec.topic)
+            if precision is not None:
+                self._encoders[spec.topic] = TopicEncoder(precision)
             self._per_topic[spec.topic] = 0
             self._queue.append(("topic", spec))
         self._wake.set()
@@ -237,6 +248,7 @@ class Recorder:
         writer = self._writer
         channel_ids = self._channel_ids
         per_topic = self._per_topic
+        encoders = self._encoders
         did = False
         while queue:
             item = queue.popleft()
@@ -244,8 +256,11 @@ class Recorder:
             kind = item[0]
             if kind == "msg":
                 _, topic, log_time_ns, record = item
+                encoder = encoders.get(topic)
                 try:
-                    data = encode_json(record)
+                    data = encoder(record) if encoder is not None else None
+                    if data is None:
+                        data = encode_json(record)
                 except TypeError:  # a caller's bug (an object JSON cannot hold): count it
                     self._dropped += 1
                     continue
