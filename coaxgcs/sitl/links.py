@@ -4,6 +4,11 @@ Every link is non-blocking and never stalls the simulation: datagrams that the k
 and stream bytes beyond :data:`MAX_BACKLOG_BYTES` are dropped and counted (``dropped_bytes``);
 a slow TCP or serial reader gets the backlog as soon as it reads.
 
+:meth:`Link.read` says, where the transport can, how long ago each chunk arrived: UDP asks the
+kernel for each datagram's receive time (``SO_TIMESTAMPNS``), so a server that was stopped or
+descheduled can still act on every command at the instant it came. A byte stream (TCP, pty)
+merges writes, so its chunks have no arrival time (``None``).
+
 Connection strings, as pymavlink and MAVProxy spell them (the GCS side in brackets):
 
 - ``udpout:HOST:PORT`` the SITL sends to a GCS listening there (``udpin:HOST:PORT``);
@@ -20,7 +25,11 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import platform
 import socket
+import struct
+import sys
+import time
 import tty
 from typing import Protocol
 
@@ -28,6 +37,16 @@ from coaxgcs.errors import LinkError
 
 MAX_BACKLOG_BYTES = 1 << 20
 _READ_SIZE = 65536
+#: Python does not export SO_TIMESTAMPNS; 35 is its value in Linux's asm-generic/socket.h,
+#: used by x86 and ARM (MIPS, SPARC, PA-RISC and POWER differ: no timestamps there).
+_SO_TIMESTAMPNS = (
+    35 if sys.platform == "linux" and platform.machine() in {"x86_64", "aarch64", "i686",
+                                                              "armv7l"} else None
+)  # fmt: skip
+_TIMESPEC = struct.Struct("@qq")
+
+#: One received chunk: the bytes and how many seconds ago they arrived (None: not known).
+Received = tuple[bytes, float | None]
 
 
 class Link(Protocol):
@@ -44,8 +63,9 @@ class Link(Protocol):
         """File descriptors to watch for reading."""
         ...
 
-    def read(self, fd: int) -> list[bytes]:
-        """Everything readable on ``fd`` now (datagrams or stream chunks); never blocks."""
+    def read(self, fd: int) -> list[Received]:
+        """Everything readable on ``fd`` now (datagrams or stream chunks) with each one's age
+        where the transport knows it; never blocks."""
         ...
 
     def write(self, data: bytes) -> None:
@@ -97,15 +117,21 @@ class UdpLink:
             self._sock.close()
             raise LinkError(f"link {spec!r}: {exc.strerror}") from None
         self._listen = listen
+        self.timestamps = False
+        if _SO_TIMESTAMPNS is not None:
+            with contextlib.suppress(OSError):
+                self._sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self.timestamps = True
 
     def selectables(self) -> list[int]:
         return [self._sock.fileno()]
 
-    def read(self, fd: int) -> list[bytes]:
-        out: list[bytes] = []
+    def read(self, fd: int) -> list[Received]:
+        out: list[Received] = []
+        cmsg_size = socket.CMSG_SPACE(_TIMESPEC.size) if self.timestamps else 0
         while True:
             try:
-                data, addr = self._sock.recvfrom(_READ_SIZE)
+                data, ancillary, _flags, addr = self._sock.recvmsg(_READ_SIZE, cmsg_size)
             except (BlockingIOError, InterruptedError):
                 return out
             except OSError:
@@ -113,7 +139,13 @@ class UdpLink:
                 return out
             if self._listen:
                 self._peer = (addr[0], addr[1])
-            out.append(data)
+            age: float | None = None
+            for level, kind, payload in ancillary:
+                if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS:
+                    sec, nsec = _TIMESPEC.unpack(payload[: _TIMESPEC.size])
+                    # the kernel stamps CLOCK_REALTIME: an age converts to any clock
+                    age = max(0.0, time.time() - (sec + nsec * 1e-9))
+            out.append((data, age))
 
     def write(self, data: bytes) -> None:
         if self._peer is None:
@@ -201,7 +233,7 @@ class TcpServerLink:
         self._client = None
         self._queue.buf.clear()
 
-    def read(self, fd: int) -> list[bytes]:
+    def read(self, fd: int) -> list[Received]:
         if fd == self._srv.fileno():
             try:
                 conn, _ = self._srv.accept()
@@ -215,7 +247,7 @@ class TcpServerLink:
             return []
         if self._client is None or fd != self._client.fileno():
             return []
-        out: list[bytes] = []
+        out: list[Received] = []
         while True:
             try:
                 data = self._client.recv(_READ_SIZE)
@@ -227,7 +259,7 @@ class TcpServerLink:
             if not data:
                 self._drop_client()
                 return out
-            out.append(data)
+            out.append((data, None))
 
     def write(self, data: bytes) -> None:
         if self._client is None:
@@ -267,8 +299,8 @@ class PtyLink:
     def selectables(self) -> list[int]:
         return [self._master]
 
-    def read(self, fd: int) -> list[bytes]:
-        out: list[bytes] = []
+    def read(self, fd: int) -> list[Received]:
+        out: list[Received] = []
         while True:
             try:
                 data = os.read(self._master, _READ_SIZE)
@@ -278,7 +310,7 @@ class PtyLink:
                 return out
             if not data:
                 return out
-            out.append(data)
+            out.append((data, None))
 
     def write(self, data: bytes) -> None:
         self._queue.push(data)

@@ -1,16 +1,27 @@
 """The SITL's runner: owns the link, the MAVLink framing (with signing) and the clock.
 
 Simulated time follows the wall clock times ``speedup``: the server sleeps (in ``select``) until
-the wall time of the vehicle's next event or until bytes arrive, advances the vehicle to "now"
-and sends what it produced. ``speedup = 0`` runs as fast as possible, in chunks of
-:data:`FAST_CHUNK_S` of simulated time with the link serviced between chunks. When the machine
-cannot keep up (a controller rebuild, a loaded CPU), the clock is re-anchored after
-:data:`MAX_LAG_S` of simulated lag instead of bursting to catch up; ``lag_resets`` counts it.
+the wall time of the vehicle's next event or until bytes arrive, then reads everything waiting
+and advances the vehicle to "now" with each received message acting at the simulated instant it
+arrived. When the machine cannot keep up (a controller rebuild, a loaded CPU, the process
+stopped), the vehicle catches up on at most :data:`MAX_LAG_S` of simulated time; beyond that the
+clock is re-anchored instead (``lag_resets`` counts it).
+
+The rule behind the order: simulated time never passes a moment at which bytes still unread
+could have arrived. So the link is drained *before* the catch-up, and a command that came in
+while the process was stopped is applied at its arrival time (the kernel's receive timestamp,
+UDP), not after the catch-up has tripped the off-board failsafe on a silence the ground station
+never left. A byte stream (TCP, pty) has no arrival times: when its bytes are found after a
+stall of more than :data:`FAST_CHUNK_S`, the clock is re-anchored rather than catching up over
+an interval whose commands cannot be placed. ``speedup = 0`` runs as fast as possible, in chunks
+of :data:`FAST_CHUNK_S` (one default control period) with the link drained between chunks and
+messages acting when read.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 import selectors
 import time
 from collections.abc import Callable
@@ -19,10 +30,10 @@ from typing import Any
 
 from coaxgcs.errors import ConfigError
 from coaxgcs.link.codec import mavlink
-from coaxgcs.sitl.links import Link, UdpLink
+from coaxgcs.sitl.links import Link, Received, UdpLink
 from coaxgcs.sitl.vehicle import Vehicle
 
-FAST_CHUNK_S = 0.02
+FAST_CHUNK_S = 0.01
 MAX_LAG_S = 0.25
 #: Seconds between 2015-01-01 and the Unix epoch: MAVLink signing timestamps count from there.
 _SIGNING_EPOCH = 1420070400
@@ -120,42 +131,86 @@ class SitlServer:
     def _sim_target(self, now: float) -> float:
         if self.speedup <= 0:
             return self.vehicle.time_s + FAST_CHUNK_S
-        target = self._sim0 + (now - self._wall0) * self.speedup
+        target = self._sim_of_wall(now)
         if target - self.vehicle.time_s > MAX_LAG_S:
-            self.lag_resets += 1
-            self._sim0 = self.vehicle.time_s
-            self._wall0 = now
+            self._reanchor(now)
             target = self._sim0
         return target
 
-    def _advance(self, now: float) -> None:
-        self.vehicle.advance_to(self._sim_target(now))
-        self._send_outgoing()
+    def _sim_of_wall(self, wall: float) -> float:
+        return self._sim0 + (wall - self._wall0) * self.speedup
+
+    def _reanchor(self, now: float) -> None:
+        self.lag_resets += 1
+        self._sim0 = self.vehicle.time_s
+        self._wall0 = now
+
+    def _tick_of(self, t_s: float) -> int:
+        return math.floor(t_s * self.vehicle.rate_hz + 1e-6)
+
+    def _step(self, now: float) -> None:
+        """Drain the link, then advance to the simulated "now", each message at its tick."""
+        inbox, target = self._drain(now, self._tick_of(self._sim_target(now)))
+        i = 0
+        while True:
+            while i < len(inbox) and inbox[i][0] <= self.vehicle.tick:
+                self.vehicle.receive(inbox[i][1])
+                i += 1
+            self._send_outgoing()
+            if self.vehicle.tick >= target:
+                break
+            stop = target if i == len(inbox) else min(target, inbox[i][0])
+            self.vehicle.advance_to(stop * self.vehicle.dt_s)
+
+    def _drain(self, now: float, target: int) -> tuple[list[tuple[int, Any]], int]:
+        """Every message waiting on the link with the tick it acts at (in arrival order), and
+        the tick to advance to (earlier than ``target`` when the clock was re-anchored)."""
+        ready: list[Received] = []
+        for key, _ in self._selector.select(0.0):
+            if isinstance(key.fd, int):
+                ready.extend(self.link.read(key.fd))
+        if not ready:
+            return [], target
+        if self.speedup > 0 and any(age is None for _, age in ready):
+            due = self.vehicle.next_event_s()
+            if self._sim_of_wall(now) - due > FAST_CHUNK_S * self.speedup:
+                # stream bytes after a stall: their arrival is unknown, so do not catch up
+                self._reanchor(now)
+                target = self.vehicle.tick
+        out: list[tuple[int, Any]] = []
+        for data, age in ready:
+            if self.speedup <= 0:
+                tick = self.vehicle.tick  # flat out: no wall clock to place it by
+            elif age is None:
+                tick = target  # arrived by now, as far as a stream can tell
+            else:
+                tick = self._tick_of(self._sim_of_wall(now - age))
+            tick = max(self.vehicle.tick, min(tick, target))
+            out.extend((tick, msg) for msg in self._parse(data))
+        out.sort(key=lambda item: item[0])  # stable: one link's order is kept
+        return out, target
 
     def _send_outgoing(self) -> None:
         for msg in self.vehicle.take_outgoing():
             self.mav.send(msg)
 
-    def _receive(self, chunks: list[bytes]) -> None:
+    def _parse(self, data: bytes) -> list[Any]:
         connections = getattr(self.link, "connections", 0)
         if connections != self._connections:
             self._connections = connections
             self._reset_parser()
-        for data in chunks:
-            try:
-                msgs = self.mav.parse_buffer(data) or []
-            except Exception:
-                self.vehicle.counters.bad_frames += 1
-                self._reset_parser()
-                continue
-            for msg in msgs:
-                self.vehicle.receive(msg)
-            if self._datagrams and self.mav.buf_len() > 0:
-                # A frame never spans UDP datagrams: a partial one left over is a truncated
-                # frame, and must not swallow the start of the next datagram.
-                self.vehicle.counters.bad_frames += 1
-                self._reset_parser()
-        self._send_outgoing()
+        try:
+            msgs: list[Any] = self.mav.parse_buffer(data) or []
+        except Exception:
+            self.vehicle.counters.bad_frames += 1
+            self._reset_parser()
+            return []
+        if self._datagrams and self.mav.buf_len() > 0:
+            # A frame never spans UDP datagrams: a partial one left over is a truncated
+            # frame, and must not swallow the start of the next datagram.
+            self.vehicle.counters.bad_frames += 1
+            self._reset_parser()
+        return msgs
 
     def _reset_parser(self) -> None:
         self.mav.buf = bytearray()
@@ -181,26 +236,20 @@ class SitlServer:
         end = None if duration_s is None else self.vehicle.time_s + duration_s
         self._wall0 = self.clock()
         self._sim0 = self.vehicle.time_s
+        self._sync_selector()
         self._send_outgoing()
         while not self.stopped and (end is None or self.vehicle.time_s < end):
             t_busy = self.clock()
-            self._advance(t_busy)
-            self._sync_selector()
+            self._step(t_busy)
+            self._sync_selector()  # a TCP client may have come or gone
             if self.link.pending_write():
                 self.link.flush()
             now = self.clock()
             self._busy_s += now - t_busy
-            events: list[Any] = self._selector.select(self._timeout(now))
-            t_busy = self.clock()
-            if events:
-                self._advance(t_busy)  # messages act at the instant they arrive
-                for key, _ in events:
-                    fd = key.fd
-                    if isinstance(fd, int):
-                        self._receive(self.link.read(fd))
-            now = self.clock()
-            self._busy_s += now - t_busy
-            self._update_load(now)
+            if self.speedup > 0:
+                # wakes for the next event or for bytes; the next _step reads them
+                self._selector.select(self._timeout(now))
+            self._update_load(self.clock())
 
     def close(self) -> None:
         """Close the selector and the link."""

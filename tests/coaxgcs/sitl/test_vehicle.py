@@ -140,7 +140,7 @@ def _fan_flight(setup: Any, seed: int) -> list[tuple[float, ...]]:
     for name, value in (("DIST_MODE", 4), ("DIST_ROLL", 3.0), ("DIST_GUST", 1.5)):
         _set(v, name, value)
     assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
-    trace = []
+    trace: list[tuple[float, ...]] = []
     for k in range(1, 101):
         v.advance_to(k * 0.01)
         trace.append(v.measurement())
