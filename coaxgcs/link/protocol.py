@@ -15,6 +15,8 @@ counts sequence losses and bad frames.
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -110,6 +112,9 @@ class LinkProtocol:
         self._intervals: list[_IntervalRequest] = []
         self._shortfall: set[str] = set()
         self._rates_checked_after: float | None = None
+        # Start of the rate window being counted, and of the last one closed (None: unknown).
+        self._window_start: float | None = None
+        self._closed_window_start: float | None = None
         self._mode: tuple[bool, int, int] | None = None
         self._text_chunks: dict[int, list[str]] = {}
 
@@ -159,6 +164,7 @@ class LinkProtocol:
                 self._lost_at = now
                 self.sequence.forget()
                 self.rates.reset()
+                self._window_start = self._closed_window_start = None
                 self._shortfall.clear()
                 events.append(LinkLost(silence))
         if not self.link_up:
@@ -171,6 +177,7 @@ class LinkProtocol:
             # Rates are judged on full windows that start after the last answer.
             self._rates_checked_after = now
         if self.rates.tick(now):
+            self._closed_window_start, self._window_start = self._window_start, now
             events.extend(self._check_rates(now))
         self._tx.tick(now)
         return events
@@ -205,10 +212,42 @@ class LinkProtocol:
             reconnects_total=self.reconnects,
         )
 
+    def request_intervals(self, intervals_hz: Mapping[str, float]) -> None:
+        """Ask for these message rates from now on (and after every regain), in place of the
+        configured rates of the same messages; the other messages keep theirs.
+
+        Only messages whose rate changes are asked again; the rates are judged afresh once the
+        answers are in (:attr:`rates_measured`). :class:`InvalidParameter` for an unknown message
+        or a rate out of range, before anything changes.
+        """
+        current = self.config.intervals_hz
+        changed = {m: float(hz) for m, hz in intervals_hz.items() if current.get(m) != hz}
+        if not changed:
+            return
+        self.config = dataclasses.replace(self.config, intervals_hz={**current, **changed})
+        if not self.link_up:
+            return  # the regain asks for every configured rate, these included
+        # A request in flight for a changed message is dropped: its late answer matches nothing.
+        kept = [r for r in self._intervals if r.message not in changed]
+        self._intervals = kept + [_IntervalRequest(m, hz) for m, hz in changed.items()]
+        self._rates_checked_after = None
+        self._shortfall -= set(changed)  # poll() sends the requests and reports refusals
+
     @property
     def intervals_settled(self) -> bool:
         """Every interval request was answered or gave up."""
         return self.link_up and all(r.done for r in self._intervals)
+
+    @property
+    def rates_measured(self) -> bool:
+        """The rates of :meth:`health` were counted over a whole window that began after every
+        interval request was answered (so they show what the vehicle sends at those rates)."""
+        return (
+            self.intervals_settled
+            and self._rates_checked_after is not None
+            and self._closed_window_start is not None
+            and self._closed_window_start >= self._rates_checked_after
+        )
 
     # ------------------------------------------------------------------ internals
 

@@ -248,6 +248,27 @@ class LinkRunner:
         """How many event queues are subscribed (for leak checks and diagnostics)."""
         return len(self._subscribers)
 
+    def request_intervals(self, rates_hz: Mapping[str, float]) -> None:
+        """Ask the vehicle for these message rates (MAV_CMD_SET_MESSAGE_INTERVAL) in place of the
+        configured rates of the same messages, kept after a regain (any thread).
+
+        :class:`InvalidParameter` here, in the caller's thread, for an unknown message or a
+        rate out of range; the request goes out on the link thread's next pass.
+        """
+        rates = {name: float(hz) for name, hz in rates_hz.items()}
+        LinkConfig(intervals_hz=rates)  # validates, naming the message
+        self.call_soon(lambda _now: self.protocol.request_intervals(rates))
+
+    @property
+    def requested_intervals_hz(self) -> dict[str, float]:
+        """The message rates the link asks for now."""
+        return dict(self.protocol.config.intervals_hz)
+
+    @property
+    def rates_measured(self) -> bool:
+        """:meth:`health`'s rates were counted after every interval request was answered."""
+        return self.protocol.rates_measured
+
     def call_soon(self, fn: Callable[[float], None]) -> None:
         """Run ``fn(now)`` on the link thread (``now``: the runner's monotonic clock)."""
         self._inbox.put(fn)

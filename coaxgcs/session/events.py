@@ -50,6 +50,9 @@ class LinkReport:
     connected: bool
     rates_hz: Mapping[str, float] = field(default_factory=dict)
     detail: str = ""
+    #: The rates were measured after the link's interval requests (:class:`RequestStreams`)
+    #: were answered; before that they show what the vehicle sent at its previous rates.
+    rates_measured: bool = True
 
 
 @dataclass(frozen=True)

@@ -270,6 +270,11 @@ class Session:
         if name == "message_rates":
             if self._link is None:
                 return False, "no link report yet"
+            if not self._link.rates_measured:
+                return (
+                    False,
+                    f"rates not measured yet since {card.telemetry_rate_hz:g} Hz was asked",
+                )
             want = card.min_rate_share * card.telemetry_rate_hz
             got = {m: self._link.rates_hz.get(m, 0.0) for m in CHECKED_STREAMS}
             short = {m: r for m, r in got.items() if r < want}

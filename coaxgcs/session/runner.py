@@ -142,6 +142,8 @@ class FlightRunner:
         self._last_sample: AttitudeSample | None = None
         self._unix_minus_mono = time.time() - time.monotonic()
         self._next_link_report = 0.0
+        #: The link's message rates a :class:`RequestStreams` replaced (put back at the end).
+        self._restore_intervals: dict[str, float] = {}
         self._samples: list[tuple[float, float, float, float]] = []  # run time, angles
         self.result: FlightResult | None = None
         if recorder is not None:
@@ -173,6 +175,8 @@ class FlightRunner:
             return self._fly(timeout_s)
         finally:
             self.link.remove_listener(self._on_message)
+            if self._restore_intervals:
+                self.link.request_intervals(self._restore_intervals)
 
     def _fly(self, timeout_s: float | None) -> FlightResult:
         self.link.call_soon(lambda _now: self._act(self.session.start(time.monotonic())))
@@ -252,7 +256,8 @@ class FlightRunner:
             self._next_link_report = now + LINK_REPORT_S
             h = self.link.health()
             detail = "" if self.link.link_up else "no heartbeat"
-            self._feed(LinkReport(now, self.link.link_up, dict(h.rates_hz), detail))
+            measured = self.link.rates_measured
+            self._feed(LinkReport(now, self.link.link_up, dict(h.rates_hz), detail, measured))
 
     def _feed(self, event: SessionEvent) -> None:
         self._act(self.session.handle(event))
@@ -311,9 +316,16 @@ class FlightRunner:
             elif isinstance(action, RunCheck):
                 self._check_requests.put(action.name)
             elif isinstance(action, RequestStreams):
-                pass  # the link asks for them (LinkConfig.intervals_hz), preflight checks them
+                self._request_streams(action)
             elif isinstance(action, Finished):
                 self._finished.set()
+
+    def _request_streams(self, action: RequestStreams) -> None:
+        # The link's own rates (the console's, for its plots) come back when the card ends.
+        before = self.link.requested_intervals_hz
+        changed = [name for name, hz in action.rates_hz.items() if before.get(name, hz) != hz]
+        self._restore_intervals = {name: before[name] for name in changed}
+        self.link.protocol.request_intervals(action.rates_hz)  # on the link thread already
 
     def _command(self, command: int, name: str, now: float, *params: float) -> None:
         vehicle = self.link.vehicle

@@ -13,6 +13,7 @@ from coaxgcs.link.protocol import LinkConfig, LinkProtocol
 from coaxgcs.params.client import DownloadDone, ParamClient, SetDone
 from coaxgcs.sitl.config import load_sitl
 from coaxgcs.sitl.vehicle import Vehicle
+from controller.params import InvalidParameter
 
 
 class Wire:
@@ -28,7 +29,7 @@ class Wire:
 
     @staticmethod
     def _carry(msgs: list[Any], sender: Any, receiver: Any) -> list[Any]:
-        out = []
+        out: list[Any] = []
         for m in msgs:
             buf = m.pack(sender)
             sender.seq = (sender.seq + 1) % 256
@@ -94,6 +95,42 @@ def test_vehicle_found_intervals_granted_and_rates_achieved_in_simulated_time(wi
     assert h.rates_hz["ATTITUDE"] == pytest.approx(100.0, rel=0.02)
     assert h.shortfalls(0.2) == {} and h.seq_lost_total == 0
     assert h.latency_s is not None and h.latency_s < 0.01  # TIMESYNC answered within a step
+
+
+def test_rates_requested_later_replace_the_configured_ones_and_are_measured_afresh(
+    wire: Wire,
+) -> None:
+    link = LinkProtocol(LinkConfig(intervals_hz={"ATTITUDE": 100.0, "SERVO_OUTPUT_RAW": 100.0}))
+    _run(wire, link, 3.0)
+    assert link.rates_measured and link.health(3.0).rates_hz["ATTITUDE"] == pytest.approx(
+        100, rel=0.02
+    )
+    link.request_intervals({"ATTITUDE": 50.0, "SERVO_OUTPUT_RAW": 100.0, "ATTITUDE_TARGET": 25.0})
+    # the 100 Hz window is no measure of the new rates
+    assert not link.rates_measured
+    events, _ = _run(wire, link, 3.1, t0=3.0)
+    granted = [
+        (e.message, e.rate_hz, e.accepted) for e in events if isinstance(e, IntervalRequestResult)
+    ]
+    # SERVO_OUTPUT_RAW is unchanged: not asked again
+    assert granted == [("ATTITUDE", 50.0, True), ("ATTITUDE_TARGET", 25.0, True)]
+    assert not link.rates_measured  # answered, but no whole window since
+    measured_at = None
+    t = 3.1
+    while measured_at is None and t < 6.0:
+        _run(wire, link, t + 0.1, t0=t)
+        t = round(t + 0.1, 6)
+        if link.rates_measured:
+            measured_at = t
+    assert measured_at is not None and measured_at <= 3.1 + 2 * link.config.rate_window_s + 0.1
+    h = link.health(t)
+    assert h.rates_hz["ATTITUDE"] == pytest.approx(50.0, rel=0.05)
+    assert h.rates_hz["SERVO_OUTPUT_RAW"] == pytest.approx(100.0, rel=0.05)
+    assert h.requested_hz == {"ATTITUDE": 50.0, "SERVO_OUTPUT_RAW": 100.0, "ATTITUDE_TARGET": 25.0}
+    assert h.shortfalls(0.2) == {}
+    with pytest.raises(InvalidParameter, match="ATTITUDEX"):
+        link.request_intervals({"ATTITUDEX": 10.0})
+    assert "ATTITUDEX" not in link.config.intervals_hz and link.rates_measured
 
 
 def test_silent_vehicle_is_lost_after_the_timeout(wire: Wire) -> None:

@@ -48,6 +48,8 @@ class FakeVehicle:
     kick_rad_s: float = 0.0
     failsafe_at_s: float = math.inf  # leaves off-board mode on its own at that time
     natural_hz: float = 2.0
+    #: Link reports say the rates were measured after the interval requests from then on.
+    rates_measured_from_s: float = 0.0
     armed: bool = False
     mode: VehicleMode = "onboard"
     roll: float = 0.0
@@ -112,7 +114,8 @@ class FakeVehicle:
             self._next_link_s += 1.0 / self.link_report_hz
             rates = {"ATTITUDE": self.rate_hz, "SERVO_OUTPUT_RAW": self.rate_hz}
             detail = "" if self.connected else "no heartbeat for 3.0 s"
-            out.append(LinkReport(now, self.connected, rates, detail))
+            measured = now >= self.rates_measured_from_s
+            out.append(LinkReport(now, self.connected, rates, detail, measured))
         return out
 
 

@@ -7,6 +7,7 @@ step and back) so the whole file stays near half a minute on the shared machine.
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -73,7 +74,14 @@ def _fly_card(link: LinkRunner, card: StepCard) -> FlightResult:
     return runner.run(timeout_s=60.0)
 
 
-def test_cards_and_gain_uploads_on_one_link_leave_no_listener_or_subscriber_behind(
+def _checked_rates(result: FlightResult) -> dict[str, float]:
+    """The rates the ``message_rates`` check measured, from its detail."""
+    detail = next(d for name, ok, d in result.checks if name == "message_rates" and ok)
+    found = re.findall(r"([A-Z_]+) ([0-9.]+) Hz", detail)
+    return {name: float(hz) for name, hz in found}
+
+
+def test_cards_on_one_link_get_their_rates_and_leave_no_listener_or_subscriber_behind(
     tmp_path: Path,
 ) -> None:
     parm = tmp_path / "sitl.parm"
@@ -94,10 +102,23 @@ def test_cards_and_gain_uploads_on_one_link_leave_no_listener_or_subscriber_behi
         offboard = _fly_card(link, _card("offboard", 50.0))
         assert offboard.outcome == "completed", offboard.reason
         assert (link.listener_count, link.subscriber_count) == base
+        # The card asked 50 Hz of a link streaming 100 Hz: preflight measured what it asked for.
+        got = _checked_rates(offboard)
+        assert got["ATTITUDE"] == pytest.approx(50.0, rel=0.1), got
+        assert got["SERVO_OUTPUT_RAW"] == pytest.approx(50.0, rel=0.1), got
+        # ... and the console's own rates are back once the card is over
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and not (
+            link.rates_measured and link.health().rates_hz.get("ATTITUDE", 0) > 90.0
+        ):
+            time.sleep(0.1)
+        assert link.requested_intervals_hz == CONSOLE_INTERVALS_HZ
+        assert link.health().rates_hz["ATTITUDE"] == pytest.approx(100.0, rel=0.1)
 
         onboard = _fly_card(link, _card("onboard", 100.0))  # uploads the gains in preflight
         assert onboard.outcome == "completed", onboard.reason
         assert "gains_uploaded" in [name for name, ok, _ in onboard.checks if ok]
+        assert _checked_rates(onboard)["ATTITUDE"] == pytest.approx(100.0, rel=0.1)
         assert (link.listener_count, link.subscriber_count) == base
 
         # a second upload, straight from the console's parameter screen

@@ -14,6 +14,7 @@ from coaxgcs.session.events import (
     ControlCycle,
     Disarm,
     Mark,
+    RequestStreams,
     RunCheck,
     SendAttitudeTarget,
     SetMode,
@@ -117,6 +118,32 @@ def test_failed_preflight_check_names_itself_and_never_arms(
     assert detail in run.finished.reason
     assert not run.of(Arm) and not run.of(ControlCycle) and not vehicle.armed
     assert session.check_results[-1][:2] == (check, False)
+
+
+def test_rates_are_judged_only_once_measured_after_the_streams_were_requested() -> None:
+    card = _card(telemetry_rate_hz=50.0)
+    session = Session(card)
+    first = session.start(0.0)[0]
+    assert isinstance(first, RequestStreams)
+    assert dict(first.rates_hz) == {
+        "ATTITUDE": 50.0,
+        "SERVO_OUTPUT_RAW": 50.0,
+        "ATTITUDE_TARGET": 50.0,
+    }
+    # the vehicle already sends 50 Hz, but the link has not measured since asking until 2 s
+    session = Session(card)
+    run = drive(session, FakeVehicle(rate_hz=50.0, rates_measured_from_s=2.0))
+    assert run.finished is not None and run.finished.outcome == "completed", run.finished
+    passed = [m for m in _marks(run, "check_passed") if m.data.get("check") == "message_rates"]
+    assert len(passed) == 1 and passed[0].now_s >= 2.0
+
+    session = Session(card)
+    run = drive(session, FakeVehicle(rate_hz=50.0, rates_measured_from_s=math.inf))
+    assert run.finished is not None and run.finished.outcome == "preflight_failed"
+    assert "message_rates failed: rates not measured yet since 50 Hz was asked" in (
+        run.finished.reason
+    )
+    assert not run.of(Arm)
 
 
 def test_failed_gain_upload_never_arms() -> None:
