@@ -95,13 +95,18 @@ def _assert_log(log: Path, result: FlightResult, *, offboard: bool) -> None:
         assert topics["/offboard/cycle"].rate_hz == pytest.approx(20.0, rel=0.1)
         cycles = [rec for _, _, rec in read_messages(log, "/offboard/cycle")]
         assert all(c["sent"] == 1 or c["reason"].startswith("stale") for c in cycles)
+        # A sample already too old when the loop took it is not run ("not run", internals
+        # null); the caller bounds how many stale cycles there may be.
+        ran = [c for c in cycles if c["status"] != "not run"]
+        assert all(c["reason"].startswith("stale") for c in cycles if c["status"] == "not run")
+        assert len(ran) >= 0.97 * len(cycles)
         for key in (
             "d_hat_roll_rad_s2",
             "x_s_roll_rad",
             "expected_p_rad_s",
             "expected_pwm_roll_us",
         ):
-            assert all(math.isfinite(c[key]) for c in cycles), key
+            assert all(math.isfinite(c[key]) for c in ran), key
     # No sample lost: the vehicle's clock advances by one 10 ms period between ATTITUDEs.
     vt = np.array([rec["vehicle_time_s"] for _, _, rec in read_messages(log, "/vehicle/attitude")])
     assert np.diff(vt).max() < 0.015
