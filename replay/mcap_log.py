@@ -39,12 +39,13 @@ from replay.flightlog import (
 )
 from replay.mcap_reader import McapContent, Topic, read_mcap
 
-REFERENCE_TOPIC = "/session/reference"
-REFERENCE_FIELDS = tuple(f"reference_{a}_rad" for a in AXES)
-EXPECTED_RATE_FIELDS = ("expected_p_rad_s", "expected_q_rad_s", "expected_r_rad_s")
-EXPECTED_PWM_FIELDS = tuple(f"expected_pwm_{a}_us" for a in AXES)
-STEP_START_KINDS = ("step_start",)
-STEP_END_KINDS = ("step_end",)
+# The session's names, from the one definition its writer uses (replay.schema).
+REFERENCE_TOPIC = schema.SESSION_REFERENCE.topic
+REFERENCE_FIELDS = schema.CYCLE_REFERENCE_FIELDS
+EXPECTED_RATE_FIELDS = schema.CYCLE_EXPECTED_RATE_FIELDS
+EXPECTED_PWM_FIELDS = schema.CYCLE_EXPECTED_PWM_FIELDS
+STEP_START_KINDS = (schema.STEP_START_KIND,)
+STEP_END_KINDS = (schema.STEP_END_KIND,)
 #: Topics not decoded (raw frames are for re-decoding, not for plots).
 SKIPPED_TOPICS = (schema.MAVLINK_RAW.topic,)
 #: How long a held value stays valid on the attitude time base (longer means a link gap).
@@ -103,13 +104,14 @@ def _markers(ev: Topic | None, clock: Callable[[FloatArray], FloatArray]) -> lis
     if ev is None or not ev.records:
         return []
     times = _vehicle_times(ev, clock)
-    targets = ev.columns.get("to_rad", ev.columns.get("target_rad"))
+    targets = ev.columns.get(schema.STEP_TARGET_FIELD_OLD, ev.columns.get(schema.STEP_TARGET_FIELD))
     out: list[StepMarker] = []
     for k, rec in enumerate(ev.records):
         kind = rec.get("kind")
         if kind not in STEP_START_KINDS + STEP_END_KINDS:
             continue
-        axis = rec.get("axis") if rec.get("axis") in AXES else None
+        axis = rec.get(schema.STEP_AXIS_FIELD)
+        axis = axis if axis in AXES else None
         target = float(targets[k]) if targets is not None and np.isfinite(targets[k]) else None
         out.append(
             StepMarker(
@@ -158,7 +160,9 @@ def flightlog_from_content(
         target, [target.columns.get(f) for f in ("p_rad_s", "q_rad_s", "r_rad_s")] if target else []
     )
     ref = _reference_topic(topics)
-    ref_cols = on_base(ref, [ref.columns.get(f"{a}_rad") for a in AXES] if ref else [])
+    ref_cols = on_base(
+        ref, [ref.columns.get(f) for f in schema.REFERENCE_ANGLE_FIELDS] if ref else []
+    )
     found_ref = _find_fields(topics, REFERENCE_FIELDS)
     if ref_cols is None and found_ref is not None:
         ref_cols = on_base(*found_ref)

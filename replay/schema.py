@@ -300,6 +300,106 @@ TOPICS: dict[str, TopicSpec] = {
 }
 
 # --------------------------------------------------------------------------------------------
+# Flight-test session topics (written by ``coaxgcs.session``, read by ``replay.mcap_log``)
+#
+# Not in :data:`TOPICS`: the session registers them with the recorder itself (see
+# :data:`SESSION_TOPICS`). For records the ground station makes, ``vehicle_time_s`` is the
+# vehicle time estimated from the latest ATTITUDE (its ``time_boot_ms`` plus the time since it
+# arrived).
+
+#: Attitude axes and their body rates, in the order of every per-axis field below.
+SESSION_AXES = ("roll", "pitch", "yaw")
+BODY_RATES = ("p", "q", "r")
+
+#: The card's reference on :data:`SESSION_REFERENCE`: ``roll_rad``, ``pitch_rad``, ``yaw_rad``.
+REFERENCE_ANGLE_FIELDS = tuple(f"{ax}_rad" for ax in SESSION_AXES)
+#: The reference an off-board cycle answered, on :data:`OFFBOARD_CYCLE`.
+CYCLE_REFERENCE_FIELDS = tuple(f"reference_{ax}_rad" for ax in SESSION_AXES)
+#: The MPC's predicted next body rate (Figure 9's "expected rate"), on :data:`OFFBOARD_CYCLE`.
+CYCLE_EXPECTED_RATE_FIELDS = tuple(f"expected_{r}_rad_s" for r in BODY_RATES)
+#: The PWM the off-board command maps to, per servo, on :data:`OFFBOARD_CYCLE`.
+CYCLE_EXPECTED_PWM_FIELDS = tuple(f"expected_pwm_{ax}_us" for ax in SESSION_AXES)
+
+SESSION_REFERENCE = TopicSpec(
+    topic="/session/reference",
+    schema_name="coaxgcs.Reference",
+    description=(
+        "the card's attitude reference, streamed (on-board) or used by the loop (off-board)"
+    ),
+    schema=object_schema(
+        "coaxgcs.Reference",
+        {
+            "vehicle_time_s": number("vehicle clock (estimated), seconds since its boot"),
+            "run_time_s": number("seconds since the vehicle reported armed"),
+            **{
+                name: number(f"{ax} reference")
+                for ax, name in zip(SESSION_AXES, REFERENCE_ANGLE_FIELDS, strict=True)
+            },
+        },
+    ),
+)
+
+
+def _cycle_properties() -> dict[str, dict[str, Any]]:
+    props: dict[str, dict[str, Any]] = {
+        "vehicle_time_s": number("vehicle clock of the ATTITUDE sample this cycle answers"),
+        "run_time_s": number("seconds since the vehicle reported armed"),
+        "sent": integer("1 when the command went out, 0 when it was held back (see reason)"),
+        "reason": string("empty when sent; else why not (stale: ..., guard: ...)"),
+        "latency_s": number("ATTITUDE received -> command ready"),
+        "solve_time_s": number("QP solve time"),
+        "status": string("solver status, or the fallback's reason"),
+        "ok": integer("1 when the MPC solved, 0 when the command is the fallback"),
+    }
+    for i, (ax, rate) in enumerate(zip(SESSION_AXES, BODY_RATES, strict=True)):
+        props[CYCLE_REFERENCE_FIELDS[i]] = number(f"{ax} reference")
+        props[f"u_{ax}_Nm"] = optional_number(f"{ax} torque command")
+        props[f"control_{ax}_norm"] = optional_number(f"{ax} control sent, u / AF_TLIM, [-1, 1]")
+        props[CYCLE_EXPECTED_PWM_FIELDS[i]] = optional_number(
+            f"servo {i + 1} PWM the command maps to"
+        )
+        props[f"d_hat_{ax}_rad_s2"] = optional_number(f"ESO disturbance estimate, {ax}")
+        props[f"x_s_{ax}_rad"] = optional_number(f"artificial steady state, {ax}")
+        props[f"x_s_{rate}_rad_s"] = optional_number(f"artificial steady state, {rate}")
+        props[f"u_s_{ax}_Nm"] = optional_number(f"artificial steady input, {ax}")
+        props[f"y_s_{ax}_rad"] = optional_number(f"artificial steady output, {ax}")
+        props[CYCLE_EXPECTED_RATE_FIELDS[i]] = optional_number(
+            f"the plan's next {rate} (Figure 9's expected rate)"
+        )
+    return props
+
+
+OFFBOARD_CYCLE = TopicSpec(
+    topic="/offboard/cycle",
+    schema_name="coaxgcs.OffboardCycle",
+    description="one off-board control cycle: latency, solver, ESO and MPC internals, command",
+    schema=object_schema("coaxgcs.OffboardCycle", _cycle_properties()),
+)
+
+#: The topics a session registers with the recorder.
+SESSION_TOPICS = (SESSION_REFERENCE, OFFBOARD_CYCLE)
+
+#: :data:`EVENTS` kinds that mark a step maneuver's start and end.
+STEP_START_KIND = "step_start"
+STEP_END_KIND = "step_end"
+#: Extra fields of a step event (beyond :data:`EVENTS`' own): the loader reads ``axis`` and
+#: ``target_rad``; ``to_rad`` is the older name of ``target_rad`` and is still read.
+STEP_EVENT_PROPERTIES: dict[str, dict[str, Any]] = {
+    "axis": string("the maneuver's axis: roll, pitch or yaw"),
+    "target_rad": number("the maneuver's target angle"),
+    "from_rad": number("the reference before the maneuver"),
+    "vehicle_time_s": number("vehicle clock (estimated) of the mark"),
+    "run_time_s": number("seconds since the vehicle reported armed"),
+    "index": integer("the maneuver's position in the card"),
+    "maneuver": string("the maneuver's kind (step, ramp, doublet, ...)"),
+    "start_s": number("the maneuver's start, run time"),
+    "end_s": number("the maneuver's end, run time"),
+}
+STEP_AXIS_FIELD = "axis"
+STEP_TARGET_FIELD = "target_rad"
+STEP_TARGET_FIELD_OLD = "to_rad"
+
+# --------------------------------------------------------------------------------------------
 # Metadata records (MCAP metadata: a name and a str -> str map)
 
 #: Software version, connection, vehicle identity, SITL or real, start time.

@@ -31,6 +31,13 @@ import numpy as np
 from coaxgcs.session.events import AttitudeSample, FloatArray
 from controller.params import Airframe, ControllerConfig, PwmMapping
 from controller.types import AttitudeController, ControlOutput, Measurement
+from replay.schema import (
+    BODY_RATES,
+    CYCLE_EXPECTED_PWM_FIELDS,
+    CYCLE_EXPECTED_RATE_FIELDS,
+    CYCLE_REFERENCE_FIELDS,
+    SESSION_AXES,
+)
 
 #: Share of the torque limit a command may exceed (solver tolerance) before it is refused
 #: rather than clipped.
@@ -63,8 +70,8 @@ class ActuatorCommand:
     vehicle_time_s: float  # the sample it answers
 
 
-_AX = ("roll", "pitch", "yaw")
-_RATE = ("p", "q", "r")
+_AX = SESSION_AXES
+_RATE = BODY_RATES
 
 
 @dataclass(frozen=True)
@@ -103,16 +110,16 @@ class CycleRecord:
             "ok": int(self.ok),
         }
         for i, ax in enumerate(_AX):
-            rec[f"reference_{ax}_rad"] = float(self.reference_rad[i])
+            rec[CYCLE_REFERENCE_FIELDS[i]] = float(self.reference_rad[i])
             rec[f"u_{ax}_Nm"] = float(self.u_Nm[i])
             rec[f"control_{ax}_norm"] = float(self.controls[i])
-            rec[f"expected_pwm_{ax}_us"] = float(self.expected_pwm_us[i])
+            rec[CYCLE_EXPECTED_PWM_FIELDS[i]] = float(self.expected_pwm_us[i])
             rec[f"d_hat_{ax}_rad_s2"] = float(self.d_hat_rad_s2[i])
             rec[f"x_s_{ax}_rad"] = float(self.x_s[i])
             rec[f"x_s_{_RATE[i]}_rad_s"] = float(self.x_s[3 + i])
             rec[f"u_s_{ax}_Nm"] = float(self.u_s_Nm[i])
             rec[f"y_s_{ax}_rad"] = float(self.y_s_rad[i])
-            rec[f"expected_{_RATE[i]}_rad_s"] = float(self.expected_rate_rad_s[i])
+            rec[CYCLE_EXPECTED_RATE_FIELDS[i]] = float(self.expected_rate_rad_s[i])
         return rec
 
 

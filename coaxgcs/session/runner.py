@@ -52,7 +52,12 @@ from coaxgcs.session.offboard import OffboardLoop
 from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
 from coaxgcs.sitl.modes import MODE_HOLD, MODE_NEUTRAL, MODE_OFFBOARD, MODE_ONBOARD_ATTITUDE
 from controller.params import Airframe
-from replay.schema import EVENTS
+from replay.schema import (
+    EVENTS,
+    REFERENCE_ANGLE_FIELDS,
+    STEP_TARGET_FIELD,
+    STEP_TARGET_FIELD_OLD,
+)
 
 #: The contract's custom_mode values (README, "MAVLink contract") by session mode name.
 MODE_IDS: dict[str, int] = {
@@ -108,7 +113,7 @@ def mark_record(mark: Mark, vehicle_time_s: float | None) -> dict[str, Any]:
     if vehicle_time_s is not None:
         rec["vehicle_time_s"] = vehicle_time_s
     for key, value in mark.data.items():
-        rec["target_rad" if key == "to_rad" else key] = value
+        rec[STEP_TARGET_FIELD if key == STEP_TARGET_FIELD_OLD else key] = value
     return rec
 
 
@@ -378,8 +383,8 @@ class FlightRunner:
         if self.recorder is None:
             return
         rec: dict[str, Any] = {"vehicle_time_s": self._vehicle_time(now), "run_time_s": run_time_s}
-        for i, ax in enumerate(AXES):
-            rec[f"{ax}_rad"] = float(ref[i])
+        for i, name in enumerate(REFERENCE_ANGLE_FIELDS):
+            rec[name] = float(ref[i])
         self.recorder.write(REFERENCE.topic, self._unix_ns(now), rec)
 
     def _record_mark(self, mark: Mark) -> None:
