@@ -227,7 +227,9 @@ class LinkProtocol:
         self.config = dataclasses.replace(self.config, intervals_hz={**current, **changed})
         if not self.link_up:
             return  # the regain asks for every configured rate, these included
-        # A request in flight for a changed message is dropped: its late answer matches nothing.
+        # A request in flight for a changed message is dropped; as COMMAND_ACK does not name
+        # the message, its late answer may be taken for the next request's. Either way the
+        # rates measured afterwards (rates_measured) show what the vehicle really sends.
         kept = [r for r in self._intervals if r.message not in changed]
         self._intervals = kept + [_IntervalRequest(m, hz) for m, hz in changed.items()]
         self._rates_checked_after = None
