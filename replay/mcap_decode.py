@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import mmap
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
@@ -65,13 +66,24 @@ class BoundedPool:
         return fut
 
 
-class GrowingColumns:
-    """Float64 columns that grow geometrically (x1.5) into large allocations.
+def mapped_empty(n: int) -> FloatArray:
+    """An uninitialised float64 array of ``n`` in its own anonymous memory map.
 
-    Large arrays are mapped memory: the untouched tail of the capacity is never resident, and
-    an outgrown array goes back to the system at once. Many small per-batch arrays would
-    instead leave the heap fragmented (RSS measured at about 2x the data without this).
+    The pages are the system's until written (an untouched tail is never resident) and go back
+    to it when the array is freed. numpy's own large arrays come from ``malloc``, whose mmap
+    threshold rises to the largest block freed so far (glibc), after which arrays of a few MB
+    land in the heap between small live objects and their memory is never returned: about
+    100 MB of peak RSS on a one-hour log, measured.
     """
+    if n <= 0:
+        return np.empty(0)
+    return np.frombuffer(mmap.mmap(-1, n * 8), dtype=np.float64)
+
+
+class GrowingColumns:
+    """Float64 columns that grow geometrically (x1.5), each in its own memory map
+    (:func:`mapped_empty`): the untouched tail of the capacity is never resident, an outgrown
+    array goes back to the system at once, and the result is a view (no final copy)."""
 
     MIN_CAPACITY = 1 << 16
 
@@ -87,7 +99,7 @@ class GrowingColumns:
         given = dict(zip(names, arrays, strict=True))
         for name in given:
             if name not in self.cols:
-                col = np.empty(self.capacity)
+                col = mapped_empty(self.capacity)
                 col[: self.n] = np.nan
                 self.cols[name] = col
         for name, col in self.cols.items():
@@ -96,19 +108,15 @@ class GrowingColumns:
 
     def _grow(self, capacity: int) -> None:
         for name, col in self.cols.items():
-            new = np.empty(capacity)
+            new = mapped_empty(capacity)
             new[: self.n] = col[: self.n]
             self.cols[name] = new
         self.capacity = capacity
 
     def result(self) -> dict[str, FloatArray]:
-        """The columns, each exactly ``n`` long; copied one by one to their size (numpy maps
-        large arrays with transparent huge pages, so an unused tail can still be resident)."""
-        out: dict[str, FloatArray] = {}
-        for name in list(self.cols):
-            col = self.cols.pop(name)
-            out[name] = col[: self.n].copy() if col.size > self.n else col
-            del col
+        """The columns, each exactly ``n`` long (views of their maps)."""
+        out = {name: col[: self.n] for name, col in self.cols.items()}
+        self.cols = {}
         self.capacity = 0
         return out
 
