@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from coaxgcs.config import from_mapping, load_airframe, load_controller
@@ -94,31 +95,44 @@ def test_cards_on_one_link_get_their_rates_and_leave_no_listener_or_subscriber_b
     ):
         link.wait_for_vehicle(15.0)
         # the console's own: telemetry for the plots, acks for the event log, link events
-        link.add_listener(lambda _m, _t: None)
+        attitude: list[tuple[float, int]] = []  # (ground monotonic s, vehicle time_boot_ms)
+
+        def console_telemetry(msg: Any, _ns: int) -> None:
+            if msg.get_type() == "ATTITUDE":
+                attitude.append((time.monotonic(), int(msg.time_boot_ms)))
+
+        link.add_listener(console_telemetry)
         console_events = link.subscribe()
         base = (link.listener_count, link.subscriber_count)
         assert base == (1, 1)
 
         offboard = _fly_card(link, _card("offboard", 50.0))
+        flown = time.monotonic()
         assert offboard.outcome == "completed", offboard.reason
         assert (link.listener_count, link.subscriber_count) == base
-        # The card asked 50 Hz of a link streaming 100 Hz: preflight measured what it asked for.
+        # The card asked 50 Hz of a link streaming 100 Hz: the vehicle sent 50 Hz during the
+        # card (20 ms apart on its own clock), and preflight measured the new rate, not the
+        # old one (one 1 s window on a loaded machine: 61 Hz was seen once after a SITL stall,
+        # so only "not the 100 Hz it was" is asserted on it).
+        assert _vehicle_interval_ms(attitude, flown - 2.0, flown - 0.1) == pytest.approx(20, abs=1)
         got = _checked_rates(offboard)
-        assert got["ATTITUDE"] == pytest.approx(50.0, rel=0.1), got
-        assert got["SERVO_OUTPUT_RAW"] == pytest.approx(50.0, rel=0.1), got
-        # ... and the console's own rates are back once the card is over
-        deadline = time.monotonic() + 5.0
+        assert got["ATTITUDE"] < 80.0 and got["SERVO_OUTPUT_RAW"] < 80.0, got
+        # ... and the console's own rate is back once the card is over
+        deadline = time.monotonic() + 5.0  # put back on the link thread's next pass
         while time.monotonic() < deadline and not (
-            link.rates_measured and link.health().rates_hz.get("ATTITUDE", 0) > 90.0
+            link.requested_intervals_hz == CONSOLE_INTERVALS_HZ and link.rates_measured
         ):
-            time.sleep(0.1)
+            time.sleep(0.05)
         assert link.requested_intervals_hz == CONSOLE_INTERVALS_HZ
-        assert link.health().rates_hz["ATTITUDE"] == pytest.approx(100.0, rel=0.1)
+        time.sleep(1.0)
+        now = time.monotonic()
+        assert _vehicle_interval_ms(attitude, now - 1.0, now) == pytest.approx(10, abs=1)
 
         onboard = _fly_card(link, _card("onboard", 100.0))  # uploads the gains in preflight
+        flown = time.monotonic()
         assert onboard.outcome == "completed", onboard.reason
         assert "gains_uploaded" in [name for name, ok, _ in onboard.checks if ok]
-        assert _checked_rates(onboard)["ATTITUDE"] == pytest.approx(100.0, rel=0.1)
+        assert _vehicle_interval_ms(attitude, flown - 2.0, flown - 0.1) == pytest.approx(10, abs=1)
         assert (link.listener_count, link.subscriber_count) == base
 
         # a second upload, straight from the console's parameter screen
@@ -126,3 +140,10 @@ def test_cards_on_one_link_get_their_rates_and_leave_no_listener_or_subscriber_b
         assert report.ok, report.summary()
         assert (link.listener_count, link.subscriber_count) == base
         assert not console_events.empty()  # the console's own subscription kept working
+
+
+def _vehicle_interval_ms(samples: list[tuple[float, int]], t_from: float, t_to: float) -> float:
+    """Median spacing of ATTITUDE on the vehicle's clock for those received in [from, to]."""
+    boot_ms = [ms for t, ms in list(samples) if t_from <= t <= t_to]
+    assert len(boot_ms) > 20, f"only {len(boot_ms)} ATTITUDE in the window"
+    return float(np.median(np.diff(boot_ms)))
