@@ -147,7 +147,14 @@ def flightlog_from_content(
             return None
         t = _vehicle_times(topic, clock)
         cols = np.column_stack([np.full(len(topic), np.nan) if f is None else f for f in fields])
+        if same_base(t):
+            return cols  # already sampled at the attitude's instants: hold would copy it as is
         return hold(t, cols, vt, MAX_AGE_S)
+
+    increasing = vt.size < 2 or bool(np.all(np.diff(vt) > 0))
+
+    def same_base(t: FloatArray) -> bool:
+        return increasing and t.size == vt.size and bool(np.array_equal(t, vt))
 
     angle = np.column_stack([att.columns.get(f"{a}_rad", np.full(len(att), np.nan)) for a in AXES])
     rates = topics.get(schema.RATES.topic)

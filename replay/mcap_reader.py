@@ -14,6 +14,7 @@ is walked record by record instead. Decoding the JSON is :mod:`replay.mcap_decod
 
 from __future__ import annotations
 
+import ctypes
 import io
 import struct
 from collections.abc import Callable, Iterable
@@ -126,6 +127,7 @@ class _Reader:
         self.warnings: list[str] = []
         self.counts: dict[str, int] = {}
         self.pending: list[_Chunk] = []
+        self.batches = 0
 
     # ---------------------------------------------------------------- records
 
@@ -185,6 +187,9 @@ class _Reader:
         chunks, self.pending = self.pending, []
         if not chunks:
             return
+        self.batches += 1
+        if self.batches % TRIM_EVERY_BATCHES == 0:
+            _trim_heap()
         bufs = self.decompress.many([_chunk_data(c.body) for c in chunks])
         sizes = np.array([len(memoryview(b)) for b in bufs], dtype=np.int64)
         bases = np.concatenate(([0], np.cumsum(sizes)[:-1]))
@@ -284,6 +289,30 @@ def _split_messages(buf: bytes, offs: np.ndarray) -> list[bytes] | None:
 
 
 BLOCK_BYTES = 8 << 20
+#: Freed heap pages go back to the system every this many batches (see :func:`_trim_heap`).
+TRIM_EVERY_BATCHES = 16
+
+
+def _find_malloc_trim() -> Callable[[int], int] | None:
+    try:
+        trim: Callable[[int], int] = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):  # not glibc
+        return None
+    return trim
+
+
+_MALLOC_TRIM = _find_malloc_trim()
+
+
+def _trim_heap() -> None:
+    """Hand the heap's free pages back to the system (glibc's ``malloc_trim``; nothing
+    elsewhere). The reader's batches are a few MB each, and once glibc has freed a block that
+    large it serves all blocks up to that size from the heap (its mmap threshold only rises);
+    the heap then keeps tens of MB of freed pages resident between still-live small objects
+    (36 MB at the end of a one-hour log, measured). A trim costs about a millisecond.
+    """
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
 
 
 def _records(f: BinaryIO, size: int) -> Iterable[tuple[int, memoryview, int]]:
@@ -384,4 +413,6 @@ def read_mcap(
             BoundedPool(pool),
         )
         truncated = _walk_file(f, r, size, progress)
-        return r.result(truncated)
+        content = r.result(truncated)
+    _trim_heap()
+    return content
