@@ -64,6 +64,8 @@ def measure(rate_hz: float, tmp: Path) -> dict[str, float]:
     card = bench_card(rate_hz)
     setup = FlightSetup(card, CONFIG_DIR / "cards", load_airframe(), cfg, log, None, True)
     parm = tmp / "sitl.parm"
+    # As the demo: a descheduled benchmark process (or a stalled SITL whose telemetry comes
+    # late) must not end the run; 100 ms is two 20 Hz control periods.
     parm.write_text("FS_OFFB_TO_MS 300\n")
     with SitlProcess("udpin:127.0.0.1:0", speedup=1.0, params_file=parm) as sitl:
         result = fly(sitl.gcs_link, setup)

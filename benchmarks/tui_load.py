@@ -170,10 +170,12 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="tui-load-"))
     card = write_card(tmp / "bench.toml", args.seconds)
     results: dict[str, dict[str, Any]] = {}
-    # The SITL catches up on a lag of up to 250 ms of simulated time in one go without reading
-    # its socket, so on a loaded machine its 100 ms off-board failsafe trips although the
-    # commands are waiting in its buffer; a longer timeout keeps the run going, and the
-    # ground station's latency is what is measured here.
+    # Longer than the 100 ms default: the ground station answers each sample at 20 Hz, so a
+    # stall of its process or of the SITL (whose telemetry, caught up, then arrives late) makes
+    # a command late in vehicle time and the failsafe trips on it (at 100 ms, after the
+    # SITL's fix, 1 of 3 phases still aborted so: 121 ms between two sent commands after a
+    # late sample); a longer timeout keeps the run going, and the ground station's latency is
+    # what is measured here.
     params = tmp / "sitl.parm"
     params.write_text(f"FS_OFFB_TO_MS {FAILSAFE_MS}\n")
     with SitlProcess("udpin:127.0.0.1:0", params_file=params) as sitl:

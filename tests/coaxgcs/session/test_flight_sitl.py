@@ -59,6 +59,8 @@ END_ERROR_MAX_DEG = 1.5
 
 def _sitl(tmp_path: Path, link: str = "udpin:127.0.0.1:0") -> SitlProcess:
     parm = tmp_path / "sitl.parm"
+    # As the demo: 100 ms is two 20 Hz control periods, and a descheduled test process (the
+    # session runs in it) or a stalled SITL whose telemetry comes late leaves a command late.
     parm.write_text("FS_OFFB_TO_MS 300\n")
     return SitlProcess(link, speedup=1.0, params_file=parm)
 

@@ -124,7 +124,9 @@ def test_mpc_weight_change_by_param_set_changes_the_step_response(start_sitl: St
 def test_offboard_torques_are_mapped_to_pwm(start_sitl: StartSitl) -> None:
     conn = connect(start_sitl(speedup=1))
     set_param(conn, "SR_SERVO", 200)
-    set_param(conn, "FS_OFFB_TO_MS", 1000)  # a loaded test machine must not trip the failsafe
+    # One command per collect() of 20 ms: a descheduled test process (seen: 90 ms) would leave
+    # a gap longer than the 100 ms default; this test is about the PWM mapping.
+    set_param(conn, "FS_OFFB_TO_MS", 1000)
     assert set_mode(conn, 2) == ACCEPTED
     assert arm(conn) == ACCEPTED
     # torque = control * AF_TLIM (4, 4, 2 N·m); pwm = 1540 + us_per_Nm (100, 100, 200) * torque

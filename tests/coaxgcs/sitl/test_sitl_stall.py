@@ -34,7 +34,6 @@ StartSitl = Callable[..., SitlProcess]
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 OFFBOARD, HOLD = 2, 3
 COMMAND_PERIOD_S = 0.02  # vehicle time
-TIMEOUT_MS = 100  # the default, in vehicle time
 STALLS = 4
 
 
@@ -76,29 +75,32 @@ def _fly_through_stalls(
 
 
 @pytest.mark.parametrize(
-    ("link", "speedup", "stall_s"),
+    ("link", "speedup", "stall_s", "timeout_ms"),
     [
-        ("udpin:127.0.0.1:0", 1.0, 0.18),  # kernel arrival times: caught up exactly
-        ("udpin:127.0.0.1:0", 2.0, 0.10),  # 200 ms of vehicle time behind
-        ("tcpin", 1.0, 0.18),  # a stream: re-anchored instead of catching up
+        # the default timeout; kernel arrival times: caught up exactly
+        ("udpin:127.0.0.1:0", 1.0, 0.18, 100),
+        # 220 ms of vehicle time behind; the timeout leaves this process 100 ms of wall time
+        ("udpin:127.0.0.1:0", 2.0, 0.11, 200),
+        # a stream: re-anchored instead of catching up
+        ("tcpin", 1.0, 0.18, 100),
     ],
 )
 def test_a_stall_shorter_than_the_lag_bound_does_not_trip_the_offboard_failsafe(
-    start_sitl: StartSitl, link: str, speedup: float, stall_s: float
+    start_sitl: StartSitl, link: str, speedup: float, stall_s: float, timeout_ms: int
 ) -> None:
     # longer than the timeout, shorter than the lag the SITL catches up on (vehicle time)
-    assert TIMEOUT_MS / 1000 < stall_s * speedup < MAX_LAG_S
+    assert timeout_ms / 1000 < stall_s * speedup < MAX_LAG_S
     # A trial counts only if this test process itself sent on time: a failsafe after a late
     # *send* is right, and not what is tested here.
     period_s = COMMAND_PERIOD_S / speedup  # wall time
-    max_send_gap_s = (TIMEOUT_MS / 1000 / speedup - period_s) * 0.75
+    max_send_gap_s = (timeout_ms / 1000 / speedup - period_s) * 0.75
     if link == "tcpin":
         link = f"tcpin:127.0.0.1:{free_tcp_port()}"
     sitl = start_sitl(link, speedup=speedup)
     assert sitl.pid is not None
     conn = connect(sitl)
     quiet_streams(conn, attitude_hz=20.0)  # little to read: this process keeps its cadence
-    assert set_param(conn, "FS_OFFB_TO_MS", TIMEOUT_MS).param_value == TIMEOUT_MS
+    assert set_param(conn, "FS_OFFB_TO_MS", timeout_ms).param_value == timeout_ms
     assert set_mode(conn, OFFBOARD) == ACCEPTED
     assert arm(conn) == ACCEPTED
     try:

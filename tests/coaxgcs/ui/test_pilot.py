@@ -55,9 +55,12 @@ def quick_keys(monkeypatch: pytest.MonkeyPatch) -> None:
 
 @pytest.fixture(scope="module")
 def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SitlProcess]:
-    # The SITL catches up on a lag of up to 250 ms of simulated time without reading its
-    # socket, so on a loaded machine its 100 ms off-board failsafe trips although our commands
-    # wait in its buffer. These tests are about the console, so the timeout is longer.
+    # Longer than the 100 ms default: the engine answers each ATTITUDE sample at 20 Hz, so a
+    # stall of this test process (console and engine share it; seen: 111 ms between two sent
+    # SET_ACTUATOR_CONTROL_TARGET) or of the SITL (its telemetry, caught up, arrives late)
+    # makes a command late in vehicle time, and a 100 ms failsafe trips on it. These tests are
+    # about the console. (The SITL no longer trips on commands that wait in its
+    # socket: it acts on each at its arrival time.)
     params = tmp_path_factory.mktemp("sitl") / "sitl.parm"
     params.write_text("FS_OFFB_TO_MS 500\n")
     with SitlProcess("udpin:127.0.0.1:0", params_file=params) as proc:
