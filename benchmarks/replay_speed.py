@@ -2,13 +2,15 @@
 """Replay speed: load + step analysis of a one-hour 100 Hz log, memory, and pymavlink's .tlog.
 
 1. Writes a synthetic one-hour flight at 100 Hz through the project's own recorder
-   (``coaxgcs.recorder.Recorder``, its default chunking and zstd): ATTITUDE (attitude and rates
+   (``coaxgcs.recorder.Recorder``, its default chunking, zstd and float precision: the
+   attitude and rates as float32, as MAVLink carries them): ATTITUDE (attitude and rates
    topics), SERVO_OUTPUT_RAW, the session's reference (``/session/reference``) and the
    off-board loop's controller internals (``/offboard/cycle``, every field of its schema),
    with a roll step every 5 s: 1.8 million messages.
 2. Times ``replay.load`` + ``replay.analyze(log, "roll")`` in a fresh process, ``--repeat``
-   times (median reported), and reports that process's peak RSS growth (peak RSS minus RSS
-   after the imports) over the file size.
+   times (median reported, with the process's CPU time on all its threads, which a loaded
+   machine does not inflate as much as the wall time), and reports that process's peak RSS
+   growth (peak RSS minus RSS after the imports) over the file size.
 3. Writes the equivalent ``.tlog`` (ATTITUDE, SERVO_OUTPUT_RAW and the ground's
    SET_ATTITUDE_TARGET as the reference, 8-byte timestamp + frame; MAVLink has no message for
    the controller internals) and times pymavlink reading it as a user would
@@ -170,17 +172,20 @@ def child_load(path: str) -> None:
     from replay.metrics import analyze
 
     base = psutil.Process().memory_info().rss
+    c0 = time.process_time()
     t0 = time.perf_counter()
     log = replay.load(path)
     t1 = time.perf_counter()
     ms = analyze(log, "roll")
     t2 = time.perf_counter()
+    cpu = time.process_time() - c0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
     print(
         json.dumps(
             {
                 "load_s": t1 - t0,
                 "analyze_s": t2 - t1,
+                "cpu_s": cpu,
                 "steps": len(ms),
                 "samples": len(log),
                 "peak_rss_growth_bytes": peak - base,
@@ -252,10 +257,12 @@ def main() -> int:
         for r in runs:
             print(
                 f"  load {r['load_s']:.2f} s + analyze {r['analyze_s']:.2f} s "
-                f"({r['steps']:.0f} steps, {r['samples']:.0f} samples), "
+                f"({r['steps']:.0f} steps, {r['samples']:.0f} samples; CPU {r['cpu_s']:.2f} s "
+                f"on all threads), "
                 f"peak RSS growth {r['peak_rss_growth_bytes'] / 1e6:.0f} MB"
             )
         total = statistics.median(r["load_s"] + r["analyze_s"] for r in runs)
+        cpu = statistics.median(r["cpu_s"] for r in runs)
         rss = statistics.median(r["peak_rss_growth_bytes"] for r in runs)
 
         tlog = Path(tmp) / "sample.tlog"
@@ -271,6 +278,8 @@ def main() -> int:
     per_hour = total / hours
     result = {
         "load_analyze_s_1h": round(per_hour, 3),
+        "load_analyze_cpu_s_1h": round(cpu / hours, 3),
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "peak_rss_over_file_size": round(rss / size, 3),
         "speedup_vs_pymavlink_tlog": round(pm_hour / per_hour, 2),
         "mcap_bytes": size,
