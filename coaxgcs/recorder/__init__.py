@@ -1,5 +1,6 @@
 """The crash-safe MCAP recorder: a writer thread (:mod:`.writer`), MAVLink-to-topic conversion
-(:mod:`.topics`), and reading, summarizing and repairing logs (:mod:`.repair`).
+(:mod:`.topics`), compact JSON floats per topic (:mod:`.compact`, :mod:`.precision`), and
+reading, summarizing and repairing logs (:mod:`.repair`).
 
 Topic names and schemas live in :mod:`replay.schema`, shared with the log loader.
 """

@@ -12,8 +12,14 @@ is written exactly as ``json.dumps`` writes it.
 from __future__ import annotations
 
 from coaxgcs.recorder.compact import CONTROLLER_DIGITS, FloatPrecision
-from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE
-from replay.schema import ATTITUDE, ATTITUDE_TARGET, PARAM_CHANGES, RATES
+from replay.schema import (
+    ATTITUDE,
+    ATTITUDE_TARGET,
+    OFFBOARD_CYCLE,
+    PARAM_CHANGES,
+    RATES,
+    SESSION_REFERENCE,
+)
 
 CLOCKS = frozenset({"vehicle_time_s", "run_time_s"})
 
@@ -29,6 +35,6 @@ TOPIC_PRECISION: dict[str, FloatPrecision] = {
         digits=CONTROLLER_DIGITS,  # the Euler angles, computed from the quaternion
     ),
     PARAM_CHANGES.topic: FloatPrecision(float32=frozenset({"value", "previous_value"})),
-    REFERENCE.topic: FloatPrecision(exact=CLOCKS, digits=CONTROLLER_DIGITS),
+    SESSION_REFERENCE.topic: FloatPrecision(exact=CLOCKS, digits=CONTROLLER_DIGITS),
     OFFBOARD_CYCLE.topic: FloatPrecision(exact=CLOCKS, digits=CONTROLLER_DIGITS),
 }
