@@ -87,7 +87,8 @@ class GrowingColumns:
 
     MIN_CAPACITY = 1 << 16
 
-    def __init__(self) -> None:
+    def __init__(self, expected: int = 0) -> None:
+        self.expected = expected  # rows announced by the file's statistics: the first capacity
         self.n = 0
         self.capacity = 0
         self.cols: dict[str, FloatArray] = {}
@@ -95,7 +96,8 @@ class GrowingColumns:
     def append(self, n: int, names: list[str], arrays: list[FloatArray]) -> None:
         end = self.n + n
         if end > self.capacity:
-            self._grow(max(end, self.capacity + self.capacity // 2, self.MIN_CAPACITY))
+            grown = max(end, self.capacity + self.capacity // 2, self.MIN_CAPACITY)
+            self._grow(grown if self.capacity or end > self.expected else self.expected)
         given = dict(zip(names, arrays, strict=True))
         for name in given:
             if name not in self.cols:
@@ -131,7 +133,12 @@ class ChannelDecoder:
     BATCH_BYTES = 2 << 20
 
     def __init__(
-        self, topic: str, schema_name: str, keep_text: bool, pool: BoundedPool | None = None
+        self,
+        topic: str,
+        schema_name: str,
+        keep_text: bool,
+        pool: BoundedPool | None = None,
+        expected: int = 0,
     ) -> None:
         self.topic_name = topic
         self.schema_name = schema_name
@@ -139,8 +146,8 @@ class ChannelDecoder:
         self.pool = pool
         self.types: dict[str, str] | None = None
         self.learned = False
-        self.times = GrowingColumns()
-        self.columns = GrowingColumns()
+        self.times = GrowingColumns(expected)
+        self.columns = GrowingColumns(expected)
         self.records: list[dict[str, Any]] = []
         self.blocks: deque[Future[Block] | Block] = deque()
         self.pending: list[bytes] = []

@@ -113,8 +113,10 @@ class _Reader:
         skip: set[str],
         text_topics: set[str] | None,
         pool: BoundedPool,
+        expected: dict[int, int],
     ) -> None:
         self.path = path
+        self.expected = expected
         self.topics = topics
         self.skip = skip
         self.text_topics = text_topics
@@ -155,7 +157,11 @@ class _Reader:
         )
         keep_text = self.text_topics is None or topic in self.text_topics
         schema = self.schemas.get(schema_id, "")
-        self.decoders[cid] = ChannelDecoder(topic, schema, keep_text, self.pool) if wanted else None
+        self.decoders[cid] = (
+            ChannelDecoder(topic, schema, keep_text, self.pool, self.expected.get(cid, 0))
+            if wanted
+            else None
+        )
         self.topic_of[cid] = topic
         self.counts.setdefault(topic, 0)
 
@@ -381,6 +387,45 @@ def _walk_file(f: BinaryIO, r: _Reader, size: int, progress: Progress | None) ->
     return truncated
 
 
+_OP_STATISTICS, _OP_SUMMARY_OFFSET = 0x0B, 0x0E
+# Footer record at the end: opcode, length, summary_start, summary_offset_start, crc; magic.
+_FOOTER = struct.Struct("<BQQQI")
+
+
+def _expected_counts(f: BinaryIO, size: int) -> dict[int, int]:
+    """Messages per channel id from the file's Statistics record (found through the footer and
+    the summary offsets), to size the columns once; empty when the file has none (a cut
+    file). Only a hint: the walk counts for itself."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.exceptions import McapError
+    from mcap.records import Statistics
+
+    try:
+        end = size - len(MAGIC) - _FOOTER.size
+        if end <= len(MAGIC):
+            return {}
+        f.seek(end)
+        op, _, _, offsets_start, _ = _FOOTER.unpack(f.read(_FOOTER.size))
+        if op != _OP_FOOTER or not len(MAGIC) < offsets_start < end:
+            return {}
+        f.seek(offsets_start)
+        offsets = f.read(end - offsets_start)
+        for rop, start, _ in _walk_records(offsets):
+            if rop == _OP_SUMMARY_OFFSET and offsets[start] == _OP_STATISTICS:
+                group_start, group_length = struct.unpack_from("<QQ", offsets, start + 1)
+                f.seek(group_start)
+                record = f.read(group_length)
+                if len(record) < 9 or record[0] != _OP_STATISTICS:
+                    return {}
+                stats = Statistics.read(ReadDataStream(io.BytesIO(record[9:])))
+                return {int(k): int(v) for k, v in stats.channel_message_counts.items()}
+        return {}
+    except (McapError, OSError, ValueError, struct.error, EOFError, IndexError):
+        return {}
+    finally:
+        f.seek(len(MAGIC))
+
+
 def read_mcap(
     path: Path | str,
     topics: Iterable[str] | None = None,
@@ -411,6 +456,7 @@ def read_mcap(
             set(skip_topics),
             set(text_topics) if text_topics is not None else None,
             BoundedPool(pool),
+            _expected_counts(f, size),
         )
         truncated = _walk_file(f, r, size, progress)
         content = r.result(truncated)
