@@ -147,11 +147,12 @@ def load_tlog(
     if tgt:
         tt = _rows(tgt, ["time_boot_ms", "body_roll_rate", "body_pitch_rate", "body_yaw_rate"])
         ttime = tt["time_boot_ms"] / 1000.0
-        series["target_rad"] = (ttime, quats(tgt))
+        target = quats(tgt)
+        series["target_rad"] = (ttime, target)
         trates = np.column_stack([tt["body_roll_rate"], tt["body_pitch_rate"], tt["body_yaw_rate"]])
         series["target_rate_rad_s"] = (ttime, trates)
         streams["ATTITUDE_TARGET"] = Stream(
-            "ATTITUDE_TARGET", ttime, {"roll": quats(tgt)[:, 0], "body_roll_rate": trates[:, 0]}
+            "ATTITUDE_TARGET", ttime, {"roll": target[:, 0], "body_roll_rate": trates[:, 0]}
         )
     sent = got["SET_ATTITUDE_TARGET"]
     if sent:
