@@ -61,10 +61,7 @@ class EsoMpcController:
         self.eso = ExtendedStateObserver(model, cfg.sample_time_s, gain, cfg.eso.measured)
         self.mpc = SteadyStateMPC.from_config(model, cfg)
         self.use_disturbance_estimate = use_disturbance_estimate
-        mode = cfg.mpc.initial_state
-        if mode == "auto":
-            mode = "measured" if cfg.eso.measured == "angles_and_rates" else "estimated"
-        self._x_from_measurement = mode == "measured"
+        self._x_from_measurement = cfg.x_t_measured
         self._rates_measured = cfg.eso.measured == "angles_and_rates"
         self._zero_d = np.zeros(3)
         self._u_prev = np.zeros(3)

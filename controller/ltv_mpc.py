@@ -297,10 +297,7 @@ class EsoLtvMpcController:
             cfg.sample_time_s,
             terminal=cfg.ltv_mpc.terminal == "reference_steady_state",
         )
-        mode = cfg.mpc.initial_state
-        self._x_t_measured = mode == "measured" or (
-            mode == "auto" and cfg.eso.measured == "angles_and_rates"
-        )
+        self._x_t_measured = cfg.x_t_measured
         self._u_prev = np.zeros(N_INPUT)
         self._model_prev: DiscreteModel | None = None
 

@@ -266,6 +266,15 @@ class ControllerConfig:
     ltv_mpc: LtvMpcConfig = field(default_factory=LtvMpcConfig)
     smc: SmcConfig = field(default_factory=SmcConfig)
 
+    @property
+    def x_t_measured(self) -> bool:
+        """Whether the MPC starts from the measurement (else the ESO's estimate).
+
+        ``mpc.initial_state`` "auto" takes the measurement when the ESO measures rates.
+        """
+        mode = self.mpc.initial_state
+        return mode == "measured" or (mode == "auto" and self.eso.measured == "angles_and_rates")
+
     def __post_init__(self) -> None:
         _require(
             math.isfinite(self.sample_time_s) and 1e-4 <= self.sample_time_s <= 1.0,
