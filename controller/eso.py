@@ -201,10 +201,11 @@ class ExtendedStateObserver:
 
     @classmethod
     def from_config(
-        cls, model: CoaxialAttitudeModel, cfg: ControllerConfig
+        cls, model: CoaxialAttitudeModel, cfg: ControllerConfig, gain: FloatArray | None = None
     ) -> ExtendedStateObserver:
-        """The observer of ``[eso]`` at ``sample_time_s``, with its gain placed here (slow)."""
-        gain = cls.place_gain(model, cfg.sample_time_s, cfg.eso)
+        """The observer of ``[eso]`` at ``sample_time_s``; ``gain`` None places it here (slow)."""
+        if gain is None:
+            gain = cls.place_gain(model, cfg.sample_time_s, cfg.eso)
         return cls(model, cfg.sample_time_s, gain, cfg.eso.measured)
 
     @staticmethod

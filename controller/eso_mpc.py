@@ -53,12 +53,7 @@ class EsoMpcController:
         self.model = model
         self.cfg = cfg
         self.sample_time_s = cfg.sample_time_s
-        gain = (
-            ExtendedStateObserver.place_gain(model, cfg.sample_time_s, cfg.eso)
-            if eso_gain is None
-            else eso_gain
-        )
-        self.eso = ExtendedStateObserver(model, cfg.sample_time_s, gain, cfg.eso.measured)
+        self.eso = ExtendedStateObserver.from_config(model, cfg, eso_gain)
         self.mpc = SteadyStateMPC.from_config(model, cfg)
         self.use_disturbance_estimate = use_disturbance_estimate
         self._x_from_measurement = cfg.x_t_measured

@@ -284,12 +284,7 @@ class EsoLtvMpcController:
         self.name = name
         self.sample_time_s = cfg.sample_time_s
         self.model = model
-        gain = (
-            eso_gain
-            if eso_gain is not None
-            else ExtendedStateObserver.place_gain(model, cfg.sample_time_s, cfg.eso)
-        )
-        self.eso = ExtendedStateObserver(model, cfg.sample_time_s, gain, cfg.eso.measured)
+        self.eso = ExtendedStateObserver.from_config(model, cfg, eso_gain)
         self.mpc = LtvTrackingMpc(
             model,
             cfg.mpc,
