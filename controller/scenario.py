@@ -164,8 +164,3 @@ class Scenario:
             object.__setattr__(
                 self, "controller", dataclasses.replace(self.controller, sample_time_s=self.dt_s)
             )
-
-    @property
-    def n_steps(self) -> int:
-        """Number of controller samples in ``duration_s``."""
-        return round(self.duration_s / self.dt_s)
