@@ -161,10 +161,10 @@ def hold(
     if t_src.size > 1 and not bool(np.all(np.diff(t_src) >= 0)):
         order = np.argsort(t_src, kind="stable")
         t_src, v_src = t_src[order], v_src[order]
-    ts, vs = t_src, v_src
-    idx = np.searchsorted(ts, t_dst, side="right") - 1
-    out = vs[np.clip(idx, 0, None)].astype(np.float64, copy=True)
-    stale = (idx < 0) | ((t_dst - ts[np.clip(idx, 0, None)]) > max_age_s)
+    idx = np.searchsorted(t_src, t_dst, side="right") - 1
+    latest = np.clip(idx, 0, None)
+    out = v_src[latest].astype(np.float64, copy=True)
+    stale = (idx < 0) | ((t_dst - t_src[latest]) > max_age_s)
     out[stale] = np.nan
     return out
 
