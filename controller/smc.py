@@ -66,9 +66,13 @@ class SlidingModeController:
 
     def sliding_surface(self, x: FloatArray, reference_rad: FloatArray) -> FloatArray:
         """``s = e_dot + lambda e`` (rad/s) at the state ``x``."""
-        e_dot = self.model.f(x, np.zeros(3))[:3]
-        s: FloatArray = e_dot + self.lam * (x[:3] - reference_rad)
-        return s
+        return self._surface(x, reference_rad)[1]
+
+    def _surface(self, x: FloatArray, reference_rad: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(f(x, 0), s)``: the unforced dynamics (step needs their rates too) and ``s``."""
+        f0 = self.model.f(x, np.zeros(3))
+        s: FloatArray = f0[:3] + self.lam * (x[:3] - reference_rad)
+        return f0, s
 
     def step(self, measurement: Measurement, reference_rad: FloatArray) -> ControlOutput:
         """One sample of the control law in the module docstring."""
@@ -80,9 +84,8 @@ class SlidingModeController:
                 ok=False,
                 status="invalid input: measurement or reference not finite",
             )
-        f0 = self.model.f(x, np.zeros(3))
+        f0, s = self._surface(x, ref)
         e_dot, gyro = f0[:3], f0[3:]
-        s = e_dot + self.lam * (x[:3] - ref)
         accel = -self.lam * e_dot - gyro - self.k * np.clip(s / self.phi, -1.0, 1.0)
         u = np.clip(self.model.J * accel, -self.u_max, self.u_max)
         return ControlOutput(u_Nm=u, ok=True, status="solved", x_hat=x)
