@@ -14,9 +14,9 @@ run), so a bad card is refused before anything flies.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from controller.params import InvalidParameter
 
@@ -33,6 +33,14 @@ _AMPLITUDE_KINDS = ("doublet", "3-2-1-1", "chirp")
 def _require(ok: bool, name: str, problem: str) -> None:
     if not ok:
         raise InvalidParameter(name, problem)
+
+
+def require_positive_fields(instance: Any) -> None:
+    """Raise :class:`InvalidParameter` for the first field of the dataclass ``instance`` that is
+    not a finite number > 0 (for settings blocks whose fields are all limits or timeouts)."""
+    for f in fields(instance):
+        value = getattr(instance, f.name)
+        _require(math.isfinite(value) and value > 0, f.name, f"expected > 0, got {value}")
 
 
 def _finite(value: float | None) -> bool:
@@ -142,15 +150,7 @@ class AbortLimits:
     max_link_silence_s: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in (
-            "max_abs_roll_deg",
-            "max_abs_pitch_deg",
-            "max_abs_rate_deg_s",
-            "max_tracking_error_deg",
-            "max_link_silence_s",
-        ):
-            value = getattr(self, name)
-            _require(math.isfinite(value) and value > 0, name, f"expected > 0, got {value}")
+        require_positive_fields(self)
         _require(
             self.max_abs_roll_deg <= 90 and self.max_abs_pitch_deg <= 90,
             "max_abs_roll_deg",

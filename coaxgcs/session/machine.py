@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coaxgcs.session.card import AXES, StepCard
+from coaxgcs.session.card import AXES, StepCard, require_positive_fields
 from coaxgcs.session.events import (
     Arm,
     AttitudeSample,
@@ -48,7 +48,6 @@ from coaxgcs.session.events import (
     VehicleText,
 )
 from coaxgcs.session.timeline import StepSequence
-from controller.params import InvalidParameter
 
 #: Preflight checks that need I/O: the machine asks with RunCheck, the runner answers.
 IO_CHECKS = ("parameters_verified", "gains_uploaded", "disturbance_set")
@@ -91,17 +90,7 @@ class SessionTiming:
     still_rate_deg_s: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in (
-            "check_timeout_s",
-            "io_check_timeout_s",
-            "arm_timeout_s",
-            "mode_timeout_s",
-            "disarm_timeout_s",
-            "still_rate_deg_s",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise InvalidParameter(name, f"expected > 0, got {value}")
+        require_positive_fields(self)
 
 
 def preflight_checks(card: StepCard) -> tuple[str, ...]:
