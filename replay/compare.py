@@ -7,7 +7,7 @@ signs share one axis (1 is the reference, 0 where the step started).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -121,26 +121,6 @@ def table(c: Comparison) -> str:
     else:
         lines.append("parameters that differ: none (or no parameter snapshot in the logs)")
     return "\n".join(lines)
-
-
-def comparison_json(c: Comparison) -> Mapping[str, object]:
-    """The comparison as plain data (for files and tools)."""
-    return {
-        "axis": c.axis,
-        "runs": [
-            {
-                "label": r.label,
-                "path": str(r.log.path),
-                "steps": len(r.metrics),
-                "summary": {
-                    k: {"mean": v.mean, "std": v.std, "count": v.count}
-                    for k, v in r.summary.items()
-                },
-            }
-            for r in c.runs
-        ],
-        "parameter_differences": c.differences,
-    }
 
 
 def write_compare_figure(
