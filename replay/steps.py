@@ -99,9 +99,10 @@ def find_steps(
         )
 
     angle = log.angle_rad[:, i]
-    for k, m in enumerate(starts):
-        # Only a log without references takes its steps from the markers alone.
-        if k in used_markers or m.target_rad is None or n == 0 or np.isfinite(ref).any():
+    # Only a log without references takes its steps from the markers alone.
+    marker_starts = [] if finite.any() else starts
+    for k, m in enumerate(marker_starts):
+        if k in used_markers or m.target_rad is None or n == 0:
             continue
         j = int(np.searchsorted(t, m.t_s, side="left"))
         if j >= n or j == 0:
