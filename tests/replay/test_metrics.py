@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from control import step_info
 
-from replay.flightlog import build
+from replay.flightlog import build, nan3
 from replay.metrics import METRIC_NAMES, StepMetrics, analyze, response_metrics, summarize
+from replay.steps import find_steps
 from tests.replay.helpers import second_order, synthetic_log
 
 DT = 0.01
@@ -144,3 +147,16 @@ def test_pwm_metrics_and_summary() -> None:
     # Repeated identical steps: the spread is only the previous step's tail (far below a sample).
     assert rise.count == 4 and rise.std is not None and rise.std < 1e-6
     assert summary["steady_state_error_rad"].count == 4
+
+
+def test_a_log_without_references_takes_its_steps_from_the_markers() -> None:
+    log = synthetic_log((0.1, -0.1, 0.2))
+    no_ref = dataclasses.replace(log, reference_rad=nan3(len(log)), target_rad=nan3(len(log)))
+    steps = find_steps(no_ref, "roll")
+    assert [s.source for s in steps] == ["marker"] * 3
+    assert [s.start_s for s in steps] == pytest.approx([1.0, 4.0, 7.0], abs=1e-9)
+    assert [s.final_rad for s in steps] == [0.1, -0.1, 0.2]
+    # Each ends at its end marker (0.05 s before the next step), within one 10 ms sample.
+    assert [s.end_s for s in steps] == pytest.approx([3.95, 6.95, 9.95], abs=0.011)
+    # With references the markers only confirm the steps found in them.
+    assert [(s.source, s.marked) for s in find_steps(log, "roll")] == [("reference", True)] * 3
