@@ -39,11 +39,6 @@ def same_value(sent: float, got: float) -> bool:
     return f32(sent) == f32(got)
 
 
-def is_integer_type(param_type: int) -> bool:
-    """Whether MAV_PARAM_TYPE ``param_type`` is an integer type."""
-    return param_type in _INT_FORMATS
-
-
 def decode(wire: float, param_type: int, bytewise: bool) -> float:
     """The parameter's value from PARAM_VALUE.param_value."""
     if not bytewise or param_type not in _INT_FORMATS:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -269,7 +269,3 @@ class ParamTable:
             updates[name] = value
         for name, value in updates.items():
             self.set(name, value)
-
-    def values_of(self, names: Iterable[str]) -> Mapping[str, float]:
-        """The values of ``names``."""
-        return {n: self[n] for n in names}
