@@ -7,10 +7,11 @@ test builds its own engine (link, recorder, card runs) and app.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import re
 import time
-from collections.abc import Callable, Coroutine, Iterator
+from collections.abc import AsyncIterator, Callable, Coroutine, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -92,6 +93,22 @@ async def connected(pilot: Any, app: ConsoleApp) -> None:
     await wait_for(pilot, lambda: app.snapshot.vehicle.attitude_deg is not None, 5.0, "ATTITUDE")
 
 
+@contextlib.asynccontextmanager
+async def console(
+    sitl: SitlProcess, tmp: Path, **kw: Any
+) -> AsyncIterator[tuple[Engine, ConsoleApp, Any]]:
+    """A fresh engine (``make_engine`` options) and its app, connected; the engine is closed on
+    the way out, after the app."""
+    engine = make_engine(sitl, tmp, **kw)
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            yield engine, app, pilot
+    finally:
+        engine.close()
+
+
 def text_of(app: ConsoleApp, selector: str) -> str:
     return str(app.screen.query_one(selector).render())
 
@@ -129,107 +146,89 @@ async def test_console_as_the_cli_runs_it(tmp_path: Path) -> None:
 
 @sync
 async def test_arm_asks_for_confirmation(sitl: SitlProcess, tmp_path: Path) -> None:
-    engine = make_engine(sitl, tmp_path)
-    try:
-        app = ConsoleApp(engine)
-        async with app.run_test(size=SIZE) as pilot:
-            await connected(pilot, app)
-            await pilot.press("A")
-            assert isinstance(app.screen, ConfirmScreen)
-            await pilot.press("n")
-            assert not isinstance(app.screen, ConfirmScreen)
-            await pilot.pause(1.0)
-            assert not app.snapshot.vehicle.armed  # refused: nothing was sent
-            await pilot.press("A", "y")
-            await wait_for(pilot, lambda: app.snapshot.vehicle.armed, 5.0, "armed")
-            # Abort with no card: the safe state; a vehicle reached with --connect may be in
-            # the air, so it is held level rather than disarmed.
-            await pilot.press("ctrl+x")
-            await wait_for(pilot, lambda: app.snapshot.vehicle.mode == "HOLD", 5.0, "HOLD")
-            assert app.snapshot.vehicle.armed
-            await pilot.press("D")
-            await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarmed")
-            kinds = [e.text for e in app.snapshot.events if e.kind == "ack"]
-            assert any("COMPONENT_ARM_DISARM: ACCEPTED" in k for k in kinds)
-    finally:
-        engine.close()
+    async with console(sitl, tmp_path) as (_engine, app, pilot):
+        await pilot.press("A")
+        assert isinstance(app.screen, ConfirmScreen)
+        await pilot.press("n")
+        assert not isinstance(app.screen, ConfirmScreen)
+        await pilot.pause(1.0)
+        assert not app.snapshot.vehicle.armed  # refused: nothing was sent
+        await pilot.press("A", "y")
+        await wait_for(pilot, lambda: app.snapshot.vehicle.armed, 5.0, "armed")
+        # Abort with no card: the safe state; a vehicle reached with --connect may be in
+        # the air, so it is held level rather than disarmed.
+        await pilot.press("ctrl+x")
+        await wait_for(pilot, lambda: app.snapshot.vehicle.mode == "HOLD", 5.0, "HOLD")
+        assert app.snapshot.vehicle.armed
+        await pilot.press("D")
+        await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarmed")
+        kinds = [e.text for e in app.snapshot.events if e.kind == "ack"]
+        assert any("COMPONENT_ARM_DISARM: ACCEPTED" in k for k in kinds)
 
 
 @sync
 async def test_card_runs_to_the_end_with_results_and_figure(
     sitl: SitlProcess, tmp_path: Path
 ) -> None:
-    engine = make_engine(sitl, tmp_path, card_path=None, figures=True)
-    try:
-        app = ConsoleApp(engine)
-        async with app.run_test(size=SIZE) as pilot:
-            await connected(pilot, app)
-            await pilot.press("2")
-            options = app.screen.query_one("#card-list")
-            names = [options.get_option_at_index(i).prompt for i in range(options.option_count)]  # type: ignore[attr-defined]
-            options.highlighted = names.index(CARD.stem)  # type: ignore[attr-defined]
-            await pilot.press("enter")
-            await wait_for(pilot, lambda: app.snapshot.card.name == CARD.stem, 3.0, "the card")
-            assert len(app.snapshot.card.timeline) > 0  # the timeline exists before the start
-            await pilot.press("s")
-            assert isinstance(app.screen, ConfirmScreen)
-            await pilot.press("y")
-            await wait_for(pilot, lambda: app.snapshot.card.phase == "running", 15.0, "running")
-            await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 15.0, "the end")
-            card = app.snapshot.card
-            assert card.outcome == "completed", card.reason
-            assert all(c.ok for c in card.checks)
-            assert [r.label for r in card.steps] == ["roll[0] step", "roll[1] step"]
-            assert card.steps[0].rise_time_s is not None and card.steps[0].rise_time_s < 1.0
-            assert abs(card.steps[0].size_deg - 8.0) < 1e-9
-            assert app.snapshot.controller.sent > 40  # 20 Hz for about 3.5 s
-            await wait_for(pilot, lambda: bool(app.snapshot.card.figure_paths), 30.0, "Figure 9")
-            paths = [Path(p) for p in app.snapshot.card.figure_paths]
-            assert any(p.suffix == ".png" and p.stat().st_size > 10_000 for p in paths)
-            await wait_for(pilot, lambda: "figure" in text_of(app, "#card-info"), 3.0, "draw")
-            assert "COMPLETED" in text_of(app, "#card-info")
-    finally:
-        engine.close()
+    async with console(sitl, tmp_path, card_path=None, figures=True) as (_engine, app, pilot):
+        await pilot.press("2")
+        options = app.screen.query_one("#card-list")
+        names = [options.get_option_at_index(i).prompt for i in range(options.option_count)]  # type: ignore[attr-defined]
+        options.highlighted = names.index(CARD.stem)  # type: ignore[attr-defined]
+        await pilot.press("enter")
+        await wait_for(pilot, lambda: app.snapshot.card.name == CARD.stem, 3.0, "the card")
+        assert len(app.snapshot.card.timeline) > 0  # the timeline exists before the start
+        await pilot.press("s")
+        assert isinstance(app.screen, ConfirmScreen)
+        await pilot.press("y")
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "running", 15.0, "running")
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 15.0, "the end")
+        card = app.snapshot.card
+        assert card.outcome == "completed", card.reason
+        assert all(c.ok for c in card.checks)
+        assert [r.label for r in card.steps] == ["roll[0] step", "roll[1] step"]
+        assert card.steps[0].rise_time_s is not None and card.steps[0].rise_time_s < 1.0
+        assert abs(card.steps[0].size_deg - 8.0) < 1e-9
+        assert app.snapshot.controller.sent > 40  # 20 Hz for about 3.5 s
+        await wait_for(pilot, lambda: bool(app.snapshot.card.figure_paths), 30.0, "Figure 9")
+        paths = [Path(p) for p in app.snapshot.card.figure_paths]
+        assert any(p.suffix == ".png" and p.stat().st_size > 10_000 for p in paths)
+        await wait_for(pilot, lambda: "figure" in text_of(app, "#card-info"), 3.0, "draw")
+        assert "COMPLETED" in text_of(app, "#card-info")
 
 
 @sync
 async def test_failed_preflight_blocks_the_start_and_says_why(
     sitl: SitlProcess, tmp_path: Path
 ) -> None:
-    engine = make_engine(sitl, tmp_path)
-    try:
-        app = ConsoleApp(engine)
-        async with app.run_test(size=SIZE) as pilot:
-            await connected(pilot, app)
-            await asyncio.to_thread(engine.refresh_params().result, 20.0)
-            # The vehicle's torque limit no longer matches the ground station's airframe.
-            await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 3.0}).result, 20.0)
-            assert engine.params.row("AF_TLIM_R").value == 3.0  # type: ignore[union-attr]
-            armed_seen = False
+    async with console(sitl, tmp_path) as (engine, app, pilot):
+        await asyncio.to_thread(engine.refresh_params().result, 20.0)
+        # The vehicle's torque limit no longer matches the ground station's airframe.
+        await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 3.0}).result, 20.0)
+        assert engine.params.row("AF_TLIM_R").value == 3.0  # type: ignore[union-attr]
+        armed_seen = False
 
-            def over() -> bool:
-                nonlocal armed_seen
-                armed_seen = armed_seen or app.snapshot.vehicle.armed
-                return app.snapshot.card.phase == "done"
+        def over() -> bool:
+            nonlocal armed_seen
+            armed_seen = armed_seen or app.snapshot.vehicle.armed
+            return app.snapshot.card.phase == "done"
 
-            await pilot.press("2", "s", "y")
-            await wait_for(pilot, over, 20.0, "the preflight verdict")
-            card = app.snapshot.card
-            assert card.outcome == "preflight_failed"
-            failed = [c for c in card.checks if c.ok is False]
-            assert [c.name for c in failed] == ["parameters_verified"]
-            assert "AF_TLIM_R is 3" in failed[0].detail
-            assert not armed_seen and not app.snapshot.vehicle.armed
-            await wait_for(
-                pilot,
-                lambda: "AF_TLIM_R is 3" in text_of(app, "#card-checks"),
-                3.0,
-                "the reason drawn",
-            )
-            await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 4.0}).result, 20.0)
-            assert engine.params.row("AF_TLIM_R").value == 4.0  # type: ignore[union-attr]
-    finally:
-        engine.close()
+        await pilot.press("2", "s", "y")
+        await wait_for(pilot, over, 20.0, "the preflight verdict")
+        card = app.snapshot.card
+        assert card.outcome == "preflight_failed"
+        failed = [c for c in card.checks if c.ok is False]
+        assert [c.name for c in failed] == ["parameters_verified"]
+        assert "AF_TLIM_R is 3" in failed[0].detail
+        assert not armed_seen and not app.snapshot.vehicle.armed
+        await wait_for(
+            pilot,
+            lambda: "AF_TLIM_R is 3" in text_of(app, "#card-checks"),
+            3.0,
+            "the reason drawn",
+        )
+        await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 4.0}).result, 20.0)
+        assert engine.params.row("AF_TLIM_R").value == 4.0  # type: ignore[union-attr]
 
 
 async def _start_card(pilot: Any, app: ConsoleApp) -> None:
@@ -246,89 +245,71 @@ async def _start_card(pilot: Any, app: ConsoleApp) -> None:
 @sync
 async def test_abort_mid_card(sitl: SitlProcess, tmp_path: Path, where: str) -> None:
     """Ctrl+X from the flight, params and log screens, the help screen and a dialog."""
-    engine = make_engine(sitl, tmp_path)
-    try:
-        app = ConsoleApp(engine)
-        async with app.run_test(size=SIZE) as pilot:
-            await connected(pilot, app)
-            await _start_card(pilot, app)
-            await pilot.press(where)
-            if where == "question_mark":
-                assert isinstance(app.screen, HelpScreen)
-            if where == "A":
-                assert isinstance(app.screen, ConfirmScreen)
-            await pilot.press("ctrl+x")
-            await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
-            card = app.snapshot.card
-            log = [f"{e.unix_s % 100:.2f} {e.kind} {e.text}" for e in app.snapshot.events]
-            assert card.outcome == "aborted", log
-            assert "operator abort" in card.reason, log
-            await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarm")
-            assert app.snapshot.vehicle.mode == "HOLD"
-            assert any(e.kind == "abort" for e in app.snapshot.events)
-    finally:
-        engine.close()
+    async with console(sitl, tmp_path) as (_engine, app, pilot):
+        await _start_card(pilot, app)
+        await pilot.press(where)
+        if where == "question_mark":
+            assert isinstance(app.screen, HelpScreen)
+        if where == "A":
+            assert isinstance(app.screen, ConfirmScreen)
+        await pilot.press("ctrl+x")
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
+        card = app.snapshot.card
+        log = [f"{e.unix_s % 100:.2f} {e.kind} {e.text}" for e in app.snapshot.events]
+        assert card.outcome == "aborted", log
+        assert "operator abort" in card.reason, log
+        await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarm")
+        assert app.snapshot.vehicle.mode == "HOLD"
+        assert any(e.kind == "abort" for e in app.snapshot.events)
 
 
 @sync
 async def test_abort_from_the_card_screen(sitl: SitlProcess, tmp_path: Path) -> None:
-    engine = make_engine(sitl, tmp_path)
-    try:
-        app = ConsoleApp(engine)
-        async with app.run_test(size=SIZE) as pilot:
-            await connected(pilot, app)
-            await _start_card(pilot, app)
-            await pilot.press("ctrl+x")  # still on the card screen
-            await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
-            assert app.snapshot.card.outcome == "aborted"
-            await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarm")
-    finally:
-        engine.close()
+    async with console(sitl, tmp_path) as (_engine, app, pilot):
+        await _start_card(pilot, app)
+        await pilot.press("ctrl+x")  # still on the card screen
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
+        assert app.snapshot.card.outcome == "aborted"
+        await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarm")
 
 
 @sync
 async def test_edit_and_upload_a_parameter(sitl: SitlProcess, tmp_path: Path) -> None:
-    engine = make_engine(sitl, tmp_path)
-    try:
-        app = ConsoleApp(engine)
-        async with app.run_test(size=SIZE) as pilot:
-            await connected(pilot, app)
-            await pilot.press("3", "r")
-            await wait_for(pilot, lambda: len(app.snapshot.params.rows) > 100, 20.0, "table")
-            await pilot.press("slash", *"ARM_LEVEL", "enter")
-            screen = app.screen
-            assert isinstance(screen, ParamsScreen)
-            await wait_for(pilot, lambda: screen.table.row_count == 1, 3.0, "the filter")
-            await pilot.press("e")
-            assert isinstance(app.screen, PromptScreen)
-            box = app.screen.query_one("#answer")
-            box.value = "500"  # type: ignore[attr-defined]
-            await pilot.press("enter")
-            assert isinstance(app.screen, PromptScreen)  # refused: the dialog stays
-            assert "out of range [0.5, 90]" in text_of(app, "#error")
-            box.value = "7.5"  # type: ignore[attr-defined]
-            await pilot.press("enter")
-            assert isinstance(app.screen, ParamsScreen)
-            assert screen.staged == {"ARM_LEVEL_DEG": 7.5}
-            await pilot.press("u")
+    async with console(sitl, tmp_path) as (engine, app, pilot):
+        await pilot.press("3", "r")
+        await wait_for(pilot, lambda: len(app.snapshot.params.rows) > 100, 20.0, "table")
+        await pilot.press("slash", *"ARM_LEVEL", "enter")
+        screen = app.screen
+        assert isinstance(screen, ParamsScreen)
+        await wait_for(pilot, lambda: screen.table.row_count == 1, 3.0, "the filter")
+        await pilot.press("e")
+        assert isinstance(app.screen, PromptScreen)
+        box = app.screen.query_one("#answer")
+        box.value = "500"  # type: ignore[attr-defined]
+        await pilot.press("enter")
+        assert isinstance(app.screen, PromptScreen)  # refused: the dialog stays
+        assert "out of range [0.5, 90]" in text_of(app, "#error")
+        box.value = "7.5"  # type: ignore[attr-defined]
+        await pilot.press("enter")
+        assert isinstance(app.screen, ParamsScreen)
+        assert screen.staged == {"ARM_LEVEL_DEG": 7.5}
+        await pilot.press("u")
 
-            def verified() -> bool:
-                return any(r.name == "ARM_LEVEL_DEG" and r.ok for r in app.snapshot.params.results)
+        def verified() -> bool:
+            return any(r.name == "ARM_LEVEL_DEG" and r.ok for r in app.snapshot.params.results)
 
-            await wait_for(pilot, verified, 10.0, "the upload result")
-            assert "read back 7.5: verified" in text_of(app, "#param-results")
-            assert engine.link is not None
-            value = await asyncio.to_thread(engine.link.read_param, "ARM_LEVEL_DEG", 5.0)
-            assert value.value == 7.5  # what the vehicle holds now
-            # A value refused here is never sent; the result says why.
-            engine.upload_params({"ARM_LEVEL_DEG": 5.0, "DIST_MODE": 9.0}).result(15.0)
-            results = {r.name: r for r in engine.snapshot().params.results}
-            assert results["ARM_LEVEL_DEG"].ok
-            assert not results["DIST_MODE"].ok and "out of range" in results["DIST_MODE"].reason
-            value = await asyncio.to_thread(engine.link.read_param, "DIST_MODE", 5.0)
-            assert value.value == 0.0
-    finally:
-        engine.close()
+        await wait_for(pilot, verified, 10.0, "the upload result")
+        assert "read back 7.5: verified" in text_of(app, "#param-results")
+        assert engine.link is not None
+        value = await asyncio.to_thread(engine.link.read_param, "ARM_LEVEL_DEG", 5.0)
+        assert value.value == 7.5  # what the vehicle holds now
+        # A value refused here is never sent; the result says why.
+        engine.upload_params({"ARM_LEVEL_DEG": 5.0, "DIST_MODE": 9.0}).result(15.0)
+        results = {r.name: r for r in engine.snapshot().params.results}
+        assert results["ARM_LEVEL_DEG"].ok
+        assert not results["DIST_MODE"].ok and "out of range" in results["DIST_MODE"].reason
+        value = await asyncio.to_thread(engine.link.read_param, "DIST_MODE", 5.0)
+        assert value.value == 0.0
 
 
 @sync
@@ -373,22 +354,16 @@ async def test_250hz_telemetry_recorded_without_drops(sitl: SitlProcess, tmp_pat
 
 @sync
 async def test_link_lost_and_restored(sitl: SitlProcess, tmp_path: Path) -> None:
-    engine = make_engine(sitl, tmp_path, link_timeout_s=2.0)
-    try:
-        app = ConsoleApp(engine)
-        async with app.run_test(size=SIZE) as pilot:
-            await connected(pilot, app)
-            sitl.kill()
-            await wait_for(pilot, lambda: app.snapshot.link.state == "lost", 5.0, "link lost")
-            banner = app.screen.query_one("#link-banner")
-            await wait_for(pilot, lambda: banner.has_class("lost"), 2.0, "the lost banner")
-            assert "LINK LOST" in str(banner.render())
-            sitl.start()
-            await wait_for(pilot, lambda: app.snapshot.link.state == "up", 20.0, "link back")
-            await wait_for(pilot, lambda: banner.has_class("back"), 2.0, "the back banner")
-            assert "LINK BACK" in str(banner.render())
-            assert app.snapshot.link.outages == 1
-            kinds = [e.kind for e in app.snapshot.events]
-            assert "link_lost" in kinds and "link_regained" in kinds
-    finally:
-        engine.close()
+    async with console(sitl, tmp_path, link_timeout_s=2.0) as (_engine, app, pilot):
+        sitl.kill()
+        await wait_for(pilot, lambda: app.snapshot.link.state == "lost", 5.0, "link lost")
+        banner = app.screen.query_one("#link-banner")
+        await wait_for(pilot, lambda: banner.has_class("lost"), 2.0, "the lost banner")
+        assert "LINK LOST" in str(banner.render())
+        sitl.start()
+        await wait_for(pilot, lambda: app.snapshot.link.state == "up", 20.0, "link back")
+        await wait_for(pilot, lambda: banner.has_class("back"), 2.0, "the back banner")
+        assert "LINK BACK" in str(banner.render())
+        assert app.snapshot.link.outages == 1
+        kinds = [e.kind for e in app.snapshot.events]
+        assert "link_lost" in kinds and "link_regained" in kinds
