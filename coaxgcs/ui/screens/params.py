@@ -14,7 +14,7 @@ from coaxgcs.params.parmfile import format_value
 from coaxgcs.ui.params_model import problem
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.screens.dialogs import PromptScreen
-from coaxgcs.ui.state import ParamResult, ParamRow, ParamsView, Snapshot
+from coaxgcs.ui.state import ParamRow, ParamsView, Snapshot
 
 
 def _range(r: ParamRow) -> str:
@@ -177,8 +177,3 @@ class ParamsScreen(ConsoleScreen):
     def action_diff(self) -> None:
         """Show the differences against a .parm file."""
         self._ask_path("Diff the vehicle against file:", "diff_params")
-
-
-def result_line(r: ParamResult) -> str:
-    """One result as plain text (for notifications)."""
-    return f"{r.name}: {'verified' if r.ok else r.reason}"
