@@ -18,13 +18,13 @@ PARAM_VALUE echo equals what the ground station sent.
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 from coaxgcs.errors import ConfigError
+from coaxgcs.params.encoding import f32
 from coaxgcs.sitl.config import SitlSetup
 from coaxgcs.sitl.disturbance import MODES
 
@@ -43,12 +43,6 @@ ESO_TUNINGS = ("poles", "bandwidth", "gain")
 ESO_MEASURED = ("angles", "angles_and_rates")
 SS_SETS = ("linearized", "exact")
 INITIAL_STATES = ("auto", "measured", "estimated")
-
-
-def f32(value: float) -> float:
-    """``value`` rounded to the nearest float32, as MAVLink will carry it."""
-    result: float = struct.unpack("<f", struct.pack("<f", value))[0]
-    return result
 
 
 @dataclass(frozen=True)

@@ -162,6 +162,15 @@ def test_a_params_file_with_an_inconsistent_pwm_mapping_is_refused(
         Vehicle(setup, params_file=store)
 
 
+def test_a_params_file_value_beyond_float32_is_refused_naming_it(
+    setup: Any, tmp_path: Path
+) -> None:
+    store = tmp_path / "v.params"
+    store.write_text("PWM_MAX 1e40\n")  # rounds to inf on the float32 wire
+    with pytest.raises(ConfigError, match=r"PWM_MAX=inf is not a finite number"):
+        Vehicle(setup, params_file=store)
+
+
 def test_controller_internals_follow_the_documented_layout(setup: Any) -> None:
     from coaxgcs.sitl.telemetry import CTRL_ARRAY_LAYOUT
 
