@@ -70,7 +70,6 @@ def fly(
     """Connect, run the card, return its result (the log is closed when this returns)."""
     from coaxgcs.link.protocol import DEFAULT_INTERVALS_HZ, LinkConfig
     from coaxgcs.recorder.writer import Recorder
-    from coaxgcs.session import checks
     from coaxgcs.session.offboard import OffboardLoop, offboard_controller
     from replay.schema import META_CARD, META_CONTROLLER_CONFIG
 
@@ -110,14 +109,7 @@ def fly(
                 )
                 loop.reset()
                 period = loop.period_s
-            control_period = period
-            check_fns = {
-                "parameters_verified": lambda: checks.verify_parameters(
-                    link, setup.airframe, card, control_period
-                ),
-                "disturbance_set": lambda: checks.set_disturbance(link, card.disturbance),
-                "gains_uploaded": lambda: _upload_gains(link, setup),
-            }
+            check_fns = io_checks(link, card, setup.airframe, setup.controller, period)
             session = Session(card, setup.timing)
             runner = FlightRunner(
                 link, session, setup.airframe, loop=loop, recorder=recorder,
@@ -131,12 +123,29 @@ def fly(
             recorder.close()
 
 
-def _upload_gains(link: LinkRunner, setup: FlightSetup) -> tuple[bool, str]:
-    """On-board: the controller's gains, uploaded, verified and switched to in one step."""
+def io_checks(
+    link: LinkRunner,
+    card: StepCard,
+    airframe: Airframe,
+    controller: ControllerConfig,
+    period_s: float,
+) -> dict[str, Callable[[], tuple[bool, str]]]:
+    """The preflight checks that need I/O, by :class:`~coaxgcs.session.events.RunCheck` name,
+    for a :class:`FlightRunner`: the vehicle's parameters against ``airframe`` and the control
+    period ``period_s``, the card's disturbance set, and (on-board) the controller's gains
+    uploaded, verified and switched to in one step."""
     from coaxgcs.params.gains import upload_gains
+    from coaxgcs.session import checks
 
-    report = upload_gains(link, setup.controller, setup.airframe)
-    return bool(report.ok), str(report.summary())
+    def gains() -> tuple[bool, str]:
+        report = upload_gains(link, controller, airframe)
+        return bool(report.ok), str(report.summary())
+
+    return {
+        "parameters_verified": lambda: checks.verify_parameters(link, airframe, card, period_s),
+        "disturbance_set": lambda: checks.set_disturbance(link, card.disturbance),
+        "gains_uploaded": gains,
+    }
 
 
 def card_metadata(card: StepCard, card_path: Path | str) -> dict[str, str]:

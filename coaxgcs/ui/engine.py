@@ -317,6 +317,9 @@ class Engine:
         log_path = self.options.log_dir / f"{card.name}-{stamp}.mcap"
         self.telemetry.external_reference = card.mode == "offboard"
         from coaxgcs.config import load_airframe, load_controller
+        from coaxgcs.session.flight import io_checks
+
+        airframe, controller = load_airframe(), load_controller()
 
         self.run = CardRun(
             link,
@@ -324,9 +327,9 @@ class Engine:
             self.card_path,
             log_path=log_path,
             make_loop=self._make_loop,
-            airframe=load_airframe(),
-            controller_config=load_controller(),
-            checks=self._checks(link, card),
+            airframe=airframe,
+            controller_config=controller,
+            checks=io_checks(link, card, airframe, controller, controller.sample_time_s),
             on_mark=self._on_mark,
             on_reference=self.telemetry.add_reference,
             on_done=self._card_done,
@@ -350,27 +353,6 @@ class Engine:
             telemetry_period_s=1.0 / card.telemetry_rate_hz,
             clock=time.monotonic,
         )
-
-    def _checks(
-        self, link: LinkRunner, card: StepCard
-    ) -> dict[str, Callable[[], tuple[bool, str]]]:
-        from coaxgcs.config import load_airframe, load_controller
-        from coaxgcs.params.gains import upload_gains
-        from coaxgcs.session.checks import set_disturbance, verify_parameters
-
-        airframe = load_airframe()
-        controller = load_controller()
-        period = controller.sample_time_s
-
-        def gains() -> tuple[bool, str]:
-            report = upload_gains(link, controller, airframe)
-            return report.ok, report.summary()
-
-        return {
-            "parameters_verified": lambda: verify_parameters(link, airframe, card, period),
-            "gains_uploaded": gains,
-            "disturbance_set": lambda: set_disturbance(link, card.disturbance),
-        }
 
     def recorder_drops(self) -> int:
         """Records dropped so far by the console log and every card log."""
