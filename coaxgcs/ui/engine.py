@@ -47,6 +47,7 @@ from coaxgcs.ui.state import (
     Snapshot,
 )
 from coaxgcs.ui.telemetry import TelemetryStore
+from controller.params import Airframe, ControllerConfig
 
 log = logging.getLogger("coaxgcs.ui")
 
@@ -326,7 +327,7 @@ class Engine:
             card,
             self.card_path,
             log_path=log_path,
-            make_loop=self._make_loop,
+            make_loop=lambda c: self._make_loop(c, airframe, controller),
             airframe=airframe,
             controller_config=controller,
             checks=io_checks(link, card, airframe, controller, controller.sample_time_s),
@@ -339,14 +340,15 @@ class Engine:
         self.run.start()
         self.event("card", f"card {card.name!r} started; log {log_path}")
 
-    def _make_loop(self, card: StepCard) -> ObservedLoop | None:
+    @staticmethod
+    def _make_loop(
+        card: StepCard, airframe: Airframe, config: ControllerConfig
+    ) -> ObservedLoop | None:
         if card.mode != "offboard":
             return None
-        from coaxgcs.config import load_airframe, load_controller
         from coaxgcs.session.offboard import offboard_controller
 
-        airframe = load_airframe()
-        controller = offboard_controller(airframe, load_controller())
+        controller = offboard_controller(airframe, config)
         return ObservedLoop(
             controller,
             airframe,
