@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Literal
 
 from coaxgcs.errors import ConfigError
+from coaxgcs.params import parmfile
 from coaxgcs.params.encoding import f32
 from coaxgcs.sitl.config import SitlSetup
 from coaxgcs.sitl.disturbance import MODES
@@ -237,29 +238,13 @@ class ParamTable:
         tmp.replace(path)
 
     def load(self, path: Path) -> None:
-        """Set the values stored in ``path``; refuse the whole file on any bad line."""
-        try:
-            text = path.read_text()
-        except FileNotFoundError:
+        """Set the values stored in ``path``; refuse the whole file on any bad line or value."""
+        if not path.exists():
             return  # first run: the file is created on the first accepted PARAM_SET
-        except OSError as exc:
-            raise ConfigError(path, None, f"cannot read: {exc.strerror}") from None
-        updates: dict[str, float] = {}
-        for lineno, raw in enumerate(text.splitlines(), start=1):
-            line = raw.split("#", 1)[0].strip()
-            if not line:
-                continue
-            parts = line.replace(",", " ").split()
-            if len(parts) != 2:
-                raise ConfigError(path, f"line {lineno}", "expected 'NAME VALUE'")
-            name, text_value = parts
-            try:
-                value = float(text_value)
-            except ValueError:
-                raise ConfigError(path, name, f"expected a number, got {text_value!r}") from None
+        updates = parmfile.load(path)
+        for name, value in updates.items():
             problem = self.problem(name, value)
             if problem is not None:
                 raise ConfigError(path, name, problem)
-            updates[name] = value
         for name, value in updates.items():
             self.set(name, value)
