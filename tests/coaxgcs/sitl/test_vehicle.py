@@ -171,6 +171,13 @@ def test_a_params_file_value_beyond_float32_is_refused_naming_it(
         Vehicle(setup, params_file=store)
 
 
+def test_a_params_file_naming_a_parameter_twice_is_refused(setup: Any, tmp_path: Path) -> None:
+    store = tmp_path / "v.params"
+    store.write_text("PWM_MAX 1900\nPWM_MAX 1950\n")
+    with pytest.raises(ConfigError, match="PWM_MAX appears twice"):
+        Vehicle(setup, params_file=store)
+
+
 def test_controller_internals_follow_the_documented_layout(setup: Any) -> None:
     from coaxgcs.sitl.telemetry import CTRL_ARRAY_LAYOUT
 
