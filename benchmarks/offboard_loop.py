@@ -35,6 +35,7 @@ from coaxgcs.recorder.repair import read_messages
 from coaxgcs.session.card import StepCard
 from coaxgcs.session.flight import FlightSetup, fly
 from coaxgcs.sitl.launcher import SitlProcess
+from replay.schema import OFFBOARD_CYCLE
 
 RATES_HZ = (100.0, 250.0)
 RUN_S = 8.0
@@ -69,7 +70,7 @@ def measure(rate_hz: float, tmp: Path) -> dict[str, float]:
     parm.write_text("FS_OFFB_TO_MS 300\n")
     with SitlProcess("udpin:127.0.0.1:0", speedup=1.0, params_file=parm) as sitl:
         result = fly(sitl.gcs_link, setup)
-    cycles = [rec for _, _, rec in read_messages(log, "/offboard/cycle")]
+    cycles = [rec for _, _, rec in read_messages(log, OFFBOARD_CYCLE.topic)]
     run = [c for c in cycles if c["run_time_s"] >= card.settle_s]
     lat = np.array([c["latency_s"] for c in run]) * 1e3
     vt = np.array([c["vehicle_time_s"] for c in run])

@@ -60,12 +60,14 @@ def write_card(path: Path, seconds: float) -> Path:
 def cycle_latencies(log: Path) -> tuple[np.ndarray, np.ndarray]:
     """(loop latency, end-to-end latency) in ms of every control cycle in ``log``."""
     from coaxgcs.recorder.repair import read_messages
+    from replay.schema import ATTITUDE, OFFBOARD_CYCLE
 
     rows = [
-        (t / 1e9, r["vehicle_time_s"], r) for _topic, t, r in read_messages(log, "/offboard/cycle")
+        (t / 1e9, r["vehicle_time_s"], r)
+        for _topic, t, r in read_messages(log, OFFBOARD_CYCLE.topic)
     ]
     att = np.array(
-        [(t / 1e9, r["vehicle_time_s"]) for _topic, t, r in read_messages(log, "/vehicle/attitude")]
+        [(t / 1e9, r["vehicle_time_s"]) for _topic, t, r in read_messages(log, ATTITUDE.topic)]
     )
     loop = np.array([r["latency_s"] * 1e3 for *_x, r in rows])
     if len(att) == 0 or not rows:
