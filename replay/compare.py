@@ -67,13 +67,22 @@ def parameter_differences(logs: Sequence[FlightLog]) -> dict[str, list[str | Non
     return diffs
 
 
-def compare(logs: Sequence[FlightLog], axis: str = "roll") -> Comparison:
-    """Analyse ``axis`` in every log and collect what differs."""
+def compare(
+    logs: Sequence[FlightLog],
+    axis: str = "roll",
+    metrics: Sequence[list[StepMetrics]] | None = None,
+) -> Comparison:
+    """Analyse ``axis`` in every log and collect what differs.
+
+    ``metrics``, one list per log, reuses an analysis already made (``analyze(log, axis)``).
+    """
     if len(logs) < 2:
         raise ValueError(f"a comparison needs two or more logs, got {len(logs)}")
+    if metrics is not None and len(metrics) != len(logs):
+        raise ValueError(f"expected metrics for {len(logs)} logs, got {len(metrics)}")
     runs = []
-    for label, log in zip(_labels(logs), logs, strict=True):
-        ms = analyze(log, axis)
+    for k, (label, log) in enumerate(zip(_labels(logs), logs, strict=True)):
+        ms = list(metrics[k]) if metrics is not None else analyze(log, axis)
         runs.append(Run(label, log, ms, summarize(ms)))
     return Comparison(axis, runs, parameter_differences(logs))
 

@@ -151,7 +151,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.compare:
         from replay import compare
 
-        comp = compare.compare(loaded, args.axis)
+        comp = compare.compare(loaded, args.axis, [ms for _path, ms in results])
         if not args.json:
             info(compare.table(comp))
         paths = compare.write_compare_figure(comp, args.out, args.format)

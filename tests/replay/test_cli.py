@@ -99,3 +99,18 @@ def test_errors_are_one_line(tmp_path: Path) -> None:
     assert res.stderr.strip() == f"coaxgcs replay: error: {tmp_path / 'missing.mcap'}: no such file"
     res = _cli(tmp_path / "missing.mcap", "--compare")
     assert res.returncode == 1 and "--compare needs two or more logs" in res.stderr
+
+
+def test_compare_reuses_an_analysis_and_checks_its_length(two_runs: tuple[Path, Path]) -> None:
+    from replay import compare, load
+    from replay.metrics import analyze
+
+    logs = [load(p) for p in two_runs]
+    fresh = compare.compare(logs, "roll")
+    given = [analyze(lg, "roll") for lg in logs]
+    reused = compare.compare(logs, "roll", given)
+    assert [r.metrics for r in reused.runs] == given
+    assert [len(r.metrics) for r in reused.runs] == [len(r.metrics) for r in fresh.runs]
+    assert len(given[0]) > 0
+    with pytest.raises(ValueError, match="expected metrics for 2 logs"):
+        compare.compare(logs, "roll", given[:1])
