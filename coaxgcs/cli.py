@@ -28,6 +28,9 @@ COMMANDS: dict[str, str] = {
     "log": "coaxgcs.commands.log",
     "replay": "coaxgcs.commands.replay",
     "sim": "coaxgcs.commands.sim",
+    "campaign": "coaxgcs.commands.campaign",
+    "sysid": "coaxgcs.commands.sysid",
+    "init": "coaxgcs.commands.init",
 }
 
 #: What ``coaxgcs`` with no sub-command runs (the TUI once it exists).
