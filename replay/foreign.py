@@ -4,9 +4,9 @@ logs (``.ulg``) through pyulog.
 
 Files are opened by explicit reader class (:class:`pymavlink.mavutil.mavlogfile`,
 :class:`pymavlink.DFReader.DFReader_binary`), never through ``mavutil.mavlink_connection``,
-which runs a path containing ``/bin/`` as a program. pymavlink is imported here only (replay
-does not import coaxgcs), with the environment coaxgcs/link/codec.py sets, so that whichever
-module imports it first, the process gets MAVLink 2 and the common dialect.
+which runs a path containing ``/bin/`` as a program. pymavlink comes from :mod:`replay.mavlink`,
+the set-up the ground station's codec shares, so that whichever module imports it first, the
+process gets MAVLink 2 and the common dialect.
 
 What each format gives (columns it lacks stay NaN):
 
@@ -26,11 +26,6 @@ The servo outputs of the three axes are ``pwm_channels`` (1-based), (1, 2, 3) un
 from __future__ import annotations
 
 import math
-import os
-
-os.environ["MAVLINK20"] = "1"
-os.environ["MAVLINK_DIALECT"] = "common"
-
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -102,7 +97,7 @@ def load_tlog(
     progress: Progress | None = None,
 ) -> FlightLog:
     """A MAVLink telemetry log (8-byte timestamp + frame records) into a :class:`FlightLog`."""
-    from pymavlink import mavutil
+    from replay.mavlink import mavutil
 
     p = Path(path)
     try:
@@ -184,7 +179,7 @@ def load_dataflash(
     progress: Progress | None = None,
 ) -> FlightLog:
     """An ArduPilot DataFlash log (``.bin``) into a :class:`FlightLog` (degrees -> radians)."""
-    from pymavlink import DFReader
+    from replay.mavlink import DFReader
 
     p = Path(path)
     try:

@@ -1,21 +1,17 @@
-"""The one place that imports pymavlink.
+"""The ground station's one door to pymavlink.
 
 pymavlink chooses MAVLink 1 or 2 and the dialect from the environment at its first import, and
-receiving a MAVLink 2 frame otherwise flips process-global state; so the environment is fixed
-here, before the import, and every other module takes ``mavlink`` and ``mavutil`` from here.
+receiving a MAVLink 2 frame otherwise flips process-global state; :mod:`replay.mavlink` fixes
+that environment before importing it (one set-up shared with the foreign-log readers), and every
+ground-station module takes ``mavlink`` and ``mavutil`` from here.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 
-os.environ["MAVLINK20"] = "1"
-os.environ["MAVLINK_DIALECT"] = "common"
-
-from pymavlink import mavutil
-from pymavlink.dialects.v20 import common as mavlink
+from replay.mavlink import mavlink, mavutil
 
 __all__ = ["euler_from_quaternion", "mavlink", "mavutil", "quaternion_from_euler"]
 

@@ -1,0 +1,21 @@
+"""pymavlink, imported once with its process-wide set-up: MAVLink 2 and the common dialect.
+
+pymavlink chooses MAVLink 1 or 2 and the dialect from the environment at its first import, and
+receiving a MAVLink 2 frame otherwise flips process-global state. Every module that needs
+pymavlink takes it from here, so whichever is imported first the process gets the same
+pymavlink: the ground station through :mod:`coaxgcs.link.codec` (coaxgcs may import replay,
+replay may not import coaxgcs), the foreign-log readers through :mod:`replay.foreign`. The
+layering contracts in ``pyproject.toml`` allow no other importer.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["MAVLINK20"] = "1"
+os.environ["MAVLINK_DIALECT"] = "common"
+
+from pymavlink import DFReader, mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+__all__ = ["DFReader", "mavlink", "mavutil"]
