@@ -18,12 +18,11 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
+# Axis, AXES and SegmentKind live with the timeline (it imports this module for types only).
+from coaxgcs.session.timeline import AXES, Axis, SegmentKind, StepSequence
 from controller.params import InvalidParameter
 
-SegmentKind = Literal["hold", "step", "ramp", "doublet", "3-2-1-1", "chirp"]
 Mode = Literal["offboard", "onboard"]
-Axis = Literal["roll", "pitch", "yaw"]
-AXES: tuple[Axis, Axis, Axis] = ("roll", "pitch", "yaw")
 
 #: Segment kinds that need a new level (``angle_*``) and those that need an ``amplitude_*``.
 _LEVEL_KINDS = ("step", "ramp")
@@ -260,9 +259,6 @@ class StepCard:
         return segs
 
     def _check_timeline(self) -> None:
-        # Imported here: timeline builds on this module's types.
-        from coaxgcs.session.timeline import StepSequence
-
         seq = StepSequence(self)
         nyquist = self.reference_rate_hz / 2
         for axis in AXES:

@@ -10,15 +10,18 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:
-    from coaxgcs.session.card import Axis, Segment, SegmentKind, StepCard
+if TYPE_CHECKING:  # card imports this module; types only, so no import cycle
+    from coaxgcs.session.card import Segment, StepCard
 
 FloatArray = NDArray[np.float64]
+SegmentKind = Literal["hold", "step", "ramp", "doublet", "3-2-1-1", "chirp"]
+Axis = Literal["roll", "pitch", "yaw"]
+AXES: tuple[Axis, Axis, Axis] = ("roll", "pitch", "yaw")
 
 
 @dataclass(frozen=True)
@@ -100,8 +103,6 @@ class StepSequence:
     """The reference timeline of a :class:`StepCard`."""
 
     def __init__(self, card: StepCard) -> None:
-        from coaxgcs.session.card import AXES
-
         self.settle_end_s = float(card.settle_s)
         self._pieces: list[list[_Piece]] = []
         self._starts: list[list[float]] = []
@@ -153,8 +154,6 @@ class StepSequence:
 
     def peak_abs_reference_rad(self) -> dict[str, float]:
         """Per axis, the largest |reference| the card asks for."""
-        from coaxgcs.session.card import AXES
-
         return {
             axis: max((p.peak_abs() for p in pieces), default=0.0)
             for axis, pieces in zip(AXES, self._pieces, strict=True)
