@@ -55,15 +55,24 @@ def print_result(result: object) -> None:
         sys.stderr.write("\n")
     for name, ok, detail in result.checks:
         print(f"preflight {name}: {'ok' if ok else 'FAILED'} ({detail})")
-    if result.steps:
+    if result.outcome == "preflight_failed":
+        print("steps: none flown (preflight failed, nothing was armed)")
+    elif result.steps:
         print(format_steps(result.steps))
     if result.counters:
         print("off-board loop: " + ", ".join(f"{k} {v}" for k, v in result.counters.items()))
+    if result.safe_state:
+        print(f"safe state: {result.safe_state}")
     print(f"{result.outcome}: {result.reason}")
 
 
+#: Exit code when the vehicle did not confirm its safe state (HOLD, disarmed): go and look.
+EXIT_SAFE_STATE_UNKNOWN = 3
+
+
 def run(args: argparse.Namespace) -> int:
-    """Load and validate everything, fly, print the results; non-zero on abort."""
+    """Load and validate everything, fly, print the results; non-zero on abort (1), or 3 when
+    the vehicle never confirmed its safe state."""
     from coaxgcs.session.flight import fly, load_setup, raise_on_abort
 
     setup = load_setup(
@@ -78,5 +87,8 @@ def run(args: argparse.Namespace) -> int:
     print_result(result)
     if args.log is not None:
         print(f"log: {args.log}")
+    if not result.safe_confirmed:
+        print(f"error: {result.safe_state}", file=sys.stderr)
+        return EXIT_SAFE_STATE_UNKNOWN
     raise_on_abort(result)
     return 0

@@ -12,8 +12,9 @@ Safety rules it enforces:
 - any abort limit, a link silence longer than the card allows, the vehicle leaving the card's
   mode or disarming by itself, and an operator abort all end the run into the vehicle's safe
   state (the on-board level ``hold`` mode, then disarm unless the card says
-  ``on_abort = "hold"``), with the
-  reason logged;
+  ``on_abort = "hold"``), with the reason logged; the safing commands are re-sent until the
+  vehicle's own reports confirm them or ``safing_give_up_s`` passes (:mod:`.safing`), and the
+  end says which;
 - off-board control cycles are asked only for fresh samples, and never after an abort.
 """
 
@@ -32,7 +33,6 @@ from coaxgcs.session.events import (
     CheckResult,
     CommandResult,
     ControlCycle,
-    Disarm,
     Finished,
     LinkReport,
     Mark,
@@ -47,6 +47,7 @@ from coaxgcs.session.events import (
     VehicleReport,
     VehicleText,
 )
+from coaxgcs.session.safing import Safing, SafingConfig
 from coaxgcs.session.timeline import StepSequence
 
 #: Preflight checks that need I/O: the machine asks with RunCheck, the runner answers.
@@ -85,7 +86,10 @@ class SessionTiming:
     arm_timeout_s: float = 3.0
     #: Off-board: from armed until the vehicle reports the off-board mode.
     mode_timeout_s: float = 1.5
-    disarm_timeout_s: float = 3.0
+    #: Safing: how long HOLD and DISARM are re-sent, unconfirmed, before giving up (the
+    #: vehicle's state is then reported unknown), and how often they go out again.
+    safing_give_up_s: float = 30.0
+    safing_resend_s: float = 0.25
     #: Preflight "vehicle still": largest |rate| on the ground.
     still_rate_deg_s: float = 10.0
 
@@ -132,7 +136,8 @@ class Session:
         self._next_ref_s = 0.0
         self._marks_done_s = -math.inf
         self._safing_outcome: Outcome = "aborted"
-        self._safing_disarm = True
+        #: The safing commands and their confirmation (None until safing begins).
+        self.safing: Safing | None = None
 
     # ----------------------------------------------------------------------------------------
     # Public API
@@ -458,35 +463,32 @@ class Session:
 
     def _begin_safing(self, now: float, outcome: Outcome, *, disarm: bool) -> list[SessionAction]:
         self._safing_outcome = outcome
-        self._safing_disarm = disarm
         self._enter(Phase.SAFING, now)
-        out: list[SessionAction] = [SetMode("hold")]
-        if not disarm:
-            return out + self._finish(now, outcome, self.reason or "card complete")
-        # Always wait for the disarm's ACK or a disarmed heartbeat: the last heartbeat may
-        # predate an arm confirmed by ACK.
-        out.append(Disarm())
-        return out
+        cfg = SafingConfig(self.timing.safing_resend_s, self.timing.safing_give_up_s)
+        self.safing = Safing(disarm=disarm, config=cfg)
+        # Re-sent until the vehicle itself confirms them: a command sent into an outage is lost.
+        return self.safing.start(now)
 
     def _safing(self, event: SessionEvent) -> list[SessionAction]:
+        assert self.safing is not None
         now = event.now_s
+        out = self.safing.handle(event)
+        if not self.safing.done:
+            return out
         reason = self.reason or "card complete"
-        disarm_ack = isinstance(event, CommandResult) and event.command == "disarm"
-        if (isinstance(event, VehicleReport) and not event.armed) or (
-            disarm_ack and isinstance(event, CommandResult) and event.accepted
-        ):
+        summary = self.safing.summary
+        if self.safing.confirmed:
+            kind = "disarmed" if self.safing.disarm else "hold_confirmed"
             return [
-                Mark(now, "disarmed", "vehicle disarmed"),
+                *out,
+                Mark(now, kind, summary),
                 *self._finish(now, self._safing_outcome, reason),
             ]
-        if now - self._phase_started_s > self.timing.disarm_timeout_s:
-            note = f"the vehicle did not confirm disarm within {self.timing.disarm_timeout_s:g} s"
-            detail = f"{reason}; {note}" if self.reason else note
-            return [
-                Mark(now, "disarm_unconfirmed", note, severity=SEVERITY_WARNING),
-                *self._finish(now, "aborted", detail),
-            ]
-        return []
+        return [
+            *out,
+            Mark(now, "safe_state_unconfirmed", summary, severity=SEVERITY_CRITICAL),
+            *self._finish(now, "aborted", f"{reason}; {summary}"),
+        ]
 
     def _finish(self, now: float, outcome: Outcome, reason: str) -> list[SessionAction]:
         self.outcome = outcome

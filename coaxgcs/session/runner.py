@@ -105,6 +105,10 @@ class FlightResult:
     checks: list[tuple[str, bool, str]]
     steps: list[StepResult] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
+    #: What the vehicle confirmed of its safe state ("" when nothing was armed).
+    safe_state: str = ""
+    #: The vehicle confirmed HOLD (and disarm, when asked) from its own reports.
+    safe_confirmed: bool = True
 
 
 def mark_record(mark: Mark, vehicle_time_s: float | None) -> dict[str, Any]:
@@ -407,6 +411,8 @@ class FlightRunner:
             checks=list(s.check_results),
             steps=step_results(s, np.array(self._samples).reshape(-1, 4)),
             counters=counters,
+            safe_state=s.safing.summary if s.safing is not None else "",
+            safe_confirmed=s.safing is None or s.safing.confirmed,
         )
 
 

@@ -44,6 +44,7 @@ class FakeVehicle:
     failing_check: str | None = None
     connected: bool = True
     silent_from_s: float = math.inf  # no ATTITUDE and no link reports from then on
+    silent_until_s: float = math.inf  # ... until then (the link comes back)
     kick_at_s: float = math.inf  # a roll-rate kick (rad/s) at that time
     kick_rad_s: float = 0.0
     failsafe_at_s: float = math.inf  # leaves off-board mode on its own at that time
@@ -65,7 +66,7 @@ class FakeVehicle:
 
     def apply(self, action: SessionAction, now: float) -> list[SessionEvent]:
         self.log.append((now, action))
-        if now >= self.silent_from_s:  # the link is gone both ways
+        if self.silent(now):  # the link is gone both ways
             return []
         if isinstance(action, RunCheck):
             ok = action.name != self.failing_check
@@ -88,6 +89,9 @@ class FakeVehicle:
             self.last_offboard_s = now
         return []
 
+    def silent(self, now: float) -> bool:
+        return self.silent_from_s <= now < self.silent_until_s
+
     def step(self, now: float, dt: float) -> list[SessionEvent]:
         if self.armed:
             wn = 2 * math.pi * self.natural_hz
@@ -102,7 +106,7 @@ class FakeVehicle:
                 self.target = 0.0
         self.vehicle_time_s += dt
         out: list[SessionEvent] = []
-        silent = now >= self.silent_from_s
+        silent = self.silent(now)
         if now >= self._next_sample_s and not silent:
             self._next_sample_s += 1.0 / self.rate_hz
             angles = np.array([self.roll + self.tilt_rad, 0.0, 0.0])

@@ -196,8 +196,8 @@ def _card(**changes: Any) -> StepCard:
 
 def _setup(card: StepCard, log: Path) -> FlightSetup:
     s = load_setup(SHORT, log_path=log, sitl=True)
-    # A vehicle that cannot answer (link cut, killed) is waited for 1 s instead of 3 s.
-    timing = SessionTiming(disarm_timeout_s=1.0)
+    # A vehicle that cannot answer (link cut, killed) is waited for 1 s instead of 30 s.
+    timing = SessionTiming(safing_give_up_s=1.0)
     return FlightSetup(card, SHORT, s.airframe, s.controller, log, None, True, timing)
 
 
@@ -232,6 +232,9 @@ def test_link_loss_mid_card_aborts_in_time_and_the_vehicle_falls_back_itself(
                          on_status=on_status)  # fmt: skip
             assert cut.is_set()
             assert result.outcome == "aborted" and "link lost" in result.reason, result.reason
+            # Said truthfully: nothing was heard from the vehicle after the abort.
+            assert not result.safe_confirmed
+            assert result.safe_state == "vehicle state unknown: link still down after 1.0 s"
             # The abort came after the card's 0.3 s silence and within one telemetry period
             # (10 ms) plus one runner tick (5 ms) more -- the bound the fake-clock test pins
             # exactly -- plus 50 ms for the scheduler of this shared 2-core machine, where

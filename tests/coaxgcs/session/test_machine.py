@@ -11,6 +11,7 @@ from coaxgcs.config import CONFIG_DIR, from_mapping
 from coaxgcs.session.card import StepCard, load_card
 from coaxgcs.session.events import (
     Arm,
+    CommandResult,
     ControlCycle,
     Disarm,
     Mark,
@@ -19,7 +20,7 @@ from coaxgcs.session.events import (
     SendAttitudeTarget,
     SetMode,
 )
-from coaxgcs.session.machine import Phase, Session
+from coaxgcs.session.machine import Phase, Session, SessionTiming
 from tests.coaxgcs.session.fake_vehicle import FakeVehicle, Run, drive
 
 SHORT = CONFIG_DIR / "cards" / "short-roll-step.toml"
@@ -190,13 +191,56 @@ def test_tracking_error_aborts() -> None:
 def test_link_loss_aborts_within_silence_plus_one_period() -> None:
     vehicle = FakeVehicle(silent_from_s=2.0)
     card = _card()
-    run = drive(Session(card), vehicle)
+    run = drive(Session(card, SessionTiming(safing_give_up_s=2.0)), vehicle)
     t_abort = _abort_checks(run, vehicle, "link lost: no telemetry")
     last_sample = 2.0 - 1.0 / vehicle.rate_hz
     assert t_abort - last_sample <= card.limits.max_link_silence_s + 1.0 / vehicle.rate_hz
     assert t_abort - last_sample > card.limits.max_link_silence_s
-    # The vehicle cannot answer: the session still ends, saying so.
-    assert "did not confirm disarm" in (run.finished.reason if run.finished else "")
+    # The vehicle cannot answer: the session still ends, saying truthfully what is known.
+    assert run.finished is not None
+    assert "vehicle state unknown: link still down after 2.0 s" in run.finished.reason
+    # HOLD and DISARM went out again and again into the outage (every 0.25 s), then stopped.
+    disarms = [t for t, _ in run.of(Disarm)]
+    assert len(disarms) == pytest.approx(2.0 / 0.25, abs=1) and disarms[-1] - t_abort < 2.0
+
+
+@pytest.mark.parametrize("outage_s", [1.0, 2.0])
+def test_safing_is_resent_through_an_outage_until_the_vehicle_confirms(outage_s: float) -> None:
+    # The link goes both ways at 2 s and comes back: the HOLD and DISARM sent into the outage
+    # are lost; the ones re-sent after it are confirmed by the vehicle itself.
+    vehicle = FakeVehicle(silent_from_s=2.0, silent_until_s=2.0 + outage_s)
+    session = Session(_card())
+    run = drive(session, vehicle)
+    assert run.finished is not None and run.finished.outcome == "aborted"
+    assert "link lost" in run.finished.reason
+    assert not vehicle.armed and vehicle.mode == "hold"
+    assert session.safing is not None and session.safing.confirmed
+    done = _marks(run, "disarmed")[0]
+    assert done.text.startswith("vehicle confirmed HOLD + disarmed at +")
+    after = session.safing.confirmed_after_s
+    silence = _card().limits.max_link_silence_s  # the abort comes after it, the regain later
+    assert after is not None and outage_s - silence < after <= outage_s - silence + 0.25 + 0.01
+    # Only what the vehicle heard counts: commands went out during the outage too.
+    sent = [t for t, _ in run.of(Disarm)]
+    assert sum(2.0 <= t < 2.0 + outage_s for t in sent) >= 2
+
+
+def test_safing_refused_disarm_is_reported_not_taken_for_safe() -> None:
+    class NoDisarm(FakeVehicle):
+        def apply(self, action, now):  # type: ignore[no-untyped-def]
+            if isinstance(action, Disarm):
+                return [CommandResult(now, "disarm", False, "MAV_RESULT_DENIED")]
+            return super().apply(action, now)
+
+    vehicle = NoDisarm()
+    session = Session(_card(), SessionTiming(safing_give_up_s=1.0))
+    run = drive(session, vehicle, abort_at_s=1.8)
+    assert run.finished is not None and run.finished.outcome == "aborted"
+    assert session.safing is not None and not session.safing.confirmed
+    assert "did not confirm disarm within 1.0 s (disarm refused: MAV_RESULT_DENIED)" in (
+        run.finished.reason
+    )
+    assert vehicle.armed and vehicle.mode == "hold"
 
 
 def test_link_report_disconnected_aborts() -> None:
