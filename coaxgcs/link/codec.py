@@ -4,16 +4,105 @@ pymavlink chooses MAVLink 1 or 2 and the dialect from the environment at its fir
 receiving a MAVLink 2 frame otherwise flips process-global state; :mod:`replay.mavlink` fixes
 that environment before importing it (one set-up shared with the foreign-log readers), and every
 ground-station module takes ``mavlink`` and ``mavutil`` from here.
+
+The ground station decodes with ArduPilot's dialect, ``ardupilotmega``, a superset of common:
+with common alone ArduPilot's own messages (AHRS, AHRS2, MEMINFO, SIMSTATE, WIND,
+EKF_STATUS_REPORT, ...) arrive as unknown frames without their sender or sequence number.
+The frame header (:func:`frame_header`) is read from the bytes, so a frame that still does not
+decode keeps its system, component and sequence. The autopilots' mode tables (ArduPilot's per
+vehicle type, PX4's main/sub mode encoding) are pymavlink's, read through here as well.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any, NamedTuple
 
-from replay.mavlink import mavlink, mavutil
+from replay.mavlink import mavutil
 
-__all__ = ["euler_from_quaternion", "mavlink", "mavutil", "quaternion_from_euler"]
+# Process-wide, as pymavlink's dialect is: every connection opened after this (mavutil builds
+# its parser from mavutil.mavlink) decodes ArduPilot's messages too. Idempotent.
+mavutil.set_dialect("ardupilotmega")
+mavlink: Any = mavutil.mavlink
+
+__all__ = [
+    "FrameHeader",
+    "ardupilot_mode_name",
+    "ardupilot_mode_number",
+    "euler_from_quaternion",
+    "frame_header",
+    "mavlink",
+    "mavutil",
+    "message_header",
+    "px4_mode_name",
+    "px4_mode_setting",
+    "quaternion_from_euler",
+]
+
+_V2_MARKER, _V1_MARKER = 0xFD, 0xFE
+
+
+class FrameHeader(NamedTuple):
+    """What a MAVLink frame's header says: sender, 8-bit sequence number, message id."""
+
+    system: int
+    component: int
+    seq: int
+    msg_id: int
+
+
+def frame_header(frame: bytes | bytearray) -> FrameHeader | None:
+    """The header of one whole MAVLink 1 or 2 frame (None: not the start of a frame).
+
+    MAVLink 2: ``FD len incompat compat seq sys comp msgid[3]``; MAVLink 1:
+    ``FE len seq sys comp msgid``.
+    """
+    if len(frame) >= 10 and frame[0] == _V2_MARKER:
+        msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
+        return FrameHeader(frame[5], frame[6], frame[4], msg_id)
+    if len(frame) >= 6 and frame[0] == _V1_MARKER:
+        return FrameHeader(frame[3], frame[4], frame[2], frame[5])
+    return None
+
+
+def message_header(msg: Any) -> FrameHeader | None:
+    """The header of the frame a received message came in, decoded or not.
+
+    A message of the dialect and an unknown one (pymavlink's ``UNKNOWN_<id>``, whose own
+    sender and sequence read 0) both keep their whole frame; a BAD_DATA frame is None: its CRC
+    or signature failed, so its header cannot be trusted either.
+    """
+    buf = msg.get_msgbuf()
+    if msg.get_type() == "BAD_DATA" or not buf:
+        return None
+    return frame_header(bytes(buf))
+
+
+def ardupilot_mode_name(custom_mode: int, mav_type: int) -> str | None:
+    """ArduPilot's name of HEARTBEAT ``custom_mode`` for a vehicle type (None: not in its table)."""
+    table = mavutil.mode_mapping_bynumber(mav_type)
+    name = table.get(custom_mode) if table else None
+    return str(name) if name is not None else None
+
+
+def ardupilot_mode_number(name: str, mav_type: int) -> int | None:
+    """The ``custom_mode`` of an ArduPilot mode name for a vehicle type (None: no such mode)."""
+    table = mavutil.mode_mapping_byname(mav_type)
+    number = table.get(name.upper()) if table else None
+    return int(number) if number is not None else None
+
+
+def px4_mode_name(custom_mode: int) -> str | None:
+    """PX4's name of HEARTBEAT ``custom_mode`` (main mode in bits 16-23, sub mode in 24-31)."""
+    name = str(mavutil.interpret_px4_mode(0, custom_mode))
+    return None if name == "UNKNOWN" else name
+
+
+def px4_mode_setting(name: str) -> tuple[int, int, int] | None:
+    """``(base_mode, main_mode, sub_mode)`` for MAV_CMD_DO_SET_MODE to a PX4 mode name."""
+    entry = mavutil.px4_map.get(name.upper())
+    return None if entry is None else (int(entry[0]), int(entry[1]), int(entry[2]))
 
 
 def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> list[float]:

@@ -20,7 +20,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from coaxgcs.link.codec import mavlink
+from coaxgcs.link.codec import mavlink, message_header
 from coaxgcs.link.events import (
     IntervalRequestResult,
     LinkEvent,
@@ -123,7 +123,10 @@ class LinkProtocol:
     def receive(self, msg: Any, now: float) -> list[LinkEvent]:
         """One decoded message from the link."""
         events: list[LinkEvent] = []
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        # Sender and sequence from the frame's own header: also right for a frame outside the
+        # dialect, whose decoded sender and sequence read 0 (it still counts as received).
+        header = message_header(msg)
+        src = header[:2] if header else (msg.get_srcSystem(), msg.get_srcComponent())
         name = msg.get_type()
         if name == "HEARTBEAT" and self._is_our_vehicle_heartbeat(msg, src):
             events.extend(self._on_vehicle_heartbeat(msg, src, now))
@@ -131,7 +134,7 @@ class LinkProtocol:
             if name == "TIMESYNC":
                 self._on_timesync(msg, now)  # a router or companion may answer for the vehicle
             return events
-        self.sequence.observe(src[0], src[1], msg.get_seq())
+        self.sequence.observe(src[0], src[1], header.seq if header else msg.get_seq())
         self.rates.count(name, now, len(msg.get_msgbuf()))
         if name == "COMMAND_ACK":
             events.extend(self._on_command_ack(msg, now))
