@@ -2,7 +2,8 @@
 """Set-up and entry point for a fresh clone: needs only Python 3.11+.
 
     python3 dev.py demo    # the Figure 9 flight test against the built-in SITL
-    python3 dev.py test    # ruff, mypy and the whole test suite
+    python3 dev.py test    # ruff, mypy, the import contracts and the whole test suite (CI)
+    python3 dev.py test --fast   # the same without the end-to-end tests (-m "not e2e")
     python3 dev.py bench   # every benchmark under benchmarks/
     python3 dev.py run ARGS...   # any coaxgcs command inside the project's environment
 
@@ -75,11 +76,17 @@ def main(argv: list[str]) -> int:
     what, rest = argv[0], argv[1:]
     if what == "test":
         ensure_env("test")
+        pytest_args = list(rest)
+        if "--fast" in pytest_args:
+            # The fast lane: no test that opens a socket or starts a process (the SITL, a venv).
+            pytest_args.remove("--fast")
+            pytest_args = ["-m", "not e2e", *pytest_args]
         for step in (
             [str(BIN / "ruff"), "check", "."],
             [str(BIN / "ruff"), "format", "--check", "."],
             [str(BIN / "mypy")],
-            [str(PY), "-m", "pytest", *rest],
+            [str(BIN / "lint-imports"), "--no-cache"],
+            [str(PY), "-m", "pytest", *pytest_args],
         ):
             code = _run(step)
             if code != 0:

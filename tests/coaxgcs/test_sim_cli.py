@@ -84,6 +84,7 @@ def test_bad_scenario_is_one_line_on_stderr(capsys: pytest.CaptureFixture[str]) 
     assert len(lines) == 1 and "disturbance.units" in lines[0] and str(bad) in lines[0]
 
 
+@pytest.mark.e2e  # starts a process
 def test_console_script_json_stdout_only(tmp_path: Path) -> None:
     text = (CONFIG_DIR / "scenarios" / "paper-initial-state.toml").read_text()
     path = tmp_path / "init.toml"

@@ -10,11 +10,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from mcap.writer import Writer
 
 from replay.mcap_reader import read_mcap
 
 
+@pytest.mark.e2e  # starts a process
 def test_replay_imports_neither_coaxgcs_nor_textual() -> None:
     code = (
         "import sys, importlib, pkgutil, replay\n"

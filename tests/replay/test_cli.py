@@ -50,6 +50,7 @@ def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return a, b
 
 
+@pytest.mark.e2e  # starts a process
 def test_json_is_the_only_thing_on_stdout(two_runs: tuple[Path, Path], tmp_path: Path) -> None:
     a, b = two_runs
     rrd = tmp_path / "rec.rrd"
@@ -81,6 +82,7 @@ def test_json_is_the_only_thing_on_stdout(two_runs: tuple[Path, Path], tmp_path:
     assert "rec_run_b.rrd" in res.stderr
 
 
+@pytest.mark.e2e  # starts a process
 def test_table_and_comparison_on_the_terminal(two_runs: tuple[Path, Path], tmp_path: Path) -> None:
     res = _cli(*two_runs, "--compare", "--format", "png", "--out", tmp_path)
     assert res.returncode == 0, res.stderr
@@ -93,6 +95,7 @@ def test_table_and_comparison_on_the_terminal(two_runs: tuple[Path, Path], tmp_p
     assert not (tmp_path / "run_a_figure9_roll.pdf").exists()
 
 
+@pytest.mark.e2e  # starts a process
 def test_errors_are_one_line(tmp_path: Path) -> None:
     res = _cli(tmp_path / "missing.mcap")
     assert res.returncode == 1

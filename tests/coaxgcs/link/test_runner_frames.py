@@ -27,6 +27,7 @@ def _heartbeat(mav: mavlink.MAVLink, mav_type: int, autopilot: int) -> bytes:
     return buf
 
 
+@pytest.mark.e2e  # a real UDP socket
 def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent(tmp_path: Path) -> None:
     port = free_udp_port()
     recorder = Recorder(tmp_path / "frames.mcap")

@@ -150,6 +150,7 @@ def test_step_marks_are_ordered_end_before_next_start() -> None:
     assert seq.marks_between(1.0, 2.0) == marks[1:3]  # (t0, t1]
 
 
+@pytest.mark.e2e  # starts a process
 def test_card_show_prints_timeline_and_draws(tmp_path: Path) -> None:
     png = tmp_path / "card.png"
     out = subprocess.run(

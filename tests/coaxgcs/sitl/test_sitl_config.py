@@ -45,6 +45,7 @@ def test_bad_config_is_refused_naming_the_key(tmp_path: Path, text: str, key: st
         assert "missing.toml" in str(err.value)
 
 
+@pytest.mark.e2e  # starts a process
 def test_cli_refuses_a_bad_config_before_starting(tmp_path: Path) -> None:
     path = tmp_path / "sitl.toml"
     path.write_text("[failsafe]\noffboard_timeout_ms = 1\n")

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from coaxgcs.link.codec import mavlink
 from coaxgcs.params.client import DownloadDone, ParamValue, SetDone
@@ -92,6 +93,7 @@ def test_param_model_refuses_before_sending_and_keeps_read_backs() -> None:
     assert model.view().generation > 0
 
 
+@pytest.mark.e2e  # starts a process
 def test_the_engine_runs_without_textual() -> None:
     code = (
         "import sys; import coaxgcs.ui.engine, coaxgcs.ui.remote; "
