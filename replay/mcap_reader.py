@@ -26,6 +26,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from replay import mcap_scan
 from replay.errors import LogReadError
 from replay.mcap_decode import BoundedPool, ChannelDecoder, Topic
 
@@ -35,8 +36,6 @@ _OP_MESSAGE_INDEX, _OP_METADATA, _OP_DATA_END = 7, 0x0C, 0x0F
 _REC_HEAD = struct.Struct("<BQ")
 # Message record body: channel_id u16, sequence u32, log_time u64, publish_time u64, data.
 _MSG_HEAD = struct.Struct("<HIQQ")
-# Chunk record body: start, end, uncompressed size, uncompressed crc, compression length.
-_CHUNK_HEAD = struct.Struct("<QQQII")
 _HEADER_BLANK = np.frombuffer(b"\n" + b" " * 30, dtype=np.uint8)
 _BLANKS = np.tile(_HEADER_BLANK, 4096)  # enough for any chunk the recorder writes; else tiled
 BATCH_CHUNKS = 64
@@ -60,38 +59,44 @@ class McapContent:
 class _Decompressor:
     """One zstd context for the whole file (making one per chunk costs more than the chunk)."""
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.zstd: Any = None
+    def __init__(self) -> None:
+        self.one = mcap_scan.Decompressor()
 
-    def __call__(self, compression: str, data: bytes | memoryview, size: int) -> Any:
-        if compression == "":
-            return data
-        if compression == "zstd":
-            if self.zstd is None:
+    def many(self, chunks: list[_Chunk]) -> list[bytes | str]:
+        """Each chunk's checked records, or why it cannot be trusted (CRC, decompression);
+        zstd chunks in one C call on up to two threads when none is corrupt."""
+        if len(chunks) > 1 and all(c.head.compression == "zstd" for c in chunks):
+            if self.one.zstd is None:
                 import zstandard
 
-                self.zstd = zstandard.ZstdDecompressor()
-            return bytes(self.zstd.decompress(data, max_output_size=size))
-        if compression == "lz4":
-            import lz4.frame  # type: ignore[import-untyped]
+                self.one.zstd = zstandard.ZstdDecompressor()
+            sizes = struct.pack(f"={len(chunks)}Q", *(c.head.uncompressed_size for c in chunks))
+            try:
+                out = self.one.zstd.multi_decompress_to_buffer(
+                    [c.data for c in chunks], decompressed_sizes=sizes, threads=2
+                )
+            except Exception:  # zstandard.ZstdError: one of them is corrupt; find which
+                pass
+            else:
+                return [_checked(c, out[i]) for i, c in enumerate(chunks)]
+        results: list[bytes | str] = []
+        for c in chunks:
+            try:
+                results.append(
+                    _checked(c, self.one(c.head.compression, c.data, c.head.uncompressed_size))
+                )
+            except mcap_scan.ChunkError as exc:
+                results.append(str(exc))
+        return results
 
-            return bytes(lz4.frame.decompress(data))
-        raise LogReadError(self.path, f"unsupported chunk compression {compression!r}")
 
-    def many(self, chunks: list[tuple[str, memoryview, int]]) -> list[Any]:
-        """Decompress several chunks; zstd ones in one C call on up to two threads."""
-        if len(chunks) > 1 and all(c == "zstd" for c, _, _ in chunks):
-            if self.zstd is None:
-                import zstandard
-
-                self.zstd = zstandard.ZstdDecompressor()
-            sizes = struct.pack(f"={len(chunks)}Q", *(n for _, _, n in chunks))
-            out = self.zstd.multi_decompress_to_buffer(
-                [d for _, d, _ in chunks], decompressed_sizes=sizes, threads=2
-            )
-            return [out[i] for i in range(len(out))]
-        return [self(c, d, n) for c, d, n in chunks]
+def _checked(c: _Chunk, records: Any) -> Any:
+    """``records`` if they are what the chunk's header promised, else why not."""
+    try:
+        mcap_scan.check_records(c.head, records)
+    except mcap_scan.ChunkError as exc:
+        return str(exc)
+    return records
 
 
 @dataclass
@@ -101,6 +106,13 @@ class _Chunk:
     body: memoryview
     channels: list[int]
     entries: list[np.ndarray]  # (n, 2) uint64 per channel
+    offset: int  # of the Chunk record in the file
+    head: mcap_scan.ChunkHead
+
+    @property
+    def data(self) -> memoryview:
+        """The compressed records."""
+        return self.body[self.head.records_at : self.head.records_at + self.head.records_length]
 
 
 class _Reader:
@@ -121,7 +133,7 @@ class _Reader:
         self.skip = skip
         self.text_topics = text_topics
         self.pool = pool
-        self.decompress = _Decompressor(path)
+        self.decompress = _Decompressor()
         self.schemas: dict[int, str] = {}
         self.decoders: dict[int, ChannelDecoder | None] = {}
         self.topic_of: dict[int, str] = {}
@@ -130,6 +142,7 @@ class _Reader:
         self.counts: dict[str, int] = {}
         self.pending: list[_Chunk] = []
         self.batches = 0
+        self.corrupt: list[tuple[_Chunk, str]] = []
 
     # ---------------------------------------------------------------- records
 
@@ -185,8 +198,28 @@ class _Reader:
                 self.flush()
             return
         self.flush()
-        (buf,) = self.decompress.many([_chunk_data(c.body)])
+        (buf,) = self.decompress.many([c])
+        if isinstance(buf, str):
+            self.bad_chunk(c, buf)
+            return
         self.walk_chunk(bytes(buf))
+
+    def bad_chunk(self, c: _Chunk, problem: str) -> None:
+        """Note a corrupt chunk (its warning is written at the end, when every channel that
+        its indexes name is known)."""
+        self.corrupt.append((c, problem))
+
+    def warn_bad_chunk(self, c: _Chunk, problem: str) -> None:
+        """Warn about a corrupt chunk: where, why, and the messages its indexes say it held."""
+        held: dict[str, int] = {}
+        for cid, e in zip(c.channels, c.entries, strict=True):
+            name = self.topic_of.get(cid, f"channel {cid}")
+            held[name] = held.get(name, 0) + int(e.shape[0])
+        what = ", ".join(f"{t} {n}" for t, n in sorted(held.items())) or "an unknown number"
+        self.warnings.append(
+            f"{self.path}: corrupt chunk at byte {c.offset} ({problem}): skipped its "
+            f"{sum(held.values())} messages ({what})"
+        )
 
     def flush(self) -> None:
         """Cut the queued chunks' messages apart (as one buffer) and hand them to decoders."""
@@ -196,7 +229,18 @@ class _Reader:
         self.batches += 1
         if self.batches % TRIM_EVERY_BATCHES == 0:
             _trim_heap()
-        bufs = self.decompress.many([_chunk_data(c.body) for c in chunks])
+        results = self.decompress.many(chunks)
+        good: list[_Chunk] = []
+        bufs: list[Any] = []
+        for c, res in zip(chunks, results, strict=True):
+            if isinstance(res, str):
+                self.bad_chunk(c, res)
+            else:
+                good.append(c)
+                bufs.append(res)
+        chunks = good
+        if not chunks:
+            return
         sizes = np.array([len(memoryview(b)) for b in bufs], dtype=np.int64)
         bases = np.concatenate(([0], np.cumsum(sizes)[:-1]))
         counts = [e.shape[0] for c in chunks for e in c.entries]
@@ -207,7 +251,7 @@ class _Reader:
         )
         offs = entries[:, 1].astype(np.int64) + bases[chunk_of]
         order = np.argsort(offs, kind="stable")
-        parts = _split_messages(b"".join(bufs), offs[order])
+        parts = _split_messages(b"".join(bufs), offs[order], ids[order], entries[order, 0])
         if parts is not None:
             self.assign(parts, ids[order], entries[order, 0])
             return
@@ -217,7 +261,9 @@ class _Reader:
             ent = np.concatenate(c.entries)
             order_c = np.argsort(ent[:, 1], kind="stable")
             data = bytes(buf)
-            parts_c = _split_messages(data, ent[order_c, 1].astype(np.int64))
+            parts_c = _split_messages(
+                data, ent[order_c, 1].astype(np.int64), ids_c[order_c], ent[order_c, 0]
+            )
             if parts_c is None:
                 self.walk_chunk(data)
             else:
@@ -232,7 +278,7 @@ class _Reader:
     def walk_chunk(self, buf: bytes) -> None:
         per: dict[int, tuple[list[int], list[bytes]]] = {}
         order: list[int] = []
-        for op, start, end in _walk_records(buf):
+        for op, start, end in mcap_scan.walk_records(buf):
             if op == _OP_MESSAGE:
                 cid, _, log_time, _ = _MSG_HEAD.unpack_from(buf, start)
                 if cid not in per:
@@ -248,44 +294,31 @@ class _Reader:
 
     def result(self, truncated: bool) -> McapContent:
         self.flush()
+        for c, problem in self.corrupt:
+            self.warn_bad_chunk(c, problem)
         topics = {d.topic_name: d.topic() for d in self.decoders.values() if d is not None}
         return McapContent(topics, self.metadata, self.warnings, truncated, dict(self.counts))
 
 
-def _chunk_data(body: memoryview) -> tuple[str, memoryview, int]:
-    """Compression, compressed records and uncompressed size of a Chunk record's body."""
-    _, _, size, _, clen = _CHUNK_HEAD.unpack_from(body, 0)
-    pos = _CHUNK_HEAD.size
-    compression = bytes(body[pos : pos + clen]).decode()
-    pos += clen
-    (dlen,) = struct.unpack_from("<Q", body, pos)
-    pos += 8
-    return compression, body[pos : pos + dlen], size
-
-
-def _walk_records(buf: bytes) -> Iterable[tuple[int, int, int]]:
-    """``(opcode, body_start, body_end)`` of each complete record in ``buf``."""
-    off, size = 0, len(buf)
-    while off + 9 <= size:
-        op, length = _REC_HEAD.unpack_from(buf, off)
-        end = off + 9 + length
-        if end > size:
-            return
-        yield op, off + 9, end
-        off = end
-
-
-def _split_messages(buf: bytes, offs: np.ndarray) -> list[bytes] | None:
-    """The data of every message record in ``buf`` (records at ``offs``, sorted), or None when
-    ``buf`` holds other records too."""
+def _split_messages(
+    buf: bytes, offs: np.ndarray, ids: np.ndarray, times: np.ndarray
+) -> list[bytes] | None:
+    """The data of every message record in ``buf`` (records at ``offs``, sorted, with the
+    channel ``ids`` and log ``times`` their indexes give), or None when ``buf`` holds other
+    records too or the records disagree with their indexes (indexes are outside the chunk's
+    CRC: the records' own headers are then read instead)."""
     u8 = np.frombuffer(buf, dtype=np.uint8)
-    if offs.size == 0 or offs[-1] + 31 > u8.size:
+    if offs.size == 0 or offs[0] < 0 or offs[-1] + 31 > u8.size:
         return None
     lengths = u8[offs[:, None] + 1 + np.arange(8)].copy().view("<u8").ravel().astype(np.int64)
     ends = offs + 9 + lengths
     if offs[0] != 0 or ends[-1] != len(buf) or not np.array_equal(offs[1:], ends[:-1]):
         return None
     if not (u8[offs] == _OP_MESSAGE).all():
+        return None
+    head_ids = u8[offs[:, None] + 9 + np.arange(2)].copy().view("<u2").ravel()
+    head_times = u8[offs[:, None] + 15 + np.arange(8)].copy().view("<u8").ravel()
+    if not (np.array_equal(head_ids, ids) and np.array_equal(head_times, times)):
         return None
     work = u8.copy()
     n = offs.size * 31
@@ -294,7 +327,6 @@ def _split_messages(buf: bytes, offs: np.ndarray) -> list[bytes] | None:
     return work.tobytes().split(b"\n")[1:]
 
 
-BLOCK_BYTES = 8 << 20
 #: Freed heap pages go back to the system every this many batches (see :func:`_trim_heap`).
 TRIM_EVERY_BATCHES = 16
 
@@ -321,36 +353,13 @@ def _trim_heap() -> None:
         _MALLOC_TRIM(0)
 
 
-def _records(f: BinaryIO, size: int) -> Iterable[tuple[int, memoryview, int]]:
-    """``(opcode, body, end position)`` of each complete top-level record after the magic,
-    reading the file in large blocks; stops at the first incomplete record."""
-    f.seek(len(MAGIC))
-    buf, pos, base = b"", 0, len(MAGIC)  # base: file position of buf[0]
-    while True:
-        if len(buf) - pos < 9:
-            buf, base, pos = buf[pos:] + f.read(BLOCK_BYTES), base + pos, 0
-            if len(buf) < 9:
-                return
-        op, length = _REC_HEAD.unpack_from(buf, pos)
-        end = pos + 9 + length
-        if end > len(buf):
-            if base + end > size:
-                return
-            buf, base, pos = buf[pos:] + f.read(max(BLOCK_BYTES, end - len(buf))), base + pos, 0
-            end = 9 + length
-            if end > len(buf):
-                return
-        yield op, memoryview(buf)[pos + 9 : end], base + end
-        pos = end
-
-
 def _walk_file(f: BinaryIO, r: _Reader, size: int, progress: Progress | None) -> bool:
-    """Every top-level record in order; True when the file ends before its footer."""
-    last_complete = len(MAGIC)
+    """Every top-level record in order, past damage; True when the file ends before its
+    footer. Damaged byte ranges, corrupt chunks and a bad data CRC end up in warnings."""
+    scanner = mcap_scan.RecordScanner(f, size)
     current: _Chunk | None = None
     truncated = True
-    for op, body, end in _records(f, size):
-        last_complete = end
+    for op, body, offset in scanner:
         if op == _OP_MESSAGE_INDEX and current is not None:
             (cid,) = struct.unpack_from("<H", body, 0)
             count = (len(body) - 6) // 16
@@ -364,9 +373,11 @@ def _walk_file(f: BinaryIO, r: _Reader, size: int, progress: Progress | None) ->
             r.chunk(current, indexed=True)
             current = None
         if op == _OP_CHUNK:
-            current = _Chunk(body, [], [])
+            head = mcap_scan.chunk_head(body)
+            assert head is not None  # the scanner yields only chunks whose header holds
+            current = _Chunk(body, [], [], offset, head)
             if progress is not None and not r.pending:
-                progress(end / size)
+                progress((offset + 9 + len(body)) / size)
         elif op == _OP_MESSAGE:
             r.flush()
             r.walk_chunk(_REC_HEAD.pack(op, len(body)) + bytes(body))
@@ -379,10 +390,19 @@ def _walk_file(f: BinaryIO, r: _Reader, size: int, progress: Progress | None) ->
     if current is not None:
         # The file ended in or right after this chunk's indexes: trust only its records.
         r.chunk(current, indexed=False)
-    if truncated:
+    r.flush()
+    for dmg in scanner.damage:
+        r.warnings.append(f"{r.path}: {dmg.describe()}; reading resumed after it")
+    if scanner.data_crc_problem is not None and not r.corrupt:
         r.warnings.append(
-            f"{r.path}: truncated MCAP (no footer); read up to byte {last_complete} of {size}, "
-            f"the last {size - last_complete} bytes are an incomplete record and were skipped"
+            f"{r.path}: {scanner.data_crc_problem}: the chunks are intact, so a message index "
+            "or a record between chunks changed (messages were read from the chunks' own records)"
+        )
+    if truncated:
+        last = scanner.cut_at if scanner.cut_at is not None else size
+        r.warnings.append(
+            f"{r.path}: truncated MCAP (no footer); read up to byte {last} of {size}, "
+            f"the last {size - last} bytes are an incomplete record and were skipped"
         )
     return truncated
 
@@ -410,7 +430,7 @@ def _expected_counts(f: BinaryIO, size: int) -> dict[int, int]:
             return {}
         f.seek(offsets_start)
         offsets = f.read(end - offsets_start)
-        for rop, start, _ in _walk_records(offsets):
+        for rop, start, _ in mcap_scan.walk_records(offsets):
             if rop == _OP_SUMMARY_OFFSET and offsets[start] == _OP_STATISTICS:
                 group_start, group_length = struct.unpack_from("<QQ", offsets, start + 1)
                 f.seek(group_start)

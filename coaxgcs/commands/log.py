@@ -1,46 +1,100 @@
-"""``coaxgcs log``: what an MCAP log holds (``info``) and rewriting a truncated one (``repair``)."""
+"""``coaxgcs log``: what a log holds (``info``) and rewriting a damaged MCAP one (``repair``)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from collections.abc import Callable
 from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
 
-HELP = "MCAP logs: info (topics, counts, rates, metadata) and repair (truncated files)"
+HELP = "flight logs: info (topics, counts, rates, metadata, damage) and repair (MCAP)"
+
+#: The exit status of a command whose reader went away (``| head``), as for a Unix tool
+#: killed by SIGPIPE (128 + 13).
+BROKEN_PIPE_EXIT = 141
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Sub-commands of ``log``."""
     sub = parser.add_subparsers(dest="log_command", metavar="ACTION", required=True)
-    info = sub.add_parser("info", help="topics, message counts, rates, duration and metadata")
+    info = sub.add_parser(
+        "info", help="format, topics, message counts, rates, duration, metadata and damage"
+    )
     info.add_argument("file", metavar="FILE")
     info.add_argument("--json", action="store_true", help="print JSON instead of a table")
     info.add_argument(
         "--params", action="store_true", help="also list the parameter snapshot in full"
     )
-    repair = sub.add_parser("repair", help="rewrite a truncated log (e.g. after kill -9) as valid")
+    repair = sub.add_parser(
+        "repair",
+        help="rewrite a truncated or damaged MCAP log as a valid one (the input is never changed "
+        "unless --in-place, which keeps FILE.bak)",
+    )
     repair.add_argument("file", metavar="FILE")
     repair.add_argument(
-        "--out", metavar="OUT", help="write here instead of in place (in place keeps FILE.bak)"
+        "--out", metavar="OUT", help="where to write (default: NAME.repaired.mcap beside FILE)"
     )
+    repair.add_argument(
+        "--in-place",
+        action="store_true",
+        help="replace FILE itself, keeping the original as FILE.bak",
+    )
+
+
+def quiet_on_broken_pipe(fn: Callable[[], int]) -> int:
+    """Run ``fn``; when stdout's reader has gone (``| head``), stop quietly as Unix tools do."""
+    try:
+        code = fn()
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        # Python would report the failed flush of stdout at exit: point it at /dev/null.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return BROKEN_PIPE_EXIT
 
 
 def run(args: argparse.Namespace) -> int:
     """Dispatch to ``info`` or ``repair``."""
     if args.log_command == "repair":
         return _repair(args)
-    return _info(args)
+    return quiet_on_broken_pipe(lambda: _info(args))
 
 
 def _repair(args: argparse.Namespace) -> int:
-    from coaxgcs.recorder.repair import repair
+    from coaxgcs.recorder.repair import repair, same_file
 
-    report = repair(args.file, args.out)
+    if args.out is not None and not args.in_place and same_file(Path(args.file), Path(args.out)):
+        print(
+            f"coaxgcs log repair: error: --out {args.out} is the input; repair never writes over "
+            "its input unless --in-place is given (which keeps FILE.bak)",
+            file=sys.stderr,
+        )
+        return 2
+    if args.out is not None and args.in_place and not same_file(Path(args.file), Path(args.out)):
+        print(
+            "coaxgcs log repair: error: --in-place and --out OTHER exclude each other",
+            file=sys.stderr,
+        )
+        return 2
+    report = repair(args.file, None if args.in_place else args.out, in_place=args.in_place)
+    for bad in report.bad_chunks:
+        print(f"dropped {bad.describe()}", file=sys.stderr)
+    for dmg in report.damage:
+        print(f"skipped {dmg.describe()}", file=sys.stderr)
     state = "was complete" if report.was_complete else f"was truncated ({report.problem})"
+    if report.bad_chunks or report.damage:
+        state += f" and damaged: {len(report.bad_chunks)} corrupt chunks dropped"
+        state += f", {report.lost_messages} messages lost"
+    backup = f"; the original is kept as {report.backup}" if report.backup else ""
     print(
         f"{report.output}: {report.messages} messages on {report.channels} channels, "
-        f"{report.metadata} metadata records recovered; the original {state}"
+        f"{report.metadata} metadata records recovered; the original {state}{backup}"
     )
     return 0
 
@@ -49,6 +103,25 @@ def _time(ns: int | None) -> str:
     if ns is None:
         return "-"
     return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="milliseconds")
+
+
+def _state(s: Any) -> str:
+    """One line: complete, truncated (and whether repair helps), damaged."""
+    if s.records == 0:
+        return "holds no MCAP records after its magic bytes: nothing to read or repair"
+    parts = []
+    if s.complete:
+        parts.append("complete")
+    else:
+        parts.append(f"TRUNCATED ({s.problem}); `coaxgcs log repair` rewrites what is readable")
+    if s.bad_chunks or s.damage or s.crc_problem:
+        lost = sum(b.messages for b in s.bad_chunks)
+        parts.append(
+            f"DAMAGED: {len(s.bad_chunks)} corrupt chunks ({lost} messages), "
+            f"{len(s.damage)} unreadable byte ranges"
+            + (f", {s.crc_problem}" if s.crc_problem and not s.bad_chunks else "")
+        )
+    return "; ".join(parts)
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -61,8 +134,17 @@ def _info(args: argparse.Namespace) -> int:
             json.dumps(
                 {
                     "file": str(s.path),
+                    "format": "mcap",
                     "complete": s.complete,
                     "problem": s.problem,
+                    "corrupt_chunks": [
+                        {"offset": b.offset, "problem": b.problem, "topics": b.counts}
+                        for b in s.bad_chunks
+                    ],
+                    "damage": [
+                        {"offset": d.offset, "end": d.end, "problem": d.problem} for d in s.damage
+                    ],
+                    "crc_problem": s.crc_problem,
                     "start_unix_ns": s.start_ns,
                     "end_unix_ns": s.end_ns,
                     "duration_s": s.duration_s,
@@ -77,8 +159,11 @@ def _info(args: argparse.Namespace) -> int:
             )
         )
         return 0
-    state = "complete" if s.complete else f"TRUNCATED ({s.problem}); `coaxgcs log repair` fixes it"
-    print(f"{s.path}: {state}")
+    print(f"{s.path}: {_state(s)}")
+    for bad in s.bad_chunks:
+        print(f"  {bad.describe()}")
+    for dmg in s.damage:
+        print(f"  {dmg.describe()}")
     print(f"  {_time(s.start_ns)} .. {_time(s.end_ns)}  ({s.duration_s:.2f} s)")
     print(f"  {s.message_count} messages on {len(s.topics)} topics")
     width = max((len(t) for t in s.topics), default=10)
@@ -92,5 +177,4 @@ def _info(args: argparse.Namespace) -> int:
         print(f"  metadata {name}:")
         for key, value in data.items():
             print(f"    {key} = {value}")
-    sys.stdout.flush()
     return 0

@@ -116,6 +116,9 @@ class Recorder:
             self._stream,
             chunk_size=chunk_size,
             compression=kinds.get(compression, CompressionType.NONE),
+            # The data section's CRC also covers the message indexes and the records outside
+            # chunks, which the chunks' own CRCs do not (readers check both).
+            enable_data_crcs=True,
         )
         self._writer.start(profile=PROFILE, library=f"{LIBRARY} {__version__}")
         self._stream.flush()

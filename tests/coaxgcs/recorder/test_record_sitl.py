@@ -115,7 +115,7 @@ def test_kill_9_of_record_then_repair_and_read_back(tmp_path: Path) -> None:
     assert (kill_ns - s.end_ns) / 1e9 <= 1.0  # at most a second lost
     n = s.message_count
     assert s.topics[ATTITUDE.topic].count > 100
-    report = repair(log)
+    report = repair(log, in_place=True)
     assert report.messages == n and not report.was_complete
     with log.open("rb") as fh:
         reader = make_reader(fh)

@@ -56,7 +56,7 @@ def test_records_every_message_and_a_valid_summary(tmp_path: Path) -> None:
     with path.open("rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
-        assert summary is not None
+        assert summary is not None and summary.statistics is not None
         counts = {
             summary.channels[c].topic: n
             for c, n in summary.statistics.channel_message_counts.items()
@@ -165,9 +165,10 @@ def test_kill_9_loses_at_most_one_second_and_repair_makes_it_valid(tmp_path: Pat
     s = summarize(path)
     assert not s.complete
     n = s.topics[ATTITUDE.topic].count
-    assert s.end_ns is not None and kill_ns - s.end_ns <= 1_000_000_000, kill_ns - s.end_ns
+    assert s.end_ns is not None
+    assert kill_ns - s.end_ns <= 1_000_000_000, kill_ns - s.end_ns
     assert n > 200  # 2.5 s at ~250 Hz minus at most a second
-    report = repair(path)
+    report = repair(path, in_place=True)
     assert report.messages == n and not report.was_complete
     assert (tmp_path / "killed.mcap.bak").exists()
     with path.open("rb") as fh:
