@@ -54,9 +54,10 @@ def run(args: argparse.Namespace) -> int:
     """Build the vehicle, open the link, serve until interrupted."""
     import dataclasses
 
+    from coaxgcs.link.signing import load_key
     from coaxgcs.sitl.config import VehicleSettings, load_sitl
     from coaxgcs.sitl.links import Link, PtyLink, open_link
-    from coaxgcs.sitl.server import SitlServer, load_signing_key
+    from coaxgcs.sitl.server import SitlServer
     from coaxgcs.sitl.vehicle import Vehicle
     from controller.params import InvalidParameter
 
@@ -73,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         except InvalidParameter as exc:
             raise ConfigError(None, f"--{exc.field}", exc.problem) from None
         setup = dataclasses.replace(setup, sitl=dataclasses.replace(setup.sitl, vehicle=ids))
-    key = load_signing_key(args.signing_key) if args.signing_key is not None else None
+    key = load_key(args.signing_key) if args.signing_key is not None else None
     vehicle = Vehicle(setup, seed=args.seed, params_file=args.params_file, signing=key is not None)
     link: Link = open_link(args.link)
     server = SitlServer(vehicle, link, speedup=args.speedup, signing_key=key)

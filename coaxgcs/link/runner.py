@@ -8,9 +8,10 @@ socket simply hears the vehicle again; TCP and serial connections are reopened e
 
 Other threads talk to it through thread-safe calls: :meth:`LinkRunner.send`,
 :meth:`LinkRunner.call_soon`, the blocking parameter helpers, :meth:`LinkRunner.subscribe` for
-events (dropped with :meth:`LinkRunner.unsubscribe`), and :meth:`LinkRunner.add_listener` for
+events (dropped with :meth:`LinkRunner.unsubscribe`), :meth:`LinkRunner.add_listener` for
 every decoded message (called on the link thread: listeners must be quick and must not block;
-dropped with :meth:`LinkRunner.remove_listener`).
+dropped with :meth:`LinkRunner.remove_listener`), and :meth:`LinkRunner.add_pass_listener` for
+the end of each pass that read messages (everything waiting was read, nothing sent yet).
 """
 
 from __future__ import annotations
@@ -67,6 +68,9 @@ from replay.schema import EVENTS, LINK_HEALTH, META_PARAMS, META_RECORDING, TOPI
 
 Listener = Callable[[Any, int], None]
 AnyEvent = LinkEvent | ParamEvent
+
+#: Most messages read in one pass of the link loop before acting on them (see ``_step``).
+MAX_PASS_MESSAGES = 5000
 
 #: Parameters only the coaxgcs SITL has: their presence marks a simulated vehicle.
 SITL_MARKER_PARAMS = ("SIM_NOISE_ANG", "DIST_MODE")
@@ -147,6 +151,7 @@ class LinkRunner:
         self._next_open = 0.0
         self._inbox: queue.SimpleQueue[Callable[[float], None]] = queue.SimpleQueue()
         self._listeners: list[Listener] = []
+        self._pass_listeners: list[Callable[[float], None]] = []
         #: Each returns True once its operation is over (and is then dropped).
         self._param_handlers: list[Callable[[ParamEvent], bool]] = []
         self._subscribers: list[queue.SimpleQueue[tuple[int, AnyEvent]]] = []
@@ -237,6 +242,31 @@ class LinkRunner:
             with contextlib.suppress(ValueError):
                 kept.remove(listener)
             self._listeners = kept
+
+    def add_pass_listener(self, listener: Callable[[float], None]) -> None:
+        """Call ``listener(now)`` on the link thread after each pass that read messages: every
+        message waiting was handed to the listeners, and nothing was sent yet, so what it sends
+        goes out in this pass. A listener that batches samples acts here on the newest.
+        Removed with :meth:`remove_pass_listener`."""
+        with self._attach_lock:
+            self._pass_listeners = [*self._pass_listeners, listener]
+
+    def remove_pass_listener(self, listener: Callable[[float], None]) -> None:
+        """Stop calling ``listener`` after each pass (unknown: no-op)."""
+        with self._attach_lock:
+            kept = list(self._pass_listeners)
+            with contextlib.suppress(ValueError):
+                kept.remove(listener)
+            self._pass_listeners = kept
+
+    def _end_of_pass(self, now: float) -> None:
+        for listener in self._pass_listeners:
+            try:
+                listener(now)
+            except Exception:  # as for message listeners: say it once, keep the link
+                if not self._listener_failed:
+                    self._listener_failed = True
+                    traceback.print_exc(file=sys.stderr)
 
     @property
     def listener_count(self) -> int:
@@ -417,6 +447,7 @@ class LinkRunner:
                 sign_outgoing=True,
                 allow_unsigned_callback=signing.allow_unsigned,
             )
+            signing.install_checked_signing(conn.mav)
         self._conn = conn
         self.opened += 1
         self.last_error = None
@@ -468,7 +499,10 @@ class LinkRunner:
                 return
         received = 0
         try:
-            while received < 500:
+            # Drain what is waiting (a backlog after a stall, too) before acting on any of it:
+            # pass listeners then see the newest sample; the cap keeps a flood from starving
+            # the inbox and the sends.
+            while received < MAX_PASS_MESSAGES:
                 msg = self._conn.recv_msg()
                 if msg is None:
                     break
@@ -477,6 +511,8 @@ class LinkRunner:
         except OSError as exc:
             self._drop_connection(str(exc) or type(exc).__name__)
             return
+        if received:
+            self._end_of_pass(time.monotonic())
         now = time.monotonic()
         self._dispatch(self.protocol.poll(now))
         if self.params is not None:

@@ -26,6 +26,23 @@ DENIED = mavlink.MAV_RESULT_DENIED
 REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 
+#: The longest message interval MAV_CMD_SET_MESSAGE_INTERVAL takes (one message a minute):
+#: beyond it (up to 1e38 or inf) a "rate" would silently mean off.
+MAX_INTERVAL_US = 60e6
+#: The largest MAVLink message id (24 bits): a message-id parameter beyond it is bad input.
+_MAX_MESSAGE_ID = (1 << 24) - 1
+
+
+def whole_number(value: float, lo: int, hi: int) -> int | None:
+    """``value`` as an int when it is a finite whole number in ``[lo, hi]``, else None.
+
+    Command parameters are floats on the wire: NaN, ±inf and 1e38 must be refused as bad input
+    before any ``int()`` (which raises on them), and 2.5 is not a message id.
+    """
+    if not (math.isfinite(value) and lo <= value <= hi) or value != math.floor(value):
+        return None
+    return int(value)
+
 
 def handle(v: Vehicle, msg: Any) -> int:
     """Execute one command; the MAV_RESULT to acknowledge."""
@@ -33,7 +50,10 @@ def handle(v: Vehicle, msg: Any) -> int:
     if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
         return arm(v, msg.param1, msg.param2) if msg.param1 == 1 else disarm(v, msg.param1)
     if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-        if not int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        base_mode = whole_number(msg.param1, 0, 255)
+        if base_mode is None:
+            return bad_input(v, f"DO_SET_MODE: base mode {msg.param1:g} is not 0..255")
+        if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             v._text(mavlink.MAV_SEVERITY_WARNING, "DO_SET_MODE: set CUSTOM_MODE_ENABLED")
             return DENIED
         return set_mode(v, msg.param2)
@@ -47,6 +67,12 @@ def handle(v: Vehicle, msg: Any) -> int:
         v._out.append(tm.autopilot_version(v.sysid))
         return ACCEPTED
     return UNSUPPORTED
+
+
+def bad_input(v: Vehicle, text: str) -> int:
+    """Refuse a command whose parameters are NaN, infinite or out of range: counted, DENIED."""
+    v.refuse_bad_input(text)
+    return DENIED
 
 
 def prearm_problem(v: Vehicle) -> str | None:
@@ -65,9 +91,11 @@ def prearm_problem(v: Vehicle) -> str | None:
 
 def arm(v: Vehicle, param1: float, param2: float) -> int:
     """Arm, unless a pre-arm check fails (param2 = 21196 forces)."""
+    if not math.isfinite(param2):
+        return bad_input(v, f"ARM: param2 {param2} is not a number")
     if v.armed:
         return ACCEPTED
-    if int(param2) != FORCE_ARM_MAGIC:
+    if param2 != FORCE_ARM_MAGIC:
         problem = prearm_problem(v)
         if problem is not None:
             v._text(mavlink.MAV_SEVERITY_CRITICAL, problem)
@@ -87,7 +115,7 @@ def arm(v: Vehicle, param1: float, param2: float) -> int:
 def disarm(v: Vehicle, param1: float) -> int:
     """Disarm: outputs neutral, plant held level."""
     if param1 != 0:
-        return DENIED
+        return bad_input(v, f"ARM_DISARM: param1 {param1:g} is neither 1 nor 0")
     if v.armed:
         v.armed = False
         v.last_offboard_tick = None
@@ -104,10 +132,9 @@ def mode_name(mode: int) -> str:
 
 def set_mode(v: Vehicle, custom_mode: float) -> int:
     """Switch mode; entering OFFBOARD starts the command timeout at once."""
-    mode = int(custom_mode)
-    if mode != custom_mode or mode not in MODE_NAMES:
-        v._text(mavlink.MAV_SEVERITY_WARNING, f"DO_SET_MODE: unknown mode {custom_mode:g}")
-        return DENIED
+    mode = whole_number(custom_mode, 0, max(MODE_NAMES))
+    if mode is None or mode not in MODE_NAMES:
+        return bad_input(v, f"DO_SET_MODE: unknown mode {custom_mode:g}")
     if mode == v.mode:
         return ACCEPTED
     old = v.mode
@@ -129,7 +156,9 @@ def set_mode(v: Vehicle, custom_mode: float) -> int:
 
 def set_interval(v: Vehicle, message_id: float, interval_us: float) -> int:
     """MAV_CMD_SET_MESSAGE_INTERVAL: -1 off, 0 the boot rate, else the interval in µs."""
-    mid = int(message_id)
+    mid = whole_number(message_id, 0, _MAX_MESSAGE_ID)
+    if mid is None:
+        return bad_input(v, f"SET_MESSAGE_INTERVAL: message id {message_id:g} is not 0..2^24-1")
     if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
         return DENIED  # fixed at 1 Hz
     name = tm.STREAM_PARAMS.get(mid)
@@ -139,10 +168,14 @@ def set_interval(v: Vehicle, message_id: float, interval_us: float) -> int:
         rate = 0.0
     elif interval_us == 0:
         rate = v.params.spec(name).default
-    elif interval_us > 0 and 1e6 / interval_us <= tm.MAX_STREAM_HZ:
+    elif 1e6 / tm.MAX_STREAM_HZ <= interval_us <= MAX_INTERVAL_US:  # False for NaN
         rate = 1e6 / interval_us
     else:
-        return DENIED
+        return bad_input(
+            v,
+            f"SET_MESSAGE_INTERVAL: interval {interval_us:g} us is not -1, 0 or "
+            f"{1e6 / tm.MAX_STREAM_HZ:g}..{MAX_INTERVAL_US:g}",
+        )
     v.params.set(name, rate)
     v.streams[mid].set_rate(rate, v.tick * v.tick_us)
     return ACCEPTED
@@ -150,7 +183,9 @@ def set_interval(v: Vehicle, message_id: float, interval_us: float) -> int:
 
 def get_interval(v: Vehicle, message_id: float) -> int:
     """MAV_CMD_GET_MESSAGE_INTERVAL: answered with MESSAGE_INTERVAL."""
-    mid = int(message_id)
+    mid = whole_number(message_id, 0, _MAX_MESSAGE_ID)
+    if mid is None:
+        return bad_input(v, f"GET_MESSAGE_INTERVAL: message id {message_id:g} is not 0..2^24-1")
     if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
         interval = int(tm.HEARTBEAT_INTERVAL_US)
     elif mid in v.streams:
@@ -164,7 +199,9 @@ def get_interval(v: Vehicle, message_id: float) -> int:
 
 def request_message(v: Vehicle, message_id: float) -> int:
     """MAV_CMD_REQUEST_MESSAGE for the messages the vehicle can produce once."""
-    mid = int(message_id)
+    mid = whole_number(message_id, 0, _MAX_MESSAGE_ID)
+    if mid is None:
+        return bad_input(v, f"REQUEST_MESSAGE: message id {message_id:g} is not 0..2^24-1")
     if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
         v._out.append(tm.autopilot_version(v.sysid))
     elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:

@@ -20,56 +20,34 @@ messages acting when read.
 
 from __future__ import annotations
 
-import hashlib
 import math
 import selectors
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
-from coaxgcs.errors import ConfigError
+from coaxgcs.link import signing
 from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl.links import Link, Received, UdpLink
 from coaxgcs.sitl.vehicle import Vehicle
 
 FAST_CHUNK_S = 0.01
 MAX_LAG_S = 0.25
-#: Seconds between 2015-01-01 and the Unix epoch: MAVLink signing timestamps count from there.
-_SIGNING_EPOCH = 1420070400
-
-
-def load_signing_key(path: Path | str) -> bytes:
-    """A 32-byte signing key from a file: 64 hex digits, else SHA-256 of the text (MAVProxy's
-    ``signing setup PASSPHRASE`` rule)."""
-    p = Path(path)
-    try:
-        text = p.read_text().strip()
-    except OSError as exc:
-        raise ConfigError(p, None, f"cannot read signing key: {exc.strerror}") from None
-    if not text:
-        raise ConfigError(p, None, "signing key file is empty")
-    if len(text) == 64:
-        try:
-            return bytes.fromhex(text)
-        except ValueError:
-            pass
-    return hashlib.sha256(text.encode()).digest()
 
 
 def make_framer(vehicle: Vehicle, key: bytes | None) -> mavlink.MAVLink:
-    """The MAVLink 2 framer/parser of the vehicle side: robust parsing, signing with ``key``."""
+    """The MAVLink 2 framer/parser of the vehicle side: robust parsing, signing with ``key``
+    (signature checked before a stream's timestamp moves: :mod:`coaxgcs.link.signing`)."""
     mav = mavlink.MAVLink(None, srcSystem=vehicle.sysid, srcComponent=vehicle.compid)
     mav.robust_parsing = True
     if key is not None:
         mav.signing.secret_key = key
         mav.signing.sign_outgoing = True
         mav.signing.link_id = 0
-        mav.signing.timestamp = int((time.time() - _SIGNING_EPOCH) * 100_000)
+        mav.signing.timestamp = signing.signing_time(time.time())
         # Called for unsigned *and* badly signed frames (LIBRARY-NOTES): allow only radio status.
-        mav.signing.allow_unsigned_callback = lambda _mav, msg_id: (
-            msg_id == mavlink.MAVLINK_MSG_ID_RADIO_STATUS
-        )
+        mav.signing.allow_unsigned_callback = signing.allow_unsigned
+        signing.install_checked_signing(mav)
     return mav
 
 

@@ -87,9 +87,17 @@ def heartbeat(armed: bool, custom_mode: int) -> mavlink.MAVLink_heartbeat_messag
     )
 
 
+def wrap_pi(angle_rad: float) -> float:
+    """``angle_rad`` wrapped to [-pi, pi] (MAVLink's range for roll and yaw; NaN stays NaN)."""
+    return math.remainder(angle_rad, math.tau) if math.isfinite(angle_rad) else angle_rad
+
+
 def attitude(time_boot_ms: int, m: tuple[float, ...]) -> mavlink.MAVLink_attitude_message:
-    """ATTITUDE from a measurement ``(phi, theta, psi, p, q, r)``."""
-    return mavlink.MAVLink_attitude_message(time_boot_ms, m[0], m[1], m[2], m[3], m[4], m[5])
+    """ATTITUDE from a measurement ``(phi, theta, psi, p, q, r)``; roll and yaw wrapped to ±pi
+    (the plant integrates them without bound)."""
+    return mavlink.MAVLink_attitude_message(
+        time_boot_ms, wrap_pi(m[0]), m[1], wrap_pi(m[2]), m[3], m[4], m[5]
+    )
 
 
 def servo_output_raw(
@@ -200,13 +208,19 @@ def param_value(
     return mavlink.MAVLink_param_value_message(name.encode(), value, ptype, count, index)
 
 
+#: MAV_PROTOCOL_CAPABILITY_SET_ACTUATOR_TARGET (1024): deprecated in common.xml, so pymavlink
+#: 2.4.50 only knows the bit as RESERVED3; naming the old constant raised AttributeError on
+#: every MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES (found by the fuzz test).
+_CAPABILITY_SET_ACTUATOR_TARGET = 1024
+
+
 def autopilot_version(sysid: int) -> mavlink.MAVLink_autopilot_version_message:
     """AUTOPILOT_VERSION with the capabilities the SITL has."""
     caps = (
         mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
         | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-        | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ACTUATOR_TARGET
+        | _CAPABILITY_SET_ACTUATOR_TARGET
         | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     )
     return mavlink.MAVLink_autopilot_version_message(

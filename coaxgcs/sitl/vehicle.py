@@ -16,6 +16,7 @@ behaviour here is deterministic for a seed, and testable without a socket.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,8 +46,12 @@ _ATTITUDE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE
 _CTRL_HEAD_LEN = sum(n for name, n in tm.CTRL_ARRAY_LAYOUT[:8])
 #: The largest |roll| / |pitch| reference the on-board controller accepts, rad.
 MAX_TILT_RAD = 1.0
-#: |pitch| at which the simulated airframe counts as crashed (Euler kinematics turn singular).
-CRASH_PITCH_RAD = 1.45
+#: Tilt (angle of the body z axis from the vertical, roll and pitch together) at which the
+#: simulated airframe counts as crashed; also keeps |pitch| off the Euler singularity.
+CRASH_TILT_RAD = 1.45
+#: At most one STATUSTEXT about refused bad input per this many seconds of vehicle time (a flood
+#: of bad frames must not become a flood of replies); every refusal is still counted.
+BAD_INPUT_TEXT_INTERVAL_S = 0.1
 _SEV_INFO = mavlink.MAV_SEVERITY_INFO
 _SEV_WARN = mavlink.MAV_SEVERITY_WARNING
 _SEV_CRIT = mavlink.MAV_SEVERITY_CRITICAL
@@ -61,7 +66,8 @@ class Counters:
     signing_rejected: int = 0  # unsigned or badly signed frames while a key is set
     unknown_messages: int = 0  # ids not in the dialect
     wrong_target: int = 0  # commands for another system or component
-    invalid_commands: int = 0  # NaN / out-of-range set-points, bad quaternions
+    invalid_commands: int = 0  # NaN / inf / out-of-range command fields, bad quaternions
+    handler_faults: int = 0  # a handler raised on a message (a bug, but never fatal)
     offboard_failsafes: int = 0  # timeouts and invalid off-board commands
     controller_fallbacks: int = 0  # on-board steps whose QP was not solved
     params_refused: int = 0
@@ -94,6 +100,7 @@ class Vehicle:
         self.load_permille = 0  # set by the server
         self._out: list[Any] = []
         self._text_id = 0
+        self._bad_input_text_tick = 0
         self.params_file = params_file
 
         inertia = setup.airframe.rigid_body.inertia_kg_m2
@@ -193,9 +200,10 @@ class Vehicle:
             self._process_events()
 
     def _crash_check(self) -> None:
-        """A tumbling airframe (pitch near the Euler singularity, or non-finite) has crashed."""
+        """A tumbling airframe (tilted beyond :data:`CRASH_TILT_RAD` about any horizontal axis,
+        or non-finite) has crashed."""
         x = self.plant.x
-        if all(math.isfinite(v) for v in x) and abs(x[1]) < CRASH_PITCH_RAD:
+        if all(math.isfinite(v) for v in x) and tilt_rad(x[0], x[1]) < CRASH_TILT_RAD:
             return
         self.counters.crashes += 1
         commands.disarm(self, 0)
@@ -332,8 +340,8 @@ class Vehicle:
                 self.load_permille,
                 c.bad_frames,
                 0,
-                (c.signing_rejected, c.unknown_messages + c.wrong_target, c.offboard_failsafes,
-                 c.controller_fallbacks),
+                (c.signing_rejected, c.unknown_messages + c.wrong_target + c.invalid_commands,
+                 c.offboard_failsafes, c.controller_fallbacks),
             )  # fmt: skip
         return tm.controller_internals(self.time_usec, self._internals())
 
@@ -368,6 +376,16 @@ class Vehicle:
         self._text_id = self._text_id % 65535 + 1
         self._out.extend(tm.statustext(severity, text, self._text_id))
 
+    def refuse_bad_input(self, text: str) -> None:
+        """Count a message or command refused for NaN, infinite or out-of-range fields, and say
+        why in a STATUSTEXT (at most one per :data:`BAD_INPUT_TEXT_INTERVAL_S`)."""
+        self.counters.invalid_commands += 1
+        if self.tick >= self._bad_input_text_tick:
+            self._text(_SEV_WARN, text)
+            self._bad_input_text_tick = self.tick + max(
+                1, round(BAD_INPUT_TEXT_INTERVAL_S * self.rate_hz)
+            )
+
     # ------------------------------------------------------------------ receive
 
     def receive(self, msg: Any) -> None:
@@ -392,7 +410,15 @@ class Vehicle:
         if (target_sys not in (None, 0, self.sysid)) or (target_comp not in (None, 0, self.compid)):
             self.counters.wrong_target += 1
             return
-        handler(self, msg)
+        try:
+            handler(self, msg)
+        except (ArithmeticError, ValueError, TypeError, struct.error) as exc:
+            # Every handler validates its fields; this net only keeps a missed case from ending
+            # the vehicle (the fuzz tests assert it never catches anything).
+            self.counters.handler_faults += 1
+            self._text(_SEV_CRIT, f"{kind}: refused: {type(exc).__name__}")
+            if kind in ("COMMAND_LONG", "COMMAND_INT"):
+                self._ack(msg, msg.command, mavlink.MAV_RESULT_FAILED)
 
     def _ack(self, msg: Any, command: int, result: int) -> None:
         src = msg.get_srcSystem(), msg.get_srcComponent()
@@ -475,6 +501,11 @@ class Vehicle:
 
     def _on_set_mode(self, msg: Any) -> None:
         commands.set_mode(self, msg.custom_mode)
+
+
+def tilt_rad(roll: float, pitch: float) -> float:
+    """Angle between the body z axis and the vertical for ZYX Euler ``roll``, ``pitch``."""
+    return math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch))))
 
 
 def _param_name(raw: Any) -> str:

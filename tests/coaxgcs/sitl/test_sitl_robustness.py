@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from coaxgcs.link.codec import mavlink
+from coaxgcs.link.signing import load_key
 from coaxgcs.sitl.launcher import SitlProcess
-from coaxgcs.sitl.server import load_signing_key
 from tests.coaxgcs.sitl.helpers import command, connect, wait_for
 
 pytestmark = pytest.mark.slow
@@ -35,7 +35,7 @@ def test_signing_rejects_unsigned_and_badly_signed_commands(
     with pytest.raises(AssertionError):
         command(wrong, ARM, 1, timeout_s=1.5)
     signed = connect(sitl)
-    signed.setup_signing(load_signing_key(key_file), sign_outgoing=True)
+    signed.setup_signing(load_key(key_file), sign_outgoing=True)
     assert command(signed, ARM, 1) == mavlink.MAV_RESULT_ACCEPTED
     status = wait_for(signed, lambda m: m.get_type() == "SYS_STATUS")
     assert status.errors_count1 >= 2  # both rejected commands (and heartbeats) counted

@@ -103,13 +103,13 @@ def test_attitude_target_sets_the_reference_and_bad_quaternions_are_refused(setu
 def test_disarmed_outputs_neutral_and_holds_level(setup: Any) -> None:
     v = Vehicle(setup, seed=1)
     _set(v, "DIST_MODE", 2)
-    _set(v, "DIST_ROLL", 20.0)
+    _set(v, "DIST_ROLL", 10.0)  # 1.25 rad after 0.5 s: tilted, not yet tumbled
     v.advance_to(2.0)
     assert v.plant.x[:2] == (0.0, 0.0) and v.pwm_us == (1540.0, 1540.0, 1540.0)
     assert _cmd(v, mavlink.MAV_CMD_DO_SET_MODE, 1, 0) == 0  # NEUTRAL: free airframe
     assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     v.advance_to(2.5)
-    assert v.plant.x[0] > 1.0  # 20 rad/s² for 0.5 s with zero torque
+    assert v.plant.x[0] > 1.0  # 10 rad/s² for 0.5 s with zero torque
     assert _cmd(v, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == 0
     v.advance_to(3.0)
     assert v.plant.x[:2] == (0.0, 0.0)
