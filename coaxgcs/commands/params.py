@@ -30,6 +30,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     gains.add_argument(
         "--airframe", metavar="FILE", help="airframe TOML (default configs/airframe.toml)"
     )
+    push.add_argument(
+        "--autopilot",
+        choices=("coaxgcs", "ardupilot", "px4"),
+        help="whose read-only and volatile parameters to skip (default: from the heartbeat)",
+    )
     for p in (pull, push, diff, gains):
         add_link_arguments(p)
         p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -102,9 +107,9 @@ def _pull(runner: Any, args: argparse.Namespace) -> int:
         args.out,
         values,
         header=f"coaxgcs params pull {args.connect}: vehicle {v.system_id}/{v.component_id}, "
-        f"{len(values)} parameters",
+        f"{plural(len(values), 'parameter')}",
     )
-    print(f"{args.out}: {len(values)} parameters", file=sys.stderr)
+    print(f"{args.out}: {plural(len(values), 'parameter')}", file=sys.stderr)
     return 0
 
 
@@ -116,24 +121,41 @@ def _diff(runner: Any, args: argparse.Namespace, file_values: dict[str, float]) 
         print(line)
     if d.empty:
         print("no differences", file=sys.stderr)
-    return 0
+        return 0
+    return 1  # as diff(1) does: the file and the vehicle differ
+
+
+def plural(n: int, noun: str) -> str:
+    """``1 parameter``, ``2 parameters``."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _push(runner: Any, args: argparse.Namespace, file_values: dict[str, float]) -> int:
+    from coaxgcs.contract.profiles import select_profile
     from coaxgcs.errors import ParameterError
     from coaxgcs.params import parmfile
 
     vehicle = _download(runner, args)
-    d = parmfile.diff(vehicle, file_values)
+    profile = select_profile(runner.vehicle.autopilot, getattr(args, "autopilot", None))
+    # Read-only and volatile parameters the autopilot keeps itself (ground pressure, run time,
+    # mission count): writing a pulled value back is refused or resets the vehicle's own count.
+    kept, skipped = profile.split_exclusions(file_values)
+    d = parmfile.diff(vehicle, {name: file_values[name] for name in kept})
     unknown = sorted(d.added)  # in the file, not on the vehicle: nothing to set
     todo = {name: new for name, (_, new) in d.changed.items()}
     results = runner.set_params(todo) if todo else {}
     failed = [r for r in results.values() if not r.ok]
+    for name in skipped:
+        print(f"skip {name}: read-only or volatile on {profile.autopilot}, never written back")
     for r in sorted(results.values(), key=lambda r: r.name):
         print(("ok   " if r.ok else "FAIL ") + r.describe())
+    for name in unknown:
+        print(f"FAIL {name}: not a parameter of the vehicle")
+    equal = len(kept) - len(todo) - len(unknown)
+    n_failed = len(failed) + len(unknown)
     print(
-        f"{len(results) - len(failed)} set and verified, {len(file_values) - len(todo)} already "
-        f"equal or unknown, {len(failed)} failed",
+        f"{len(results) - len(failed)} set and verified, {equal} already equal, "
+        f"{len(skipped)} skipped, {n_failed} failed",
         file=sys.stderr,
     )
     problems = [r.describe() for r in failed] + [
@@ -143,7 +165,7 @@ def _push(runner: Any, args: argparse.Namespace, file_values: dict[str, float]) 
         shown = "; ".join(problems[:4]) + (
             f" (+{len(problems) - 4} more)" if len(problems) > 4 else ""
         )
-        raise ParameterError(f"{len(problems)} parameters not set: {shown}")
+        raise ParameterError(f"{plural(len(problems), 'parameter')} not set: {shown}")
     return 0
 
 

@@ -19,7 +19,7 @@ from coaxgcs.params.gains import eso_gain, eso_gain_name, upload_gains
 from coaxgcs.sitl.launcher import SitlProcess
 from tests.coaxgcs.link.lossy_relay import LossyUdpRelay
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.e2e]
 
 
 @dataclasses.dataclass
@@ -55,14 +55,14 @@ def test_pull_diff_push_from_the_command_line(
         ]
         edited.write_text("\n".join(lines) + "\n# a comment line\nSR_ATT_TARGET, 10\n")
         out = _cli(capsys, "params", "diff", str(edited), *link)
-        assert out.returncode == 0
+        assert out.returncode == 1  # differences, as diff(1) says them
         was = parmfile.format_value(values["SR_ATT_TARGET"])
         assert out.stdout.splitlines() == ["~ MPC_Q1 100 -> 123.25", f"~ SR_ATT_TARGET {was} -> 10"]
 
         out = _cli(capsys, "params", "push", str(edited), *link)
         assert out.returncode == 0, out.stderr
         assert "ok   MPC_Q1 = 123.25 verified" in out.stdout
-        assert "2 set and verified" in out.stderr
+        assert "2 set and verified, " in out.stderr and ", 0 skipped, 0 failed" in out.stderr
         out = _cli(capsys, "params", "diff", str(edited), *link)
         assert out.returncode == 0 and out.stdout == ""  # the vehicle now holds the file
         assert "no differences" in out.stderr
@@ -74,7 +74,34 @@ def test_pull_diff_push_from_the_command_line(
         (line,) = out.stderr.strip().splitlines()[-1:]
         assert line.startswith("coaxgcs params: error: 2 parameters not set")
         assert "MPC_N: refused: sent 50, vehicle reports 4" in line and "NOT_A_PARAM" in line
+        assert "0 set and verified, 0 already equal, 0 skipped, 2 failed" in out.stderr
+        assert "FAIL NOT_A_PARAM: not a parameter of the vehicle" in out.stdout
         assert "Traceback" not in out.stderr
+
+        # an unknown name alone: "1 failed", exit 1, one parameter in the singular
+        unknown = tmp_path / "unknown.parm"
+        unknown.write_text("NOT_A_PARAM 1\nMPC_N 4\n")
+        out = _cli(capsys, "params", "push", str(unknown), *link)
+        assert out.returncode == 1
+        assert "0 set and verified, 1 already equal, 0 skipped, 1 failed" in out.stderr
+        assert out.stderr.strip().splitlines()[-1] == (
+            "coaxgcs params: error: 1 parameter not set: "
+            "NOT_A_PARAM: not a parameter of the vehicle"
+        )
+
+        # read-only and volatile names of an autopilot are skipped and listed, never sent
+        volatile = tmp_path / "volatile.parm"
+        volatile.write_text("BARO1_GND_PRESS 94502.5\nSTAT_RUNTIME 1234\nMIS_TOTAL 3\nMPC_N 4\n")
+        out = _cli(capsys, "params", "push", str(volatile), "--autopilot", "ardupilot", *link)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.splitlines() == [
+            f"skip {name}: read-only or volatile on ardupilot, never written back"
+            for name in ("BARO1_GND_PRESS", "STAT_RUNTIME", "MIS_TOTAL")
+        ]
+        assert "0 set and verified, 1 already equal, 3 skipped, 0 failed" in out.stderr
+        # without the ArduPilot profile this SITL has no such parameters: failed, exit 1
+        out = _cli(capsys, "params", "push", str(volatile), *link)
+        assert out.returncode == 1 and ", 0 skipped, 3 failed" in out.stderr
 
         out = _cli(capsys, "params", "upload-gains", *link)
         assert out.returncode == 0, out.stderr
