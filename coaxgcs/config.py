@@ -19,6 +19,7 @@ import tomllib
 import types
 import typing
 from collections.abc import Mapping
+from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -28,7 +29,27 @@ from controller.scenario import Scenario
 
 T = TypeVar("T")
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+
+def _shipped_configs() -> Path:
+    """The folder of the default configs: the package data ``coaxgcs.configs``.
+
+    A wheel carries it inside the package; an editable install maps it onto the checkout's
+    top-level ``configs/`` (``setup.py``), which is where people edit it.
+    """
+    try:
+        root = resources.files("coaxgcs.configs")
+    except ModuleNotFoundError:
+        # An editable install made before configs/ became package data: the checkout's folder.
+        # (dev.py reinstalls when pyproject.toml changes; then the branch above answers.)
+        return Path(__file__).resolve().parent.parent / "configs"
+    if not isinstance(root, Path):
+        raise ConfigError(None, None, f"coaxgcs must be installed unpacked: configs in {root}")
+    return root
+
+
+#: The default configs (``airframe.toml``, ``controller.toml``, ``sitl.toml``, ``cards/``,
+#: ``scenarios/``); ``coaxgcs init DIR`` copies them for editing.
+CONFIG_DIR = _shipped_configs()
 
 
 def read_toml(path: Path | str) -> dict[str, Any]:

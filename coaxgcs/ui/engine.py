@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from coaxgcs.config import CONFIG_DIR
 from coaxgcs.errors import CoaxgcsError, FlightTestError, LinkError
 from coaxgcs.link import signing
 from coaxgcs.link.codec import mavlink
@@ -51,7 +52,7 @@ from controller.params import Airframe, ControllerConfig
 
 log = logging.getLogger("coaxgcs.ui")
 
-CARD_DIR = Path(__file__).resolve().parents[2] / "configs" / "cards"
+CARD_DIR = CONFIG_DIR / "cards"
 MAX_EVENTS = 500
 
 
