@@ -57,6 +57,10 @@ class ConstantDisturbance:
     def __call__(self, t: float) -> FloatArray:
         return self.value.copy()
 
+    def sample(self, times: FloatArray) -> FloatArray:
+        """The signal at every instant of ``times`` (M,): (M, 3)."""
+        return np.tile(self.value, (np.asarray(times).shape[0], 1))
+
 
 @dataclass(frozen=True)
 class SineDisturbance:
@@ -74,6 +78,12 @@ class SineDisturbance:
 
     def __call__(self, t: float) -> FloatArray:
         out: FloatArray = self.amplitude * np.sin(self.freq_rad_s * t + self.phase_rad)
+        return out
+
+    def sample(self, times: FloatArray) -> FloatArray:
+        """The signal at every instant of ``times`` (M,): (M, 3)."""
+        tt = np.asarray(times, dtype=float)[:, None]
+        out: FloatArray = self.amplitude * np.sin(self.freq_rad_s * tt + self.phase_rad)
         return out
 
 
@@ -119,6 +129,16 @@ class BandLimitedGust:
         out: FloatArray = amp * np.sin(self._freq * t + self._phase).sum(axis=1)
         return out
 
+    def sample(self, times: FloatArray) -> FloatArray:
+        """The signal at every instant of ``times`` (M,): (M, 3)."""
+        tt = np.asarray(times, dtype=float)
+        amp = self.std * math.sqrt(2.0 / self.n_components)
+        out = np.empty((tt.shape[0], 3))
+        for i in range(3):  # (M, n) per axis keeps the temporary small
+            out[:, i] = np.sin(np.outer(tt, self._freq[i]) + self._phase[i]).sum(axis=1)
+        result: FloatArray = out * amp
+        return result
+
 
 @dataclass(frozen=True)
 class SumDisturbance:
@@ -139,6 +159,25 @@ class SumDisturbance:
         for part in self.parts:
             total += part(t)
         return total
+
+    def sample(self, times: FloatArray) -> FloatArray:
+        """The signal at every instant of ``times`` (M,): (M, 3)."""
+        total = np.zeros((np.asarray(times).shape[0], 3))
+        for part in self.parts:
+            total += sample_disturbance(part, times)
+        return total
+
+
+def sample_disturbance(dist: Disturbance, times: FloatArray) -> FloatArray:
+    """``dist`` at every instant of ``times`` (M,) as (M, 3), in the disturbance's units.
+
+    Uses the signal's vectorized ``sample`` when it has one (every model here does), else calls
+    it once per instant.
+    """
+    vectorized = getattr(dist, "sample", None)
+    if vectorized is not None:
+        return np.asarray(vectorized(times), dtype=float)
+    return np.array([dist(float(t)) for t in np.asarray(times, dtype=float)]).reshape(-1, 3)
 
 
 def paper_disturbance(units: DisturbanceUnits = "rad_s2") -> SumDisturbance:

@@ -5,11 +5,18 @@ The problem solved at each sample ``t`` (``x_r = [y_r, 0, 0, 0]``, ``u_r = -J d_
 estimate, exact for this plant because zero body rates make the gyroscopic and kinematic terms
 vanish)::
 
-    min   sum_{k=0}^{N-1} |x_k - x_r|_Q^2 + |u_k - u_r|_R^2   (+ |x_N - x_r|_Q^2 if no terminal)
+    min   sum_{k=0}^{N-1} |x_k - x_r|_Q^2 + |u_k - u_r|_R^2   + terminal term
     s.t.  x_0 = x_t
           x_{k+1} = Ad_k x_k + Bd_k u_k + Gd_k d_hat + c_k,   k = 0..N-1
           x_N = x_r                                     (terminal = "reference_steady_state")
           -u_max <= u_k <= u_max
+
+Terminal forms (``[ltv_mpc] terminal``): "reference_steady_state" imposes ``x_N = x_r`` (no
+terminal term; the default, the form whose loss of feasibility the paper's Section 4.2 is
+about); "riccati" drops the constraint and weights ``|x_N - x_r|_P^2`` with ``P`` the solution
+of the discrete algebraic Riccati equation of the hover linearization (``Ad, Bd`` at the origin,
+``Q``, ``R``): the classic stabilizing terminal cost, the infinite-horizon LQR cost-to-go near
+hover; "none" weights ``x_N`` by ``Q`` like the other stages.
 
 ``(Ad_k, Bd_k, Gd_k, c_k)`` is the exact ZOH of the model linearized (with its affine term) at the
 candidate ``x̄_k``: ``x̄_0 = x_t`` and ``x̄_k = x*_{k+1}`` of the previous solution for ``k >= 1``
@@ -30,6 +37,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
@@ -57,8 +65,21 @@ class LtvMpcSolution:
     model_0: DiscreteModel | None  # the first stage's model (linearized at x_t), for the ESO
 
 
+TerminalKind = Literal["hard", "soft", "none", "riccati"]
+
+
+def riccati_terminal_weight(model: CoaxialAttitudeModel, mpc: MpcConfig, Ts: float) -> FloatArray:
+    """``P`` (6x6) of the DARE ``P = Ad'PAd - Ad'PBd (R + Bd'PBd)^-1 Bd'PAd + Q`` at hover."""
+    dm = discretize(model.linearize(np.zeros(N_STATE)), Ts)
+    Q = np.diag(np.asarray(mpc.q_diag, dtype=float))
+    R = np.diag(np.asarray(mpc.r_diag, dtype=float))
+    P = scipy.linalg.solve_discrete_are(dm.Ad, dm.Bd, Q, R)
+    return np.asarray(0.5 * (P + P.T), dtype=float)
+
+
 class _LtvQp:
-    """One OSQP problem of the form above: terminal "hard" (x_N = x_r), "soft" or "none"."""
+    """One OSQP problem of the form above: terminal "hard" (x_N = x_r), "soft", "none" or
+    "riccati" (``|x_N - x_r|_P^2``, :func:`riccati_terminal_weight`)."""
 
     def __init__(
         self,
@@ -66,7 +87,7 @@ class _LtvQp:
         mpc: MpcConfig,
         solver: SolverConfig,
         Ts: float,
-        terminal: Literal["hard", "soft", "none"],
+        terminal: TerminalKind,
     ) -> None:
         n, m = N_STATE, N_INPUT
         self.N = N = mpc.horizon
@@ -96,12 +117,15 @@ class _LtvQp:
             "hard": np.zeros(n),
             "soft": np.full(n, mpc.soft_terminal_weight),
             "none": Q,
+            "riccati": np.zeros(n),  # the full P block is added below
         }[terminal]
         self.p_diag = np.concatenate([*([Q] * N), w_N, np.tile(R, N)])
+        P = sp.diags(self.p_diag, format="lil")
+        if terminal == "riccati":
+            P[n * N : n * (N + 1), n * N : n * (N + 1)] = riccati_terminal_weight(model, mpc, Ts)
+        self.P: sp.csc_matrix = sp.csc_matrix(P)
         lo, hi = self._bounds(np.zeros(n), np.zeros((N, n)), np.zeros(n))
-        self.qp = FixedPatternQP(
-            sp.diags(self.p_diag, format="csc"), np.zeros(nz), A, lo, hi, solver
-        )
+        self.qp = FixedPatternQP(self.P, np.zeros(nz), A, lo, hi, solver)
         self._Ax = self.qp.a_data
 
     def _bounds(
@@ -126,7 +150,7 @@ class _LtvQp:
             self._Ax[idx_A] = -dm.Ad.ravel()
             self._Ax[idx_B] = -dm.Bd.ravel()
             affine[k] = dm.c + dm.Gd @ d_hat
-        q = -self.p_diag * np.concatenate([np.tile(x_r, self.N + 1), np.tile(u_r, self.N)])
+        q = -(self.P @ np.concatenate([np.tile(x_r, self.N + 1), np.tile(u_r, self.N)]))
         lo, hi = self._bounds(x_t, affine, x_r)
         reason = self.qp.update(q=q, lower=lo, upper=hi, Ax=self._Ax)
         if reason is not None:
@@ -150,19 +174,28 @@ class LtvTrackingMpc:
         solver: SolverConfig,
         sample_time_s: float,
         *,
-        terminal: bool = True,
+        terminal: bool | Literal["reference_steady_state", "riccati", "none"] = True,
     ) -> None:
+        """``terminal``: the ``[ltv_mpc] terminal`` form (True: "reference_steady_state",
+        False: "none")."""
+        if terminal is True:
+            terminal = "reference_steady_state"
+        elif terminal is False:
+            terminal = "none"
         self.model = model
         self.Ts = float(sample_time_s)
         self.N = mpc.horizon
-        self.terminal = terminal
+        hard = terminal == "reference_steady_state"
+        self.terminal = hard
+        self.terminal_form = terminal
         self.fallback = mpc.fallback
         self.u_max: FloatArray = np.asarray(mpc.input_limit_Nm, dtype=float)
         self._u_r_max = mpc.steady_state_margin * self.u_max
-        self._primary = _LtvQp(model, mpc, solver, self.Ts, "hard" if terminal else "none")
+        kind: TerminalKind = "hard" if hard else ("riccati" if terminal == "riccati" else "none")
+        self._primary = _LtvQp(model, mpc, solver, self.Ts, kind)
         self._soft = (
             _LtvQp(model, mpc, solver, self.Ts, "soft")
-            if terminal and mpc.fallback == "soft_terminal"
+            if hard and mpc.fallback == "soft_terminal"
             else None
         )
         self._plan_x: FloatArray | None = None
@@ -290,7 +323,7 @@ class EsoLtvMpcController:
             cfg.mpc,
             cfg.solver,
             cfg.sample_time_s,
-            terminal=cfg.ltv_mpc.terminal == "reference_steady_state",
+            terminal=cfg.ltv_mpc.terminal,
         )
         self._x_t_measured = cfg.x_t_measured
         self._u_prev = np.zeros(N_INPUT)

@@ -230,10 +230,12 @@ class LtvMpcConfig:
 
     It shares N, Q, R, the bounds, the solver settings and the fallback chain with ``[mpc]``.
     ``terminal``: "reference_steady_state" imposes ``x_N = [y_r, 0]`` (the reference's steady
-    state); "none" drops the constraint and weights ``x_N`` by Q like the other stages.
+    state); "riccati" drops the constraint and weights ``x_N - x_r`` by the solution P of the
+    discrete Riccati equation of the hover linearization (the classic terminal cost); "none"
+    drops the constraint and weights ``x_N`` by Q like the other stages.
     """
 
-    terminal: Literal["reference_steady_state", "none"] = "reference_steady_state"
+    terminal: Literal["reference_steady_state", "riccati", "none"] = "reference_steady_state"
 
 
 @dataclass(frozen=True)

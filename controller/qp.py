@@ -142,31 +142,33 @@ def ruiz_equilibration(
 
     The scaled problem has ``P~ = c D P D``, ``q~ = c D q``, ``A~ = E A D``, ``l~ = E l``.
     """
+    # Dense: these KKT matrices are small (tens to a few hundred rows), and 25 rounds of sparse
+    # products cost more than the rest of a controller's set-up (about 0.1 s per QP here).
     n, m = P.shape[0], A.shape[0]
-    Pf = (P + sp.triu(P, 1).T).tocsc()  # full symmetric from upper triangle
+    Pa = np.abs((P + sp.triu(P, 1).T).toarray())  # full symmetric from upper triangle
+    Aa = np.abs(A.toarray())
     D = np.ones(n)
     E = np.ones(m)
     c = 1.0
-    Ps, As, qs = Pf.copy(), A.copy().tocsc(), q.copy()
+    qs = np.asarray(q, dtype=float).copy()
     for _ in range(iterations):
-        col_P = abs(Ps).max(axis=0).toarray().ravel()
-        col_A = abs(As).max(axis=0).toarray().ravel() if m else np.zeros(n)
+        col_P = Pa.max(axis=0) if n else np.zeros(0)
+        col_A = Aa.max(axis=0) if m else np.zeros(n)
         d = np.maximum(col_P, col_A)
-        row_A = abs(As).max(axis=1).toarray().ravel() if m else np.zeros(0)
+        row_A = Aa.max(axis=1) if m else np.zeros(0)
         d = 1.0 / np.sqrt(np.clip(d, 1e-4, 1e4))
         e = 1.0 / np.sqrt(np.clip(row_A, 1e-4, 1e4))
-        Dd, Ed = sp.diags(d), sp.diags(e)
-        Ps = (Dd @ Ps @ Dd).tocsc()
-        As = (Ed @ As @ Dd).tocsc()
+        Pa = d[:, None] * Pa * d[None, :]
+        Aa = e[:, None] * Aa * d[None, :]
         qs = d * qs
         D *= d
         E *= e
-        mean_col = abs(Ps).max(axis=0).toarray().ravel().mean()
+        mean_col = Pa.max(axis=0).mean() if n else 0.0
         gamma = 1.0 / np.clip(max(mean_col, float(np.abs(qs).max(initial=0.0))), 1e-4, 1e4)
-        Ps = Ps * gamma
+        Pa = Pa * gamma
         qs = qs * gamma
         c *= gamma
-    return D, E, c
+    return D, E, float(c)
 
 
 def check_vector(name: str, v: FloatArray, length: int) -> str | None:

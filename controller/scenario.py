@@ -36,6 +36,36 @@ def _finite(values: tuple[float, ...], name: str) -> None:
 
 
 @dataclass(frozen=True)
+class MeasurementSpec:
+    """What the controllers see: noise (standard deviations) and a delay, seeded.
+
+    ``noise_std_rad`` on the angles, ``noise_std_rad_s`` on the body rates (white Gaussian, one
+    draw per sample from ``seed``); ``delay_s`` delays every measurement (linearly interpolated
+    between integration steps). The default is the exact state, as in the paper.
+    """
+
+    noise_std_rad: Vec3 = (0.0, 0.0, 0.0)
+    noise_std_rad_s: Vec3 = (0.0, 0.0, 0.0)
+    delay_s: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("noise_std_rad", "noise_std_rad_s"):
+            values = getattr(self, name)
+            _require(
+                all(math.isfinite(v) and v >= 0 for v in values),
+                name,
+                f"expected non-negative numbers, got {values}",
+            )
+        _require(
+            math.isfinite(self.delay_s) and 0.0 <= self.delay_s <= 1.0,
+            "delay_s",
+            f"expected a delay in [0, 1] s, got {self.delay_s}",
+        )
+        _require(self.seed >= 0, "seed", f"expected a non-negative integer, got {self.seed}")
+
+
+@dataclass(frozen=True)
 class DisturbanceSpec:
     """``d(t) = constant + sine_amplitude * sin(sine_freq_rad_s * t + sine_phase_rad) + gust``.
 
@@ -120,7 +150,9 @@ class Scenario:
     ``dt_s`` is the sample period of every controller (it replaces ``controller.sample_time_s``)
     and the hold period of the plant input; the plant is integrated with ``substeps`` RK4 steps
     per sample. Every controller, and the plant's input saturation, uses the bounds
-    ``controller.mpc.input_limit_Nm`` ("same input bounds", Section 4.1).
+    ``controller.mpc.input_limit_Nm`` ("same input bounds", Section 4.1). ``measurement`` adds
+    noise and delay to what the controllers see; ``plant_inertia_scale`` makes the plant's
+    inertia differ from the one the controllers are built with.
     """
 
     name: str = "scenario"
@@ -132,6 +164,10 @@ class Scenario:
     reference_rad: Vec3 = (0.5, 0.2, 0.4)
     controllers: tuple[ControllerName, ...] = ("proposed",)
     disturbance: DisturbanceSpec = field(default_factory=DisturbanceSpec)
+    measurement: MeasurementSpec = field(default_factory=MeasurementSpec)
+    #: The plant's inertia is the airframe's times this, per axis; the controllers keep the
+    #: airframe's (a model mismatch).
+    plant_inertia_scale: Vec3 = (1.0, 1.0, 1.0)
     airframe: Airframe = field(default_factory=Airframe)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
 
@@ -154,6 +190,11 @@ class Scenario:
             f"expected |theta| < pi/2 - 0.1 (Euler singularity), got {self.x0[1]}",
         )
         _finite(self.reference_rad, "reference_rad")
+        _require(
+            all(math.isfinite(v) and 0.05 <= v <= 20.0 for v in self.plant_inertia_scale),
+            "plant_inertia_scale",
+            f"expected factors in [0.05, 20], got {self.plant_inertia_scale}",
+        )
         _require(len(self.controllers) > 0, "controllers", "expected at least one controller")
         _require(
             len(set(self.controllers)) == len(self.controllers),
