@@ -174,6 +174,21 @@ class AutopilotProfile:
             return self.safe_mode_with_position
         return self.safe_mode_name
 
+    # ------------------------------------------------------------------ arming
+
+    @staticmethod
+    def arm_command(arm: bool) -> tuple[int, tuple[float, ...]]:
+        """``(command, params)`` of COMMAND_LONG to arm or disarm, the same on every autopilot.
+
+        Never the force value (21196 in param2): a vehicle that refuses says why (its
+        :attr:`prearm_prefix` texts), and its checks are never bypassed silently.
+        """
+        return mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if arm else 0.0, 0.0)
+
+    def is_prearm_text(self, text: str) -> bool:
+        """A STATUSTEXT that gives a reason the vehicle refuses to arm (shown verbatim)."""
+        return bool(self.prearm_prefix) and text.startswith(self.prearm_prefix)
+
     # ------------------------------------------------------------------ parameters
 
     def excluded(self, name: str) -> bool:

@@ -184,3 +184,14 @@ def test_setpoints_and_thrust_meaning() -> None:
     assert ardupilot_thrust_is_climb_rate({"GUID_OPTIONS": 0})
     assert not ardupilot_thrust_is_climb_rate({"GUID_OPTIONS": 8})
     assert {p.autopilot for p in (COAXGCS, ARDUPILOT, PX4)} == set(Autopilot)
+
+
+def test_arming_is_never_forced_and_refusals_are_recognised() -> None:
+    for profile in (COAXGCS, ARDUPILOT, PX4):
+        command, params = profile.arm_command(True)
+        assert command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and params == (1.0, 0.0)
+        assert profile.arm_command(False)[1] == (0.0, 0.0)
+    assert ARDUPILOT.is_prearm_text("PreArm: Throttle below Failsafe")
+    assert not ARDUPILOT.is_prearm_text("Arming motors")
+    assert PX4.is_prearm_text("Preflight Fail: ekf2 missing data")
+    assert not COAXGCS.is_prearm_text("anything")
