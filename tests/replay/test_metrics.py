@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from control import step_info
 
+from controller.metrics import settling_time
 from replay.flightlog import build, nan3
 from replay.metrics import METRIC_NAMES, StepMetrics, analyze, response_metrics, summarize
 from replay.steps import find_steps
@@ -34,10 +35,12 @@ def test_clean_second_order_matches_step_info(wn: float, zeta: float) -> None:
     y = second_order(t, wn, zeta)
     ours = _ours(t, y)
     two, five = _theirs(t, y)
-    # step_info takes the first sample past a threshold, we interpolate: within one sample.
+    # Rise: step_info takes the first sample past a threshold, we interpolate: within one sample.
     assert ours["rise_time_s"] == pytest.approx(two["RiseTime"], abs=DT)
-    assert ours["settling_2pct_s"] == pytest.approx(two["SettlingTime"], abs=DT)
-    assert ours["settling_5pct_s"] == pytest.approx(five["SettlingTime"], abs=DT)
+    # Settling: one definition with controller.metrics and step_info, to the sample.
+    assert ours["settling_2pct_s"] == pytest.approx(two["SettlingTime"], abs=1e-12)
+    assert ours["settling_5pct_s"] == pytest.approx(five["SettlingTime"], abs=1e-12)
+    assert ours["settling_2pct_s"] == settling_time(t, y, 1.0, 0.0, 0.02)
     assert ours["overshoot_pct"] == pytest.approx(two["Overshoot"], abs=1e-9)
     # Delay (to 50 %) is not in step_info: the same response on a 100x finer grid.
     fine = np.arange(0, 1.0, DT / 100)
@@ -54,8 +57,8 @@ def test_noisy_second_order_matches_step_info(seed: int) -> None:
     ours = _ours(t, y)
     two, five = _theirs(t, y)
     assert ours["rise_time_s"] == pytest.approx(two["RiseTime"], abs=DT)
-    assert ours["settling_2pct_s"] == pytest.approx(two["SettlingTime"], abs=DT)
-    assert ours["settling_5pct_s"] == pytest.approx(five["SettlingTime"], abs=DT)
+    assert ours["settling_2pct_s"] == pytest.approx(two["SettlingTime"], abs=1e-12)
+    assert ours["settling_5pct_s"] == pytest.approx(five["SettlingTime"], abs=1e-12)
     assert ours["overshoot_pct"] == pytest.approx(two["Overshoot"], abs=1e-9)
     # The steady-state error averages the noise out over the last 20 % of the step.
     assert ours["steady_state_error_rad"] == pytest.approx(0.0, abs=5 * 0.002 / np.sqrt(120))
