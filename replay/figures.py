@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from replay.errors import LogWriteError
 from replay.flightlog import FlightLog, FloatArray, axis_index
-from replay.steps import find_steps
+from replay.steps import Step, find_steps
 
 ACTUAL_COLOR = "#2ca02c"  # green, the paper's actual values
 EXPECTED_COLOR = "#1f77b4"  # blue, the paper's expectations
@@ -77,14 +77,15 @@ def _plot_pair(
         ax.plot([], [], color=EXPECTED_COLOR, ls="--", label=f"{expected_label} (not in log)")
 
 
-def figure9(log: FlightLog, axis: str = "roll") -> Figure:
-    """The three-panel figure for ``axis`` (not yet written anywhere)."""
+def figure9(log: FlightLog, axis: str = "roll", steps: Sequence[Step] | None = None) -> Figure:
+    """The three-panel figure for ``axis`` (not yet written anywhere); ``steps`` are the ones
+    the table shows (found with the default detection when not given)."""
     i = axis_index(axis)
     cols = _break_at_gaps(log, figure9_columns(log, axis))
     t = cols["t_s"]
     _, ref_name = log.step_reference(axis)
     _, rate_name = log.expected_rate(axis)
-    starts = [s.start_s for s in find_steps(log, axis)]
+    starts = [s.start_s for s in (find_steps(log, axis) if steps is None else steps)]
 
     fig = Figure(figsize=(7.0, 7.5), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
@@ -136,6 +137,7 @@ def write_figure9(
     axis: str = "roll",
     csv: bool = True,
     stem: str | None = None,
+    steps: Sequence[Step] | None = None,
 ) -> list[Path]:
     """Write Figure 9 of ``log`` into ``out_dir`` as each of ``formats`` (png at 300 dpi, pdf,
     svg) and, with ``csv``, its data; returns the paths written.
@@ -151,7 +153,7 @@ def write_figure9(
     except OSError as exc:
         raise LogWriteError(out, f"cannot create the output folder: {exc.strerror}") from None
     base = f"{stem or log.path.stem}_figure9_{axis}"
-    fig = figure9(log, axis)
+    fig = figure9(log, axis, steps)
     written: list[Path] = []
     for fmt in formats:
         p = out / f"{base}.{fmt}"

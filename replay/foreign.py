@@ -6,7 +6,12 @@ Files are opened by explicit reader class (:class:`pymavlink.mavutil.mavlogfile`
 :class:`pymavlink.DFReader.DFReader_binary`), never through ``mavutil.mavlink_connection``,
 which runs a path containing ``/bin/`` as a program. pymavlink comes from :mod:`replay.mavlink`,
 the set-up the ground station's codec shares, so that whichever module imports it first, the
-process gets MAVLink 2 and the common dialect.
+process gets MAVLink 2 and ArduPilot's dialect (``ardupilotmega``, a superset of common).
+
+The readers' own chatter (pymavlink's "bad header" lines, pyulog's warnings, both printed
+on stdout or stderr) is captured and summarised in one warning per log, so that stdout holds
+only what the command prints (a ``--json`` document) and a damaged file gives one line, not
+thousands.
 
 What each format gives (columns it lacks stay NaN):
 
@@ -25,8 +30,11 @@ The servo outputs of the three axes are ``pwm_channels`` (1-based), (1, 2, 3) un
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
-from collections.abc import Callable, Iterable
+import re
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +45,35 @@ from replay.flightlog import FlightLog, FloatArray, Stream, build, fit_clock, ho
 
 Progress = Callable[[float], None]
 MAX_AGE_S = 0.5
+
+
+@contextlib.contextmanager
+def _quiet_reader(path: Path, warnings: list[str]) -> Iterator[None]:
+    """Capture what a reader prints (stdout and stderr) and add one summary warning."""
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+            yield
+    finally:
+        summary = summarize_chatter(out.getvalue())
+        if summary:
+            warnings.append(f"{path}: {summary}")
+
+
+def summarize_chatter(text: str) -> str | None:
+    """One line for a reader's printed complaints: how many, of which kinds, the first one."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        return None
+    kinds: dict[str, int] = {}
+    for ln in lines:
+        # The kind is the text before the first number ("bad header 0x12 0x34 at 56").
+        kind = re.split(r"\s(?:0x[0-9a-fA-F]+|\d+)\b", ln, maxsplit=1)[0].rstrip(" :,")[:60]
+        kinds[kind] = kinds.get(kind, 0) + 1
+    top = sorted(kinds.items(), key=lambda kv: -kv[1])[:3]
+    what = ", ".join(f"{n} x {k!r}" for k, n in top)
+    more = f" and {len(kinds) - 3} other kinds" if len(kinds) > 3 else ""
+    return f"the reader reported {len(lines)} problems ({what}{more}); first: {lines[0][:120]}"
 
 
 def _euler(w: FloatArray, x: FloatArray, y: FloatArray, z: FloatArray) -> FloatArray:
@@ -107,19 +144,21 @@ def load_tlog(
     size = max(1, p.stat().st_size)
     got: dict[str, list[dict[str, Any]]] = {k: [] for k in _TLOG_TYPES}
     n = 0
-    try:
-        while True:
-            m = mlog.recv_match(type=_TLOG_TYPES)
-            if m is None:
-                break
-            d = m.to_dict()
-            d["_receive_s"] = getattr(m, "_timestamp", math.nan)
-            got[m.get_type()].append(d)
-            n += 1
-            if progress is not None and n % 5000 == 0:
-                progress(mlog.f.tell() / size)
-    finally:
-        mlog.close()
+    warnings: list[str] = []
+    with _quiet_reader(p, warnings):
+        try:
+            while True:
+                m = mlog.recv_match(type=_TLOG_TYPES)
+                if m is None:
+                    break
+                d = m.to_dict()
+                d["_receive_s"] = getattr(m, "_timestamp", math.nan)
+                got[m.get_type()].append(d)
+                n += 1
+                if progress is not None and n % 5000 == 0:
+                    progress(mlog.f.tell() / size)
+        finally:
+            mlog.close()
     att = got["ATTITUDE"]
     if not att:
         raise LogReadError(p, "no ATTITUDE messages: nothing to analyse")
@@ -165,7 +204,7 @@ def load_tlog(
         streams["SERVO_OUTPUT_RAW"] = Stream(
             "SERVO_OUTPUT_RAW", st, {k: v for k, v in s.items() if k != "time_usec"}
         )
-    return _assemble(p, "tlog", t, angle, series, streams, [])
+    return _assemble(p, "tlog", t, angle, series, streams, warnings)
 
 
 # --------------------------------------------------------------------------------------------
@@ -182,22 +221,24 @@ def load_dataflash(
     from replay.mavlink import DFReader
 
     p = Path(path)
-    try:
-        dlog = DFReader.DFReader_binary(str(p), zero_time_base=False)
-    except OSError as exc:
-        raise LogReadError(p, f"cannot open: {exc.strerror}") from None
-    except Exception as exc:  # DFReader raises bare exceptions on malformed headers
-        raise LogReadError(p, f"not a DataFlash log: {exc}") from None
+    warnings: list[str] = []
     got: dict[str, list[dict[str, Any]]] = {"ATT": [], "RATE": [], "RCOU": []}
-    n = 0
-    while True:
-        m = dlog.recv_match(type=list(got))
-        if m is None:
-            break
-        got[m.get_type()].append(m.to_dict())
-        n += 1
-        if progress is not None and n % 5000 == 0:
-            progress(dlog.offset / max(1, dlog.data_len))
+    with _quiet_reader(p, warnings):
+        try:
+            dlog = DFReader.DFReader_binary(str(p), zero_time_base=False)
+        except OSError as exc:
+            raise LogReadError(p, f"cannot open: {exc.strerror}") from None
+        except Exception as exc:  # DFReader raises bare exceptions on malformed headers
+            raise LogReadError(p, f"not a DataFlash log: {exc}") from None
+        n = 0
+        while True:
+            m = dlog.recv_match(type=list(got))
+            if m is None:
+                break
+            got[m.get_type()].append(m.to_dict())
+            n += 1
+            if progress is not None and n % 5000 == 0:
+                progress(dlog.offset / max(1, dlog.data_len))
     if not got["ATT"]:
         raise LogReadError(p, "no ATT messages: nothing to analyse")
     rad = math.pi / 180.0
@@ -207,7 +248,6 @@ def load_dataflash(
     target = np.column_stack([a["DesRoll"], a["DesPitch"], a["DesYaw"]]) * rad
     series: dict[str, tuple[FloatArray, FloatArray] | None] = {"target_rad": (t, target)}
     streams = {"ATT": Stream("ATT", t, {k: v for k, v in a.items() if k != "TimeUS"})}
-    warnings: list[str] = []
     if got["RATE"]:
         r = _rows(got["RATE"], ["TimeUS", "R", "P", "Y", "RDes", "PDes", "YDes"])
         rt = r["TimeUS"] / 1e6
@@ -250,12 +290,14 @@ def load_ulog(
     from pyulog import ULog
 
     p = Path(path)
-    try:
-        ulog = ULog(str(p), message_name_filter_list=_ULOG_TOPICS)
-    except OSError as exc:
-        raise LogReadError(p, f"cannot open: {exc.strerror}") from None
-    except Exception as exc:  # pyulog raises ULogException and struct errors
-        raise LogReadError(p, f"not a ULog file: {exc}") from None
+    warnings: list[str] = []
+    with _quiet_reader(p, warnings):
+        try:
+            ulog = ULog(str(p), message_name_filter_list=_ULOG_TOPICS)
+        except OSError as exc:
+            raise LogReadError(p, f"cannot open: {exc.strerror}") from None
+        except Exception as exc:  # pyulog raises ULogException and struct errors
+            raise LogReadError(p, f"not a ULog file: {exc}") from None
     if progress is not None:
         progress(1.0)
     data = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
@@ -296,5 +338,6 @@ def load_ulog(
             pwm = np.column_stack([cols[f"output[{c - 1}]"] for c in pwm_channels])
             pwm[pwm <= 0] = np.nan
             series["pwm_us"] = (ts, pwm)
-    warnings = [f"{p}: the log reports {len(ulog.dropouts)} dropouts"] if ulog.dropouts else []
+    if ulog.dropouts:
+        warnings.append(f"{p}: the log reports {len(ulog.dropouts)} dropouts")
     return _assemble(p, "ulog", t, angle, series, streams, warnings)

@@ -1,21 +1,59 @@
 """Finding the reference steps of one axis in a :class:`~replay.flightlog.FlightLog`.
 
-A step is a jump of the logged reference (or, in logs without one, the vehicle's attitude
-target) larger than ``min_step_rad`` between two consecutive samples. It lasts until the
-reference moves again, a step-end marker or the end of the log, whichever comes first (a link
-gap inside a step does not end it: the metrics say why they cannot be computed). Step-start
-markers confirm a jump within ``marker_tolerance_s``; a marker that carries ``target_rad`` but
-has no jump near it (a log without references) defines a step of its own, from the angle held
-before it to the marker's target.
+A step is what a flight-test card commands: the reference (or, in logs without one, the
+vehicle's attitude target) holds, changes by at least ``min_step_rad`` within ``rise_s``, then
+holds again for at least ``dwell_s`` (:class:`StepDetection`, defaults 2°, 0.3 s, 1 s).
+"Holds" means staying within ``band_rad`` of its level. A shaped or ramped target (ArduPilot's
+attitude target ramps towards a commanded step) is one step: its ramp is the change between
+two holds. A pilot's stick moves the target continuously and never holds, so it gives no
+steps, and :func:`no_steps_reason` says so in one line.
+
+A step lasts until the reference leaves its new level, a step-end marker or the end of the
+log, whichever comes first (a link gap inside a step does not end it: the metrics say why they
+cannot be computed). Step-start markers confirm a step within ``marker_tolerance_s``; a marker
+that carries ``target_rad`` in a log without references defines a step of its own, from the
+angle held before it to the marker's target.
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from replay.flightlog import FlightLog, StepMarker, axis_index
+from replay.flightlog import FlightLog, FloatArray, StepMarker, axis_index
+
+
+@dataclass(frozen=True)
+class StepDetection:
+    """What counts as a step (see the module docstring)."""
+
+    min_step_rad: float = math.radians(2.0)
+    rise_s: float = 0.3
+    dwell_s: float = 1.0
+    #: How far the reference may wander and still hold (None: a tenth of the minimum step).
+    band_rad: float | None = None
+    marker_tolerance_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        for name in ("min_step_rad", "rise_s", "dwell_s", "marker_tolerance_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"step detection: {name} must be finite and > 0, got {value}")
+        if self.band_rad is not None and not (math.isfinite(self.band_rad) and self.band_rad > 0):
+            raise ValueError(
+                f"step detection: band_rad must be finite and > 0, got {self.band_rad}"
+            )
+
+    @property
+    def band(self) -> float:
+        """The hold band actually used."""
+        return self.band_rad if self.band_rad is not None else 0.1 * self.min_step_rad
+
+
+DEFAULT_DETECTION = StepDetection()
 
 
 @dataclass(frozen=True)
@@ -23,7 +61,7 @@ class Step:
     """One reference step: the samples ``[i_start, i_end)`` of the log, on one axis."""
 
     axis: str
-    start_s: float  # first sample with the new reference in effect
+    start_s: float  # first sample with the reference on its way to the new level
     end_s: float  # last sample of the step
     initial_rad: float  # reference before the step
     final_rad: float  # reference during the step
@@ -43,6 +81,117 @@ class Step:
         return self.end_s - self.start_s
 
 
+@dataclass(frozen=True)
+class Hold:
+    """Samples ``[i0, i1)`` where the reference stays within the band of ``level``."""
+
+    i0: int
+    i1: int
+    level: float
+
+
+def holds(t: FloatArray, ref: FloatArray, det: StepDetection) -> list[Hold]:
+    """Every stretch of at least ``dwell_s`` where ``ref`` stays within the band, merged where
+    they overlap; in time order."""
+    n = t.size
+    if n < 2:
+        return []
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    dt = float(np.median(np.diff(t)))
+    if not (dt > 0):
+        return []
+    w = max(2, math.ceil(det.dwell_s / dt) + 1)
+    if w > n:
+        return []
+    finite = np.isfinite(ref)
+    hi = maximum_filter1d(np.where(finite, ref, np.inf), size=w, mode="nearest")
+    lo = minimum_filter1d(np.where(finite, ref, -np.inf), size=w, mode="nearest")
+    # The filters' windows are centred: the window starting at k is centred at k + w // 2.
+    c = np.arange(n - w + 1) + w // 2
+    starts_hold = (hi[c] - lo[c]) <= 2 * det.band
+    # ... and the window must span dwell_s of real time (no gap inside).
+    k = np.arange(n - w + 1)
+    starts_hold &= (t[k + w - 1] - t[k]) <= det.dwell_s * 1.5 + 2 * dt
+    idx = np.nonzero(starts_hold)[0]
+    if idx.size == 0:
+        return []
+    # Each run of consecutive window starts is one hold: from its first window's start to its
+    # last window's end (two holds at different levels may touch, never share a window).
+    breaks = np.nonzero(np.diff(idx) > 1)[0]
+    run_first = np.concatenate(([idx[0]], idx[breaks + 1]))
+    run_last = np.concatenate((idx[breaks], [idx[-1]]))
+    out: list[Hold] = []
+    for i0, last in zip(run_first.tolist(), run_last.tolist(), strict=True):
+        i1 = last + w
+        level = float(np.median(ref[i0:i1]))
+        # Trim the ends that are not within the band of the level (the ramp's tail).
+        near = np.nonzero(np.abs(ref[i0:i1] - level) <= det.band)[0]
+        if not near.size:
+            continue
+        hold = Hold(i0 + int(near[0]), i0 + int(near[-1]) + 1, level)
+        if out and abs(out[-1].level - level) <= det.band and hold.i0 <= out[-1].i1:
+            prev = out.pop()
+            hold = Hold(prev.i0, max(prev.i1, hold.i1), prev.level)
+        out.append(hold)
+    return out
+
+
+def _at_rest(t: FloatArray, ref: FloatArray, det: StepDetection) -> tuple[np.ndarray, int]:
+    """Samples where the reference has stayed within the band over the last ~0.1 s, and
+    that window's length in samples."""
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    n = t.size
+    dt = float(np.median(np.diff(t))) if n > 1 else 1.0
+    m = max(2, round(min(0.1, det.rise_s / 3) / dt) + 1) if dt > 0 else 2
+    finite = np.isfinite(ref)
+    hi = maximum_filter1d(np.where(finite, ref, np.inf), size=m, origin=(m - 1) // 2)
+    lo = minimum_filter1d(np.where(finite, ref, -np.inf), size=m, origin=(m - 1) // 2)
+    rest = (hi - lo) <= 2 * det.band
+    rest[: m - 1] = False
+    return rest, m
+
+
+def _changes(
+    t: FloatArray, ref: FloatArray, det: StepDetection
+) -> list[tuple[int, int, Hold, float]]:
+    """``(first moving sample, 90 % sample, the hold reached, level before)`` of every change
+    into a hold that is a step: from a rest at least ``min_step_rad`` away, 90 % complete
+    within ``rise_s`` (a shaped target's slow tail does not count against it)."""
+    out: list[tuple[int, int, Hold, float]] = []
+    if t.size < 3:
+        return out
+    rest, m = _at_rest(t, ref, det)
+    prev_start = 0
+    for hold in holds(t, ref, det):
+        # The level before is looked for since the previous hold began (it may be that hold).
+        lo_i, prev_start = prev_start, hold.i0
+        if hold.i0 <= lo_i:
+            continue
+        seg = slice(lo_i, hold.i0)
+        away = rest[seg] & (np.abs(ref[seg] - hold.level) >= det.min_step_rad)
+        cand = np.nonzero(away)[0]
+        if cand.size == 0:
+            continue
+        r = lo_i + int(cand[-1])
+        # The level it rested at (a median: the window may end on the change's first sample).
+        before = float(np.median(ref[max(0, r - m + 1) : r + 1]))
+        size = hold.level - before
+        moved = np.nonzero(np.abs(ref[r : hold.i0 + 1] - before) > det.band)[0]
+        if moved.size == 0:
+            continue
+        k = r + int(moved[0])
+        done = np.nonzero(np.abs(ref[k : hold.i0 + 1] - hold.level) <= 0.1 * abs(size))[0]
+        if done.size == 0:
+            continue
+        c = k + int(done[0])
+        # From the last sample at the old level to the first at 90 %: the change's rise.
+        if float(t[c] - t[max(k - 1, 0)]) <= det.rise_s + 1e-9:
+            out.append((k, c, hold, before))
+    return out
+
+
 def _markers(log: FlightLog, axis: str, kind: str) -> list[StepMarker]:
     return [m for m in log.markers if m.kind == kind and m.axis in (None, axis)]
 
@@ -50,38 +199,30 @@ def _markers(log: FlightLog, axis: str, kind: str) -> list[StepMarker]:
 def find_steps(
     log: FlightLog,
     axis: str = "roll",
-    *,
-    min_step_rad: float = 0.005,
-    hold_tolerance_rad: float = 1e-4,
-    marker_tolerance_s: float = 0.25,
+    detection: StepDetection = DEFAULT_DETECTION,
 ) -> list[Step]:
     """Every reference step of ``axis`` in ``log``, in time order."""
+    det = detection
     i = axis_index(axis)
     ref, source = log.step_reference(axis)
     t = log.t_s
     n = t.size
     starts = _markers(log, axis, "start")
     ends = np.array([m.t_s for m in _markers(log, axis, "end")])
-
     finite = np.isfinite(ref)
-    d = np.diff(ref)
-    jumps = np.nonzero(finite[:-1] & finite[1:] & (np.abs(d) > min_step_rad))[0] + 1
-    # The reference leaves its held value: a jump, a NaN, or a drift beyond the tolerance.
-    moved = np.nonzero(~(finite[:-1] & finite[1:]) | (np.abs(d) > hold_tolerance_rad))[0] + 1
 
     steps: list[Step] = []
     used_markers: set[int] = set()
-    for j in jumps.tolist():
-        start = float(t[j])
-        nxt = moved[moved > j]
-        end_i = int(nxt[0]) if nxt.size else n
+    for k, _, hold, before in _changes(t, ref, det):
+        start = float(t[k])
+        end_i = hold.i1
         later_ends = ends[ends > start]
         if later_ends.size:
-            end_i = min(end_i, int(np.searchsorted(t, later_ends[0], side="right")))
+            end_i = min(end_i, max(k + 1, int(np.searchsorted(t, later_ends[0], side="right"))))
         near = [
-            k
-            for k, m in enumerate(starts)
-            if abs(m.t_s - start) <= marker_tolerance_s and k not in used_markers
+            q
+            for q, m in enumerate(starts)
+            if abs(m.t_s - start) <= det.marker_tolerance_s and q not in used_markers
         ]
         used_markers.update(near[:1])
         steps.append(
@@ -89,10 +230,10 @@ def find_steps(
                 axis=axis,
                 start_s=start,
                 end_s=float(t[end_i - 1]),
-                initial_rad=float(ref[j - 1]),
-                final_rad=float(ref[j]),
-                i_start=int(j),
-                i_end=end_i,
+                initial_rad=before,
+                final_rad=hold.level,
+                i_start=int(k),
+                i_end=int(end_i),
                 source=source,
                 marked=bool(near),
             )
@@ -111,8 +252,10 @@ def find_steps(
         stop_times = [*later, *ends[ends > m.t_s].tolist()]
         stop_i = int(np.searchsorted(t, min(stop_times), side="right")) if stop_times else n
         end_i = max(stop_i, j + 1)
-        before = angle[max(0, j - 5) : j]
-        initial = float(np.nanmedian(before)) if np.isfinite(before).any() else float("nan")
+        before_angle = angle[max(0, j - 5) : j]
+        initial = (
+            float(np.nanmedian(before_angle)) if np.isfinite(before_angle).any() else float("nan")
+        )
         steps.append(
             Step(
                 axis=axis,
@@ -127,3 +270,42 @@ def find_steps(
             )
         )
     return sorted(steps, key=lambda s: s.start_s)
+
+
+def no_steps_reason(
+    log: FlightLog, axis: str = "roll", detection: StepDetection = DEFAULT_DETECTION
+) -> str:
+    """Why :func:`find_steps` finds nothing in ``log``, in one line."""
+    det = detection
+    ref, source = log.step_reference(axis)
+    deg = math.degrees
+    finite = np.isfinite(ref)
+    if not finite.any():
+        return f"no {axis} reference or attitude target in this log, and no step markers"
+    spread = float(np.nanmax(ref) - np.nanmin(ref))
+    if spread < det.min_step_rad:
+        return (
+            f"the {source} moves by {deg(spread):.2f}° at most, less than the minimum step "
+            f"({deg(det.min_step_rad):.1f}°)"
+        )
+    hs = holds(log.t_s, ref, det)
+    if len(hs) < 2:
+        return (
+            f"{source} moves continuously (never holds within ±{deg(det.band):.2f}° for "
+            f"{det.dwell_s:g} s twice): pilot input?"
+        )
+    jumps = [
+        (abs(b.level - a.level), float(log.t_s[b.i0] - log.t_s[a.i1 - 1]))
+        for a, b in itertools.pairwise(hs)
+    ]
+    big = [d for d in jumps if d[0] >= det.min_step_rad]
+    if not big:
+        return (
+            f"the {source} holds {len(hs)} levels, but no two successive ones differ by "
+            f"{deg(det.min_step_rad):.1f}° or more"
+        )
+    fastest = min(d[1] for d in big)
+    return (
+        f"the {source} changes level {len(big)} times, each more slowly than a step "
+        f"(fastest {fastest:.2f} s, steps complete within {det.rise_s:g} s): ramps, not steps"
+    )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -33,6 +34,16 @@ def _channels(text: str) -> tuple[int, int, int]:
             f"expected three servo outputs 1..16 like 1,2,3, got {text!r}"
         )
     return vals[0], vals[1], vals[2]
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -70,6 +81,27 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="R,P,Y",
         help="servo outputs (1-based) of roll, pitch and yaw (default: 1,2,3)",
     )
+    parser.add_argument(
+        "--min-step-deg",
+        type=_positive,
+        default=2.0,
+        metavar="DEG",
+        help="smallest reference change that counts as a step (default: 2)",
+    )
+    parser.add_argument(
+        "--step-rise-s",
+        type=_positive,
+        default=0.3,
+        metavar="S",
+        help="a step's reference change is 90%% complete within this (default: 0.3)",
+    )
+    parser.add_argument(
+        "--step-dwell-s",
+        type=_positive,
+        default=1.0,
+        metavar="S",
+        help="a step's new reference holds for at least this long (default: 1)",
+    )
 
 
 class _Progress:
@@ -97,31 +129,55 @@ class _Progress:
             sys.stderr.write("\n")
 
 
+def _stems(paths: list[Path]) -> list[str]:
+    """Output names per input: the file's stem, with its extension added where two inputs
+    share a stem (``X.BIN`` and ``X.tlog`` must not write the same figure)."""
+    stems = [p.stem for p in paths]
+    out = []
+    for p, stem in zip(paths, stems, strict=True):
+        clash = stems.count(stem) > 1
+        out.append(f"{stem}_{p.suffix.lstrip('.').lower()}" if clash and p.suffix else stem)
+    # Same stem and extension in two folders: number them.
+    seen: dict[str, int] = {}
+    unique = []
+    for stem in out:
+        seen[stem] = seen.get(stem, 0) + 1
+        unique.append(stem if out.count(stem) == 1 else f"{stem}_{seen[stem]}")
+    return unique
+
+
 def _rrd_path(base: Path, log_path: Path, many: bool) -> Path:
     return base.with_name(f"{base.stem}_{log_path.stem}{base.suffix or '.rrd'}") if many else base
 
 
 def run(args: argparse.Namespace) -> int:
     """Analyse each log, write its figures (and rerun recording), print or JSON the metrics."""
+    from coaxgcs.commands.log import quiet_on_broken_pipe
     from replay.errors import ReplayError
 
     try:
-        return _run(args)
+        return quiet_on_broken_pipe(lambda: _run(args))
     except ReplayError as exc:
         raise LogError(str(exc)) from None
 
 
 def _run(args: argparse.Namespace) -> int:
     from replay import figures, log, metrics, report
+    from replay.steps import StepDetection, find_steps, no_steps_reason
 
     info: Callable[[str], None] = (
         (lambda s: print(s, file=sys.stderr)) if args.json else (lambda s: print(s))
     )
     if args.compare and len(args.logs) < 2:
         raise LogError("--compare needs two or more logs")
+    detection = StepDetection(
+        min_step_rad=math.radians(args.min_step_deg),
+        rise_s=args.step_rise_s,
+        dwell_s=args.step_dwell_s,
+    )
     loaded = []
     results: list[tuple[str, Any]] = []
-    for path in args.logs:
+    for path, stem in zip(args.logs, _stems(list(args.logs)), strict=True):
         bar = _Progress(path.name)
         try:
             flight = log.load(path, pwm_channels=args.pwm_channels, progress=bar)
@@ -129,10 +185,16 @@ def _run(args: argparse.Namespace) -> int:
             bar.done()
         for w in flight.warnings:
             print(f"warning: {w}", file=sys.stderr)
-        ms = metrics.analyze(flight, args.axis)
+        steps = find_steps(flight, args.axis, detection)
+        ms = [metrics.step_metrics(flight, s) for s in steps]
         loaded.append(flight)
         results.append((str(path), ms))
-        written = figures.write_figure9(flight, args.out, args.format, axis=args.axis, csv=args.csv)
+        if not steps:
+            reason = no_steps_reason(flight, args.axis, detection)
+            print(f"{path}: no {args.axis} steps: {reason}", file=sys.stderr)
+        written = figures.write_figure9(
+            flight, args.out, args.format, axis=args.axis, csv=args.csv, stem=stem, steps=steps
+        )
         if not args.json:
             title = (
                 f"{path} ({flight.source}, {flight.duration_s:.1f} s at {flight.rate_hz:.0f} Hz, "
