@@ -5,7 +5,8 @@ receiving a MAVLink 2 frame otherwise flips process-global state; :mod:`replay.m
 that environment before importing it (one set-up shared with the foreign-log readers), and every
 ground-station module takes ``mavlink`` and ``mavutil`` from here.
 
-The ground station decodes with ArduPilot's dialect, ``ardupilotmega``, a superset of common:
+The ground station decodes with ArduPilot's dialect, ``ardupilotmega``, a superset of common
+(chosen in :mod:`replay.mavlink`; every connection's parser is built from ``mavutil.mavlink``):
 with common alone ArduPilot's own messages (AHRS, AHRS2, MEMINFO, SIMSTATE, WIND,
 EKF_STATUS_REPORT, ...) arrive as unknown frames without their sender or sequence number.
 The frame header (:func:`frame_header`) is read from the bytes, so a frame that still does not
@@ -19,12 +20,7 @@ import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
-from replay.mavlink import mavutil
-
-# Process-wide, as pymavlink's dialect is: every connection opened after this (mavutil builds
-# its parser from mavutil.mavlink) decodes ArduPilot's messages too. Idempotent.
-mavutil.set_dialect("ardupilotmega")
-mavlink: Any = mavutil.mavlink
+from replay.mavlink import mavlink, mavutil
 
 __all__ = [
     "FrameHeader",
