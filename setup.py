@@ -10,5 +10,5 @@ from setuptools import find_packages, setup
 setup(
     packages=[*find_packages(include=["coaxgcs*", "controller*", "replay*"]), "coaxgcs.configs"],
     package_dir={"coaxgcs.configs": "configs"},
-    package_data={"coaxgcs.configs": ["*.toml", "cards/*.toml", "scenarios/*.toml"]},
+    package_data={"coaxgcs.configs": ["*.toml", "*/*.toml"]},  # every subfolder: cards/, ...
 )

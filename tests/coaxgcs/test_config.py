@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -18,8 +19,8 @@ def _loader(path: Path):  # type: ignore[no-untyped-def]
     rel = path.relative_to(CONFIG_DIR)
     if rel == Path("airframe.toml"):
         return load_airframe
-    if rel == Path("controller.toml"):
-        return load_controller
+    if len(rel.parts) == 1 and rel.name.startswith("controller"):
+        return load_controller  # controller.toml and its variants (controller-sysid.toml)
     if rel == Path("sitl.toml"):
         from coaxgcs.sitl.config import load_sitl
 
@@ -111,6 +112,18 @@ CASES = [
     ("controller-bad-ltv-terminal", "ltv_mpc.terminal", "expected one of"),
     ("controller-smc-negative-gain", "smc.gain_rad_s2", "positive"),
     ("airframe-string-mass", "rigid_body.mass_kg", "expected a number"),
+    # issue 10, item 10: never a UnicodeDecodeError, never a non-finite or unbounded value
+    ("card-not-utf8", None, "not UTF-8 text: byte 0xb0 at line 2, column 14"),
+    ("airframe-not-utf8", None, "not UTF-8 text: byte 0xe0 at line 1"),
+    ("controller-not-utf8", None, "not UTF-8 text: byte 0xff at line 2, column 15"),
+    ("scenario-not-utf8", None, "not UTF-8 text: byte 0xe9 at line 1"),
+    ("sitl-not-utf8", None, "not UTF-8 text: byte 0x80 at line 1, column 3"),
+    ("controller-nan-tolerance", "solver.eps_abs", "expected a finite number, got nan"),
+    ("scenario-infinite-dt", "dt_s", "expected a finite number, got inf"),
+    ("card-duration-1e300", "roll[0].duration_s", "up to 3600, got 1e+300"),
+    ("card-infinite-rate-limit", "limits.max_abs_rate_deg_s", "expected a finite number"),
+    ("card-link-silence-beyond-bound", "limits.max_link_silence_s", "at most 10 s"),
+    ("card-settle-beyond-bound", "settle_s", "expected 0..600 s"),
 ]
 
 
@@ -122,10 +135,18 @@ def test_every_bad_file_has_a_case() -> None:
 def test_bad_config_is_refused_with_file_key_and_expectation(
     stem: str, key: str | None, fragment: str
 ) -> None:
+    from coaxgcs.session.card import load_card
+    from coaxgcs.sitl.config import load_sitl
+
     path = BAD / f"{stem}.toml"
-    loader = {"scenario": load_scenario, "controller": load_controller, "airframe": load_airframe}[
-        stem.split("-")[0]
-    ]
+    loaders: dict[str, Callable[[Path], object]] = {
+        "scenario": load_scenario,
+        "controller": load_controller,
+        "airframe": load_airframe,
+        "card": load_card,
+        "sitl": load_sitl,
+    }
+    loader = loaders[stem.split("-")[0]]
     with pytest.raises(ConfigError) as info:
         loader(path)
     err = info.value
@@ -138,3 +159,23 @@ def test_bad_config_is_refused_with_file_key_and_expectation(
 def test_missing_scenario_file() -> None:
     with pytest.raises(ConfigError, match="file not found"):
         load_scenario(BAD / "does-not-exist.toml")
+
+
+@pytest.mark.parametrize(
+    ("argv", "stem"),
+    [
+        (["card", "show"], "card-not-utf8"),
+        (["card", "show"], "card-duration-1e300"),
+        (["sim"], "scenario-not-utf8"),
+    ],
+)
+def test_a_bad_file_on_the_command_line_is_one_line_naming_it(
+    argv: list[str], stem: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from coaxgcs.cli import main
+
+    path = BAD / f"{stem}.toml"
+    assert main([*argv, str(path)]) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and str(path) in err
+    assert "Traceback" not in err and "UnicodeDecodeError" not in err

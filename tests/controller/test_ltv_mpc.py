@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
 import numpy as np
 import pytest
@@ -150,7 +151,7 @@ def test_without_terminal_constraint_it_is_the_other_classic_form() -> None:
 
 
 @pytest.mark.parametrize("measured", ["angles", "angles_and_rates"])
-def test_x_t_follows_initial_state(measured: str) -> None:
+def test_x_t_follows_initial_state(measured: Literal["angles", "angles_and_rates"]) -> None:
     cfg = ControllerConfig()
     cfg = dataclasses.replace(cfg, eso=dataclasses.replace(cfg.eso, measured=measured))
     ctrl = EsoLtvMpcController.from_config(RigidBody(), cfg)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
@@ -41,7 +42,7 @@ def kkt_solution(
     N = cfg.horizon
     nu, nx = 3, 6
     iu = [np.arange(nu) + nu * k for k in range(N)]
-    ix = [None] + [nu * N + nx * (k - 1) + np.arange(nx) for k in range(1, N + 1)]
+    ix: list[Any] = [None] + [nu * N + nx * (k - 1) + np.arange(nx) for k in range(1, N + 1)]
     base = nu * N + nx * N
     ixs, ius, iys = base + np.arange(6), base + 6 + np.arange(3), base + 9 + np.arange(3)
     n = base + 12

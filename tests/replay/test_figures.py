@@ -44,7 +44,9 @@ def test_three_panels_sharing_time_in_the_papers_colours() -> None:
         assert to_hex(expected.get_color()) == EXPECTED_COLOR and expected.get_linestyle() == "--"
         # Four step starts, as dotted vertical lines.
         starts = [ln for ln in ax.get_lines() if ln.get_linestyle() == ":"]
-        assert [ln.get_xdata()[0] for ln in starts] == pytest.approx([1.0, 4.0, 7.0, 10.0])
+        assert [np.asarray(ln.get_xdata())[0] for ln in starts] == pytest.approx(
+            [1.0, 4.0, 7.0, 10.0]
+        )
 
 
 def test_csv_holds_the_plotted_data(tmp_path: Path) -> None:
@@ -77,7 +79,9 @@ def test_missing_expectations_are_labelled_not_hidden() -> None:
         reference_rad=src.reference_rad,
     )
     fig = figure9(log, "roll")
-    labels = [t.get_text() for t in fig.axes[2].get_legend().get_texts()]
+    legend = fig.axes[2].get_legend()
+    assert legend is not None
+    labels = [t.get_text() for t in legend.get_texts()]
     assert "expected PWM (not in log)" in labels
     with pytest.raises(ValueError, match="unknown figure format 'jpg'"):
         write_figure9(log, Path("unused"), ["jpg"])

@@ -76,7 +76,7 @@ def test_link_lost_after_silence_and_regained_with_intervals_asked_again() -> No
     link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 0.05)
     assert link.poll(1.9) == [] and link.link_up
     events = link.poll(2.01)
-    assert events == [LinkLost(pytest.approx(2.01))]  # type: ignore[list-item]
+    assert events == [LinkLost(pytest.approx(2.01))]  # type: ignore[arg-type]
     assert not link.link_up and link.health(2.5).heartbeat_age_s == pytest.approx(2.5)
     link.take_outgoing()
     # while lost only our heartbeat goes out
@@ -84,7 +84,7 @@ def test_link_lost_after_silence_and_regained_with_intervals_asked_again() -> No
         link.poll(t)
     assert set(_types(link.take_outgoing())) == {"HEARTBEAT"}
     events = link.receive(v.heartbeat(), 6.0)
-    assert LinkRegained(pytest.approx(6.0 - 2.01)) in events  # type: ignore[comparison-overlap]
+    assert LinkRegained(pytest.approx(6.0 - 2.01)) in events
     assert link.reconnects == 1 and link.link_up
     link.poll(6.0)
     assert _interval_requests(link.take_outgoing()) == [(30, 20_000.0)]
@@ -199,6 +199,56 @@ def test_long_statustext_reassembled_from_chunks() -> None:
     for seq, chunk in enumerate(chunks):
         msg = mavlink.MAVLink_statustext_message(4, chunk.encode(), 7, seq)
         events += link.receive(v.carry(msg), 0.1)
-    assert [e.text for e in events] == [text]  # type: ignore[union-attr]
+    assert [e.text for e in events] == [text]
     short = mavlink.MAVLink_statustext_message(6, b"armed", 0, 0)
     assert [e.text for e in link.receive(v.carry(short), 0.2)] == ["armed"]  # type: ignore[union-attr]
+
+
+def test_a_rate_another_ground_station_changed_is_asked_again() -> None:
+    # MAVProxy asks for its own rates every 15 s; behind it ours must be re-asserted.
+    link = LinkProtocol(LinkConfig(intervals_hz={"ATTITUDE": 100.0}, link_timeout_s=100.0))
+    v = FrameWire()
+    link.receive(v.heartbeat(), 0.0)
+    link.poll(0.0)
+    first = _interval_requests(link.take_outgoing())
+    link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 0.0)
+    sent: list[Any] = []
+    for k in range(1, 400):  # 4 s at 100 Hz: nothing asked again
+        t = k * 0.01
+        link.receive(v.attitude(k * 10), t)
+        link.poll(t)
+        sent += link.take_outgoing()
+    assert first == [(mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e4)] and not _interval_requests(sent)
+    for k in range(400, 800, 25):  # someone else set 4 Hz
+        t = k * 0.01
+        link.receive(v.attitude(k * 10), t)
+        link.poll(t)
+        sent += link.take_outgoing()
+    again = _interval_requests(sent)
+    assert again[0] == (mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e4)
+    # One request (its retries carry a confirmation count), not one at every window.
+    firsts = [m for m in sent if m.get_type() == "COMMAND_LONG" and m.confirmation == 0]
+    assert len(firsts) == 1
+    # The vehicle answers and sends at 100 Hz again: the rate is measured back.
+    link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 8.0)
+    for k in range(800, 1200):
+        t = k * 0.01
+        link.receive(v.attitude(k * 10), t)
+        link.poll(t)
+    assert link.health(12.0).rates_hz["ATTITUDE"] == pytest.approx(100.0, rel=0.03)
+    assert link.intervals_settled
+
+
+def test_reassert_intervals_asks_again_for_unchanged_rates() -> None:
+    link = LinkProtocol(LinkConfig(intervals_hz={"ATTITUDE": 100.0}, link_timeout_s=100.0))
+    v = FrameWire()
+    link.receive(v.heartbeat(), 0.0)
+    link.poll(0.0)
+    link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 0.0)
+    link.take_outgoing()
+    link.request_intervals({"ATTITUDE": 100.0})  # unchanged: nothing to ask
+    link.poll(0.1)
+    assert not _interval_requests(link.take_outgoing())
+    link.reassert_intervals(["ATTITUDE", "NOT_CONFIGURED"])
+    link.poll(0.2)
+    assert _interval_requests(link.take_outgoing()) == [(mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e4)]

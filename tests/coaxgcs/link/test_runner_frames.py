@@ -6,6 +6,7 @@ from __future__ import annotations
 import socket
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -55,7 +56,7 @@ def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent(tmp_pa
         sock.sendto(_heartbeat(vehicle, mavlink.MAV_TYPE_QUADROTOR, 12), ("127.0.0.1", port))
         # the ground station answers to the address it hears from, with its own heartbeat
         parser = mavlink.MAVLink(None)
-        beats = []
+        beats: list[tuple[float, Any]] = []
         t0 = time.monotonic()
         while len(beats) < 2 and time.monotonic() - t0 < 5.0:
             for m in parser.parse_buffer(sock.recv(2048)) or []:
@@ -71,9 +72,9 @@ def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent(tmp_pa
         assert runner.params is not None and runner.params.config.bytewise  # PX4 spotted
     recorder.close()
     raw = [d for _, _, d in read_messages(tmp_path / "frames.mcap", MAVLINK_RAW.topic)]
-    bad = [d for d in raw if d["direction"] == "rx_bad"]
-    assert len(bad) == 5  # the dropped frames are kept raw, with what their header says
-    assert all(d["msg_id"] == 0 and d["system_id"] == 7 and "CRC" in d["msg_name"] for d in bad)
+    dropped = [d for d in raw if d["direction"] == "rx_bad"]
+    assert len(dropped) == 5  # the dropped frames are kept raw, with what their header says
+    assert all(d["msg_id"] == 0 and d["system_id"] == 7 and "CRC" in d["msg_name"] for d in dropped)
     assert {d["system_id"] for d in raw if d["direction"] == "rx"} == {7, 200}
 
 
