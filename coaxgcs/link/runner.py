@@ -203,10 +203,6 @@ class LinkRunner:
         assert self.vehicle is not None
         return self.vehicle
 
-    def wait_link_up(self, timeout_s: float) -> bool:
-        """Block until the link is up (again); False on timeout."""
-        return self._link_up.wait(timeout_s)
-
     def subscribe(self) -> queue.SimpleQueue[tuple[int, AnyEvent]]:
         """A queue that receives every later event as ``(ground Unix ns, event)``."""
         q: queue.SimpleQueue[tuple[int, AnyEvent]] = queue.SimpleQueue()
