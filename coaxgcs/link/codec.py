@@ -26,6 +26,7 @@ __all__ = [
     "FrameHeader",
     "ardupilot_mode_name",
     "ardupilot_mode_number",
+    "autopilot_mode_name",
     "euler_from_quaternion",
     "frame_header",
     "mavlink",
@@ -93,6 +94,20 @@ def px4_mode_name(custom_mode: int) -> str | None:
     """PX4's name of HEARTBEAT ``custom_mode`` (main mode in bits 16-23, sub mode in 24-31)."""
     name = str(mavutil.interpret_px4_mode(0, custom_mode))
     return None if name == "UNKNOWN" else name
+
+
+def autopilot_mode_name(autopilot: int, custom_mode: int, mav_type: int) -> str | None:
+    """The mode name of HEARTBEAT ``custom_mode`` for ArduPilot or PX4 (HEARTBEAT ``autopilot``);
+    None for another autopilot (this project's SITL names its own) or a number not in the table.
+
+    For the link's own event lines, which cannot import the autopilot profiles
+    (:mod:`coaxgcs.contract.profiles` builds on this module).
+    """
+    if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return ardupilot_mode_name(custom_mode, mav_type)
+    if autopilot == mavlink.MAV_AUTOPILOT_PX4:
+        return px4_mode_name(custom_mode)
+    return None
 
 
 def px4_mode_setting(name: str) -> tuple[int, int, int] | None:

@@ -10,6 +10,7 @@ from typing import Any
 
 from coaxgcs.link.codec import (
     FrameHeader,
+    autopilot_mode_name,
     frame_header,
     mavlink,
     mavutil,
@@ -125,3 +126,12 @@ def test_frame_header_of_both_versions_and_of_garbage() -> None:
     assert frame_header(v1) == FrameHeader(1, 1, 17, 0)
     assert frame_header(b"\x55\x01\x02") is None
     assert frame_header(v2[:9]) is None
+
+
+def test_mode_names_by_autopilot_for_the_links_own_lines() -> None:
+    coax = mavlink.MAV_TYPE_COAXIAL
+    assert autopilot_mode_name(mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 20, coax) == "GUIDED_NOGPS"
+    assert autopilot_mode_name(mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 9, coax) == "LAND"
+    assert autopilot_mode_name(mavlink.MAV_AUTOPILOT_PX4, 6 << 16, coax) == "OFFBOARD"
+    assert autopilot_mode_name(mavlink.MAV_AUTOPILOT_GENERIC, 2, coax) is None
+    assert autopilot_mode_name(mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 99, coax) is None
