@@ -8,6 +8,7 @@ not change when a parameter does.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,6 +50,9 @@ class PlantSettings:
     physics_rate_hz: int = 1000
     #: Multiplies the airframe inertia for the plant only: a model mismatch the ESO must absorb.
     inertia_scale: Vec3 = (1.0, 1.0, 1.0)
+    #: The plant's true servo time constant (s), when it differs from the airframe file's
+    #: ``[actuator] time_constant_s`` (None: the file's). A known truth for ``coaxgcs sysid``.
+    actuator_time_constant_s: float | None = None
 
     def __post_init__(self) -> None:
         _check(
@@ -60,6 +64,12 @@ class PlantSettings:
             _finite(self.inertia_scale) and all(0.1 <= v <= 10 for v in self.inertia_scale),
             "inertia_scale",
             f"expected numbers in [0.1, 10], got {self.inertia_scale}",
+        )
+        tc = self.actuator_time_constant_s
+        _check(
+            tc is None or (math.isfinite(tc) and 0 <= tc <= 0.5),
+            "actuator_time_constant_s",
+            f"expected 0..0.5 s, got {tc}",
         )
 
 
@@ -212,6 +222,20 @@ class SitlSetup:
 DEFAULT_SITL_CONFIG = CONFIG_DIR / "sitl.toml"
 
 
+def plant_truth(airframe: Airframe, plant: PlantSettings) -> Airframe:
+    """The airframe with ``[plant] actuator_time_constant_s`` as its servo lag, when given.
+
+    Only the simulated plant reads the servo lag (no controller models it), so the SITL's
+    airframe carries the true value; the inertia scale is applied where the plant is built.
+    """
+    tc = plant.actuator_time_constant_s
+    if tc is None:
+        return airframe
+    return dataclasses.replace(
+        airframe, actuator=dataclasses.replace(airframe.actuator, time_constant_s=tc)
+    )
+
+
 def load_sitl(path: Path | str | None = None) -> SitlSetup:
     """Load ``sitl.toml`` (default ``configs/sitl.toml``) and the files it refers to.
 
@@ -227,6 +251,6 @@ def load_sitl(path: Path | str | None = None) -> SitlSetup:
     else:
         sitl = load(SitlConfig, path)
         base = Path(path).resolve().parent
-    airframe = load_airframe(base / sitl.airframe)
+    airframe = plant_truth(load_airframe(base / sitl.airframe), sitl.plant)
     controller = load_controller(base / sitl.controller.config)
     return SitlSetup(sitl=sitl, airframe=airframe, controller=controller)
