@@ -35,6 +35,7 @@ from coaxgcs.link.codec import (
     px4_mode_name,
     px4_mode_setting,
 )
+from controller.rate_model import RateResponse
 
 
 class Autopilot(StrEnum):
@@ -117,6 +118,9 @@ class AutopilotProfile:
     failsafe: FailsafeParam
     #: PX4 sends integer parameters bytewise (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE).
     bytewise_params: bool
+    #: How its rate loop follows body-rate setpoints, for the off-board ESO+MPC at rate level
+    #: (None: the off-board loop commands torques, as on this SITL).
+    rate_response: RateResponse | None = None
 
     # ------------------------------------------------------------------ modes
 
@@ -345,6 +349,7 @@ ARDUPILOT = AutopilotProfile(
         "GUID_TIMEOUT", 1.0, "guided-mode setpoint timeout (attitude held level on expiry)"
     ),
     bytewise_params=False,
+    rate_response=RateResponse(),  # placeholder defaults until fitted from a rate step
 )
 
 PX4 = AutopilotProfile(
@@ -360,6 +365,7 @@ PX4 = AutopilotProfile(
     param_exclusions=PX4_EXCLUSIONS,
     failsafe=FailsafeParam("COM_OF_LOSS_T", 1.0, "offboard-loss timeout"),
     bytewise_params=True,
+    rate_response=RateResponse(),
 )
 
 PROFILES: dict[Autopilot, AutopilotProfile] = {

@@ -184,6 +184,9 @@ def test_setpoints_and_thrust_meaning() -> None:
     assert ardupilot_thrust_is_climb_rate({"GUID_OPTIONS": 0})
     assert not ardupilot_thrust_is_climb_rate({"GUID_OPTIONS": 8})
     assert {p.autopilot for p in (COAXGCS, ARDUPILOT, PX4)} == set(Autopilot)
+    # off-board at rate level where the autopilot takes body rates, torques on this SITL
+    assert COAXGCS.rate_response is None
+    assert ARDUPILOT.rate_response is not None and PX4.rate_response is not None
 
 
 def test_arming_is_never_forced_and_refusals_are_recognised() -> None:
