@@ -181,7 +181,7 @@ def sample_disturbance(dist: Disturbance, times: FloatArray) -> FloatArray:
 
 
 def paper_disturbance(units: DisturbanceUnits = "rad_s2") -> SumDisturbance:
-    """Section 4.1's ``d(t) = [4 sin t, 4, 4]``, in rad/s² by default (NOTES.md)."""
+    """Section 4.1's ``d(t) = [4 sin t, 4, 4]``, in rad/s² by default (docs/paper-notes.md)."""
     return SumDisturbance(
         (
             ConstantDisturbance(np.array([0.0, 4.0, 4.0]), units),

@@ -2,8 +2,9 @@
 
 State ``x = [phi, theta, psi, p, q, r]`` (rad, rad/s), input ``u = [Ux, Uy, Uz]`` (N·m), output
 ``y = [phi, theta, psi]``. The lumped disturbance ``d`` is an angular acceleration (rad/s²) added
-to the rate rows: ``x_dot = f(x, u) + Bdist d`` with ``Bdist = [0; I3]`` (NOTES.md). A torque
-disturbance in N·m enters as ``d = tau / J`` (:func:`disturbance_to_acceleration`).
+to the rate rows: ``x_dot = f(x, u) + Bdist d`` with ``Bdist = [0; I3]``
+(docs/paper-notes.md). A torque disturbance in N·m enters as ``d = tau / J``
+(:func:`disturbance_to_acceleration`).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ steady-state set (10d), ``y^s = C x^s`` (10e) and the input bounds on every ``u_
 
 The steady-state set (``mpc.steady_state_set``): "linearized" (the paper's ``Z^s_Lin(x_t)``) is
 ``x^s = Ad x^s + Bd u^s + c + Gd d_hat`` with the same discrete model as the prediction; "exact"
-is the nonlinear plant's set, zero body rates and ``u^s = -J d_hat`` (NOTES.md).
+is the nonlinear plant's set, zero body rates and ``u^s = -J d_hat`` (docs/paper-notes.md).
 
 The problem is built once: every step writes new values into the same sparsity pattern
 (:mod:`controller.qp`), and OSQP is warm-started from the previous solution. In the form given to
