@@ -3,8 +3,9 @@
 Every dataclass used as configuration is built through :func:`from_mapping`, which
 
 - refuses unknown keys (naming the file and the dotted key),
-- checks each value's type against the field's annotation (``float`` accepts integers, ``int``
-  refuses booleans, fixed-length tuples check their length, ``Literal`` checks the choice),
+- checks each value's type against the field's annotation (``float`` accepts integers and
+  refuses ``nan`` and ``inf``, ``int`` refuses booleans, fixed-length tuples check their
+  length, ``Literal`` checks the choice),
 - recurses into nested dataclasses (TOML tables),
 - lets the dataclass's own ``__post_init__`` check ranges; a
   :class:`controller.params.InvalidParameter` raised there is reported with its field's key.
@@ -15,6 +16,7 @@ Missing keys take the dataclass defaults, so a file only states what differs.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -62,8 +64,22 @@ def read_toml(path: Path | str) -> dict[str, Any]:
         raise ConfigError(p, None, "file not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(p, None, f"not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(p, None, _not_utf8(exc)) from None
     except OSError as exc:
         raise ConfigError(p, None, f"cannot read: {exc.strerror}") from None
+
+
+def _not_utf8(exc: UnicodeDecodeError) -> str:
+    """Where a file stops being UTF-8, as an editor counts (line and column from 1)."""
+    head = bytes(exc.object[: exc.start])
+    line = head.count(b"\n") + 1
+    column = len(head) - (head.rfind(b"\n") + 1) + 1
+    byte = exc.object[exc.start]
+    return (
+        f"not UTF-8 text: byte 0x{byte:02x} at line {line}, column {column} "
+        "(TOML files must be UTF-8; re-save the file as UTF-8)"
+    )
 
 
 def _type_name(tp: Any) -> str:
@@ -124,6 +140,9 @@ def _convert(tp: Any, value: Any, path: Path | None, key: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(path, key, f"expected a number, got {value!r}")
+        # TOML spells nan and inf; no setting means either (and 1e400 reads as inf).
+        if not math.isfinite(value):
+            raise ConfigError(path, key, f"expected a finite number, got {value!r}")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):

@@ -24,7 +24,6 @@ def describe(path: Path) -> str:
 
     card = load_card(path)
     seq = StepSequence(card)
-    lim = card.limits
     lines = [
         f"card {card.name!r} ({path})",
         f"  {card.description}" if card.description else "",
@@ -32,9 +31,7 @@ def describe(path: Path) -> str:
         f"telemetry at {card.telemetry_rate_hz:g} Hz, on abort: {card.on_abort}",
         f"  settle 0.00-{seq.settle_end_s:.2f} s (level within {card.settle_tolerance_deg:g} deg),"
         f" end at {seq.end_s:.2f} s",
-        f"  limits: |roll| < {lim.max_abs_roll_deg:g} deg, |pitch| < {lim.max_abs_pitch_deg:g} "
-        f"deg, |rate| < {lim.max_abs_rate_deg_s:g} deg/s, tracking error < "
-        f"{lim.max_tracking_error_deg:g} deg, link silence < {lim.max_link_silence_s:g} s",
+        f"  limits: {card.limits.describe()}",
     ]
     if card.disturbance.kind != "none":
         d = card.disturbance

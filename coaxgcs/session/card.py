@@ -24,6 +24,11 @@ from controller.params import InvalidParameter
 
 Mode = Literal["offboard", "onboard"]
 
+#: Upper bounds (README, ``card show``): no flight-test segment lasts an hour, no settle ten
+#: minutes; beyond them a typo (``duration_s = 1e300``) would hold a vehicle armed for ever.
+MAX_SEGMENT_S = 3600.0
+MAX_SETTLE_S = 600.0
+
 #: Segment kinds that need a new level (``angle_*``) and those that need an ``amplitude_*``.
 _LEVEL_KINDS = ("step", "ramp")
 _AMPLITUDE_KINDS = ("doublet", "3-2-1-1", "chirp")
@@ -82,9 +87,9 @@ class Segment:
             "expected one of 'hold', 'step', 'ramp', 'doublet', '3-2-1-1', 'chirp'",
         )
         _require(
-            math.isfinite(self.duration_s) and self.duration_s > 0,
+            math.isfinite(self.duration_s) and 0 < self.duration_s <= MAX_SEGMENT_S,
             "duration_s",
-            f"expected a positive duration in s, got {self.duration_s}",
+            f"expected a positive duration in s up to {MAX_SEGMENT_S:g}, got {self.duration_s}",
         )
         for name in ("angle_deg", "angle_rad", "amplitude_deg", "amplitude_rad"):
             _require(_finite(getattr(self, name)), name, "expected a finite number")
@@ -155,6 +160,39 @@ class AbortLimits:
             "max_abs_roll_deg",
             "expected at most 90 deg (Euler angles are singular at 90 deg pitch)",
         )
+        for name, top, unit in _LIMIT_BOUNDS:
+            value = getattr(self, name)
+            _require(value <= top, name, f"expected at most {top:g} {unit}, got {value:g}")
+
+    def defaulted(self) -> tuple[str, ...]:
+        """The limits that hold their default value (a card without ``[limits]``: all)."""
+        default = AbortLimits()
+        return tuple(
+            f.name for f in fields(self) if getattr(self, f.name) == getattr(default, f.name)
+        )
+
+    def describe(self) -> str:
+        """One line: every limit, and which of them are the defaults."""
+        text = (
+            f"|roll| < {self.max_abs_roll_deg:g} deg, |pitch| < {self.max_abs_pitch_deg:g} deg, "
+            f"|rate| < {self.max_abs_rate_deg_s:g} deg/s, tracking error < "
+            f"{self.max_tracking_error_deg:g} deg, link silence < {self.max_link_silence_s:g} s"
+        )
+        defaulted = self.defaulted()
+        if len(defaulted) == len(fields(self)):
+            return f"{text} (all defaults: the card sets no [limits])"
+        if defaulted:
+            return f"{text} (defaults: {', '.join(defaulted)})"
+        return text
+
+
+#: Upper bounds of the limits besides the 90 deg of the angles (README, ``card show``): a limit
+#: beyond them never trips, which is no limit at all.
+_LIMIT_BOUNDS = (
+    ("max_abs_rate_deg_s", 2000.0, "deg/s"),
+    ("max_tracking_error_deg", 180.0, "deg"),
+    ("max_link_silence_s", 10.0, "s"),
+)
 
 
 @dataclass(frozen=True)
@@ -237,14 +275,14 @@ class StepCard:
             f"expected (0, 1], got {self.min_rate_share}",
         )
         _require(
-            math.isfinite(self.settle_s) and self.settle_s >= 0,
+            math.isfinite(self.settle_s) and 0 <= self.settle_s <= MAX_SETTLE_S,
             "settle_s",
-            f"expected >= 0 s, got {self.settle_s}",
+            f"expected 0..{MAX_SETTLE_S:g} s, got {self.settle_s}",
         )
         _require(
-            math.isfinite(self.settle_tolerance_deg) and self.settle_tolerance_deg > 0,
+            math.isfinite(self.settle_tolerance_deg) and 0 < self.settle_tolerance_deg <= 45,
             "settle_tolerance_deg",
-            f"expected > 0, got {self.settle_tolerance_deg}",
+            f"expected (0, 45] deg, got {self.settle_tolerance_deg}",
         )
         _require(
             bool(self.roll or self.pitch or self.yaw),

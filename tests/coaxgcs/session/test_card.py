@@ -177,3 +177,28 @@ def test_card_show_prints_timeline_and_draws(tmp_path: Path) -> None:
     )
     assert bad.returncode == 1
     assert "bad-mode.toml: mode" in bad.stderr
+
+
+def test_card_show_says_which_limits_are_the_defaults(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A card without [limits] flies the defaults: card show says so instead of keeping quiet."""
+    from coaxgcs.cli import main
+
+    bare = tmp_path / "bare.toml"
+    bare.write_text('name = "bare"\n[[roll]]\nkind = "step"\nangle_deg = 5.0\nduration_s = 1.0\n')
+    assert main(["card", "show", str(bare)]) == 0
+    out = capsys.readouterr().out
+    assert (
+        "limits: |roll| < 30 deg, |pitch| < 30 deg, |rate| < 300 deg/s, tracking error < 25 deg, "
+        "link silence < 0.5 s (all defaults: the card sets no [limits])"
+    ) in out
+    partly = tmp_path / "partly.toml"
+    partly.write_text(bare.read_text() + "[limits]\nmax_abs_roll_deg = 20.0\n")
+    assert main(["card", "show", str(partly)]) == 0
+    out = capsys.readouterr().out
+    assert "|roll| < 20 deg" in out
+    assert (
+        "(defaults: max_abs_pitch_deg, max_abs_rate_deg_s, max_tracking_error_deg, "
+        "max_link_silence_s)"
+    ) in out
