@@ -2,10 +2,11 @@
 
 Every model gives an angular acceleration in rad/s² added to the rate rows (the ESO's units,
 docs/paper-notes.md). ``controller.disturbance`` holds the numerical study's models as numpy
-functions of time; here one call per physics step must cost well under a microsecond, so the models are plain
-floats, and the band-limited gust is seeded white noise through a second-order low-pass (two
-first-order stages with the pole at ``DIST_GUST_HZ``), scaled so its standard deviation is
-``DIST_GUST``: the same seed gives the same gusts, and the gust is smooth at the physics step.
+functions of time; here one call per physics step must cost well under a microsecond, so the
+models are plain floats, and the band-limited gust is seeded white noise through a second-order
+low-pass (two first-order stages with the pole at ``DIST_GUST_HZ``), scaled so its standard
+deviation is ``DIST_GUST``: the same seed gives the same gusts, and the gust is smooth at the
+physics step.
 
 Modes (the ``DIST_MODE`` parameter):
 
