@@ -15,16 +15,24 @@ HELP = "record a vehicle's telemetry (any MAVLink vehicle) to an MCAP log"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``record``."""
+    from coaxgcs.commands.argtypes import message_rate, number, retype, seconds
     from coaxgcs.link.options import add_link_arguments
 
     add_link_arguments(parser)
+    # The shared link options take any float; a recorder must not wait -1 s or NaN.
+    retype(parser, "timeout", seconds)
+    retype(parser, "link_timeout", seconds)
     parser.add_argument("--log", required=True, metavar="FILE", help="MCAP file to write")
     parser.add_argument(
-        "--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C)"
+        "--duration",
+        type=number(0.0, unit="s"),
+        metavar="S",
+        help="stop after S seconds, finite and > 0 (default: until Ctrl-C)",
     )
     parser.add_argument(
         "--rate",
         action="append",
+        type=message_rate,
         metavar="MSG=HZ",
         help="message interval to request, repeatable (default ATTITUDE=100 SERVO_OUTPUT_RAW=100)",
     )

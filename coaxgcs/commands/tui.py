@@ -14,6 +14,8 @@ HELP = "the flight-test console (Textual TUI); with no --connect it flies the bu
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """The sub-command's arguments."""
+    from coaxgcs.commands.argtypes import rate_hz
+
     parser.add_argument(
         "--connect",
         default=None,
@@ -35,9 +37,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--rate",
-        type=float,
+        type=rate_hz,
         default=100.0,
-        help="ATTITUDE and SERVO_OUTPUT_RAW rate to ask for, Hz (default 100)",
+        help="ATTITUDE and SERVO_OUTPUT_RAW rate to ask for, Hz, > 0 and <= 1000 (default 100)",
     )
 
 
@@ -45,7 +47,6 @@ def run(args: argparse.Namespace) -> int:
     """Start the engine, run the console, close everything."""
     import logging
 
-    from coaxgcs.errors import ConfigError
     from coaxgcs.link.transport import parse_connection
     from coaxgcs.ui.app import ConsoleApp
     from coaxgcs.ui.engine import EngineOptions
@@ -53,8 +54,6 @@ def run(args: argparse.Namespace) -> int:
 
     if args.connect is not None:
         parse_connection(args.connect)  # a bad string is refused before anything starts
-    if not 0 < args.rate <= 1000:
-        raise ConfigError(None, "--rate", f"expected 0 < rate <= 1000 Hz, got {args.rate:g}")
     args.log_dir.mkdir(parents=True, exist_ok=True)
     logging.basicConfig(
         filename=args.log_dir / "console.log",

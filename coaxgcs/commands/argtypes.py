@@ -1,0 +1,87 @@
+"""Checked numeric command-line options: one place for "finite, positive, within bounds".
+
+Each function here is an argparse ``type=``: it turns the text into a number or raises
+:class:`argparse.ArgumentTypeError`, so a bad value is a usage error (one line naming the
+option and the rule, exit status 2) before anything connects or flies. ``float()`` alone takes
+``nan``, ``inf`` and ``-5``; a NaN duration never ends a loop (``elapsed >= nan`` is always
+False) and a timeout of 1e300 overflows ``threading.Event.wait``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+#: Longest wait or timeout an option takes (a day): beyond it ``Event.wait`` overflows and no
+#: person waits anyway.
+MAX_WAIT_S = 86_400.0
+#: Highest message rate asked of a vehicle (the console's and the card's bound).
+MAX_RATE_HZ = 1000.0
+
+
+def number(
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = True,
+    unit: str = "",
+) -> Callable[[str], float]:
+    """A parser of finite numbers with ``low < x`` (``low <= x`` when not ``low_open``) and
+    ``x <= high``; either bound may be None."""
+    suffix = f" {unit}" if unit else ""
+    if low is not None and high is not None:
+        rule = f"{'>' if low_open else '>='} {low:g} and <= {high:g}{suffix}"
+    elif low is not None:
+        rule = f"{'>' if low_open else '>='} {low:g}{suffix}"
+    elif high is not None:
+        rule = f"<= {high:g}{suffix}"
+    else:
+        rule = "a finite number"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number ({rule}), got {text!r}") from None
+        ok = math.isfinite(value)
+        if ok and low is not None:
+            ok = value > low if low_open else value >= low
+        if ok and high is not None:
+            ok = value <= high
+        if not ok:
+            raise argparse.ArgumentTypeError(f"expected a finite number {rule}, got {text!r}")
+        return value
+
+    parse.__name__ = "number"  # argparse names the type in some of its own messages
+    return parse
+
+
+#: A duration or timeout in seconds: finite, > 0, at most a day.
+seconds = number(0.0, MAX_WAIT_S, unit="s")
+#: A message rate in Hz: finite, > 0, at most 1000.
+rate_hz = number(0.0, MAX_RATE_HZ, unit="Hz")
+
+
+def message_rate(text: str) -> str:
+    """``MSG=HZ`` with a checked rate (the text is kept; the link's parser reads it)."""
+    name, sep, hz = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected MESSAGE=HZ, e.g. ATTITUDE=100, got {text!r}")
+    try:
+        rate_hz(hz)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{name.strip()}: {exc}") from None
+    return text
+
+
+def retype(parser: argparse.ArgumentParser, dest: str, kind: Callable[[str], object]) -> None:
+    """Give the option ``dest`` that a shared helper already added the checked type ``kind``
+    (argparse has no public way to reach an added action)."""
+    for action in parser._actions:
+        if action.dest == dest:
+            action.type = kind
+            if isinstance(action.default, str):
+                action.default = kind(action.default)
+            return
+    raise KeyError(f"no option {dest!r} on {parser.prog}")  # a bug, not bad input
