@@ -48,16 +48,54 @@ MAX_AGE_S = 0.5
 
 
 @contextlib.contextmanager
-def _quiet_reader(path: Path, warnings: list[str]) -> Iterator[None]:
-    """Capture what a reader prints (stdout and stderr) and add one summary warning."""
+def _quiet_reader(path: Path, warnings: list[str], fds: bool = False) -> Iterator[None]:
+    """Capture what a reader prints (stdout and stderr) and add one summary warning.
+
+    ``fds`` also captures file descriptors 1 and 2, for readers whose C parts print there
+    (pymavlink's DataFlash indexer writes its "bad header" lines to the C ``stderr``).
+    """
     out = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+    with contextlib.ExitStack() as stack:
+        if fds:
+            stack.enter_context(_captured_fds(out))
+        stack.enter_context(contextlib.redirect_stdout(out))
+        stack.enter_context(contextlib.redirect_stderr(out))
+        try:
             yield
-    finally:
-        summary = summarize_chatter(out.getvalue())
-        if summary:
-            warnings.append(f"{path}: {summary}")
+        finally:
+            stack.close()
+            summary = summarize_chatter(out.getvalue())
+            if summary:
+                warnings.append(f"{path}: {summary}")
+
+
+@contextlib.contextmanager
+def _captured_fds(sink: io.StringIO) -> Iterator[None]:
+    """Point file descriptors 1 and 2 at a temporary file; its text goes to ``sink``."""
+    import ctypes
+    import os
+    import sys
+    import tempfile
+
+    libc_fflush: Any = getattr(ctypes.CDLL(None), "fflush", None)
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    with tempfile.TemporaryFile() as tmp:
+        saved = [os.dup(1), os.dup(2)]
+        try:
+            os.dup2(tmp.fileno(), 1)
+            os.dup2(tmp.fileno(), 2)
+            yield
+        finally:
+            if libc_fflush is not None:
+                libc_fflush(None)  # C stdio's buffered stdout, before the descriptors move back
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            tmp.seek(0)
+            sink.write(tmp.read().decode("utf-8", errors="replace"))
 
 
 def summarize_chatter(text: str) -> str | None:
@@ -223,7 +261,7 @@ def load_dataflash(
     p = Path(path)
     warnings: list[str] = []
     got: dict[str, list[dict[str, Any]]] = {"ATT": [], "RATE": [], "RCOU": []}
-    with _quiet_reader(p, warnings):
+    with _quiet_reader(p, warnings, fds=True):
         try:
             dlog = DFReader.DFReader_binary(str(p), zero_time_base=False)
         except OSError as exc:

@@ -112,6 +112,8 @@ class _Progress:
         self.start = time.monotonic()
         self.delay_s = delay_s
         self.shown = False
+        # The stderr of now: a reader may redirect sys.stderr while it calls us back.
+        self.stream = sys.stderr
 
     def __call__(self, share: float) -> None:
         if time.monotonic() - self.start < self.delay_s:
@@ -119,14 +121,14 @@ class _Progress:
         self.shown = True
         width = 30
         filled = round(width * min(max(share, 0.0), 1.0))
-        sys.stderr.write(
+        self.stream.write(
             f"\rreading {self.label} [{'#' * filled}{'.' * (width - filled)}] {share:4.0%}"
         )
-        sys.stderr.flush()
+        self.stream.flush()
 
     def done(self) -> None:
         if self.shown:
-            sys.stderr.write("\n")
+            self.stream.write("\n")
 
 
 def _stems(paths: list[Path]) -> list[str]:
