@@ -32,6 +32,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("RERUN", "off")
 
+pytest_plugins = ["pytester"]  # tests/test_lanes.py runs small suites under this conftest
+
 #: Fixtures that start the SITL (a process on a loopback socket): their users are e2e tests.
 E2E_FIXTURES = frozenset({"sitl", "start_sitl"})
 

@@ -1,0 +1,82 @@
+"""The two test lanes (tests/conftest.py): what ``dev.py test --fast`` leaves out, and that an
+unmarked test opening a socket or starting a Python process fails there instead of slipping in.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+CONFTEST = Path(__file__).with_name("conftest.py")
+#: In-process runs: no cache, and no snapshot plugin (its session hooks share one temp folder).
+ISOLATED = ("-p", "no:cacheprovider", "-p", "no:textual-snapshot")
+
+SAMPLE = """
+import socket
+import subprocess
+import sys
+
+import pytest
+
+
+def test_pure():
+    assert 1 + 1 == 2
+
+
+@pytest.mark.slow
+def test_long():
+    assert True
+
+
+def test_uses_the_sitl(sitl):
+    assert sitl == "sitl"
+
+
+def test_unmarked_socket():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+
+
+def test_unmarked_process():
+    subprocess.run([sys.executable, "-c", "pass"], check=True)
+
+
+@pytest.mark.e2e
+def test_marked_socket():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+"""
+
+
+@pytest.fixture
+def suite(pytester: pytest.Pytester) -> pytest.Pytester:
+    pytester.makeconftest(
+        CONFTEST.read_text() + '\n\n@pytest.fixture\ndef sitl():\n    return "sitl"\n'
+    )
+    pytester.makeini(
+        "[pytest]\nmarkers =\n    slow: long\n    e2e: sockets\naddopts = --strict-markers\n"
+    )
+    pytester.makepyfile(test_sample=SAMPLE)
+    return pytester
+
+
+def test_fast_lane_leaves_out_e2e_and_refuses_unmarked_sockets_and_processes(
+    suite: pytest.Pytester,
+) -> None:
+    result = suite.runpytest("-m", "not e2e", *ISOLATED)
+    # slow, the SITL-fixture user and the marked socket test are deselected
+    result.assert_outcomes(passed=1, failed=2, deselected=3)
+    result.stdout.fnmatch_lines(
+        [
+            "*test_unmarked_socket binds a socket to *but is not marked e2e*",
+            "*test_unmarked_process starts a process *but is not marked e2e*",
+        ]
+    )
+
+
+@pytest.mark.e2e  # its sample suite binds a real UDP socket
+def test_full_lane_runs_everything(suite: pytest.Pytester) -> None:
+    suite.runpytest(*ISOLATED).assert_outcomes(passed=6)
+    only_e2e = suite.runpytest("-m", "e2e", *ISOLATED)
+    only_e2e.assert_outcomes(passed=3, deselected=3)
