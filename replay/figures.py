@@ -105,9 +105,14 @@ def figure9(log: FlightLog, axis: str = "roll", steps: Sequence[Step] | None = N
     b.set_ylabel(f"{sym} (rad/s)")
     b.set_title(f"(b) {axis} rate", loc="left", fontsize=10)
     _plot_pair(c, t, cols[f"{axis}_pwm_us"], cols[f"{axis}_expected_pwm_us"], "PWM", "expected PWM")
-    c.axhline(
-        log.pwm_neutral_us[i], color="0.6", lw=0.6, label=f"neutral {log.pwm_neutral_us[i]:g} µs"
-    )
+    if log.pwm_neutral_source is not None:
+        # Only where the log says what the vehicle's neutral is (not a guess).
+        c.axhline(
+            log.pwm_neutral_us[i],
+            color="0.6",
+            lw=0.6,
+            label=f"neutral {log.pwm_neutral_us[i]:g} µs ({log.pwm_neutral_source})",
+        )
     c.set_ylabel("PWM (µs)")
     c.set_title(f"(c) {axis} PWM output", loc="left", fontsize=10)
     c.set_xlabel("time (s, vehicle clock)")

@@ -98,6 +98,9 @@ class FlightLog:
     warnings: tuple[str, ...] = ()
     pwm_neutral_us: tuple[float, float, float] = (1540.0, 1540.0, 1540.0)
     pwm_limits_us: tuple[float, float] = (1000.0, 2000.0)
+    #: Where ``pwm_neutral_us`` comes from ("coaxgcs airframe", "SERVO1_TRIM" ...); None when
+    #: the log does not say (the value is then only this SITL's default, not the vehicle's).
+    pwm_neutral_source: str | None = None
 
     def __len__(self) -> int:
         return int(self.t_s.size)
@@ -238,6 +241,7 @@ def build(
     dropped_samples: int | None = None,
     pwm_neutral_us: tuple[float, float, float] = (1540.0, 1540.0, 1540.0),
     pwm_limits_us: tuple[float, float] = (1000.0, 2000.0),
+    pwm_neutral_source: str | None = None,
 ) -> FlightLog:
     """A :class:`FlightLog` from columns already on the attitude samples' vehicle times.
 
@@ -291,4 +295,5 @@ def build(
         warnings=warnings,
         pwm_neutral_us=pwm_neutral_us,
         pwm_limits_us=pwm_limits_us,
+        pwm_neutral_source=pwm_neutral_source,
     )

@@ -134,11 +134,28 @@ def _assemble(
     series: dict[str, tuple[FloatArray, FloatArray] | None],
     streams: dict[str, Stream],
     warnings: list[str],
+    jitter_periods: float | None = None,
+    neutral: tuple[tuple[float, float, float], str] | None = None,
+    looked_for: dict[str, str] | None = None,
 ) -> FlightLog:
-    """Hold every ``series`` (its times, (n, 3) values) onto the attitude times ``t``."""
+    """Hold every ``series`` (its times, (n, 3) values) onto the attitude times ``t``.
+
+    ``jitter_periods``: spacings up to this many nominal periods are the logger's normal
+    jitter, not drops (see :func:`dropped_beyond_jitter`); None counts every late sample.
+    ``neutral`` is the servo neutral the log's parameters give, with its source.
+    ``looked_for`` names, per Figure 9 panel's signal, what the format was searched for: a
+    signal without data gets one warning line saying so."""
     columns: dict[str, FloatArray | None] = {}
     for name, s in series.items():
         columns[name] = None if s is None or s[0].size == 0 else hold(s[0], s[1], t, MAX_AGE_S)
+    for name, (panel, what) in _PANELS.items():
+        col = columns.get(name)
+        if col is None or not np.isfinite(col).any():
+            where = (looked_for or {}).get(name, "")
+            warnings.append(
+                f"{path}: no {what} in this log (panel {panel} will be empty)"
+                + (f"; looked for {where}" if where else "")
+            )
     origin = float(t.min()) if t.size else 0.0
     shifted = {
         k: Stream(v.name, v.t_s - origin, v.columns) for k, v in streams.items() if v.t_s.size
@@ -155,14 +172,85 @@ def _assemble(
         target_rad=columns.get("target_rad"),
         target_rate_rad_s=columns.get("target_rate_rad_s"),
         pwm_us=columns.get("pwm_us"),
+        dropped_samples=None
+        if jitter_periods is None
+        else dropped_beyond_jitter(t, jitter_periods),
+        pwm_neutral_us=neutral[0] if neutral else (1540.0, 1540.0, 1540.0),
+        pwm_neutral_source=neutral[1] if neutral else None,
     )
+
+
+#: Figure 9's signals per panel: (panel, what it shows).
+_PANELS = {"rate_rad_s": ("(b)", "body rates"), "pwm_us": ("(c)", "servo outputs")}
+
+
+def servo_trims(
+    params: dict[str, float], channels: tuple[int, int, int]
+) -> tuple[tuple[float, float, float], str] | None:
+    """The ``SERVOn_TRIM`` of the three channels from ArduPilot parameters, if all are set."""
+    names = [f"SERVO{c}_TRIM" for c in channels]
+    if not all(n in params and math.isfinite(params[n]) for n in names):
+        return None
+    trims = tuple(float(params[n]) for n in names)
+    return (trims[0], trims[1], trims[2]), "/".join(names)
+
+
+#: ArduPilot's SERVOn_FUNCTION values of the control surfaces, by axis (a plane's).
+_SURFACE_FUNCTIONS = {"roll": 4, "pitch": 19, "yaw": 21}  # aileron, elevator, rudder
+
+
+def surface_channels(
+    params: dict[str, float], default: tuple[int, int, int]
+) -> tuple[tuple[int, int, int], str | None]:
+    """The servo outputs driving roll, pitch and yaw according to ``SERVOn_FUNCTION`` (the
+    first channel of each surface's function), else ``default``; and a note when used."""
+    found: list[int] = []
+    for fn in _SURFACE_FUNCTIONS.values():
+        chans = sorted(
+            int(name[5:-9])
+            for name, v in params.items()
+            if name.startswith("SERVO") and name.endswith("_FUNCTION") and name[5:-9].isdigit()
+            and v == fn
+        )  # fmt: skip
+        if not chans:
+            return default, None
+        found.append(chans[0])
+    chosen = (found[0], found[1], found[2])
+    return chosen, f"servo outputs {chosen} from SERVOn_FUNCTION (aileron, elevator, rudder)"
+
+
+#: An autopilot's logger (PX4's, ArduPilot's) takes a topic's samples as they are published,
+#: so one spacing of twice the nominal interval now and then is normal; a drop is a spacing
+#: beyond this many nominal intervals.
+LOGGER_JITTER_PERIODS = 2.5
+
+
+def dropped_beyond_jitter(t: FloatArray, jitter_periods: float = LOGGER_JITTER_PERIODS) -> int:
+    """Samples missing from ``t`` (sorted), judged against its own nominal interval (the
+    median spacing), where spacings up to ``jitter_periods`` intervals are not drops."""
+    ts = np.sort(t[np.isfinite(t)])
+    if ts.size < 2:
+        return 0
+    dt = np.diff(ts)
+    dt = dt[dt > 0]
+    if dt.size == 0:
+        return 0
+    period = float(np.median(dt))
+    late = dt[dt > jitter_periods * period]
+    return int(np.sum(np.rint(late / period) - 1))
 
 
 # --------------------------------------------------------------------------------------------
 # MAVLink telemetry logs
 
 
-_TLOG_TYPES = ["ATTITUDE", "ATTITUDE_TARGET", "SERVO_OUTPUT_RAW", "SET_ATTITUDE_TARGET"]
+_TLOG_TYPES = [
+    "ATTITUDE",
+    "ATTITUDE_TARGET",
+    "SERVO_OUTPUT_RAW",
+    "SET_ATTITUDE_TARGET",
+    "PARAM_VALUE",
+]
 
 
 def load_tlog(
@@ -231,6 +319,14 @@ def load_tlog(
         # The ground's own clock stamps these: put them on the vehicle's through the fit.
         rs = np.array([r["_receive_s"] for r in sent])
         series["reference_rad"] = ((rs - t0) * slope + icpt, quats(sent))
+    params = {
+        str(r.get("param_id", "")): float(r.get("param_value", math.nan))
+        for r in got["PARAM_VALUE"]
+    }
+    if pwm_channels == (1, 2, 3):  # not chosen by the user: the parameters may know better
+        pwm_channels, note = surface_channels(params, pwm_channels)
+        if note:
+            warnings.append(f"{p}: {note}")
     servo = got["SERVO_OUTPUT_RAW"]
     if servo:
         fields = ["time_usec", *(f"servo{c}_raw" for c in range(1, 17))]
@@ -242,7 +338,17 @@ def load_tlog(
         streams["SERVO_OUTPUT_RAW"] = Stream(
             "SERVO_OUTPUT_RAW", st, {k: v for k, v in s.items() if k != "time_usec"}
         )
-    return _assemble(p, "tlog", t, angle, series, streams, warnings)
+    return _assemble(
+        p,
+        "tlog",
+        t,
+        angle,
+        series,
+        streams,
+        warnings,
+        neutral=servo_trims(params, pwm_channels),
+        looked_for={"pwm_us": f"SERVO_OUTPUT_RAW.servo{pwm_channels[0]}_raw"},
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -260,7 +366,7 @@ def load_dataflash(
 
     p = Path(path)
     warnings: list[str] = []
-    got: dict[str, list[dict[str, Any]]] = {"ATT": [], "RATE": [], "RCOU": []}
+    got: dict[str, list[dict[str, Any]]] = {"ATT": [], "RATE": [], "RCOU": [], "PARM": []}
     with _quiet_reader(p, warnings, fds=True):
         try:
             dlog = DFReader.DFReader_binary(str(p), zero_time_base=False)
@@ -292,8 +398,13 @@ def load_dataflash(
         series["rate_rad_s"] = (rt, np.column_stack([r["R"], r["P"], r["Y"]]) * rad)
         series["target_rate_rad_s"] = (rt, np.column_stack([r["RDes"], r["PDes"], r["YDes"]]) * rad)
         streams["RATE"] = Stream("RATE", rt, {k: v for k, v in r.items() if k != "TimeUS"})
-    else:
-        warnings.append(f"{p}: no RATE messages; body rates are missing")
+    params = {
+        str(m.get("Name", "")): float(m.get("Value", math.nan)) for m in got["PARM"] if "Name" in m
+    }
+    if pwm_channels == (1, 2, 3):  # not chosen by the user: the parameters may know better
+        pwm_channels, note = surface_channels(params, pwm_channels)
+        if note:
+            warnings.append(f"{p}: {note}")
     if got["RCOU"]:
         fields = ["TimeUS", *(f"C{c}" for c in range(1, 15))]
         c = _rows(got["RCOU"], fields)
@@ -302,7 +413,18 @@ def load_dataflash(
         pwm[pwm <= 0] = np.nan
         series["pwm_us"] = (ct, pwm)
         streams["RCOU"] = Stream("RCOU", ct, {k: v for k, v in c.items() if k != "TimeUS"})
-    return _assemble(p, "dataflash", t, angle, series, streams, warnings)
+    return _assemble(
+        p,
+        "dataflash",
+        t,
+        angle,
+        series,
+        streams,
+        warnings,
+        LOGGER_JITTER_PERIODS,
+        neutral=servo_trims(params, pwm_channels),
+        looked_for={"rate_rad_s": "RATE.R/P/Y", "pwm_us": f"RCOU.C{pwm_channels[0]}"},
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -376,6 +498,28 @@ def load_ulog(
             pwm = np.column_stack([cols[f"output[{c - 1}]"] for c in pwm_channels])
             pwm[pwm <= 0] = np.nan
             series["pwm_us"] = (ts, pwm)
+    if "rate_rad_s" not in series and "rollspeed" in att:
+        # Older PX4 logs carry the body rates in vehicle_attitude itself.
+        series["rate_rad_s"] = (
+            t,
+            np.column_stack([att[f].astype(np.float64) for f in _OLD_PX4_RATES]),
+        )
     if ulog.dropouts:
         warnings.append(f"{p}: the log reports {len(ulog.dropouts)} dropouts")
-    return _assemble(p, "ulog", t, angle, series, streams, warnings)
+    return _assemble(
+        p,
+        "ulog",
+        t,
+        angle,
+        series,
+        streams,
+        warnings,
+        LOGGER_JITTER_PERIODS,
+        looked_for={
+            "rate_rad_s": "vehicle_angular_velocity.xyz, vehicle_attitude.rollspeed",
+            "pwm_us": f"actuator_outputs.output[{pwm_channels[0] - 1}]",
+        },
+    )
+
+
+_OLD_PX4_RATES = ("rollspeed", "pitchspeed", "yawspeed")

@@ -217,6 +217,7 @@ def flightlog_from_content(
         streams=streams,
         metadata=content.metadata,
         warnings=tuple(warnings),
+        pwm_neutral_source="coaxgcs airframe",
     )
 
 

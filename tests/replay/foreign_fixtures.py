@@ -106,10 +106,17 @@ def _ulog_msg(kind: bytes, payload: bytes) -> bytes:
     return struct.pack("<HB", len(payload), kind[0]) + payload
 
 
-def write_ulog(path: Path, f: dict[str, np.ndarray]) -> None:
-    """A ULog (version 1) with the PX4 topics the reader uses, timestamps in µs since boot."""
+def write_ulog(path: Path, f: dict[str, np.ndarray], *, old_rates: bool = False) -> None:
+    """A ULog (version 1) with the PX4 topics the reader uses, timestamps in µs since boot.
+
+    ``old_rates``: as older PX4 logged them, the body rates in ``vehicle_attitude``
+    (``rollspeed`` ...) and no ``vehicle_angular_velocity`` topic."""
+    att_fields = "float rollspeed;float pitchspeed;float yawspeed;" if old_rates else ""
     formats = {
-        "vehicle_attitude": ("uint64_t timestamp;float[4] q;", "<Q4f"),
+        "vehicle_attitude": (
+            f"uint64_t timestamp;{att_fields}float[4] q;",
+            "<Q3f4f" if old_rates else "<Q4f",
+        ),
         "vehicle_angular_velocity": ("uint64_t timestamp;float[3] xyz;", "<Q3f"),
         "vehicle_attitude_setpoint": ("uint64_t timestamp;float[4] q_d;", "<Q4f"),
         "vehicle_rates_setpoint": ("uint64_t timestamp;float roll;float pitch;float yaw;", "<Q3f"),
@@ -126,11 +133,13 @@ def write_ulog(path: Path, f: dict[str, np.ndarray]) -> None:
             us = int(np.rint(t * 1e6))
             q, qd = _quat(float(f["roll"][k])), _quat(float(f["ref"][k]))
             rows = [
-                (us, *q),
+                (us, f["rate"][k], 0.0, 0.0, *q) if old_rates else (us, *q),
                 (us, f["rate"][k], 0.0, 0.0),
                 (us, *qd),
                 (us, 0.0, 0.0, 0.0),
                 (us, 3, f["pwm"][k], 1540.0, 1540.0, *([0.0] * 13)),
             ]
             for msg_id, ((_, pack), row) in enumerate(zip(formats.values(), rows, strict=True)):
+                if old_rates and msg_id == 1:
+                    continue  # no vehicle_angular_velocity messages in an older log
                 out.write(_ulog_msg(b"D", struct.pack("<H", msg_id) + struct.pack(pack, *row)))
