@@ -202,16 +202,16 @@ def _check_name_axes(name: str, axes: tuple[str, ...], key: str) -> None:
 class Criteria:
     """What a run of one controller must meet on every axis to pass.
 
-    ``None`` leaves a criterion out. A diverged run, a run that raised and a metric that is not
-    finite always fail. Wall-clock figures (step times) never decide.
+    ``None`` (the default of each) leaves a criterion out. A diverged run, a run that raised and
+    a metric that is not finite always fail. Wall-clock figures (step times) never decide.
     """
 
-    settling_5pct_s_max: float | None = 2.0
+    settling_5pct_s_max: float | None = None
     settling_2pct_s_max: float | None = None
-    steady_state_error_rad_max: float | None = 0.01
+    steady_state_error_rad_max: float | None = None
     overshoot_pct_max: float | None = None
     oscillation_amplitude_rad_max: float | None = None
-    solver_failures_max: int | None = 0
+    solver_failures_max: int | None = None
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

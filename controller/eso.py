@@ -1,4 +1,4 @@
-"""The extended state observer of Section 3.1, corrected and discretized (NOTES.md).
+"""The extended state observer of Section 3.1, corrected and discretized (docs/paper-notes.md).
 
 Extended state ``x_obs = [x; d]`` (9,), ``d`` the lumped disturbance in rad/s² on the rate rows,
 modelled constant between samples. In continuous time ``A_obs = [[A, Bdist], [0, 0]]``,
@@ -136,6 +136,55 @@ def _bandwidth_gain(Phi: FloatArray, Ts: float, eso: EsoConfig) -> FloatArray:
     return L
 
 
+_AXIS_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
+
+
+def _pole_direction(axes: str, mix: complex, upper: bool, p: int) -> np.ndarray:
+    """The output-space direction ``g`` of a pole's dual eigenvector (angles; rates too if
+    measured, with the same weights)."""
+    g = np.zeros(p, dtype=complex)
+    if "+" in axes:
+        a, b = axes.split("+")
+        g[_AXIS_INDEX[a]] = 1.0
+        g[_AXIS_INDEX[b]] = mix if upper else np.conj(mix)
+    else:
+        g[_AXIS_INDEX[axes]] = 1.0
+    if p == 6:
+        g[3:] = g[:3]
+    return g
+
+
+def axis_assigned_gain(
+    Phi: FloatArray, C: FloatArray, z: np.ndarray, pole_axes: tuple[str, ...], mix: complex
+) -> FloatArray:
+    """Predictor gain ``L_p`` with ``eig(Phi - L_p C) = z``, each observer mode confined to the
+    axes ``pole_axes`` names.
+
+    Parametric eigenstructure assignment on the dual ``Phi' - C' K``: for each pole ``z_i`` an
+    output direction ``g_i`` gives the eigenvector ``v_i = (Phi' - z_i I)^-1 C' g_i`` and
+    ``K = G V^-1``. At hover ``Phi`` is block-diagonal per axis (angle, rate, disturbance), so
+    ``g_i = e_axis`` keeps ``v_i`` inside that axis's chain: the axis's disturbance estimate
+    does not see the other axes' outputs through that mode. Three chains of three states with
+    one real pole and four complex pairs cannot all be real cubics, so one pair is shared by
+    two axes (``g = e_A + mix e_B`` and its conjugate); that pair alone couples them. Conjugate
+    poles get conjugate directions, so ``K`` is real.
+    """
+    p = C.shape[0]
+    n = Phi.shape[0]
+    V = np.empty((n, n), dtype=complex)
+    G = np.empty((p, n), dtype=complex)
+    for i, (zi, axes) in enumerate(zip(z, pole_axes, strict=True)):
+        g = _pole_direction(axes, mix, zi.imag >= 0, p)
+        V[:, i] = np.linalg.solve(Phi.T - zi * np.eye(n), C.T @ g)
+        G[:, i] = g
+    if np.linalg.cond(V) > 1e12:
+        raise ValueError(f"eso.pole_axes: the modes {list(pole_axes)} are not independent")
+    K = G @ np.linalg.inv(V)
+    if np.abs(K.imag).max(initial=0.0) > 1e-6 * max(1.0, np.abs(K.real).max(initial=0.0)):
+        raise ValueError("eso.pole_axes: a complex pair must be assigned to the same axes")
+    return np.asarray(K.real.T, dtype=float)
+
+
 @functools.lru_cache(maxsize=32)
 def _place_gain_cached(
     inertia_kg_m2: tuple[float, ...], Ts: float, eso_cfg: EsoConfig
@@ -145,9 +194,11 @@ def _place_gain_cached(
     Cached (the configuration is frozen, so hashable); callers get a copy through
     :meth:`ExtendedStateObserver.place_gain`.
 
-    "poles" uses ``scipy.signal.place_poles`` (method "YT") on the dual of the predictor
-    problem and checks the poles it reports; the MIMO gain is not unique, YT's is recorded
-    here. Tens to hundreds of milliseconds: call once, on the ground, not in the loop.
+    "poles" places on the dual of the predictor problem, by ``eso_cfg.placement``:
+    :func:`axis_assigned_gain` (default, for measured angles) or ``scipy.signal.place_poles``
+    (method "YT"; always when rates are measured too: the axis assignment is defined for the
+    paper's three outputs); the poles of the result are checked either way (the MIMO gain is
+    not unique). Tens to hundreds of milliseconds: call once, on the ground, not in the loop.
     """
     model = CoaxialAttitudeModel(np.array(inertia_kg_m2))
     Phi = extended_model(model, Ts)
@@ -155,15 +206,20 @@ def _place_gain_cached(
         return _bandwidth_gain(Phi, Ts, eso_cfg)
     z = np.exp(continuous_poles(eso_cfg) * Ts)
     C = output_matrix(eso_cfg.measured)
-    with warnings.catch_warnings():
-        # YT may warn that it stopped early although the poles are exact: checked below.
-        warnings.simplefilter("ignore", UserWarning)
-        placed = scipy.signal.place_poles(Phi.T, C.T, z, method="YT")  # maxiter 30
-    got = np.sort_complex(np.asarray(placed.computed_poles))
+    if eso_cfg.placement == "axis_assigned" and eso_cfg.measured == "angles":
+        mix = complex(*eso_cfg.shared_mix)
+        L_p = axis_assigned_gain(Phi, C, z, eso_cfg.pole_axes, mix)
+        got = np.sort_complex(np.linalg.eigvals(Phi - L_p @ C))
+    else:
+        with warnings.catch_warnings():
+            # YT may warn that it stopped early although the poles are exact: checked below.
+            warnings.simplefilter("ignore", UserWarning)
+            placed = scipy.signal.place_poles(Phi.T, C.T, z, method="YT")  # maxiter 30
+        got = np.sort_complex(np.asarray(placed.computed_poles))
+        L_p = np.asarray(placed.gain_matrix, dtype=float).T
     want = np.sort_complex(z)
     if not np.allclose(got, want, atol=1e-6):
         raise ValueError(f"eso.poles: placement failed, asked {want}, got {got}")
-    L_p = np.asarray(placed.gain_matrix, dtype=float).T
     L_c = scipy.linalg.solve(Phi, L_p)
     return np.asarray(L_c, dtype=float)
 

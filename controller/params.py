@@ -3,7 +3,7 @@
 These are plain values with range checks; reading them from TOML is the application's job
 (:mod:`coaxgcs.config`). Field names carry their units. Every default is the paper's value where
 the paper gives one (Table 1, Section 4.1), otherwise the decision recorded in
-``shared/paper/NOTES.md``.
+``docs/paper-notes.md``.
 """
 
 from __future__ import annotations
@@ -129,9 +129,25 @@ PAPER_ESO_POLES: tuple[tuple[float, float], ...] = (
 )
 
 
+#: Which axes each of PAPER_ESO_POLES' observer modes belongs to (EsoConfig.pole_axes); chosen
+#: by ``python -m controller.eso_placement`` (README "Reproducing the paper").
+PAPER_POLE_AXES: tuple[str, ...] = (
+    "roll",  # -40
+    "pitch",  # -32 +- 20i
+    "pitch",
+    "yaw",  # -24 +- 18i
+    "yaw",
+    "roll",  # -16 +- 12i
+    "roll",
+    "pitch+yaw",  # -5 +- 6i, shared
+    "pitch+yaw",
+)
+PAPER_SHARED_MIX: tuple[float, float] = (0.0, 1.0)
+
+
 @dataclass(frozen=True)
 class EsoConfig:
-    """Extended state observer (Section 3.1, corrected as in NOTES.md).
+    """Extended state observer (Section 3.1, corrected as in docs/paper-notes.md).
 
     ``poles`` are continuous-time poles as ``(real, imag)`` pairs in 1/s, mapped to the discrete
     observer by ``z = exp(s * Ts)``. ``tuning = "bandwidth"`` instead places, per axis, a triple
@@ -142,6 +158,16 @@ class EsoConfig:
     poles: tuple[tuple[float, float], ...] = PAPER_ESO_POLES
     bandwidth_rad_s: Vec3 = (20.0, 20.0, 20.0)
     measured: Literal["angles", "angles_and_rates"] = "angles"
+    #: How the multi-output gain for ``poles`` is chosen (it is not unique): "axis_assigned"
+    #: confines each pole's observer mode to the axes ``pole_axes`` names (small cross-axis
+    #: coupling; :func:`controller.eso.axis_assigned_gain`; measured angles only, with rates
+    #: measured too YT is used), "yt" takes ``scipy.signal.place_poles``' robust (YT) gain,
+    #: which couples every axis.
+    placement: Literal["axis_assigned", "yt"] = "axis_assigned"
+    #: Per pole of ``poles``: "roll", "pitch", "yaw", or "A+B" for a complex pair whose mode is
+    #: shared by two axes (direction ``e_A + shared_mix e_B``, ``shared_mix`` = [re, im]).
+    pole_axes: tuple[str, ...] = PAPER_POLE_AXES
+    shared_mix: tuple[float, float] = PAPER_SHARED_MIX
 
     def __post_init__(self) -> None:
         _require(len(self.poles) == 9, "poles", f"expected 9 poles, got {len(self.poles)}")
@@ -154,6 +180,26 @@ class EsoConfig:
         conj = sorted((re, -im) for re, im in self.poles if im != 0)
         _require(pairs == conj, "poles", "expected complex poles in conjugate pairs")
         _positive(self.bandwidth_rad_s, "bandwidth_rad_s")
+        if self.placement == "axis_assigned" and self.tuning == "poles":
+            _require(
+                len(self.pole_axes) == len(self.poles),
+                "pole_axes",
+                f"expected one axis per pole ({len(self.poles)}), got {len(self.pole_axes)}",
+            )
+            names = {"roll", "pitch", "yaw"}
+            _require(
+                all(
+                    a in names or (a.count("+") == 1 and set(a.split("+")) <= names)
+                    for a in self.pole_axes
+                ),
+                "pole_axes",
+                f"expected roll, pitch, yaw or A+B per pole, got {list(self.pole_axes)}",
+            )
+        _require(
+            all(math.isfinite(v) for v in self.shared_mix),
+            "shared_mix",
+            f"expected two finite numbers, got {self.shared_mix}",
+        )
 
 
 @dataclass(frozen=True)

@@ -101,7 +101,7 @@ def test_values_that_make_an_invalid_scenario_raise_for_the_run_only() -> None:
 def test_failure_causes() -> None:
     good = AxisOutcome(1.0, 0.5, 1.0, 0.001, 0.001, 1.0)
     slow = dataclasses.replace(good, settling_5pct_s=None)
-    crit = Criteria(settling_5pct_s_max=1.0, steady_state_error_rad_max=0.01)
+    crit = Criteria(settling_5pct_s_max=1.0, steady_state_error_rad_max=0.01, solver_failures_max=0)
     axes = {"roll": good, "pitch": good, "yaw": good}
     assert failure_causes(crit, axes, 0, False) == []
     assert failure_causes(crit, {**axes, "pitch": slow}, 2, True) == [

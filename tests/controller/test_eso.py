@@ -169,3 +169,59 @@ def test_bad_gain_and_state_are_refused(model: CoaxialAttitudeModel) -> None:
         eso.reset(np.full(6, np.nan))
     with pytest.raises(ValueError, match="y: expected shape"):
         eso.update(np.zeros(6), np.zeros(3))
+
+
+def _disturbance_leak(L: np.ndarray, Phi: np.ndarray, omega: float = 1.0) -> np.ndarray:
+    """(3, 3) |d_hat_j error| per unit sine on d_i at ``omega`` (linear error dynamics, hover).
+
+    The error obeys ``e_k = M e_{k-1} + (I - L C) w_k`` with ``w = [0; 0; d_k - d_{k-1}]``.
+    """
+    C = output_matrix("angles")
+    M = (np.eye(9) - L @ C) @ Phi
+    z = np.exp(1j * omega * TS)
+    B = np.zeros((9, 3))
+    B[6:] = np.eye(3)
+    E = np.linalg.solve(z * np.eye(9) - M, (np.eye(9) - L @ C) @ B) * (z - 1.0)
+    return np.abs(E[6:])
+
+
+def test_axis_assigned_gain_keeps_the_roll_disturbance_out_of_pitch_and_yaw(
+    model: CoaxialAttitudeModel,
+) -> None:
+    """The default placement confines roll's observer modes to roll: a disturbance on roll
+    leaves pitch's and yaw's estimates alone (at hover), where YT's gain leaks it into both."""
+    Phi = extended_model(model, TS)
+    axis = ExtendedStateObserver.place_gain(model, TS, EsoConfig())
+    yt = ExtendedStateObserver.place_gain(model, TS, EsoConfig(placement="yt"))
+    assert not np.allclose(axis, yt)
+    leak_axis, leak_yt = _disturbance_leak(axis, Phi), _disturbance_leak(yt, Phi)
+    assert leak_axis[1:, 0].max() < 1e-9  # roll -> pitch, yaw
+    assert leak_yt[1:, 0].max() > 1e-2
+    # Both place the same poles (the default's are checked by the test above too).
+    for L in (axis, yt):
+        got = np.sort_complex(np.linalg.eigvals(error_matrix(L, Phi, "angles")))
+        want = np.sort_complex(np.exp(continuous_poles(EsoConfig()) * TS))
+        np.testing.assert_allclose(got, want, atol=1e-8)
+
+
+@pytest.mark.parametrize(
+    ("pole_axes", "match"),
+    [
+        (("roll",) * 9, "not independent"),
+        (("roll", "roll", "pitch", "pitch", "pitch", "yaw", "yaw", "yaw", "roll"), "same axes"),
+    ],
+)
+def test_impossible_pole_assignments_are_refused(
+    model: CoaxialAttitudeModel, pole_axes: tuple[str, ...], match: str
+) -> None:
+    with pytest.raises(ValueError, match=match):
+        ExtendedStateObserver.place_gain(model, TS, EsoConfig(pole_axes=pole_axes))
+
+
+def test_pole_axes_are_validated() -> None:
+    from controller.params import InvalidParameter
+
+    with pytest.raises(InvalidParameter, match="pole_axes"):
+        EsoConfig(pole_axes=("roll",) * 8)
+    with pytest.raises(InvalidParameter, match="pole_axes"):
+        EsoConfig(pole_axes=("roll",) * 8 + ("heave",))

@@ -165,3 +165,51 @@ def test_x_t_follows_initial_state(measured: Literal["angles", "angles_and_rates
         np.testing.assert_allclose(out.x_hat[3:], [0.5, 0.0, 0.0])
     else:  # "auto" with angles only: the ESO's estimate, not the (unmeasured) rate
         assert abs(out.x_hat[3] - 0.5) > 1e-3
+
+
+def test_riccati_terminal_cost_is_the_lqr_near_hover() -> None:
+    """With P from the DARE of the hover model and no active bound, the finite-horizon MPC's
+    first input is the infinite-horizon LQR's, ``u = -K (x - x_r)``."""
+    import scipy.linalg
+
+    from controller.ltv_mpc import riccati_terminal_weight
+
+    mpc = MpcConfig()
+    P = riccati_terminal_weight(MODEL, mpc, TS)
+    dm = discretize(MODEL.linearize(np.zeros(6)), TS)
+    Q, R = np.diag(mpc.q_diag), np.diag(mpc.r_diag)
+    A, B = dm.Ad, dm.Bd
+    residual = A.T @ P @ A - A.T @ P @ B @ np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A) + Q - P
+    assert np.abs(residual).max() < 1e-6 * np.abs(P).max()
+    np.testing.assert_allclose(P, scipy.linalg.solve_discrete_are(A, B, Q, R), rtol=1e-9)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    ref = np.array([0.02, -0.01, 0.015])  # small: no bound is active
+    lqr = LtvTrackingMpc(MODEL, mpc, TIGHT, TS, terminal="riccati")
+    sol = lqr.solve(np.zeros(6), np.zeros(3), ref)
+    assert sol.ok
+    np.testing.assert_allclose(
+        sol.u, -K @ (np.zeros(6) - np.concatenate([ref, np.zeros(3)])), atol=1e-5
+    )
+    # The equality form is a different (dead-beat like) law: larger first inputs.
+    hard = LtvTrackingMpc(MODEL, mpc, TIGHT, TS, terminal=True).solve(np.zeros(6), np.zeros(3), ref)
+    assert np.all(np.abs(hard.u) > np.abs(sol.u))
+
+
+def test_riccati_form_in_study_1_settles_without_fallbacks() -> None:
+    cfg = ControllerConfig()
+    cfg = dataclasses.replace(cfg, ltv_mpc=dataclasses.replace(cfg.ltv_mpc, terminal="riccati"))
+    ctrl = EsoLtvMpcController.from_config(RigidBody(), cfg)
+    from controller.disturbance import paper_disturbance
+
+    r = simulate(
+        MODEL,
+        ctrl,
+        reference_rad=[0.5, 0.2, 0.4],
+        duration_s=6.0,
+        disturbance=paper_disturbance(),
+        input_limit_Nm=cfg.mpc.input_limit_Nm,
+    )
+    assert r.failures == 0
+    for i, y_r in enumerate((0.5, 0.2, 0.4)):
+        ts = metrics.settling_time(r.t, r.x[:, i], y_r, 0.0, 0.05)
+        assert ts is not None and 0.5 < ts < 1.5  # not dead-beat (the equality form: 0.25-0.4 s)

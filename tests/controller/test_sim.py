@@ -178,6 +178,74 @@ def test_proposed_is_offset_free_and_settles(paper_runs) -> None:  # type: ignor
     assert np.all(np.abs(r.u) <= 8.0 + 1e-9)
 
 
+def test_proposed_settles_within_1_2_s_on_every_axis(paper_runs) -> None:  # type: ignore[no-untyped-def]
+    """Issue 15's target for the default ESO gain: with YT's gain pitch took 16.4 s (the roll
+    sine leaked into pitch's estimate); the axis-assigned gain keeps it out."""
+    sc, runs = paper_runs
+    r = runs["proposed"]
+    for i in range(3):
+        ts = metrics.settling_time(r.t, r.x[:, i], sc.reference_rad[i], 0.0, 0.05)
+        assert ts is not None and ts <= 1.2, (i, ts)
+
+
+def test_delayed_and_noisy_measurements() -> None:
+    from controller.sim import MeasurementModel
+
+    u = np.array([0.05, 0.0, 0.0])
+    exact = simulate(MODEL, Constant(u), reference_rad=np.zeros(3), duration_s=1.0)
+    ctrl = Constant(u)
+    delayed = simulate(
+        MODEL,
+        ctrl,
+        reference_rad=np.zeros(3),
+        duration_s=1.0,
+        measurement=MeasurementModel(delay_s=0.1),
+    )
+    np.testing.assert_allclose(delayed.x, exact.x)  # the plant is the same
+    seen = np.array([m.angles_rad[0] for m in ctrl.seen])
+    # 0.1 s = 2 samples: the controller sees the state of two samples ago (the start before t=0)
+    np.testing.assert_allclose(seen[2:], exact.x[:-3, 0], atol=1e-12)
+    np.testing.assert_allclose(seen[:2], 0.0)
+    ctrl = Constant(u)
+    simulate(
+        MODEL,
+        ctrl,
+        reference_rad=np.zeros(3),
+        duration_s=0.5,
+        measurement=MeasurementModel(delay_s=0.0125),  # between integration steps
+    )
+    half = np.array([m.angles_rad[0] for m in ctrl.seen])
+    # The state at t_k - 0.0125, half-way between two 5 ms integration steps: the mean of the
+    # exact phi = a t^2 / 2 there (RK4 is exact for this double integrator).
+    a = 0.05 / J[0]
+    tk = np.arange(1, 10) * 0.05 - 0.0125
+    want = 0.25 * a * ((tk - 0.0025) ** 2 + (tk + 0.0025) ** 2)
+    np.testing.assert_allclose(half[1:], want, atol=1e-12)
+    runs = []
+    for _ in range(2):
+        ctrl = Constant(np.zeros(3))
+        simulate(
+            MODEL,
+            ctrl,
+            reference_rad=np.zeros(3),
+            duration_s=20.0,
+            measurement=MeasurementModel(noise_std=(0.01, 0.0, 0.0, 0.2, 0.0, 0.0), seed=5),
+        )
+        runs.append(np.array([[*m.angles_rad, *m.rates_rad_s] for m in ctrl.seen]))
+    np.testing.assert_array_equal(runs[0], runs[1])  # seeded
+    assert abs(runs[0][:, 0].std() - 0.01) < 0.002 and abs(runs[0][:, 3].std() - 0.2) < 0.04
+    np.testing.assert_array_equal(runs[0][:, [1, 2, 4, 5]], 0.0)
+
+
+def test_plant_inertia_scale_changes_the_plant_not_the_controller() -> None:
+    sc = Scenario(duration_s=1.0, controllers=("smc",), disturbance=DisturbanceSpec())
+    nominal = run_scenario(sc)["smc"]
+    heavy = run_scenario(dataclasses.replace(sc, plant_inertia_scale=(2.0, 1.0, 1.0)))["smc"]
+    # The same first input (the controller is unchanged), half the roll acceleration.
+    np.testing.assert_allclose(heavy.u[0], nominal.u[0])
+    assert 0.4 < heavy.x[1, 3] / nominal.x[1, 3] < 0.6
+
+
 def test_model_based_mpc_shows_an_offset(paper_runs) -> None:  # type: ignore[no-untyped-def]
     _sc, runs = paper_runs
     r = runs["model_based_mpc"]
