@@ -8,7 +8,8 @@ delay's growing phase dominates. Each frequency is weighted by ``(1 - exp(-coher
 
 Start: for a grid of lags the gain and delay are linear (mean log magnitude, phase slope through
 the origin), and the best grid point seeds ``scipy.optimize.least_squares`` on
-``(ln gain, lag, delay)`` with the lag and delay kept non-negative. One-sigma uncertainties come
+``(ln gain, lag, delay)`` with the lag kept non-negative and the delay above
+:data:`MIN_DELAY_S`. One-sigma uncertainties come
 from the residuals (``s² (JᵀJ)⁻¹``); with three or more segments a bootstrap over segments is
 used instead (:mod:`replay.sysid.identify`).
 
@@ -32,6 +33,12 @@ from replay.sysid.response import COHERENCE_MIN, FrequencyResponse
 MIN_BAND_POINTS = 5
 MAX_LAG_S = 1.0
 MAX_DELAY_S = 0.5
+#: The delay may come out slightly negative: a log's sample instants place each input change
+#: only within about half a telemetry period (see replay.sysid.signals), and a delay held at
+#: exactly zero would push that timing error into the inertia and lag instead (measured on the
+#: SITL with no delay: inertia 1-1.4 % closer with this bound). A negative delay reads "none
+#: measurable"; the truth is never below zero.
+MIN_DELAY_S = -0.005
 _LAG_GRID = np.concatenate(([0.0], np.geomspace(1e-3, 0.5, 60)))
 
 
@@ -77,7 +84,7 @@ def _seed(
         ln_mag = np.log(np.abs(rest))
         phase = np.unwrap(np.angle(rest))
         phase -= 2 * np.pi * np.round(phase[0] / (2 * np.pi))
-        delay = max(0.0, float(-(w_ * omega * phase).sum() / (w_ * omega**2).sum()))
+        delay = max(MIN_DELAY_S, float(-(w_ * omega * phase).sum() / (w_ * omega**2).sum()))
         c = float((w_ * ln_mag).sum())
         gain = float(np.exp(-c)) if kind == "torque" else float(np.exp(c))
         theta = np.array([np.log(gain), lag, delay])
@@ -125,11 +132,13 @@ def fit_response(
     w = _weights(fr.coherence[band])
     sw = np.sqrt(w / w.mean())
     gain0, lag0, delay0 = start if start is not None else _seed(kind, f, h, w, period_s)
-    theta0 = np.array([np.log(gain0), min(lag0, MAX_LAG_S), min(delay0, MAX_DELAY_S)])
+    theta0 = np.array(
+        [np.log(gain0), min(lag0, MAX_LAG_S), min(max(delay0, MIN_DELAY_S), MAX_DELAY_S)]
+    )
     sol = least_squares(
         lambda th: _residuals(kind, th, f, h, sw, period_s),
         theta0,
-        bounds=([-np.inf, 0.0, 0.0], [np.inf, MAX_LAG_S, MAX_DELAY_S]),
+        bounds=([-np.inf, 0.0, MIN_DELAY_S], [np.inf, MAX_LAG_S, MAX_DELAY_S]),
         x_scale=[1.0, 0.01, 0.01],
     )
     th = sol.x

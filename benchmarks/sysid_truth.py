@@ -1,0 +1,217 @@
+"""System identification against a known truth, on the real SITL; and sysid's speed.
+
+    .venv/bin/python benchmarks/sysid_truth.py [--quick] [--closed-loop]
+
+1. Flies ``configs/cards/sysid.toml`` (on board, ``configs/controller-sysid.toml``) against SITLs
+   whose plant differs from the airframe file (inertia 0.7x-1.4x, servo lag, sensor delay
+   0-30 ms), identifies each log and prints the errors against the truth with the issue's
+   targets: inertia within 5 % (roll, pitch) and 10 % (yaw), lag within 20 %, delay within 5 ms.
+2. Times ``identify`` on all three axes of a 60 s log (the card's segments repeated) and the
+   whole ``coaxgcs sysid`` command (with PNG figures) on it; the goal is 2 s.
+3. ``--closed-loop``: the figure9 card (off board) on a mismatched SITL, flown with the nominal
+   airframe and with the identified one; per-step error and overshoot side by side.
+
+Every flight is wall time (the card's clock): the full run takes about 8 minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import math
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from coaxgcs.cli import main as cli_main  # noqa: E402
+from coaxgcs.config import CONFIG_DIR  # noqa: E402
+from coaxgcs.session.flight import fly, load_setup  # noqa: E402
+from coaxgcs.sitl.launcher import SitlProcess  # noqa: E402
+
+NOMINAL_J = (0.0768, 0.0775, 0.0361)
+AXES = ("roll", "pitch", "yaw")
+CARD = CONFIG_DIR / "cards" / "sysid.toml"
+CONTROLLER = CONFIG_DIR / "controller-sysid.toml"
+# (inertia scale per axis, servo lag s, sensor delay ms)
+PLANTS = [
+    ((1.0, 1.0, 1.0), 0.02, 0),
+    ((0.7, 0.7, 0.7), 0.02, 0),
+    ((1.4, 1.4, 1.4), 0.02, 0),
+    ((0.7, 1.4, 1.0), 0.025, 15),
+    ((1.4, 0.7, 1.2), 0.03, 15),
+    ((0.7, 0.7, 0.7), 0.015, 30),
+    ((1.4, 1.4, 1.4), 0.03, 30),
+    ((1.0, 0.8, 1.3), 0.02, 30),
+]
+QUICK = [PLANTS[1], PLANTS[6]]
+
+
+def sitl_config(folder: Path, scale: tuple[float, ...], lag_s: float, delay_ms: int) -> Path:
+    """A SITL config with this plant truth (airframe and controller files of configs/)."""
+    path = folder / f"sitl-{scale[0]}-{scale[1]}-{scale[2]}-{lag_s}-{delay_ms}.toml"
+    path.write_text(
+        f'airframe = "{CONFIG_DIR / "airframe.toml"}"\n'
+        f"[plant]\ninertia_scale = {list(scale)}\nactuator_time_constant_s = {lag_s}\n"
+        f"[sensors]\ndelay_ms = {delay_ms}\n"
+        f'[controller]\nconfig = "{CONFIG_DIR / "controller.toml"}"\n'
+    )
+    return path
+
+
+def fly_card(
+    card: Path, sitl_cfg: Path, log: Path, *, controller: Path | None, airframe: Path | None
+) -> object:
+    """Fly ``card`` against a SITL of ``sitl_cfg``; returns the FlightResult."""
+    parm = log.with_suffix(".parm")
+    parm.write_text("FS_OFFB_TO_MS 300\n")
+    setup = load_setup(
+        card, log_path=log, sitl=True, controller_path=controller, airframe_path=airframe
+    )
+    with SitlProcess("udpin:127.0.0.1:0", config=sitl_cfg, params_file=parm) as sitl:
+        return fly(sitl.gcs_link, setup)
+
+
+def truth_table(folder: Path, plants: Sequence[tuple[tuple[float, ...], float, int]]) -> None:
+    """Section 1: fly, identify, compare."""
+    import replay
+    from replay.sysid import identify
+
+    print("| plant (inertia x, lag, delay) | axis | J error | lag error | delay error | VAF |")
+    print("|---|---|---|---|---|---|")
+    worst = {"J rp": 0.0, "J y": 0.0, "lag": 0.0, "delay": 0.0}
+    for scale, lag_s, delay_ms in plants:
+        cfg = sitl_config(folder, scale, lag_s, delay_ms)
+        log = folder / f"{cfg.stem}.mcap"
+        result = fly_card(CARD, cfg, log, controller=CONTROLLER, airframe=None)
+        name = f"{'/'.join(f'{s:g}' for s in scale)}, {lag_s * 1e3:g} ms, {delay_ms} ms"
+        if getattr(result, "outcome", "") != "completed":
+            print(f"| {name} | — | flight {getattr(result, 'reason', '?')} | | | |")
+            continue
+        flight = replay.load(log)
+        for i, axis in enumerate(AXES):
+            res = identify(flight, axis)
+            j, lag, delay = res.fit.params
+            ej = j / (NOMINAL_J[i] * scale[i]) - 1
+            el = lag / lag_s - 1
+            ed = (delay - delay_ms / 1000) * 1e3
+            worst["J y" if axis == "yaw" else "J rp"] = max(
+                worst["J y" if axis == "yaw" else "J rp"], abs(ej)
+            )
+            worst["lag"] = max(worst["lag"], abs(el))
+            worst["delay"] = max(worst["delay"], abs(ed))
+            print(
+                f"| {name} | {axis} | {ej * 100:+.1f} % | {el * 100:+.1f} % | "
+                f"{ed:+.1f} ms | {res.vaf_pct:.1f} % |"
+            )
+    print(
+        f"\nworst: inertia roll/pitch {worst['J rp'] * 100:.1f} % (target 5 %), yaw "
+        f"{worst['J y'] * 100:.1f} % (10 %), lag {worst['lag'] * 100:.1f} % (20 %), delay "
+        f"{worst['delay']:.1f} ms (5 ms)"
+    )
+
+
+def long_card(folder: Path) -> Path:
+    """The sysid card with its segments repeated to about 60 s of flight."""
+    text = CARD.read_text()
+    head, _, body = text.partition("[[roll]]")
+    body = "[[roll]]" + body
+    blocks: dict[str, list[str]] = {a: [] for a in AXES}
+    for chunk in body.split("\n[[")[0:]:
+        chunk = chunk if chunk.startswith("[[") else "[[" + chunk
+        axis = chunk[2 : chunk.index("]]")]
+        blocks[axis].append(chunk.strip() + "\n")
+    out = head.replace('name = "sysid"', 'name = "sysid-60s"')
+    for axis in AXES:
+        out += "\n".join(blocks[axis] * 3) + "\n"
+    path = folder / "sysid-60s.toml"
+    path.write_text(out)
+    return path
+
+
+def speed(folder: Path) -> None:
+    """Section 2: sysid on a 60 s log."""
+    import replay
+    from replay.sysid import identify
+
+    cfg = sitl_config(folder, (1.0, 1.0, 1.0), 0.02, 10)
+    log = folder / "sysid-60s.mcap"
+    fly_card(long_card(folder), cfg, log, controller=CONTROLLER, airframe=None)
+    flight = replay.load(log)
+    load_s, ident_s, cli_s = [], [], []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        flight = replay.load(log)
+        t1 = time.perf_counter()
+        for axis in AXES:
+            identify(flight, axis)
+        t2 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):
+            cli_main(["sysid", str(log), "--out", str(folder / "out"), "--format", "png"])
+        t3 = time.perf_counter()
+        load_s.append(t1 - t0)
+        ident_s.append(t2 - t1)
+        cli_s.append(t3 - t2)
+    print(
+        f"60 s log ({flight.duration_s:.1f} s, {len(flight)} samples at {flight.rate_hz:.0f} Hz): "
+        f"load {statistics.median(load_s):.2f} s, identify 3 axes "
+        f"{statistics.median(ident_s):.2f} s, whole command with PNG figures "
+        f"{statistics.median(cli_s):.2f} s (medians of 5; goal 2 s)"
+    )
+
+
+def closed_loop(folder: Path) -> None:
+    """Section 3: figure9 with the nominal and the identified airframe on a mismatched SITL."""
+    scale, lag_s, delay_ms = (1.4, 1.4, 1.4), 0.03, 10
+    cfg = sitl_config(folder, scale, lag_s, delay_ms)
+    log = folder / "cl-sysid.mcap"
+    fly_card(CARD, cfg, log, controller=CONTROLLER, airframe=None)
+    identified = folder / "identified-airframe.toml"
+    with contextlib.redirect_stdout(io.StringIO()):
+        cli_main(["sysid", str(log), "--out", str(folder / "cl"), "--format", "png",
+                  "--write-airframe", str(identified)])  # fmt: skip
+    print(f"plant: inertia x{scale[0]}, lag {lag_s * 1e3:g} ms, delay {delay_ms} ms")
+    rows: dict[str, list[tuple[str, float, float]]] = {}
+    for name, airframe in (("nominal", None), ("identified", identified)):
+        res = fly_card(
+            CONFIG_DIR / "cards" / "figure9.toml", cfg, folder / f"cl-{name}.mcap",
+            controller=None, airframe=airframe,
+        )  # fmt: skip
+        rows[name] = [
+            (s.label, math.degrees(abs(s.final_error_rad)), s.values.get("overshoot_pct") or 0.0)
+            for s in getattr(res, "steps", [])
+        ]
+        print(f"{name}: {getattr(res, 'outcome', '?')} {getattr(res, 'reason', '')}")
+    print("| step | end error nominal | end error identified | overshoot nominal | "
+          "overshoot identified |")  # fmt: skip
+    print("|---|---|---|---|---|")
+    for (label, e0, o0), (_l, e1, o1) in zip(rows["nominal"], rows["identified"], strict=False):
+        print(f"| {label} | {e0:.2f} deg | {e1:.2f} deg | {o0:.1f} % | {o1:.1f} % |")
+
+
+def main() -> int:
+    """Run the sections asked for."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="two plants only, no speed run")
+    ap.add_argument("--closed-loop", action="store_true", help="also the figure9 comparison")
+    ap.add_argument("--only-closed-loop", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        if not args.only_closed_loop:
+            truth_table(folder, QUICK if args.quick else PLANTS)
+            if not args.quick:
+                speed(folder)
+        if args.closed_loop or args.only_closed_loop:
+            closed_loop(folder)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
