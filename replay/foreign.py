@@ -48,7 +48,7 @@ MAX_AGE_S = 0.5
 
 
 @contextlib.contextmanager
-def _quiet_reader(path: Path, warnings: list[str], fds: bool = False) -> Iterator[None]:
+def quiet_reader(path: Path, warnings: list[str], fds: bool = False) -> Iterator[None]:
     """Capture what a reader prints (stdout and stderr) and add one summary warning.
 
     ``fds`` also captures file descriptors 1 and 2, for readers whose C parts print there
@@ -271,7 +271,7 @@ def load_tlog(
     got: dict[str, list[dict[str, Any]]] = {k: [] for k in _TLOG_TYPES}
     n = 0
     warnings: list[str] = []
-    with _quiet_reader(p, warnings):
+    with quiet_reader(p, warnings):
         try:
             while True:
                 m = mlog.recv_match(type=_TLOG_TYPES)
@@ -367,7 +367,7 @@ def load_dataflash(
     p = Path(path)
     warnings: list[str] = []
     got: dict[str, list[dict[str, Any]]] = {"ATT": [], "RATE": [], "RCOU": [], "PARM": []}
-    with _quiet_reader(p, warnings, fds=True):
+    with quiet_reader(p, warnings, fds=True):
         try:
             dlog = DFReader.DFReader_binary(str(p), zero_time_base=False)
         except OSError as exc:
@@ -451,7 +451,7 @@ def load_ulog(
 
     p = Path(path)
     warnings: list[str] = []
-    with _quiet_reader(p, warnings):
+    with quiet_reader(p, warnings):
         try:
             ulog = ULog(str(p), message_name_filter_list=_ULOG_TOPICS)
         except OSError as exc:

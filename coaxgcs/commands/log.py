@@ -124,10 +124,56 @@ def _state(s: Any) -> str:
     return "; ".join(parts)
 
 
+def _foreign_info(args: argparse.Namespace) -> int:
+    from coaxgcs.errors import LogError
+    from replay.errors import ReplayError
+    from replay.foreign_info import describe
+
+    try:
+        s = describe(args.file)
+    except ReplayError as exc:
+        raise LogError(str(exc)) from None
+    for w in s.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if args.json:
+        doc = {
+            "file": str(s.path),
+            "format": s.format,
+            "duration_s": s.duration_s,
+            "messages": s.message_count,
+            "types": {
+                m.name: {"count": m.count, "rate_hz": m.rate_hz} for m in s.messages.values()
+            },
+            "parameters": len(s.parameters),
+        }
+        if args.params:
+            doc["parameter_values"] = s.parameters
+        print(json.dumps(doc, indent=2))
+        return 0
+    print(f"{s.path}: {s.format}")
+    print(
+        f"  {s.duration_s:.2f} s of log time, {s.message_count} messages of {len(s.messages)} types"
+    )
+    width = max((len(n) for n in s.messages), default=10)
+    print(f"  {'message':<{width}}  {'count':>8}  {'rate':>9}")
+    for m in sorted(s.messages.values(), key=lambda m: m.name):
+        print(f"  {m.name:<{width}}  {m.count:>8}  {m.rate_hz:7.1f}Hz")
+    if not args.params:
+        print(f"  parameters: {len(s.parameters)} (--params lists them)")
+    else:
+        print(f"  parameters: {len(s.parameters)}")
+        for name, value in sorted(s.parameters.items()):
+            print(f"    {name} = {value:g}")
+    return 0
+
+
 def _info(args: argparse.Namespace) -> int:
     from coaxgcs.recorder.repair import summarize
+    from replay.foreign_info import FORMATS
     from replay.schema import META_PARAMS
 
+    if Path(args.file).suffix.lower() in FORMATS:
+        return _foreign_info(args)
     s = summarize(args.file)
     if args.json:
         print(
