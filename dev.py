@@ -8,7 +8,7 @@
     python3 dev.py run ARGS...   # any coaxgcs command inside the project's environment
 
 The first call creates `.venv/` and installs the project with its test extra; later calls
-reinstall only when `pyproject.toml` changed (a hash stamp in `.venv/`).
+reinstall only when `pyproject.toml` or `setup.py` changed (a hash stamp in `.venv/`).
 """
 
 from __future__ import annotations
@@ -44,7 +44,8 @@ def ensure_env(extras: str = "test") -> None:
     if not PY.exists():
         print("creating .venv ...", flush=True)
         venv.EnvBuilder(with_pip=True).create(VENV)
-    want = hashlib.sha256(((ROOT / "pyproject.toml").read_bytes()) + extras.encode()).hexdigest()
+    recipe = (ROOT / "pyproject.toml").read_bytes() + (ROOT / "setup.py").read_bytes()
+    want = hashlib.sha256(recipe + extras.encode()).hexdigest()
     if STAMP.exists() and STAMP.read_text() == want:
         return
     print(f"installing coaxgcs[{extras}] into .venv ...", flush=True)
