@@ -10,10 +10,29 @@ The public API::
     from replay.rerun_view import write_rrd    # rerun-sdk
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 from replay.flightlog import FlightLog, Gap, StepMarker, Stream
 from replay.log import load
-from replay.metrics import StepMetrics, analyze, step_metrics, summarize
 from replay.steps import Step, find_steps
+
+if TYPE_CHECKING:
+    from replay.metrics import StepMetrics, analyze, step_metrics, summarize
+
+_METRICS = ("StepMetrics", "analyze", "step_metrics", "summarize")
+
+
+def __getattr__(name: str) -> Any:
+    """The metrics on first use: they import :mod:`controller` (and scipy.signal with it),
+    seconds of start-up that loading a log alone does not need."""
+    if name in _METRICS:
+        from replay import metrics
+
+        return getattr(metrics, name)
+    raise AttributeError(f"module 'replay' has no attribute {name!r}")
+
 
 __all__ = [
     "FlightLog",
