@@ -208,6 +208,20 @@ class AutopilotProfile:
             (skipped if self.excluded(name) else kept).append(name)
         return kept, skipped
 
+    def hover_thrust(self, setpoint: Setpoint, params: Mapping[str, float]) -> float | None:
+        """The thrust value of ``setpoint`` that holds altitude on this vehicle.
+
+        A climb-rate thrust: its fixed hover value (0.5 on ArduPilot). A normalized thrust:
+        PX4's ``MPC_THR_HOVER``. None where the message carries no thrust or the parameter is
+        missing (a card then cannot fly: nothing is guessed).
+        """
+        if setpoint.hover_thrust is not None:
+            return setpoint.hover_thrust
+        if setpoint.thrust == "normalized_thrust" and self.autopilot is Autopilot.PX4:
+            value = params.get("MPC_THR_HOVER")
+            return None if value is None else float(value)
+        return None
+
     def failsafe_problem(self, params: Mapping[str, float], control_period_s: float) -> str | None:
         """Why the vehicle's own off-board failsafe is unfit for this control period (None: fit).
 

@@ -198,3 +198,10 @@ def test_arming_is_never_forced_and_refusals_are_recognised() -> None:
     assert not ARDUPILOT.is_prearm_text("Arming motors")
     assert PX4.is_prearm_text("Preflight Fail: ekf2 missing data")
     assert not COAXGCS.is_prearm_text("anything")
+
+
+def test_hover_thrust_per_autopilot() -> None:
+    assert ARDUPILOT.hover_thrust(ARDUPILOT.onboard_setpoint, {}) == 0.5
+    assert PX4.hover_thrust(PX4.onboard_setpoint, {"MPC_THR_HOVER": 0.42}) == pytest.approx(0.42)
+    assert PX4.hover_thrust(PX4.offboard_setpoint, {}) is None  # never guessed
+    assert COAXGCS.hover_thrust(COAXGCS.offboard_setpoint, {}) is None
