@@ -11,11 +11,16 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from replay.errors import LogWriteError
-from replay.figures import ACTUAL_COLOR, DPI, EXPECTED_COLOR
+from replay.figures import ACTUAL_COLOR, EXPECTED_COLOR
 from replay.sysid.identify import AxisIdentification
 from replay.sysid.model import response
 from replay.sysid.response import COHERENCE_MIN
 
+#: PNG resolution: enough to read, and a 12-panel time check stays quick to write.
+DPI = 200
+#: The time-domain check shows at most this many segments (the non-chirp ones first: they are
+#: the inputs least like what the fit saw most of); the VAF of every segment is in the JSON.
+MAX_TIME_PANELS = 4
 _UNITS = {"torque": "(rad/s)/(N·m)", "rate": "(rad/s)/(rad/s)"}
 
 
@@ -66,11 +71,16 @@ def bode_figure(res: AxisIdentification) -> Figure:
 
 
 def time_figure(res: AxisIdentification) -> Figure:
-    """Each segment's measured rate against the fitted model driven by the logged input."""
-    n = len(res.checks)
+    """Segments' measured rate against the fitted model driven by the logged input (at most
+    :data:`MAX_TIME_PANELS`, the non-chirp segments first)."""
+    order = sorted(range(len(res.checks)), key=lambda k: (res.segments[k].kind == "chirp", k))[
+        :MAX_TIME_PANELS
+    ]
+    shown = [res.checks[k] for k in sorted(order)]
+    n = len(shown)
     fig = Figure(figsize=(7.0, 1.9 * n + 0.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(n, 1))
-    for ax, chk in zip(axes, res.checks, strict=True):
+    for ax, chk in zip(axes, shown, strict=True):
         ax.plot(chk.t_s, chk.measured, color=ACTUAL_COLOR, lw=0.8, label="measured")
         ax.plot(chk.t_s, chk.simulated, "--", color=EXPECTED_COLOR, lw=0.8, label="model")
         ax.set_title(f"{chk.segment}: VAF {chk.vaf_pct:.1f} %", fontsize=9)

@@ -71,6 +71,16 @@ def _residuals(
     return np.concatenate((sw * np.log(np.abs(ratio)), sw * _wrap(np.angle(ratio))))
 
 
+def _jacobian(kind: str, theta: FloatArray, f: FloatArray, sw: FloatArray) -> FloatArray:
+    """d residuals / d (ln gain, lag, delay): the model's log is linear in ln gain and delay."""
+    s = 2j * np.pi * f
+    d_gain = np.full(f.size, -1.0 if kind == "torque" else 1.0, dtype=complex)
+    d_lag = -s / (1.0 + theta[1] * s)
+    d_delay = -s
+    d = np.column_stack((d_gain, d_lag, d_delay))
+    return np.vstack((sw[:, None] * d.real, sw[:, None] * d.imag))
+
+
 def _seed(
     kind: str, f: FloatArray, h: ComplexArray, w: FloatArray, period: float
 ) -> tuple[float, float, float]:
@@ -138,6 +148,7 @@ def fit_response(
     sol = least_squares(
         lambda th: _residuals(kind, th, f, h, sw, period_s),
         theta0,
+        jac=lambda th: _jacobian(kind, th, f, sw),
         bounds=([-np.inf, 0.0, MIN_DELAY_S], [np.inf, MAX_LAG_S, MAX_DELAY_S]),
         x_scale=[1.0, 0.01, 0.01],
     )

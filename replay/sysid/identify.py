@@ -24,7 +24,7 @@ from replay.sysid.segments import Segment, check_length, find_segments, window_s
 from replay.sysid.signals import PwmMap, SegmentSignals, input_samples, pwm_map_of, segment_signals
 
 #: Bootstrap resamples over segments (used with at least BOOTSTRAP_MIN_SEGMENTS segments).
-BOOTSTRAP_RESAMPLES = 30
+BOOTSTRAP_RESAMPLES = 20
 BOOTSTRAP_MIN_SEGMENTS = 3
 
 
