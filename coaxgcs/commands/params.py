@@ -30,11 +30,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     gains.add_argument(
         "--airframe", metavar="FILE", help="airframe TOML (default configs/airframe.toml)"
     )
-    push.add_argument(
-        "--autopilot",
-        choices=("coaxgcs", "ardupilot", "px4"),
-        help="whose read-only and volatile parameters to skip (default: from the heartbeat)",
-    )
+    for p in (push, diff):
+        p.add_argument(
+            "--autopilot",
+            choices=("coaxgcs", "ardupilot", "px4"),
+            help="whose read-only and volatile parameters push skips (default: the heartbeat's)",
+        )
     for p in (pull, push, diff, gains):
         add_link_arguments(p)
         p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -114,10 +115,14 @@ def _pull(runner: Any, args: argparse.Namespace) -> int:
 
 
 def _diff(runner: Any, args: argparse.Namespace, file_values: dict[str, float]) -> int:
+    from coaxgcs.contract.profiles import select_profile
     from coaxgcs.params import parmfile
 
     d = parmfile.diff(_download(runner, args), file_values)
-    for line in d.lines(new_label=Path(args.file).name):
+    profile = select_profile(runner.vehicle.autopilot, getattr(args, "autopilot", None))
+    names = [*d.changed, *d.added, *d.removed]
+    notes = {n: "push skips it: read-only or volatile" for n in names if profile.excluded(n)}
+    for line in d.lines(new_label=Path(args.file).name, notes=notes):
         print(line)
     if d.empty:
         print("no differences", file=sys.stderr)

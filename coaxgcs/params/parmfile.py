@@ -88,16 +88,29 @@ class ParamDiff:
         """Nothing differs."""
         return not (self.added or self.removed or self.changed)
 
-    def lines(self, old_label: str = "vehicle", new_label: str = "file") -> list[str]:
-        """A human-readable listing, one parameter per line, sorted by name."""
+    def lines(
+        self,
+        old_label: str = "vehicle",
+        new_label: str = "file",
+        notes: Mapping[str, str] | None = None,
+    ) -> list[str]:
+        """A human-readable listing, one parameter per line, sorted by name; ``notes`` adds
+        `` (NOTE)`` to the lines of the names it has."""
+        notes = notes or {}
+
+        def noted(name: str, line: str) -> str:
+            return f"{line} ({notes[name]})" if name in notes else line
+
         out = []
         for name in sorted(self.changed):
             a, b = self.changed[name]
-            out.append(f"~ {name} {format_value(a)} -> {format_value(b)}")
+            out.append(noted(name, f"~ {name} {format_value(a)} -> {format_value(b)}"))
         for name in sorted(self.added):
-            out.append(f"+ {name} {format_value(self.added[name])} (only in {new_label})")
+            line = f"+ {name} {format_value(self.added[name])} (only in {new_label})"
+            out.append(noted(name, line))
         for name in sorted(self.removed):
-            out.append(f"- {name} {format_value(self.removed[name])} (only in {old_label})")
+            line = f"- {name} {format_value(self.removed[name])} (only in {old_label})"
+            out.append(noted(name, line))
         return out
 
 

@@ -99,6 +99,10 @@ def test_pull_diff_push_from_the_command_line(
             for name in ("BARO1_GND_PRESS", "STAT_RUNTIME", "MIS_TOTAL")
         ]
         assert "0 set and verified, 1 already equal, 3 skipped, 0 failed" in out.stderr
+        out = _cli(capsys, "params", "diff", str(volatile), "--autopilot", "ardupilot", *link)
+        assert out.returncode == 1
+        note = "(push skips it: read-only or volatile)"
+        assert f"+ BARO1_GND_PRESS 94502.5 (only in volatile.parm) {note}" in out.stdout
         # without the ArduPilot profile this SITL has no such parameters: failed, exit 1
         out = _cli(capsys, "params", "push", str(volatile), *link)
         assert out.returncode == 1 and ", 0 skipped, 3 failed" in out.stderr

@@ -60,3 +60,13 @@ def test_diff_shows_added_removed_and_changed() -> None:
     assert d.added == {"D": 4.0} and d.removed == {"B": 2.0}
     assert d.lines() == ["~ A 1 -> 1.5", "+ D 4 (only in file)", "- B 2 (only in vehicle)"]
     assert parmfile.diff(new, new).empty
+
+
+def test_diff_lines_carry_notes_for_the_names_given() -> None:
+    d = parmfile.diff({"A": 1.0, "B": 2.0, "C": 3.0}, {"A": 1.5, "B": 2.0, "D": 4.0})
+    lines = d.lines(notes={"A": "push skips it", "C": "gone"})
+    assert lines == [
+        "~ A 1 -> 1.5 (push skips it)",
+        "+ D 4 (only in file)",
+        "- C 3 (only in vehicle) (gone)",
+    ]
