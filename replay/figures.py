@@ -20,6 +20,8 @@ from replay.errors import LogWriteError
 from replay.flightlog import FlightLog, FloatArray, axis_index
 from replay.steps import Step, find_steps
 
+#: Figure units: the factor from radians.
+UNITS = {"deg": 180.0 / np.pi, "rad": 1.0}
 ACTUAL_COLOR = "#2ca02c"  # green, the paper's actual values
 EXPECTED_COLOR = "#1f77b4"  # blue, the paper's expectations
 FORMATS: tuple[str, ...] = ("png", "pdf", "svg")
@@ -59,6 +61,9 @@ def _decorate(ax: Axes, log: FlightLog, step_starts: Sequence[float]) -> None:
         ax.axvline(s, color="0.45", lw=0.8, ls=":", label="step start" if k == 0 else None)
     for k, g in enumerate(log.gaps):
         ax.axvspan(g.start_s, g.end_s, color="0.85", lw=0, label="link gap" if k == 0 else None)
+    for k, (t_s, why) in enumerate(log.aborts):
+        label = f"abort: {why[:40]}" if k == 0 else None
+        ax.axvline(t_s, color="#d62728", lw=1.4, ls="-", label=label)
     ax.grid(True, lw=0.3, alpha=0.6)
 
 
@@ -77,21 +82,33 @@ def _plot_pair(
         ax.plot([], [], color=EXPECTED_COLOR, ls="--", label=f"{expected_label} (not in log)")
 
 
-def figure9(log: FlightLog, axis: str = "roll", steps: Sequence[Step] | None = None) -> Figure:
+def figure9(
+    log: FlightLog,
+    axis: str = "roll",
+    steps: Sequence[Step] | None = None,
+    units: str = "deg",
+) -> Figure:
     """The three-panel figure for ``axis`` (not yet written anywhere); ``steps`` are the ones
-    the table shows (found with the default detection when not given)."""
+    the table shows (found with the default detection when not given); angles and rates in
+    ``units`` ("deg", as the console shows them, or "rad")."""
+    if units not in UNITS:
+        raise ValueError(f"unknown units {units!r}; expected {' or '.join(UNITS)}")
     i = axis_index(axis)
-    cols = _break_at_gaps(log, figure9_columns(log, axis))
+    cols = dict(_break_at_gaps(log, figure9_columns(log, axis)))
+    scale = UNITS[units]
+    for name in list(cols):
+        if name.endswith("_rad") or name.endswith("_rad_s"):
+            cols[name] = cols[name] * scale
     t = cols["t_s"]
     _, ref_name = log.step_reference(axis)
     _, rate_name = log.expected_rate(axis)
     starts = [s.start_s for s in (find_steps(log, axis) if steps is None else steps)]
 
-    fig = Figure(figsize=(7.0, 7.5), layout="constrained")
+    fig = Figure(figsize=(8.5, 7.5), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     a, b, c = axes
     _plot_pair(a, t, cols[f"{axis}_rad"], cols[f"{axis}_reference_rad"], f"{axis}", f"{ref_name}")
-    a.set_ylabel(f"{axis} (rad)")
+    a.set_ylabel(f"{axis} ({units})")
     a.set_title(f"(a) {axis} angle", loc="left", fontsize=10)
     sym = _RATE_SYMBOL[axis]
     _plot_pair(
@@ -102,7 +119,7 @@ def figure9(log: FlightLog, axis: str = "roll", steps: Sequence[Step] | None = N
         f"{axis} rate {sym}",
         f"expected ({rate_name})",
     )
-    b.set_ylabel(f"{sym} (rad/s)")
+    b.set_ylabel(f"{sym} ({units}/s)")
     b.set_title(f"(b) {axis} rate", loc="left", fontsize=10)
     _plot_pair(c, t, cols[f"{axis}_pwm_us"], cols[f"{axis}_expected_pwm_us"], "PWM", "expected PWM")
     if log.pwm_neutral_source is not None:
@@ -118,7 +135,8 @@ def figure9(log: FlightLog, axis: str = "roll", steps: Sequence[Step] | None = N
     c.set_xlabel("time (s, vehicle clock)")
     for ax in axes:
         _decorate(ax, log, starts)
-        ax.legend(loc="upper right", fontsize=7, ncols=2, framealpha=0.8)
+        # Beside the plot, never over the data.
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
     fig.suptitle(f"{log.path.name}: {axis} channel", fontsize=11)
     return fig
 
@@ -143,6 +161,7 @@ def write_figure9(
     csv: bool = True,
     stem: str | None = None,
     steps: Sequence[Step] | None = None,
+    units: str = "deg",
 ) -> list[Path]:
     """Write Figure 9 of ``log`` into ``out_dir`` as each of ``formats`` (png at 300 dpi, pdf,
     svg) and, with ``csv``, its data; returns the paths written.
@@ -158,7 +177,7 @@ def write_figure9(
     except OSError as exc:
         raise LogWriteError(out, f"cannot create the output folder: {exc.strerror}") from None
     base = f"{stem or log.path.stem}_figure9_{axis}"
-    fig = figure9(log, axis, steps)
+    fig = figure9(log, axis, steps, units)
     written: list[Path] = []
     for fmt in formats:
         p = out / f"{base}.{fmt}"

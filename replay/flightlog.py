@@ -101,6 +101,8 @@ class FlightLog:
     #: Where ``pwm_neutral_us`` comes from ("coaxgcs airframe", "SERVO1_TRIM" ...); None when
     #: the log does not say (the value is then only this SITL's default, not the vehicle's).
     pwm_neutral_source: str | None = None
+    #: Card aborts the log records: (time on ``t_s``, reason).
+    aborts: tuple[tuple[float, str], ...] = ()
 
     def __len__(self) -> int:
         return int(self.t_s.size)
@@ -242,6 +244,7 @@ def build(
     pwm_neutral_us: tuple[float, float, float] = (1540.0, 1540.0, 1540.0),
     pwm_limits_us: tuple[float, float] = (1000.0, 2000.0),
     pwm_neutral_source: str | None = None,
+    aborts: tuple[tuple[float, str], ...] = (),
 ) -> FlightLog:
     """A :class:`FlightLog` from columns already on the attitude samples' vehicle times.
 
@@ -296,4 +299,5 @@ def build(
         pwm_neutral_us=pwm_neutral_us,
         pwm_limits_us=pwm_limits_us,
         pwm_neutral_source=pwm_neutral_source,
+        aborts=aborts,
     )

@@ -46,6 +46,8 @@ EXPECTED_RATE_FIELDS = schema.CYCLE_EXPECTED_RATE_FIELDS
 EXPECTED_PWM_FIELDS = schema.CYCLE_EXPECTED_PWM_FIELDS
 STEP_START_KINDS = (schema.STEP_START_KIND,)
 STEP_END_KINDS = (schema.STEP_END_KIND,)
+#: The session's event kind for a card abort (coaxgcs.session.machine's Mark).
+ABORT_KIND = "abort"
 #: Topics not decoded (raw frames are for re-decoding, not for plots).
 SKIPPED_TOPICS = (schema.MAVLINK_RAW.topic,)
 #: How long a held value stays valid on the attitude time base (longer means a link gap).
@@ -123,6 +125,18 @@ def _markers(ev: Topic | None, clock: Callable[[FloatArray], FloatArray]) -> lis
             )
         )
     return out
+
+
+def _aborts(ev: Topic | None, clock: Callable[[FloatArray], FloatArray]) -> list[tuple[float, str]]:
+    """``(vehicle time, reason)`` of every card abort event."""
+    if ev is None or not ev.records:
+        return []
+    times = _vehicle_times(ev, clock)
+    return [
+        (float(times[k]), str(rec.get("text", "")))
+        for k, rec in enumerate(ev.records)
+        if rec.get("kind") == ABORT_KIND
+    ]
 
 
 def flightlog_from_content(
@@ -218,6 +232,9 @@ def flightlog_from_content(
         metadata=content.metadata,
         warnings=tuple(warnings),
         pwm_neutral_source="coaxgcs airframe",
+        aborts=tuple(
+            (t - origin, why) for t, why in _aborts(topics.get(schema.EVENTS.topic), clock)
+        ),
     )
 
 

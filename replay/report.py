@@ -72,9 +72,25 @@ def _fmt(name: str, v: float | None) -> str:
     return f"{v:.3g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"
 
 
-def table(metrics: Sequence[StepMetrics], title: str = "") -> str:
-    """A fixed-width table: one row per step, then mean and std, then the reasons."""
-    head = ["#", "axis", "start s", "size rad", *(_HEADERS[n] for n in METRIC_NAMES)]
+#: Metrics in radians (or rad·s), shown in the table's units.
+_ANGLE_METRICS = ("steady_state_error_rad", "iae_rad_s", "rms_error_rad")
+
+
+def table(metrics: Sequence[StepMetrics], title: str = "", units: str = "deg") -> str:
+    """A fixed-width table: one row per step, then mean and std, then the reasons; angles in
+    ``units`` ("deg", as the console shows them, or "rad")."""
+    if units not in ("deg", "rad"):
+        raise ValueError(f"unknown units {units!r}; expected deg or rad")
+    scale = 180.0 / math.pi if units == "deg" else 1.0
+    sym = "°" if units == "deg" else "rad"
+    headers = dict(_HEADERS)
+    if units == "deg":
+        headers.update(steady_state_error_rad="ess °", iae_rad_s="IAE °·s", rms_error_rad="RMS °")
+
+    def fmt(name: str, v: float | None) -> str:
+        return _fmt(name, v * scale if v is not None and name in _ANGLE_METRICS else v)
+
+    head = ["#", "axis", "start s", f"size {sym}", *(headers[n] for n in METRIC_NAMES)]
     rows: list[list[str]] = []
     notes: list[str] = []
     for k, m in enumerate(metrics, 1):
@@ -84,16 +100,18 @@ def table(metrics: Sequence[StepMetrics], title: str = "") -> str:
                 mark,
                 m.step.axis,
                 f"{m.step.start_s:.2f}",
-                f"{m.step.size_rad:+.3f}",
-                *(_fmt(n, m.values.get(n)) for n in METRIC_NAMES),
+                f"{m.step.size_rad * scale:+.3f}"
+                if units == "rad"
+                else f"{m.step.size_rad * scale:+.2f}",
+                *(fmt(n, m.values.get(n)) for n in METRIC_NAMES),
             ]
         )
         if m.reason:
             notes.append(f"  *{k}: {m.reason}")
     if metrics:
         summ = summarize(metrics)
-        rows.append(["mean", "", "", "", *(_fmt(n, summ[n].mean) for n in METRIC_NAMES)])
-        rows.append(["std", "", "", "", *(_fmt(n, summ[n].std) for n in METRIC_NAMES)])
+        rows.append(["mean", "", "", "", *(fmt(n, summ[n].mean) for n in METRIC_NAMES)])
+        rows.append(["std", "", "", "", *(fmt(n, summ[n].std) for n in METRIC_NAMES)])
     widths = [max(len(r[c]) for r in [head, *rows]) for c in range(len(head))]
     lines = [title] if title else []
     lines.append("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))

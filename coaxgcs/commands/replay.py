@@ -82,6 +82,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="servo outputs (1-based) of roll, pitch and yaw (default: 1,2,3)",
     )
     parser.add_argument(
+        "--units",
+        choices=("deg", "rad"),
+        default="deg",
+        help="angles in the table and figures (default: deg, as the console; JSON stays SI)",
+    )
+    parser.add_argument(
         "--min-step-deg",
         type=_positive,
         default=2.0,
@@ -195,14 +201,21 @@ def _run(args: argparse.Namespace) -> int:
             reason = no_steps_reason(flight, args.axis, detection)
             print(f"{path}: no {args.axis} steps: {reason}", file=sys.stderr)
         written = figures.write_figure9(
-            flight, args.out, args.format, axis=args.axis, csv=args.csv, stem=stem, steps=steps
+            flight,
+            args.out,
+            args.format,
+            axis=args.axis,
+            csv=args.csv,
+            stem=stem,
+            steps=steps,
+            units=args.units,
         )
         if not args.json:
             title = (
                 f"{path} ({flight.source}, {flight.duration_s:.1f} s at {flight.rate_hz:.0f} Hz, "
                 f"{len(flight.gaps)} link gaps, {flight.dropped_samples} dropped samples)"
             )
-            info(report.table(ms, title=title))
+            info(report.table(ms, title=title, units=args.units))
         info("wrote " + ", ".join(str(p) for p in written))
         if args.rerun is not None:
             from replay import rerun_view

@@ -34,8 +34,8 @@ def test_three_panels_sharing_time_in_the_papers_colours() -> None:
     assert len(axes) == 3
     a, b, c = axes
     assert a.get_shared_x_axes().joined(a, c) and a.get_shared_x_axes().joined(a, b)
-    assert a.get_ylabel() == "roll (rad)"
-    assert b.get_ylabel() == "p (rad/s)"
+    assert a.get_ylabel() == "roll (deg)"  # degrees by default, as the console shows
+    assert b.get_ylabel() == "p (deg/s)"
     assert c.get_ylabel() == "PWM (µs)"
     assert "s" in c.get_xlabel()
     for ax in axes:
@@ -47,6 +47,47 @@ def test_three_panels_sharing_time_in_the_papers_colours() -> None:
         assert [np.asarray(ln.get_xdata())[0] for ln in starts] == pytest.approx(
             [1.0, 4.0, 7.0, 10.0]
         )
+
+
+def test_units_agree_between_the_table_and_the_figure_and_legends_stay_off_the_data() -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from replay.metrics import step_metrics
+    from replay.report import table
+    from replay.steps import find_steps
+
+    log = synthetic_log()
+    steps = find_steps(log, "roll")
+    deg, rad = figure9(log, "roll", steps), figure9(log, "roll", steps, units="rad")
+    line_deg, line_rad = deg.axes[0].get_lines()[0], rad.axes[0].get_lines()[0]
+    np.testing.assert_allclose(
+        np.asarray(line_deg.get_ydata(), dtype=float),
+        np.degrees(np.asarray(line_rad.get_ydata(), dtype=float)),
+    )
+    assert rad.axes[0].get_ylabel() == "roll (rad)"
+    ms = [step_metrics(log, s) for s in steps]
+    in_deg = table(ms, units="deg").splitlines()
+    assert "size °" in in_deg[0] and f"{np.degrees(steps[0].size_rad):+.2f}" in in_deg[1]
+    # Every legend sits beside its panel (right of the axes), not over the curves.
+    FigureCanvasAgg(deg).draw()
+    for ax in deg.axes:
+        legend = ax.get_legend()
+        assert legend is not None
+        box = legend.get_window_extent()
+        assert box.x0 >= ax.get_window_extent().x1 - 1
+
+
+def test_an_aborted_card_is_marked_in_the_figure() -> None:
+    import dataclasses
+
+    log = dataclasses.replace(synthetic_log(), aborts=((5.5, "roll limit exceeded"),))
+    fig = figure9(log, "roll")
+    for ax in fig.axes:
+        marks = [ln for ln in ax.get_lines() if np.asarray(ln.get_xdata())[0] == 5.5]
+        assert len(marks) == 1
+    legend = fig.axes[0].get_legend()
+    assert legend is not None
+    assert any(t.get_text().startswith("abort: roll limit") for t in legend.get_texts())
 
 
 def test_csv_holds_the_plotted_data(tmp_path: Path) -> None:
