@@ -89,11 +89,13 @@ def truth_table(folder: Path, plants: Sequence[tuple[tuple[float, ...], float, i
     for scale, lag_s, delay_ms in plants:
         cfg = sitl_config(folder, scale, lag_s, delay_ms)
         log = folder / f"{cfg.stem}.mcap"
-        result = fly_card(CARD, cfg, log, controller=CONTROLLER, airframe=None)
         name = f"{'/'.join(f'{s:g}' for s in scale)}, {lag_s * 1e3:g} ms, {delay_ms} ms"
-        if getattr(result, "outcome", "") != "completed":
-            print(f"| {name} | — | flight {getattr(result, 'reason', '?')} | | | |")
-            continue
+        if not log.exists():  # a kept log (--logs) is identified again without flying
+            result = fly_card(CARD, cfg, log, controller=CONTROLLER, airframe=None)
+            if getattr(result, "outcome", "") != "completed":
+                print(f"| {name} | — | flight {getattr(result, 'reason', '?')} | | | |")
+                log.unlink(missing_ok=True)
+                continue
         flight = replay.load(log)
         for i, axis in enumerate(AXES):
             res = identify(flight, axis)
@@ -142,7 +144,8 @@ def speed(folder: Path) -> None:
 
     cfg = sitl_config(folder, (1.0, 1.0, 1.0), 0.02, 10)
     log = folder / "sysid-60s.mcap"
-    fly_card(long_card(folder), cfg, log, controller=CONTROLLER, airframe=None)
+    if not log.exists():
+        fly_card(long_card(folder), cfg, log, controller=CONTROLLER, airframe=None)
     flight = replay.load(log)
     load_s, ident_s, cli_s = [], [], []
     for _ in range(5):
@@ -201,9 +204,13 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="two plants only, no speed run")
     ap.add_argument("--closed-loop", action="store_true", help="also the figure9 comparison")
     ap.add_argument("--only-closed-loop", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--logs", type=Path, help="keep the flight logs here; logs already there are reused"
+    )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp)
+        folder = Path(tmp) if args.logs is None else args.logs
+        folder.mkdir(parents=True, exist_ok=True)
         if not args.only_closed_loop:
             truth_table(folder, QUICK if args.quick else PLANTS)
             if not args.quick:

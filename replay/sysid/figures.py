@@ -39,7 +39,8 @@ def _save(fig: Figure, stem: Path, formats: Sequence[str]) -> list[Path]:
 def bode_figure(res: AxisIdentification) -> Figure:
     """Magnitude (dB), phase (deg) and coherence against frequency; the fitted band shaded."""
     fr, fit = res.response, res.fit
-    keep = fr.f_hz > 0
+    # up to three times the fitted band's top: beyond, the estimate is noise and hides the fit
+    keep = (fr.f_hz > 0) & (fr.f_hz <= 3.0 * fit.band_hz[1])
     f, h, coh = fr.f_hz[keep], fr.h[keep], fr.coherence[keep]
     model = response(fit.kind, fit.params, f, res.period_s)
     fig = Figure(figsize=(7.0, 7.5), layout="constrained")
