@@ -29,7 +29,7 @@ import scipy.signal
 
 from controller import eso as eso_module
 from controller.eso import ExtendedStateObserver, continuous_poles, extended_model, output_matrix
-from controller.model import FloatArray, discretize
+from controller.model import DiscreteModel, FloatArray, discretize
 from controller.mpc import MpcSolution, SteadyStateMPC
 from controller.params import ControllerConfig, EsoConfig
 from controller.rate_model import RateCommandedModel, RateResponse
@@ -110,6 +110,7 @@ class RateEsoMpcController:
         self._depth = max(self.delay_steps) + 1
         self._sent: deque[FloatArray] = deque([np.zeros(3)] * self._depth, maxlen=self._depth)
         self.last_solution: MpcSolution | None = None
+        self._dm_prev: DiscreteModel | None = None
 
     @property
     def failures(self) -> int:
@@ -122,6 +123,7 @@ class RateEsoMpcController:
         self.mpc.reset()
         self._sent = deque([np.zeros(3)] * self._depth, maxlen=self._depth)
         self.last_solution = None
+        self._dm_prev = None
 
     def _sent_ago(self, k: int) -> FloatArray:
         """The command sent ``k`` periods before the last one (0: the last one)."""
@@ -139,17 +141,21 @@ class RateEsoMpcController:
             angles, rates = np.full(3, np.nan), np.full(3, np.nan)
         y = np.concatenate([angles, rates]) if self._rates_measured else angles
         acted = np.array([self._sent_ago(n)[i] for i, n in enumerate(self.delay_steps)])
-        est = self.eso._update(y, acted, None)
+        # The ESO predicts with the model linearized at the previous x_t (as eso_mpc's does).
+        est = self.eso._update(y, acted, self._dm_prev)
         x_t = np.concatenate([angles, rates]) if self._x_from_measurement else est.x_hat
         d_hat = est.d_hat
         d_used = d_hat if self.use_disturbance_estimate else np.zeros(3)
         if est.corrected and math.isfinite(float(x_t @ x_t)):
-            x0 = self._over_the_delay(x_t, d_used)
-            dm = discretize(self.model.linearize(x0), self.sample_time_s)
+            dm_t = discretize(self.model.linearize(x_t), self.sample_time_s)
+            x0 = self._over_the_delay(x_t, d_used, dm_t)
+            dm = dm_t if x0 is x_t else discretize(self.model.linearize(x0), self.sample_time_s)
+            self._dm_prev = dm_t
             sol = self.mpc._solve(x0, d_used, np.asarray(reference_rad, dtype=float), dm)
             status = sol.status
         else:
             x0 = np.full(6, np.nan)
+            self._dm_prev = None
             sol = self.mpc._solve(x0, d_used, np.asarray(reference_rad, dtype=float), None)
             status = "invalid measurement: not finite; " + sol.status
         self.last_solution = sol
@@ -167,12 +173,12 @@ class RateEsoMpcController:
             x_pred=_finite_or_none(sol.x_plan[1]),
         )
 
-    def _over_the_delay(self, x_t: FloatArray, d_hat: FloatArray) -> FloatArray:
-        """``x_t`` carried over each axis' delay with the commands sent but not yet acting."""
+    def _over_the_delay(self, x_t: FloatArray, d_hat: FloatArray, dm: DiscreteModel) -> FloatArray:
+        """``x_t`` carried over each axis' delay with the commands sent but not yet acting,
+        on ``dm`` (the model linearized at ``x_t``); ``x_t`` itself without a delay."""
         n_max = max(self.delay_steps)
         if n_max == 0:
             return x_t
-        dm = discretize(self.model.linearize(x_t), self.sample_time_s)
         x = x_t.copy()
         for j in range(n_max):
             # At j periods from now axis i feels the command sent n_i - 1 - j periods ago.
