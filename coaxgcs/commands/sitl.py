@@ -50,6 +50,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def option_problem(args: argparse.Namespace) -> str | None:
+    """Why the numeric options cannot run (one line naming the option and the rule), or None.
+
+    argparse only checks that they parse: ``nan``, ``inf`` and negative numbers parse too, and
+    ``--duration -1`` used to exit 0 at once, ``--duration nan`` to run for ever.
+    """
+    speedup, duration = args.speedup, args.duration
+    if not (math.isfinite(speedup) and speedup >= 0):
+        return f"--speedup: expected a finite number >= 0 (0: as fast as possible), got {speedup}"
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        return f"--duration: expected a finite number of simulated seconds > 0, got {duration}"
+    for name in ("sysid", "compid"):
+        value = getattr(args, name)
+        if value is not None and not 1 <= value <= 255:
+            return f"--{name}: expected a MAVLink id 1..255, got {value}"
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     """Build the vehicle, open the link, serve until interrupted."""
     import dataclasses
@@ -61,8 +79,10 @@ def run(args: argparse.Namespace) -> int:
     from coaxgcs.sitl.vehicle import Vehicle
     from controller.params import InvalidParameter
 
-    if not (math.isfinite(args.speedup) and args.speedup >= 0):
-        raise ConfigError(None, "--speedup", f"expected a number >= 0, got {args.speedup}")
+    problem = option_problem(args)
+    if problem is not None:
+        print(f"coaxgcs sitl: error: {problem}", file=sys.stderr)
+        return 2  # a usage error
     setup = load_sitl(args.config)
     if args.sysid is not None or args.compid is not None:
         v = setup.sitl.vehicle
@@ -97,7 +117,10 @@ def run(args: argparse.Namespace) -> int:
         c = vehicle.counters
         print(
             f"SITL STOPPED t={vehicle.time_s:.3f}s rx={c.messages_received} "
-            f"bad={c.bad_frames} unsigned={c.signing_rejected} failsafes={c.offboard_failsafes}",
+            f"bad={c.bad_frames} unsigned={c.signing_rejected} failsafes={c.offboard_failsafes} "
+            f"unknown={c.unknown_messages} wrong_target={c.wrong_target} "
+            f"invalid={c.invalid_commands} faults={c.handler_faults} "
+            f"params_refused={c.params_refused} lag_resets={server.lag_resets}",
             file=sys.stderr,
             flush=True,
         )

@@ -12,8 +12,9 @@ merges writes, so its chunks have no arrival time (``None``).
 Connection strings, as pymavlink and MAVProxy spell them (the GCS side in brackets):
 
 - ``udpout:HOST:PORT`` the SITL sends to a GCS listening there (``udpin:HOST:PORT``);
-- ``udpin:HOST:PORT`` the SITL listens and answers the last sender (``udpout:HOST:PORT``);
-  port 0 picks a free port, shown in :attr:`Link.description`;
+- ``udpin:HOST:PORT`` the SITL listens and sends to every ground station it heard a valid
+  frame from within :data:`PEER_TIMEOUT_S`, and always to the latest one
+  (``udpout:HOST:PORT``); port 0 picks a free port, shown in :attr:`Link.description`;
 - ``tcpin:HOST:PORT`` a TCP server; one client at a time, a new one replaces the old
   (``tcp:HOST:PORT``);
 - ``pty`` a pseudo-terminal; :attr:`PtyLink.device` is the serial device for the GCS
@@ -31,6 +32,7 @@ import struct
 import sys
 import time
 import tty
+from collections.abc import Callable
 from typing import Protocol
 
 from coaxgcs.errors import LinkError
@@ -45,8 +47,16 @@ _SO_TIMESTAMPNS = (
 )  # fmt: skip
 _TIMESPEC = struct.Struct("@qq")
 
-#: One received chunk: the bytes and how many seconds ago they arrived (None: not known).
-Received = tuple[bytes, float | None]
+#: A ``udpin`` link serves every ground station heard within this many seconds (as ArduPilot
+#: serves each of its outputs), so a second client neither takes the telemetry over nor is
+#: starved; the latest one is served even when it has gone quiet (a listening-only client).
+PEER_TIMEOUT_S = 5.0
+#: At most this many ground stations at once on one ``udpin`` link (the oldest is dropped).
+MAX_PEERS = 16
+
+#: One received chunk: the bytes, how many seconds ago they arrived (None: not known) and the
+#: sender (a UDP address; None on a byte stream, which has one peer).
+Received = tuple[bytes, float | None, object]
 
 
 class Link(Protocol):
@@ -66,6 +76,10 @@ class Link(Protocol):
     def read(self, fd: int) -> list[Received]:
         """Everything readable on ``fd`` now (datagrams or stream chunks) with each one's age
         where the transport knows it; never blocks."""
+        ...
+
+    def note_peer(self, source: object) -> None:
+        """``source`` (from :meth:`read`) sent a valid MAVLink frame: serve it."""
         ...
 
     def write(self, data: bytes) -> None:
@@ -93,10 +107,20 @@ def _split_host_port(spec: str, text: str) -> tuple[str, int]:
 
 
 class UdpLink:
-    """``udpout`` (fixed peer) or ``udpin`` (bound, answers the last sender)."""
+    """``udpout`` (fixed peer) or ``udpin`` (bound, serves every recent ground station)."""
 
-    def __init__(self, spec: str, host: str, port: int, listen: bool) -> None:
+    def __init__(
+        self,
+        spec: str,
+        host: str,
+        port: int,
+        listen: bool,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self._dropped = 0
+        self._clock = clock
+        #: udpin: address -> when it last sent a valid frame (insertion order = oldest first).
+        self._heard: dict[tuple[str, int], float] = {}
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setblocking(False)
         # Room for bursts (a parameter upload, a flood of junk) while a physics chunk runs.
@@ -137,24 +161,46 @@ class UdpLink:
             except OSError:
                 # e.g. ECONNREFUSED from an earlier send to a closed port: not fatal
                 return out
-            if self._listen:
-                self._peer = (addr[0], addr[1])
             age: float | None = None
             for level, kind, payload in ancillary:
                 if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS:
                     sec, nsec = _TIMESPEC.unpack(payload[: _TIMESPEC.size])
                     # the kernel stamps CLOCK_REALTIME: an age converts to any clock
                     age = max(0.0, time.time() - (sec + nsec * 1e-9))
-            out.append((data, age))
+            out.append((data, age, (addr[0], addr[1]) if self._listen else None))
+
+    def note_peer(self, source: object) -> None:
+        if not self._listen or not isinstance(source, tuple):
+            return
+        now = self._clock()
+        self._heard.pop(source, None)
+        self._heard[source] = now  # re-inserted: the dict stays ordered oldest first
+        self._peer = source
+        for addr, seen in list(self._heard.items()):
+            if addr != source and (now - seen > PEER_TIMEOUT_S or len(self._heard) > MAX_PEERS):
+                del self._heard[addr]
+
+    @property
+    def peers(self) -> list[tuple[str, int]]:
+        """Where the link sends now: ``udpin``, every ground station heard within
+        :data:`PEER_TIMEOUT_S` and the latest one; ``udpout``, the fixed address."""
+        if not self._listen:
+            return [self._peer] if self._peer is not None else []
+        now = self._clock()
+        return [
+            a for a, seen in self._heard.items() if now - seen <= PEER_TIMEOUT_S or a == self._peer
+        ]
 
     def write(self, data: bytes) -> None:
-        if self._peer is None:
+        peers = self.peers if self._listen else ([self._peer] if self._peer else [])
+        if not peers:
             self._dropped += len(data)
             return
-        try:
-            self._sock.sendto(data, self._peer)
-        except OSError:
-            self._dropped += len(data)
+        for peer in peers:
+            try:
+                self._sock.sendto(data, peer)
+            except OSError:
+                self._dropped += len(data)
 
     @property
     def dropped_bytes(self) -> int:
@@ -259,7 +305,10 @@ class TcpServerLink:
             if not data:
                 self._drop_client()
                 return out
-            out.append((data, None))
+            out.append((data, None, None))
+
+    def note_peer(self, source: object) -> None:
+        return
 
     def write(self, data: bytes) -> None:
         if self._client is None:
@@ -310,7 +359,10 @@ class PtyLink:
                 return out
             if not data:
                 return out
-            out.append((data, None))
+            out.append((data, None, None))
+
+    def note_peer(self, source: object) -> None:
+        return
 
     def write(self, data: bytes) -> None:
         self._queue.push(data)

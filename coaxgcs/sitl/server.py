@@ -51,6 +51,14 @@ def make_framer(vehicle: Vehicle, key: bytes | None) -> mavlink.MAVLink:
     return mav
 
 
+def _is_frame(msg: Any) -> bool:
+    """A decoded frame with a valid CRC (signature failures included: such a sender is a
+    ground station with the wrong key, which may read the vehicle's signed telemetry)."""
+    if msg.get_type() != "BAD_DATA":
+        return True
+    return "signature" in str(getattr(msg, "reason", "")).lower()
+
+
 class _LinkWriter:
     """The file object pymavlink's ``send`` writes packed frames to."""
 
@@ -149,14 +157,14 @@ class SitlServer:
                 ready.extend(self.link.read(key.fd))
         if not ready:
             return [], target
-        if self.speedup > 0 and any(age is None for _, age in ready):
+        if self.speedup > 0 and any(age is None for _, age, _src in ready):
             due = self.vehicle.next_event_s()
             if self._sim_of_wall(now) - due > FAST_CHUNK_S * self.speedup:
                 # stream bytes after a stall: their arrival is unknown, so do not catch up
                 self._reanchor(now)
                 target = self.vehicle.tick
         out: list[tuple[int, Any]] = []
-        for data, age in ready:
+        for data, age, source in ready:
             if self.speedup <= 0:
                 tick = self.vehicle.tick  # flat out: no wall clock to place it by
             elif age is None:
@@ -164,7 +172,10 @@ class SitlServer:
             else:
                 tick = self._tick_of(self._sim_of_wall(now - age))
             tick = max(self.vehicle.tick, min(tick, target))
-            out.extend((tick, msg) for msg in self._parse(data))
+            msgs = self._parse(data)
+            if any(_is_frame(m) for m in msgs):
+                self.link.note_peer(source)  # garbage alone never makes a ground station
+            out.extend((tick, msg) for msg in msgs)
         out.sort(key=lambda item: item[0])  # stable: one link's order is kept
         return out, target
 

@@ -116,8 +116,8 @@ def hostile_message(rng: random.Random, name: str, sysid: int = 1, compid: int =
         fields[fname] = value
     if name == "PARAM_REQUEST_READ" and rng.random() < 0.5:
         fields["param_index"] = -1  # look the (NUL-less, unknown) name up
-    if name in ("COMMAND_LONG", "COMMAND_INT") and rng.random() < 0.3:
-        # a stream id with a bad interval, and the force-arm magic with a NaN flag
+    if fields.get("command") == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and rng.random() < 0.5:
+        # a stream id (or HEARTBEAT's) with a bad interval
         fields["param1"] = float(rng.choice((30, 32, 36, 83, 350, 0)))
     if name == "TIMESYNC":
         fields["tc1"] = rng.choice((0, -1, (1 << 63) - 1))
