@@ -244,6 +244,7 @@ def test_ten_more_ground_stations_neither_take_over_nor_slow_the_good_one(
         _wait_vehicle_time(watch, (t0_ms - watch.attitude_ms[0]) / 1000 + 6.0)
         span_s, att_hz, _ = watch.window(t0_ms, watch.attitude_ms[-1])
         assert abs(att_hz / ATTITUDE_HZ - 1) <= 0.05, f"ATTITUDE {att_hz:.2f} Hz, {span_s:.1f} s"
+        print(f"\nten extra clients: ATTITUDE {att_hz:.2f} Hz over {span_s:.1f} s of vehicle time")
         watch.stop.set()
         reader.join(5.0)
         # fly-style: arm, OFFBOARD torques at 50 Hz of vehicle time for 2 s, no failsafe, disarm
