@@ -27,6 +27,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import importlib.util  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
@@ -278,7 +279,10 @@ def main() -> int:
             u_rb, _ = solve_rebuilt(inst, cfg)
             rebuild_t[i] = time.perf_counter() - t0
             rebuild_err[i] = np.max(np.abs(u_rb - inst.u))
-        cvx_t, cvx_err = time_cvxpy(seq[: args.cvxpy_steps], cfg)
+        # CVXPY is optional (not a dependency): without it the comparison is left out.
+        has_cvxpy = args.cvxpy_steps > 0 and importlib.util.find_spec("cvxpy") is not None
+        if has_cvxpy:
+            cvx_t, cvx_err = time_cvxpy(seq[: args.cvxpy_steps], cfg)
 
         ref_err = np.zeros(len(seq))
         for i, inst in enumerate(seq):
@@ -305,15 +309,20 @@ def main() -> int:
           f"{iterations[0]})")  # fmt: skip
     step_other = step_t - np.median(qp_ours)  # the step without its QP stage
     rb_ratio = pct(rebuild_t, 50) / pct(qp_ours, 50)
-    cvx_ratio = pct(cvx_t, 50) / pct(qp_ours, 50)
     rb_step = (np.median(step_other) + np.median(rebuild_t)) / np.median(step_t)
-    cvx_step = (np.median(step_other) + np.median(cvx_t)) / np.median(step_t)
+    cvx_ratio = cvx_step = float("nan")
+    if has_cvxpy:
+        cvx_ratio = pct(cvx_t, 50) / pct(qp_ours, 50)
+        cvx_step = (np.median(step_other) + np.median(cvx_t)) / np.median(step_t)
     print(f"{'rebuild OSQP each step':<26}{pct(rebuild_t, 50):>10.1f}{pct(rebuild_t, 99):>10.1f}"
           f"   x{rb_ratio:.1f} of our QP stage, x{rb_step:.1f} of our step "
           f"(its u0 within {rebuild_err.max():.1e} N·m of ours)")  # fmt: skip
-    print(f"{'CVXPY parameters':<26}{pct(cvx_t, 50):>10.1f}{pct(cvx_t, 99):>10.1f}"
-          f"   x{cvx_ratio:.1f} of our QP stage, x{cvx_step:.1f} of our step "
-          f"({len(cvx_t)} steps; its u0 within {cvx_err.max():.1e} N·m of ours)")  # fmt: skip
+    if has_cvxpy:
+        print(f"{'CVXPY parameters':<26}{pct(cvx_t, 50):>10.1f}{pct(cvx_t, 99):>10.1f}"
+              f"   x{cvx_ratio:.1f} of our QP stage, x{cvx_step:.1f} of our step "
+              f"({len(cvx_t)} steps; its u0 within {cvx_err.max():.1e} N·m of ours)")  # fmt: skip
+    else:
+        print("CVXPY parameters: skipped (cvxpy is not installed, or --cvxpy-steps 0)")
     print(f"first input vs tight reference (eps 1e-10): max {ref_err.max():.2e} N·m, "
           f"p99 {np.percentile(ref_err, 99):.2e} N·m")  # fmt: skip
     result = {
@@ -327,9 +336,9 @@ def main() -> int:
         "qp_us_p50": round(pct(qp_ours, 50), 1),
         "osqp_iterations_p50": float(np.median(iterations)),
         "rebuild_ratio": round(rb_ratio, 2),
-        "cvxpy_ratio": round(cvx_ratio, 2),
+        "cvxpy_ratio": round(cvx_ratio, 2) if has_cvxpy else None,
         "rebuild_step_ratio": round(float(rb_step), 2),
-        "cvxpy_step_ratio": round(float(cvx_step), 2),
+        "cvxpy_step_ratio": round(float(cvx_step), 2) if has_cvxpy else None,
         "u0_error_max_Nm": float(f"{ref_err.max():.3e}"),
         "steps": args.steps,
         "solver_failures": failures,
