@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 from textual import on, work
 from textual.app import App, SystemCommand
 from textual.binding import Binding, BindingType
-from textual.screen import Screen
+from textual.screen import ModalScreen, Screen
 from textual.worker import get_current_worker
 
 from coaxgcs.errors import CoaxgcsError
@@ -88,6 +88,10 @@ class ConsoleApp(App[int]):
         self.redraw_hz = redraw_hz
         self.snapshot = Snapshot()
         self.redraws = 0
+        #: Bumped by every abort: a confirmation asked before it is void (its "y" does nothing).
+        self.abort_generation = 0
+        #: Quitting once the vehicle is safe (confirmed, or the safing gave up).
+        self.quitting = False
 
     def on_mount(self) -> None:
         """Start feeding snapshots; keep the garbage collector from pausing the link thread."""
@@ -117,6 +121,10 @@ class ConsoleApp(App[int]):
     def _draw(self, message: SnapshotReady) -> None:
         self.snapshot = message.snapshot
         self.redraws += 1
+        if self.quitting and not (self.snapshot.safing.active or self.snapshot.card.running):
+            safing = self.snapshot.safing
+            self.exit(0 if safing.confirmed or not safing.summary else 3)
+            return
         for screen in reversed(self.screen_stack):
             if isinstance(screen, ConsoleScreen):
                 try:
@@ -154,18 +162,29 @@ class ConsoleApp(App[int]):
             return None
 
     def _confirm(self, question: str, detail: str, then: Callable[[], object]) -> None:
+        asked_in = self.abort_generation
+
         def answered(yes: bool | None) -> None:
-            if yes:
+            if yes and asked_in == self.abort_generation:
                 self._safely(question, then)
 
         self.push_screen(ConfirmScreen(question, detail), answered)
 
+    def _close_dialogs(self) -> None:
+        """Pop every dialog of the current screen stack (their answers are never delivered)."""
+        while len(self.screen_stack) > 1 and isinstance(self.screen, ModalScreen):
+            self.pop_screen()
+
     # ------------------------------------------------------------------ actions
 
     def action_abort(self) -> None:
-        """Abort: from every screen, in every state, no question asked."""
-        self._safely("abort", lambda: self.source.abort("operator abort (Ctrl+X)"))
-        self.notify("ABORT sent: card stopped, vehicle to its safe state", severity="warning")
+        """Abort: from every screen, in every state, no question asked. Every dialog closes and
+        every pending confirmation is void (a "y" after Ctrl+X starts nothing)."""
+        self.abort_generation += 1
+        self._close_dialogs()
+        text = self._safely("abort", lambda: self.source.abort("operator abort (Ctrl+X)"))
+        # Say what was sent and to whom; the vehicle's confirmation follows as its own notice.
+        self.notify(text or "ABORT: failed (see the log file)", severity="warning", timeout=10)
 
     def action_arm(self) -> None:
         """Arm, after confirmation."""
@@ -174,8 +193,12 @@ class ConsoleApp(App[int]):
         )
 
     def action_disarm(self) -> None:
-        """Disarm (no question: it is the safe direction)."""
-        self._safely("disarm", self.source.disarm)
+        """Disarm, after confirmation: a flying vehicle falls."""
+        self._confirm(
+            "Disarm the vehicle?",
+            "The motors stop at once: a flying vehicle falls. Ctrl+X holds level instead.",
+            self.source.disarm,
+        )
 
     def action_hold(self) -> None:
         """Level hold mode."""
@@ -244,20 +267,36 @@ class ConsoleApp(App[int]):
         self.theme = "textual-light" if self.current_theme.dark else "textual-dark"
 
     def action_quit_console(self) -> None:
-        """Quit; asks first while armed or flying (quitting aborts a card)."""
+        """Quit; asks first while armed or flying. Yes aborts: the card stops, the safe state is
+        sent until the vehicle confirms it (or the safing gives up), and then the console ends."""
         s = self.snapshot
-        if s.vehicle.armed or s.card.running:
+        if s.vehicle.armed or s.card.running or s.safing.active:
             self._confirm(
                 "Quit? This aborts the card and leaves the vehicle in its safe state.",
-                "",
-                self.exit,
+                "HOLD (and DISARM on the SITL or per the card) are sent until the vehicle "
+                "confirms them; the console closes then.",
+                self._quit_safely,
             )
         else:
             self.exit(0)
 
+    def _quit_safely(self) -> None:
+        text = self._safely("quit", lambda: self.source.abort("operator quit while armed"))
+        self.notify(f"{text or 'ABORT failed'}; quitting once the vehicle confirms",
+                    severity="warning", timeout=30)  # fmt: skip
+        self.quitting = True  # _draw exits once nothing is safing any more
+
+    async def action_quit(self) -> None:
+        """Textual's quit (the command palette's Quit, Ctrl+Q) goes through the same question."""
+        self.action_quit_console()
+
     def get_system_commands(self, screen: Screen[Any]) -> Iterable[SystemCommand]:
-        """The command palette: the console's actions next to Textual's own."""
-        yield from super().get_system_commands(screen)
+        """The command palette: the console's actions next to Textual's own (whose Quit is
+        replaced by the console's, which asks while armed)."""
+        for command in super().get_system_commands(screen):
+            if command.title != "Quit":
+                yield command
+        yield SystemCommand("Quit", "Quit the console (asks while armed)", self.action_quit_console)
         yield SystemCommand("ABORT", "Stop the card, vehicle to its safe state", self.action_abort)
         yield SystemCommand("Arm", "Arm the vehicle (asks first)", self.action_arm)
         yield SystemCommand("Disarm", "Disarm the vehicle", self.action_disarm)

@@ -35,9 +35,11 @@ from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.card import StepCard, load_card
 from coaxgcs.session.events import Mark
 from coaxgcs.session.runner import MODE_IDS
+from coaxgcs.session.safing import Safing, SafingConfig
 from coaxgcs.session.timeline import StepSequence
 from coaxgcs.ui.card_run import CardRun, ObservedLoop
 from coaxgcs.ui.params_model import ParamModel
+from coaxgcs.ui.safing_run import ConsoleSafing
 from coaxgcs.ui.state import (
     CardView,
     CheckLine,
@@ -45,6 +47,7 @@ from coaxgcs.ui.state import (
     EventLine,
     LinkView,
     RecordingView,
+    SafingView,
     Snapshot,
 )
 from coaxgcs.ui.telemetry import TelemetryStore
@@ -72,6 +75,9 @@ class EngineOptions:
     abort_action: str | None = None
     figures: bool = True
     plot_window_s: float = 10.0
+    #: Safing outside a card: how long HOLD/DISARM are re-sent, unconfirmed, before the console
+    #: says the vehicle's state is unknown (s).
+    safing_give_up_s: float = 30.0
 
 
 def _enum_name(enum: str, value: int | None) -> str:
@@ -97,6 +103,8 @@ class Engine:
         self.card_path = ""
         self.card_error = ""
         self.run: CardRun | None = None
+        #: Safing outside a card (abort, quit or a lost link while armed); None when idle.
+        self.safing: ConsoleSafing | None = None
         self.params = ParamModel()
         self.notices: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()  # (severity, text)
         self._events: deque[EventLine] = deque(maxlen=MAX_EVENTS)
@@ -173,6 +181,11 @@ class Engine:
         if self.run is not None and not self.run.finished.is_set():
             self.run.abort("console closed")
             self.run.join(10.0)
+        safing = self.safing
+        if safing is not None and not safing.finished.is_set():
+            # Quitting waits for it in the UI; here only what is left of a short wait.
+            safing.join(5.0)
+            safing.cancel()
         self._jobs.shutdown(wait=False, cancel_futures=True)
         if self.link is not None:
             self.link.close()
@@ -221,6 +234,10 @@ class Engine:
                 self._link_state = "lost"
                 self._outages += 1
                 self.notify(f"LINK LOST: no heartbeat for {ev.silence_s:.1f} s", "error")
+                if self.telemetry.vehicle.armed and not self._card_flying():
+                    # Armed between cards: safe it as an abort would, re-sent until the
+                    # vehicle, heard again, confirms (its own failsafe may act first).
+                    self._start_safing("link lost while armed")
             elif isinstance(ev, LinkRegained):
                 self._link_state = "up"
                 self.notify(f"link back after {ev.outage_s:.1f} s", "information")
@@ -262,30 +279,87 @@ class Engine:
         )
         self.event("command", f"mode {mode} requested")
 
-    def abort(self, reason: str = "operator abort (console)") -> None:
+    def _card_flying(self) -> bool:
+        run = self.run
+        return (
+            run is not None
+            and not run.finished.is_set()
+            and run.session.phase.value in ("arming", "settling", "running", "safing")
+        )
+
+    def _abort_disarms(self) -> bool:
+        action = self.options.abort_action or ("disarm" if self.sitl is not None else "hold")
+        return action == "disarm"
+
+    def _start_safing(self, reason: str) -> ConsoleSafing | None:
+        """HOLD (+ DISARM) re-sent until confirmed; the safing already running if there is one."""
+        link = self.link
+        if link is None or link.vehicle is None:
+            return None
+        if self.safing is not None and not self.safing.finished.is_set():
+            return self.safing
+        disarm = self._abort_disarms()
+        self.event("safing", f"{reason}: HOLD{' + DISARM' if disarm else ''} until confirmed", 4)
+        self.safing = ConsoleSafing(
+            link,
+            disarm=disarm,
+            config=SafingConfig(give_up_s=self.options.safing_give_up_s),
+            on_done=self._safing_done,
+        ).start()
+        return self.safing
+
+    def _safing_done(self, safing: Safing) -> None:
+        self.event("safing", safing.summary, 6 if safing.confirmed else 2)
+        if safing.confirmed:
+            self.notify(f"safe state: {safing.summary}")
+        else:
+            self.notify(f"SAFE STATE NOT CONFIRMED: {safing.summary}", "error")
+
+    def abort(self, reason: str = "operator abort (console)") -> str:
         """Stop the card and off-board commands and put the vehicle in its safe state.
 
-        Never raises: an abort must always do as much as it can.
+        Never raises: an abort must always do as much as it can. Returns one line saying what
+        was actually sent and to whom (the outcome follows as a notification once the vehicle
+        confirms it or the safing gives up).
         """
         self.event("abort", reason, 2)
         run = self.run
-        flying = run is not None and run.session.phase.value in (
-            "arming",
-            "settling",
-            "running",
-            "safing",
-        )
+        flying = self._card_flying()
+        stopped = ""
         if run is not None and not run.finished.is_set():
             run.abort(reason)
-        if flying or self.link is None or self.link.vehicle is None:
-            return  # the session's safing does it (and a vehicle we never heard cannot be told)
-        try:
-            self.set_mode("hold")
-            action = self.options.abort_action or ("disarm" if self.sitl is not None else "hold")
-            if action == "disarm" and self.telemetry.vehicle.armed:
-                self.disarm()
-        except CoaxgcsError as exc:
-            self.notify(f"abort: {exc}", "error")
+            stopped = f"card {run.card.name!r} stopped; "
+        link = self.link
+        vehicle = link.vehicle if link is not None else None
+        if vehicle is None:
+            text = f"ABORT: {stopped}nothing sent: no vehicle heard yet on {self._connection}"
+            self.event("abort", text, 2)
+            return text
+        who = f"vehicle {vehicle.system_id}/{vehicle.component_id} on {self._connection}"
+        into = "" if link is not None and link.link_up else " (into a LOST link)"
+        give_up = f"{self.options.safing_give_up_s:g} s"
+        if flying:
+            what = "HOLD + DISARM" if run is not None and run.card.on_abort == "disarm" else "HOLD"
+            text = (f"ABORT: {stopped}the card's safing sends {what} to {who}{into}, again until "
+                    "the vehicle confirms it")  # fmt: skip
+        else:
+            safing = self._start_safing(reason)
+            if safing is None:
+                text = f"ABORT: {stopped}nothing sent: no link"
+            else:
+                what = "HOLD + DISARM" if safing.safing.disarm else "HOLD"
+                text = (f"ABORT: {stopped}{what} sent to {who}{into}, re-sent until the vehicle "
+                        f"confirms it (up to {give_up})")  # fmt: skip
+        self.event("abort", text, 2)
+        return text
+
+    def safing_view(self) -> SafingView:
+        """The console's safing outside a card: running, or how the last one ended."""
+        safing = self.safing
+        if safing is None:
+            return SafingView()
+        active = not safing.finished.is_set()
+        return SafingView(active, safing.safing.summary, safing.safing.confirmed)
 
     # ------------------------------------------------------------------ cards
 
@@ -312,8 +386,16 @@ class Engine:
         if self.run is not None and not self.run.finished.is_set():
             raise FlightTestError("a card is already running")
         link = self._require_link()
+        # Every refusal that needs no I/O comes before anything changes on the vehicle (a card's
+        # preflight uploads gains and sets the disturbance before it judges the vehicle's state).
         if not link.link_up:
             raise FlightTestError("the link is down: not starting")
+        if self.safing is not None and not self.safing.finished.is_set():
+            raise FlightTestError("the console is still safing the vehicle: not starting")
+        if self.telemetry.vehicle.armed:
+            raise FlightTestError(
+                "vehicle already armed: not starting (nothing was sent; disarm it first, D)"
+            )
         card = self.card
         stamp = time.strftime("%Y%m%d-%H%M%S")
         log_path = self.options.log_dir / f"{card.name}-{stamp}.mcap"
@@ -375,7 +457,12 @@ class Engine:
         res = run.result
         if res is not None:
             sev = "information" if res.outcome == "completed" else "warning"
-            self.notify(f"card {run.card.name!r}: {res.outcome}: {res.reason}", sev)
+            safe = ""
+            if res.safe_state:
+                safe = f"; {res.safe_state}"
+                if not res.safe_confirmed:
+                    sev = "error"
+            self.notify(f"card {run.card.name!r}: {res.outcome}: {res.reason}{safe}", sev)
         if run.figure_error:
             self.notify(run.figure_error, "warning")
         for p in run.figure_paths:
@@ -509,6 +596,7 @@ class Engine:
             recording=recording,
             events=events,
             busy=self._busy,
+            safing=self.safing_view(),
         )
 
     def take_notices(self) -> list[tuple[str, str]]:

@@ -32,7 +32,7 @@ from coaxgcs.ui.telemetry import PlotWindow
 MAX_PLOT_POINTS = 600
 CALL_TIMEOUT_S = 10.0
 #: Engine methods whose return value goes back to the UI.
-RETURNS_VALUE = frozenset({"diff_params", "recorder_drops"})
+RETURNS_VALUE = frozenset({"diff_params", "recorder_drops", "abort"})
 START_TIMEOUT_S = 90.0
 
 
@@ -181,9 +181,11 @@ class RemoteEngine:
         """Switch mode."""
         self._call("set_mode", mode)
 
-    def abort(self, reason: str = "operator abort (console)") -> None:
-        """Abort (the engine process does it even if this process dies right after)."""
-        self._call("abort", reason, timeout_s=3.0)
+    def abort(self, reason: str = "operator abort (console)") -> str:
+        """Abort (the engine process does it even if this process dies right after); what
+        was sent and to whom."""
+        text: str = self._call("abort", reason, timeout_s=3.0)
+        return text
 
     def refresh_params(self) -> Future[Any]:
         """Download the parameter table (in the engine process)."""

@@ -177,6 +177,15 @@ class EventLine:
 
 
 @dataclass(frozen=True)
+class SafingView:
+    """The console's safing outside a card (abort, quit or a lost link while armed)."""
+
+    active: bool = False  # still re-sending HOLD / DISARM
+    summary: str = ""  # what the vehicle confirmed, or what is not known ("" : never safed)
+    confirmed: bool = False
+
+
+@dataclass(frozen=True)
 class Snapshot:
     """Everything the console shows, at one instant."""
 
@@ -190,3 +199,4 @@ class Snapshot:
     recording: RecordingView = field(default_factory=RecordingView)
     events: tuple[EventLine, ...] = ()
     busy: str = ""  # what a long operation is doing now ("" when idle)
+    safing: SafingView = field(default_factory=SafingView)

@@ -90,7 +90,7 @@ HELP = """\
 commands, vehicle to its safe state (level HOLD; disarm on the SITL or per card).
 
 [b]1[/b] flight  [b]2[/b] card  [b]3[/b] parameters  [b]4[/b] log  [b]?[/b] help  [b]Q[/b] quit
-[b]A[/b] arm (asks)  [b]D[/b] disarm  [b]H[/b] hold  [b]Ctrl+P[/b] palette  [b]Ctrl+T[/b] light/dark
+[b]A[/b]/[b]D[/b] arm/disarm (asks)  [b]H[/b] hold  [b]Ctrl+P[/b] palette  [b]Ctrl+T[/b] light/dark
 Card: [b]Enter[/b] choose, [b]S[/b] start (asks; a failed preflight blocks it and says why)
 Params: [b]/[/b] search  [b]E[/b] edit (range-checked)  [b]U[/b] upload with read-back
         [b]R[/b] refresh  [b]G[/b] gains  [b]W[/b] save  [b]L[/b] load  [b]F[/b] diff (.parm files)

@@ -16,12 +16,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from textual.screen import ModalScreen
 
 from coaxgcs.recorder.repair import read_messages
 from coaxgcs.sitl.launcher import SitlProcess
 from coaxgcs.ui.app import ConsoleApp
 from coaxgcs.ui.engine import Engine, EngineOptions
 from coaxgcs.ui.remote import RemoteEngine
+from coaxgcs.ui.screens.card import CardScreen
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen, PromptScreen
 from coaxgcs.ui.screens.params import ParamsScreen
 from replay.schema import ATTITUDE
@@ -113,6 +115,7 @@ def text_of(app: ConsoleApp, selector: str) -> str:
     return str(app.screen.query_one(selector).render())
 
 
+@pytest.mark.e2e  # starts the SITL / binds a UDP socket
 @sync
 async def test_console_as_the_cli_runs_it(tmp_path: Path) -> None:
     """Engine in its own process starting the built-in SITL: connect, show, fly, abort."""
@@ -160,7 +163,7 @@ async def test_arm_asks_for_confirmation(sitl: SitlProcess, tmp_path: Path) -> N
         await pilot.press("ctrl+x")
         await wait_for(pilot, lambda: app.snapshot.vehicle.mode == "HOLD", 5.0, "HOLD")
         assert app.snapshot.vehicle.armed
-        await pilot.press("D")
+        await pilot.press("D", "y")
         await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarmed")
         kinds = [e.text for e in app.snapshot.events if e.kind == "ack"]
         assert any("COMPONENT_ARM_DISARM: ACCEPTED" in k for k in kinds)
@@ -350,6 +353,163 @@ async def test_250hz_telemetry_recorded_without_drops(sitl: SitlProcess, tmp_pat
     missing = [t for t in seen if t not in recorded]
     assert missing == []
     assert drawn_hz > 10  # a measurement, not a speed target: the UI kept redrawing
+
+
+# ---------------------------------------------------------------- console safety (issue 10, 7)
+
+
+def notices(app: ConsoleApp) -> list[str]:
+    """The notifications shown so far (Textual keeps them on the app)."""
+    return [n.message for n in app._notifications]
+
+
+async def press_for(pilot: Any, app: ConsoleApp, key: str, screen: type) -> None:
+    """Press ``key`` and wait until ``screen`` is on top (a loaded machine is slow to switch)."""
+    await pilot.press(key)
+    await wait_for(pilot, lambda: isinstance(app.screen, screen), 5.0, f"{screen.__name__}")
+
+
+async def arm(pilot: Any, app: ConsoleApp) -> None:
+    await press_for(pilot, app, "A", ConfirmScreen)
+    await pilot.press("y")
+    await wait_for(pilot, lambda: app.snapshot.vehicle.armed, 5.0, "armed")
+
+
+async def disarm(pilot: Any, app: ConsoleApp) -> None:
+    await press_for(pilot, app, "D", ConfirmScreen)  # (e): disarming asks
+    await pilot.press("y")
+    await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarmed")
+
+
+@sync
+async def test_quit_from_the_palette_or_ctrl_q_asks_while_armed_and_disarm_asks(
+    sitl: SitlProcess, tmp_path: Path
+) -> None:
+    async with console(sitl, tmp_path) as (_engine, app, pilot):
+        await arm(pilot, app)
+        palette_quit = [c for c in app.get_system_commands(app.screen) if c.title == "Quit"]
+        assert len(palette_quit) == 1  # Textual's own Quit is replaced, not listed twice
+        palette_quit[0].callback()
+        # (a): it asks instead of quitting
+        await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5.0, "the question")
+        await pilot.press("n")
+        await wait_for(pilot, lambda: not isinstance(app.screen, ConfirmScreen), 5.0, "closed")
+        await press_for(pilot, app, "ctrl+q", ConfirmScreen)
+        await pilot.press("n")
+        await wait_for(pilot, lambda: not isinstance(app.screen, ConfirmScreen), 5.0, "closed")
+        assert app.return_code is None and app.is_running
+        # (e) D asks; "n" keeps the vehicle armed
+        await press_for(pilot, app, "D", ConfirmScreen)
+        await pilot.press("n")
+        redraws = app.redraws
+        await wait_for(pilot, lambda: app.redraws > redraws + 10, 5.0, "snapshots")
+        assert app.snapshot.vehicle.armed
+        await disarm(pilot, app)
+
+
+@sync
+async def test_quit_while_armed_sends_the_safe_state_and_waits_for_the_vehicle(
+    sitl: SitlProcess, tmp_path: Path
+) -> None:
+    """(b): "q", "y" with no card running: HOLD + DISARM until the vehicle confirms, then
+    the console ends (before, nothing was sent and the vehicle stayed armed)."""
+    engine = make_engine(sitl, tmp_path, abort_action="disarm")
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await connected(pilot, app)
+            await arm(pilot, app)
+            await press_for(pilot, app, "q", ConfirmScreen)
+            await pilot.press("y")
+            deadline = time.monotonic() + 10.0
+            while app.return_code is None and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+            assert app.return_code == 0
+        # the vehicle's own heartbeat (1 Hz) shows it safe
+        deadline = time.monotonic() + 5.0
+        while engine.telemetry.vehicle.armed and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        assert not engine.telemetry.vehicle.armed and engine.telemetry.vehicle.mode == "HOLD"
+        # and the console quit only once the vehicle had confirmed it
+        safing = engine.safing
+        assert safing is not None and safing.safing.confirmed, engine.safing_view()
+        assert safing.safing.summary.startswith("vehicle confirmed HOLD + disarmed at +")
+        texts = [e.text for e in engine.snapshot().events if e.kind == "safing"]
+        assert texts[-1] == safing.safing.summary
+    finally:
+        engine.close()
+
+
+@sync
+async def test_a_card_on_an_armed_vehicle_is_refused_before_anything_is_sent(
+    sitl: SitlProcess, tmp_path: Path
+) -> None:
+    """(c): an on-board card would upload the gains and switch the controller first; armed,
+    nothing may change on the vehicle (its parameter file is written on every change)."""
+    onboard = CARD.parent / "maneuvers.toml"
+    assert sitl.params_file is not None
+    store = Path(sitl.params_file)
+    async with console(sitl, tmp_path, card_path=onboard) as (engine, app, pilot):
+        await arm(pilot, app)
+        before = store.read_text()
+        await press_for(pilot, app, "2", CardScreen)
+        await press_for(pilot, app, "s", ConfirmScreen)
+        await pilot.press("y")
+        await wait_for(pilot, lambda: any("already armed" in n for n in notices(app)), 3.0, "no")
+        assert engine.run is None  # no preflight, no gain upload, no controller switch
+        assert "nothing was sent" in next(n for n in notices(app) if "already armed" in n)
+        redraws = app.redraws
+        await wait_for(pilot, lambda: app.redraws > redraws + 10, 5.0, "snapshots")
+        assert store.read_text() == before
+        await disarm(pilot, app)
+
+
+@sync
+async def test_ctrl_x_closes_every_dialog_and_voids_its_confirmation(
+    sitl: SitlProcess, tmp_path: Path
+) -> None:
+    """(d): after Ctrl+X a "y" must not start the card (nor arm)."""
+    async with console(sitl, tmp_path) as (engine, app, pilot):
+        await press_for(pilot, app, "2", CardScreen)
+        await press_for(pilot, app, "s", ConfirmScreen)
+        await pilot.press("ctrl+x")
+        assert not isinstance(app.screen, ModalScreen)
+        await pilot.press("y")
+        await press_for(pilot, app, "A", ConfirmScreen)
+        await pilot.press("ctrl+x")
+        assert not isinstance(app.screen, ModalScreen)
+        await pilot.press("y")
+        redraws = app.redraws
+        await wait_for(pilot, lambda: app.redraws > redraws + 10, 5.0, "snapshots")
+        assert engine.run is None and app.snapshot.card.phase == "idle"
+        assert not app.snapshot.vehicle.armed
+        # the parameter editor too
+        await press_for(pilot, app, "3", ParamsScreen)
+        await pilot.press("r")
+        await wait_for(pilot, lambda: len(app.snapshot.params.rows) > 100, 20.0, "table")
+        await press_for(pilot, app, "e", PromptScreen)
+        await pilot.press("ctrl+x")
+        assert not isinstance(app.screen, ModalScreen)
+
+
+@pytest.mark.e2e  # starts the SITL / binds a UDP socket
+@sync
+async def test_ctrl_x_with_no_vehicle_says_nothing_was_sent(tmp_path: Path) -> None:
+    """(f): before, it said "ABORT sent ... safe state" with nobody to send it to."""
+    from coaxgcs.sitl.launcher import free_udp_port
+
+    silent = f"udpin:127.0.0.1:{free_udp_port()}"
+    engine = Engine(EngineOptions(connect=silent, card_path=CARD, log_dir=tmp_path)).start()
+    try:
+        app = ConsoleApp(engine)
+        async with app.run_test(size=SIZE) as pilot:
+            await pilot.press("ctrl+x")
+            want = f"ABORT: nothing sent: no vehicle heard yet on {silent}"
+            await wait_for(pilot, lambda: want in notices(app), 3.0, "the abort notice")
+            assert not any("safe state" in n for n in notices(app))
+            assert want in [e.text for e in engine.snapshot().events]
+    finally:
+        engine.close()
 
 
 @sync

@@ -1,0 +1,131 @@
+"""The console's safing outside a card: :class:`coaxgcs.session.safing.Safing` on a thread.
+
+A card's abort is safed by its own session. An abort with no card running, quitting while
+armed, or a link lost while armed between cards are the console's to safe: HOLD (and DISARM
+per the abort action) go out at once and again every ``resend_s`` until the vehicle's own
+heartbeat or COMMAND_ACK confirms them, or ``give_up_s`` passes. A command sent into an outage
+is lost; sending it once is not safing. The outcome is reported as the vehicle confirmed it
+(``Safing.summary``), never as what was sent.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from coaxgcs.errors import CoaxgcsError
+from coaxgcs.link.codec import mavlink
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.session.events import (
+    CommandResult,
+    Disarm,
+    SessionAction,
+    SessionEvent,
+    SetMode,
+    Tick,
+    VehicleReport,
+)
+from coaxgcs.session.runner import MODE_IDS
+from coaxgcs.session.safing import Safing, SafingConfig
+
+_MODE_NAMES = {v: k for k, v in MODE_IDS.items()}
+#: How often the thread looks at the clock while nothing arrives (re-sends are due every 0.25 s).
+_POLL_S = 0.05
+
+
+class ConsoleSafing:
+    """Safing over ``link`` on its own thread; :attr:`safing` holds the state, ``on_done`` gets
+    it once confirmed or given up (on this thread)."""
+
+    def __init__(
+        self,
+        link: LinkRunner,
+        *,
+        disarm: bool,
+        config: SafingConfig | None = None,
+        on_done: Callable[[Safing], None],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.link = link
+        self.safing = Safing(disarm=disarm, config=config)
+        self._on_done = on_done
+        self._clock = clock
+        self._events: queue.SimpleQueue[SessionEvent] = queue.SimpleQueue()
+        self._cancel = threading.Event()
+        self.finished = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="console-safing", daemon=True)
+
+    def start(self) -> ConsoleSafing:
+        """Send HOLD (and DISARM) now and keep at it on the thread."""
+        self.link.add_listener(self._on_message)
+        self._act(self.safing.start(self._clock()))
+        self._thread.start()
+        return self
+
+    def cancel(self) -> None:
+        """Stop re-sending (a card takes over, or the console closes)."""
+        self._cancel.set()
+
+    def join(self, timeout_s: float | None = None) -> bool:
+        """Wait for the end; True when it ended."""
+        return self.finished.wait(timeout_s)
+
+    # ------------------------------------------------------------------ link thread
+
+    def _on_message(self, msg: Any, _ground_ns: int) -> None:
+        v = self.link.vehicle
+        if v is None or (msg.get_srcSystem(), msg.get_srcComponent()) != (
+            v.system_id,
+            v.component_id,
+        ):
+            return
+        kind = msg.get_type()
+        now = self._clock()
+        if kind == "HEARTBEAT":
+            armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            mode = _MODE_NAMES.get(int(msg.custom_mode), "unknown")
+            self._events.put(VehicleReport(now, armed, mode))  # type: ignore[arg-type]
+        elif kind == "COMMAND_ACK":
+            if msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+                name = "disarm"
+            elif msg.command == mavlink.MAV_CMD_DO_SET_MODE:
+                name = "mode:hold"
+            else:
+                return
+            result = mavlink.enums["MAV_RESULT"].get(msg.result)
+            detail = result.name if result is not None else f"result {msg.result}"
+            accepted = msg.result == mavlink.MAV_RESULT_ACCEPTED
+            self._events.put(CommandResult(now, name, accepted, detail))
+
+    # ------------------------------------------------------------------ own thread
+
+    def _run(self) -> None:
+        try:
+            while not self.safing.done and not self._cancel.is_set():
+                try:
+                    event: SessionEvent = self._events.get(timeout=_POLL_S)
+                except queue.Empty:
+                    event = Tick(self._clock())
+                self._act(self.safing.handle(event))
+        finally:
+            self.link.remove_listener(self._on_message)
+            self.finished.set()
+            if not self._cancel.is_set():
+                self._on_done(self.safing)
+
+    def _act(self, actions: list[SessionAction]) -> None:
+        for action in actions:
+            try:
+                if isinstance(action, SetMode):
+                    self.link.command_long(
+                        mavlink.MAV_CMD_DO_SET_MODE,
+                        float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                        float(MODE_IDS[action.mode]),
+                    )
+                elif isinstance(action, Disarm):
+                    self.link.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
+            except CoaxgcsError:
+                pass  # no vehicle or a closed link: the next re-send tries again
