@@ -527,7 +527,13 @@ class Engine:
             from coaxgcs.config import load_airframe, load_controller
             from coaxgcs.params.gains import upload_gains
 
-            report = upload_gains(self._require_link(), load_controller(), load_airframe())
+            # A roll-back that cannot finish writes its restore file next to the logs.
+            report = upload_gains(
+                self._require_link(),
+                load_controller(),
+                load_airframe(),
+                restore_dir=self.options.log_dir,
+            )
             self.params.record_results([], report.results)
             self.event("gains", report.summary(), 6 if report.ok else 4)
             self.notify(report.summary(), "information" if report.ok else "warning")
@@ -669,6 +675,7 @@ class Engine:
                 maneuvers=self._maneuvers(run.card),
                 log_path=str(run.log_path),
                 figure_paths=run.figure_paths,
+                limits=run.card.limits.describe(),
             )
         if card is None:
             return CardView(reason=self.card_error)
@@ -684,6 +691,7 @@ class Engine:
                 checks=tuple(CheckLine(n, None) for n in preflight_checks(card)),
                 timeline=self._timeline(card),
                 maneuvers=self._maneuvers(card),
+                limits=card.limits.describe(),
             )
         return self._last_card_view
 

@@ -106,6 +106,8 @@ class CardView:
     log_path: str = ""
     figure_paths: tuple[str, ...] = ()
     step_table: str = ""
+    #: The card's abort limits in one line, saying which are the defaults ("" : not known).
+    limits: str = ""
 
     @property
     def running(self) -> bool:

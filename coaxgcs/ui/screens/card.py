@@ -68,6 +68,9 @@ def checks_text(c: CardView) -> Text:
         t.append(f"\n{mark} {chk.name}", style=style)
         if chk.detail:
             t.append(f" {chk.detail}", style="" if chk.ok is not False else "red")
+    if c.limits:
+        t.append("\nabort limits ", style="bold")
+        t.append(c.limits, style="yellow" if "defaults" in c.limits else "")
     return t
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,3 +102,21 @@ def test_the_engine_runs_without_textual() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_card_view_shows_the_limits_and_says_which_are_defaults(tmp_path: Path) -> None:
+    """A card without [limits] flies the defaults: the console's preflight panel says so."""
+    from coaxgcs.ui.engine import Engine, EngineOptions
+    from coaxgcs.ui.screens.card import checks_text
+
+    bare = tmp_path / "bare.toml"
+    bare.write_text('name = "bare"\n[[roll]]\nkind = "step"\nangle_deg = 5.0\nduration_s = 1.0\n')
+    engine = Engine(EngineOptions(card_path=bare, log_dir=tmp_path))  # not started: no link
+    try:
+        view = engine.snapshot().card
+    finally:
+        engine.close()
+    assert view.limits.endswith("(all defaults: the card sets no [limits])")
+    assert "link silence < 0.5 s" in view.limits
+    shown = checks_text(view).plain
+    assert f"abort limits {view.limits}" in shown
