@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from controller.quaternion import euler_from_quaternion
 from replay.errors import LogReadError
 from replay.flightlog import FlightLog, FloatArray, Stream, build, fit_clock, hold
 
@@ -112,14 +113,6 @@ def summarize_chatter(text: str) -> str | None:
     what = ", ".join(f"{n} x {k!r}" for k, n in top)
     more = f" and {len(kinds) - 3} other kinds" if len(kinds) > 3 else ""
     return f"the reader reported {len(lines)} problems ({what}{more}); first: {lines[0][:120]}"
-
-
-def _euler(w: FloatArray, x: FloatArray, y: FloatArray, z: FloatArray) -> FloatArray:
-    """Roll, pitch, yaw (ZYX) of unit quaternions, as an (n, 3) array."""
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.column_stack([roll, pitch, yaw])
 
 
 def _rows(records: list[dict[str, float]], fields: Iterable[str]) -> dict[str, FloatArray]:
@@ -301,7 +294,7 @@ def load_tlog(
 
     def quats(recs: list[dict[str, Any]]) -> FloatArray:
         q = np.array([r["q"] for r in recs], dtype=np.float64).reshape(-1, 4)
-        return _euler(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+        return euler_from_quaternion(q)
 
     tgt = got["ATTITUDE_TARGET"]
     if tgt:
@@ -465,7 +458,7 @@ def load_ulog(
     if att is None or att["timestamp"].size == 0:
         raise LogReadError(p, "no vehicle_attitude messages: nothing to analyse")
     t = att["timestamp"] / 1e6
-    angle = _euler(*(att[f"q[{k}]"].astype(np.float64) for k in range(4)))
+    angle = euler_from_quaternion(np.column_stack([att[f"q[{k}]"] for k in range(4)]))
     series: dict[str, tuple[FloatArray, FloatArray] | None] = {}
     streams = {
         "vehicle_attitude": Stream(
@@ -482,8 +475,8 @@ def load_ulog(
             series["rate_rad_s"] = (ts, np.column_stack([cols[f"xyz[{k}]"] for k in range(3)]))
         elif name == "vehicle_attitude_setpoint":
             if "q_d[0]" in cols:
-                q = [cols[f"q_d[{k}]"] for k in range(4)]
-                series["target_rad"] = (ts, _euler(*q))
+                q = np.column_stack([cols[f"q_d[{k}]"] for k in range(4)])
+                series["target_rad"] = (ts, euler_from_quaternion(q))
             elif "roll_body" in cols:
                 series["target_rad"] = (
                     ts,

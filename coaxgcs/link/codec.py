@@ -20,6 +20,9 @@ import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
+import numpy as np
+
+from controller.quaternion import euler_from_quaternion as euler_from_quaternion_array
 from replay.mavlink import mavlink, mavutil
 
 __all__ = [
@@ -130,13 +133,13 @@ def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> list[float]:
 
 
 def euler_from_quaternion(q: Sequence[float]) -> tuple[float, float, float]:
-    """ZYX Euler angles ``(roll, pitch, yaw)`` in rad of ``q = [w, x, y, z]`` (normalized here)."""
-    w, x, y, z = (float(v) for v in q)
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    if not (n > 0 and math.isfinite(n)):
+    """ZYX Euler angles ``(roll, pitch, yaw)`` in rad of ``q = [w, x, y, z]`` (normalized here).
+
+    The one conversion, :func:`controller.quaternion.euler_from_quaternion`, for one quaternion:
+    a zero or non-finite one is refused with ValueError (it names no attitude).
+    """
+    angles = euler_from_quaternion_array(q) if len(q) == 4 else None
+    if angles is None or not np.all(np.isfinite(angles)):
         raise ValueError(f"quaternion: expected a non-zero finite [w, x, y, z], got {list(q)}")
-    w, x, y, z = w / n, x / n, y / n, z / n
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    roll, pitch, yaw = (float(a) for a in angles)
     return roll, pitch, yaw
