@@ -72,14 +72,20 @@ async def test_an_abort_into_an_outage_is_resent_until_the_vehicle_confirms(
             said = next(n for n in notices(app) if n.startswith("ABORT"))
             assert said.startswith("ABORT: HOLD + DISARM sent to vehicle 1/1 on udpout:")
             # the outage eats several rounds of HOLD + DISARM (re-sent every 0.25 s)
-            await wait_for(pilot, lambda: relay.dropped["to_vehicle"] > dropped + 8, 10.0,
-                           "re-sends into the outage")  # fmt: skip
+            assert engine.safing is not None
+            sent = engine.safing.safing.sent
+
+            def four_rounds_lost() -> bool:
+                return sent["hold"] >= 4 and relay.dropped["to_vehicle"] >= dropped + 8
+
+            await wait_for(pilot, four_rounds_lost, 10.0, "re-sends into the outage")
             assert app.snapshot.safing.active and not app.snapshot.safing.confirmed
             relay.loss = 0.0
             await wait_for(pilot, lambda: app.snapshot.safing.confirmed, 10.0, "confirmation")
             summary = app.snapshot.safing.summary
             assert summary.startswith("vehicle confirmed HOLD + disarmed at +")
-            assert float(summary.split("+")[-1].removesuffix(" s")) >= 1.0  # after the outage
+            # four sends 0.25 s apart went before the link came back
+            assert float(summary.split("+")[-1].removesuffix(" s")) >= 0.7
             await wait_for(pilot, lambda: f"safe state: {summary}" in notices(app), 3.0, "told")
             await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "heartbeat")
             assert app.snapshot.vehicle.mode == "HOLD"
