@@ -110,3 +110,22 @@ def test_missing_scenario_refused(tmp_path: Path) -> None:
     path = write(tmp_path, TINY.replace("paper-disturbance.toml", "nope.toml"))
     with pytest.raises(ConfigError, match=r"c\.toml: scenario: no such scenario file"):
         load_campaign(path)
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--backend", "serial", "--workers", "2", "--out", "X"],
+        ["--workers", "2", "--scheduler", "tcp://127.0.0.1:1", "--out", "X"],
+        ["--scheduler", "127.0.0.1:8786", "--out", "X"],
+        [],  # no --out
+        ["--only", "4"],  # the tiny campaign has runs 0..3
+    ],
+)
+def test_usage_errors_exit_2(
+    tiny: Path, extra: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    from coaxgcs.cli import main
+
+    assert main(["campaign", str(tiny), *extra]) == 2
+    assert "coaxgcs campaign: error:" in capsys.readouterr().err
