@@ -147,25 +147,29 @@ def speed(folder: Path) -> None:
     if not log.exists():
         fly_card(long_card(folder), cfg, log, controller=CONTROLLER, airframe=None)
     flight = replay.load(log)
-    load_s, ident_s, cli_s = [], [], []
+    wall: dict[str, list[float]] = {"load": [], "identify": [], "command": []}
+    cpu: dict[str, list[float]] = {"load": [], "identify": [], "command": []}
     for _ in range(5):
-        t0 = time.perf_counter()
+        marks = [(time.perf_counter(), time.process_time())]
         flight = replay.load(log)
-        t1 = time.perf_counter()
+        marks.append((time.perf_counter(), time.process_time()))
         for axis in AXES:
             identify(flight, axis)
-        t2 = time.perf_counter()
-        with contextlib.redirect_stdout(io.StringIO()):
+        marks.append((time.perf_counter(), time.process_time()))
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
             cli_main(["sysid", str(log), "--out", str(folder / "out"), "--format", "png"])
-        t3 = time.perf_counter()
-        load_s.append(t1 - t0)
-        ident_s.append(t2 - t1)
-        cli_s.append(t3 - t2)
+        marks.append((time.perf_counter(), time.process_time()))
+        for k, name in enumerate(("load", "identify", "command")):
+            wall[name].append(marks[k + 1][0] - marks[k][0])
+            cpu[name].append(marks[k + 1][1] - marks[k][1])
+
+    def fmt(d: dict[str, list[float]]) -> str:
+        return ", ".join(f"{k} {statistics.median(v):.2f} s" for k, v in d.items())
+
     print(
-        f"60 s log ({flight.duration_s:.1f} s, {len(flight)} samples at {flight.rate_hz:.0f} Hz): "
-        f"load {statistics.median(load_s):.2f} s, identify 3 axes "
-        f"{statistics.median(ident_s):.2f} s, whole command with PNG figures "
-        f"{statistics.median(cli_s):.2f} s (medians of 5; goal 2 s)"
+        f"60 s log ({flight.duration_s:.1f} s, {len(flight)} samples at {flight.rate_hz:.0f} Hz),"
+        f" medians of 5 (goal 2 s): wall {fmt(wall)}; CPU {fmt(cpu)} (command = the whole "
+        "coaxgcs sysid with its six PNG figures and three CSV)"
     )
 
 

@@ -43,7 +43,9 @@ def bode_figure(res: AxisIdentification) -> Figure:
     keep = (fr.f_hz > 0) & (fr.f_hz <= 3.0 * fit.band_hz[1])
     f, h, coh = fr.f_hz[keep], fr.h[keep], fr.coherence[keep]
     model = response(fit.kind, fit.params, f, res.period_s)
-    fig = Figure(figsize=(7.0, 7.5), layout="constrained")
+    fig = Figure(figsize=(7.0, 7.5))
+    # fixed margins: the constrained layout engine cost 40 % of writing a PNG
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.95, bottom=0.07, hspace=0.12)
     ax_m, ax_p, ax_c = fig.subplots(3, 1, sharex=True)
     ax_m.semilogx(f, 20 * np.log10(np.abs(h)), ".", color=ACTUAL_COLOR, ms=3, label="measured")
     ax_m.semilogx(f, 20 * np.log10(np.abs(model)), "--", color=EXPECTED_COLOR, label="fitted")
@@ -79,7 +81,11 @@ def time_figure(res: AxisIdentification) -> Figure:
     ]
     shown = [res.checks[k] for k in sorted(order)]
     n = len(shown)
-    fig = Figure(figsize=(7.0, 1.9 * n + 0.6), layout="constrained")
+    height = 1.9 * n + 0.6
+    fig = Figure(figsize=(7.0, height))
+    fig.subplots_adjust(
+        left=0.13, right=0.97, top=1 - 0.35 / height, bottom=0.5 / height, hspace=0.45
+    )
     axes = np.atleast_1d(fig.subplots(n, 1))
     for ax, chk in zip(axes, shown, strict=True):
         ax.plot(chk.t_s, chk.measured, color=ACTUAL_COLOR, lw=0.8, label="measured")
