@@ -1,11 +1,12 @@
 """The closed-loop simulator: the nonlinear plant of Eq. (3) under a sampled attitude controller.
 
-Each sample of period ``Ts = controller.sample_time_s``: the controller gets the exact angles and
-body rates at ``t_k`` (the controller decides which it uses) and returns ``u_k``; the plant holds
-``u_k`` (clipped to ``input_limit_Nm``) over ``[t_k, t_k + Ts)`` and is integrated with
-``substeps`` RK4 steps of the model's ``f`` (:func:`rk4_time_varying`: the same step as
-:meth:`CoaxialAttitudeModel.rk4_step` but with the disturbance evaluated at the stage times),
-the disturbance converted to rad/s² by its units.
+Each sample of period ``Ts = controller.sample_time_s``: the controller gets the angles and body
+rates at ``t_k`` (exact, or delayed and noisy per :class:`MeasurementModel`; the controller
+decides which it uses) and returns ``u_k``; the plant holds ``u_k`` (clipped to
+``input_limit_Nm``) over ``[t_k, t_k + Ts)`` and is integrated with ``substeps`` RK4 steps of
+Eq. (3) with the disturbance evaluated at the stage times (:func:`rk4_time_varying`'s step,
+unrolled on floats in :func:`_integrate_sample`: about 3x faster, equal to 1e-13), the
+disturbance converted to rad/s² by its units.
 
 Pure: no files, no threads, and the clock is injectable. The clock only *measures* each
 controller step (``step_time_s``); simulated time never depends on it.
