@@ -32,30 +32,24 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from coaxgcs.contract.params import (
+    APPLY_PARAM,
+    ESO_TUNE_GAIN,
+    controller_parameters,
+)
+from coaxgcs.contract.params import (
+    eso_gain_name as eso_gain_name,  # re-exported: callers name L_c entries through gains
+)
 from coaxgcs.errors import ConfigError, ParameterError
 from coaxgcs.params import parmfile
 from coaxgcs.params.client import DownloadDone, ParamValue, SetDone
 from coaxgcs.params.encoding import same_value
 from controller.params import Airframe, ControllerConfig
 
-AXES = ("R", "P", "Y")
-ESO_ROWS = 9
-ESO_COLS = 6
-#: ESO_TUNE values: the vehicle places poles itself, uses a bandwidth rule, or takes L_c as given.
-ESO_TUNE_GAIN = 2
-APPLY_PARAM = "CTRL_REV"
 #: Restore rounds (each a set with read-back of what is still not confirmed) after a partial
 #: upload; with the client's 5 attempts per set, 40 % loss both ways leaves a value unconfirmed
 #: after all of them with a probability of about 0.64^25 (a reply needs both ways).
 ROLLBACK_ROUNDS = 5
-_MEASURED = ("angles", "angles_and_rates")
-_SS_SETS = ("linearized", "exact")
-_INITIAL = ("auto", "measured", "estimated")
-
-
-def eso_gain_name(row: int, col: int) -> str:
-    """The parameter holding ``L_c[row, col]``."""
-    return f"ESO_L_{row}_{col}"
 
 
 def eso_gain(controller: ControllerConfig, airframe: Airframe) -> np.ndarray:
@@ -77,38 +71,13 @@ def gain_parameters(controller: ControllerConfig, airframe: Airframe) -> dict[st
     gain = eso_gain(c, airframe)
     if not np.all(np.isfinite(gain)):
         raise ParameterError("ESO gain: not finite (check the poles and the sample time)")
-    values: dict[str, float] = {
-        "CTRL_TS": c.sample_time_s,
-        "ESO_TUNE": float(ESO_TUNE_GAIN),
-        "ESO_MEAS": float(_MEASURED.index(c.eso.measured)),
-    }
-    for i, (re, im) in enumerate(c.eso.poles, start=1):
-        values[f"ESO_P{i}_RE"] = re
-        values[f"ESO_P{i}_IM"] = im
-    for axis, bw in zip(AXES, c.eso.bandwidth_rad_s, strict=True):
-        values[f"ESO_BW_{axis}"] = bw
-    for r in range(ESO_ROWS):
-        for col in range(ESO_COLS):
-            # Columns the measurement set does not use are zeroed, so the table says what flies.
-            values[eso_gain_name(r, col)] = float(gain[r, col]) if col < gain.shape[1] else 0.0
-    values["MPC_N"] = float(c.mpc.horizon)
-    for i, q in enumerate(c.mpc.q_diag, start=1):
-        values[f"MPC_Q{i}"] = q
-    for i, r_ in enumerate(c.mpc.r_diag, start=1):
-        values[f"MPC_R{i}"] = r_
-    for i, s_ in enumerate(c.mpc.s_diag, start=1):
-        values[f"MPC_S{i}"] = s_
-    for axis, lim in zip(AXES, c.mpc.input_limit_Nm, strict=True):
-        values[f"MPC_UMAX_{axis}"] = lim
-    values["MPC_SS_MARGIN"] = c.mpc.steady_state_margin
-    values["MPC_SS_SET"] = float(_SS_SETS.index(c.mpc.steady_state_set))
-    values["MPC_X0"] = float(_INITIAL.index(c.mpc.initial_state))
-    values["OSQP_EPS_ABS"] = c.solver.eps_abs
-    values["OSQP_EPS_REL"] = c.solver.eps_rel
-    values["OSQP_MAX_ITER"] = float(c.solver.max_iter)
-    for name, j in zip(("AF_JX", "AF_JY", "AF_JZ"), airframe.rigid_body.inertia_kg_m2, strict=True):
-        values[name] = j
-    return values
+    return controller_parameters(
+        c,
+        airframe.rigid_body.inertia_kg_m2,
+        eso_tuning=ESO_TUNE_GAIN,
+        eso_gain=gain.tolist(),
+        input_limit_Nm=c.mpc.input_limit_Nm,
+    )
 
 
 class ParamPort(Protocol):
@@ -147,6 +116,8 @@ class GainUploadReport:
     #: The snapshot values of ``staged``, as a ``.parm`` file, and the command that pushes it.
     restore_file: Path | None = None
     restore_command: str | None = None
+    #: CTRL_REV was set but neither its answer nor a read-back came: switched or not is unknown.
+    switch_unknown: bool = False
 
     @property
     def failed(self) -> list[SetDone]:
@@ -170,6 +141,10 @@ class GainUploadReport:
             return (f"partial upload: {n_ok}/{len(self.planned)} verified, failed: {names}{more}; "
                     f"vehicle kept controller revision {self.previous_revision}"
                     f"{self._rollback_outcome()}")  # fmt: skip
+        if self.switch_unknown:
+            return (f"all {n_ok} values verified, but whether the vehicle switched to controller "
+                    f"revision {(self.previous_revision or 0) + 1} is unknown (no answer for "
+                    f"{APPLY_PARAM}): read {APPLY_PARAM} before arming")  # fmt: skip
         why = "; ".join(self.vehicle_messages[-2:]) or "the vehicle did not accept the switch"
         return (f"all {n_ok} values verified but the switch was refused ({why}); vehicle kept "
                 f"controller revision {self.previous_revision}"
@@ -256,6 +231,12 @@ def _upload(
         rev = _read_back(link, timeout_s).get(APPLY_PARAM)
         if rev is not None and same_value(rev, new_rev):
             outcome = SetDone(APPLY_PARAM, new_rev, rev, True, outcome.attempts, "verified")
+        elif rev is None:
+            # Unknown either way: putting the old values back under a controller that did
+            # switch would stage them against it. Leave everything and say so.
+            report.switch_unknown = True
+            report.vehicle_messages = _drain_texts(texts)
+            return report
     report.switched = outcome.ok
     report.revision = new_rev if outcome.ok else report.previous_revision
     time.sleep(0.05)  # a STATUSTEXT naming a refusal travels right behind the PARAM_VALUE

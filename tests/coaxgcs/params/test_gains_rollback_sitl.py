@@ -177,3 +177,41 @@ def test_a_roll_back_that_cannot_finish_names_the_staged_values_and_the_restore_
         ) as again:
             again.wait_for_vehicle(15.0)
             assert _arm_answer(again) == "armed"
+
+
+class _BlackoutBeforeSwitch(_BlackoutAfterUpload):
+    """The link goes dark right before the CTRL_REV set: the switch's fate is unknown."""
+
+    def set_params(
+        self, values: Mapping[str, float], timeout_s: float = 120.0
+    ) -> dict[str, SetDone]:
+        if APPLY_PARAM in values:
+            self._relay.loss = 1.0
+        return self._runner.set_params(values, timeout_s)
+
+
+def test_an_unanswered_switch_is_reported_unknown_and_nothing_is_rolled_back(
+    tmp_path: Path,
+) -> None:
+    """Putting the old values back under a controller that may have switched would stage them
+    against it: with CTRL_REV unanswered and unread, the report says the switch is unknown."""
+    controller, airframe = load_controller(), load_airframe()
+    with (
+        LossyUdpRelay(loss=0.0) as relay,
+        SitlProcess(f"udpout:127.0.0.1:{relay.vehicle_port}"),
+    ):
+        runner = LinkRunner(
+            f"udpout:127.0.0.1:{relay.gcs_port}",
+            link_config=LinkConfig(intervals_hz={}, link_timeout_s=30.0),
+            param_config=ParamConfig(timeout_s=0.1, list_idle_s=0.2, max_in_flight=16),
+        )
+        with runner:
+            runner.wait_for_vehicle(15.0)
+            port = _BlackoutBeforeSwitch(runner, relay)
+            report = upload_gains(port, controller, airframe, restore_dir=tmp_path)
+            relay.loss = 0.0
+            assert not report.failed and not report.ok and report.switch_unknown
+            assert report.restored == {} and report.staged == {}  # nothing put back blindly
+            assert report.summary().endswith("is unknown (no answer for CTRL_REV): read CTRL_REV "
+                                             "before arming")  # fmt: skip
+            assert runner.read_param(APPLY_PARAM).value == 0.0  # indeed never arrived
