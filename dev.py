@@ -3,7 +3,7 @@
 
     python3 dev.py demo    # the Figure 9 flight test against the built-in SITL
     python3 dev.py test    # ruff, mypy, the import contracts and the whole test suite (CI)
-    python3 dev.py test --fast   # the same without the end-to-end tests (-m "not e2e")
+    python3 dev.py test --fast   # the same without the end-to-end tests (-m "not e2e"), -n auto
     python3 dev.py bench   # every benchmark under benchmarks/
     python3 dev.py run ARGS...   # any coaxgcs command inside the project's environment
 
@@ -70,6 +70,20 @@ def _run(cmd: list[str]) -> int:
     return subprocess.run(cmd, cwd=ROOT, env=_env()).returncode
 
 
+def _workers(pytest_args: list[str]) -> list[str]:
+    """pytest-xdist options for the fast lane: one worker per core, unless the caller chose.
+
+    Only the fast lane runs in parallel: its tests are pure computation on files and memory
+    (no socket, no process), so they cannot disturb each other. The full lane stays serial:
+    its end-to-end tests judge the SITL's rates and the link's timing, and two of them sharing
+    2 cores would test the machine rather than the code.
+    """
+    chosen = any(
+        a in {"-n", "--numprocesses", "no:xdist"} or a.startswith("-n") for a in pytest_args
+    )
+    return [] if chosen else ["-n", "auto"]
+
+
 def main(argv: list[str]) -> int:
     if not argv or argv[0] in {"-h", "--help"}:
         print(__doc__)
@@ -79,9 +93,8 @@ def main(argv: list[str]) -> int:
         ensure_env("test")
         pytest_args = list(rest)
         if "--fast" in pytest_args:
-            # The fast lane: no test that opens a socket or starts a process (the SITL, a venv).
             pytest_args.remove("--fast")
-            pytest_args = ["-m", "not e2e", *pytest_args]
+            pytest_args = ["-m", "not e2e", *_workers(pytest_args), *pytest_args]
         for step in (
             [str(BIN / "ruff"), "check", "."],
             [str(BIN / "ruff"), "format", "--check", "."],

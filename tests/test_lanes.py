@@ -4,11 +4,14 @@ unmarked test opening a socket or starting a Python process fails there instead 
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
 CONFTEST = Path(__file__).with_name("conftest.py")
+ROOT = CONFTEST.parent.parent
 #: In-process runs: no cache, and no snapshot plugin (its session hooks share one temp folder).
 ISOLATED = ("-p", "no:cacheprovider", "-p", "no:textual-snapshot")
 
@@ -80,3 +83,43 @@ def test_full_lane_runs_everything(suite: pytest.Pytester) -> None:
     suite.runpytest(*ISOLATED).assert_outcomes(passed=6)
     only_e2e = suite.runpytest("-m", "e2e", *ISOLATED)
     only_e2e.assert_outcomes(passed=3, deselected=3)
+
+
+def _dev() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("dev", ROOT / "dev.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _pytest_command(monkeypatch: pytest.MonkeyPatch, argv: list[str]) -> list[str]:
+    """The pytest command line ``dev.py ARGV`` would run (nothing is installed or run)."""
+    dev = _dev()
+    commands: list[list[str]] = []
+    monkeypatch.setattr(dev, "ensure_env", lambda extras="test": None)
+
+    def run(cmd: list[str]) -> int:
+        commands.append(cmd)
+        return 0
+
+    monkeypatch.setattr(dev, "_run", run)
+    assert dev.main(argv) == 0
+    runs = [c for c in commands if c[1:3] == ["-m", "pytest"]]
+    assert len(runs) == 1, commands
+    return runs[0][3:]
+
+
+def test_fast_lane_runs_on_every_core_and_the_full_lane_stays_serial(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    assert _pytest_command(monkeypatch, ["test", "--fast"]) == ["-m", "not e2e", "-n", "auto"]
+    # CI's lane: serial, so timing-judged end-to-end tests never share the cores with each other
+    assert _pytest_command(monkeypatch, ["test", "-ra"]) == ["-ra"]
+    # the caller's own choice of workers wins
+    assert _pytest_command(monkeypatch, ["test", "--fast", "-n", "1"]) == [
+        "-m", "not e2e", "-n", "1",
+    ]  # fmt: skip
+    assert _pytest_command(monkeypatch, ["test", "--fast", "-p", "no:xdist"]) == [
+        "-m", "not e2e", "-p", "no:xdist",
+    ]  # fmt: skip
