@@ -9,14 +9,15 @@ threads or clocks here, so every timeout and retry is tested with a fake clock.
 What it does: finds the vehicle from its heartbeat (system *and* component id), sends the ground
 station's HEARTBEAT at 1 Hz, declares the link lost after ``link_timeout_s`` of silence and
 regained at the next heartbeat, requests message intervals (again after every regain, since a
-restarted vehicle forgets them) and checks the achieved rates, measures the TIMESYNC round trip,
+restarted vehicle forgets them) and checks the achieved rates (asking again for a rate that falls
+short: another ground station may have changed it), measures the TIMESYNC round trip,
 counts sequence losses and bad frames.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -194,6 +195,10 @@ class LinkProtocol:
         """Queue a message of the caller's (a command, a parameter request) behind ours."""
         self._send(msg, now)
 
+    def count_sent(self, msg: Any, now: float) -> None:
+        """A message the caller wrote itself (not through :meth:`take_outgoing`): counted."""
+        self._tx.count(msg.get_type() if hasattr(msg, "get_type") else "?", now)
+
     def health(self, now: float) -> LinkHealth:
         """A snapshot of the measurements."""
         age = None if self._last_heartbeat is None else now - self._last_heartbeat
@@ -237,6 +242,20 @@ class LinkProtocol:
         self._intervals = kept + [_IntervalRequest(m, hz) for m, hz in changed.items()]
         self._rates_checked_after = None
         self._shortfall -= set(changed)  # poll() sends the requests and reports refusals
+
+    def reassert_intervals(self, names: Iterable[str] | None = None) -> None:
+        """Ask again for the configured rates of ``names`` (every configured message when None),
+        although they did not change here: another ground station may have changed them on the
+        vehicle (MAVProxy asks for its own rates every 15 s). Unconfigured names are ignored."""
+        if not self.link_up:
+            return  # the regain asks for every configured rate anyway
+        wanted = self.config.intervals_hz
+        chosen = set(wanted) if names is None else set(names) & set(wanted)
+        pending = [r for r in self._intervals if not r.done]
+        asked = {r.message for r in pending}
+        self._intervals = pending + [
+            _IntervalRequest(m, wanted[m]) for m in sorted(chosen) if m not in asked
+        ]
 
     @property
     def intervals_settled(self) -> bool:
@@ -385,5 +404,8 @@ class LinkProtocol:
         for name, (got, want) in short.items():
             if name not in self._shortfall:
                 events.append(RateShortfall(name, got, want))
+        # A rate that fell short is asked again, once each time it does: another ground station
+        # may have changed it on the vehicle (behind MAVProxy, rates stayed at its 4 Hz).
+        self.reassert_intervals(set(short) - self._shortfall)
         self._shortfall = set(short)
         return events

@@ -303,6 +303,34 @@ class LinkRunner:
         """Send a pymavlink message (packed, numbered and signed on the link thread)."""
         self.call_soon(lambda now: self.protocol.send(msg, now))
 
+    def send_now(self, msg: Any, now: float, still_wanted: Callable[[], bool]) -> bool:
+        """Link thread only: pack ``msg`` and write it at once, unless ``still_wanted()`` (asked
+        after packing, the last moment before the write) says no; True when written.
+
+        For a command that must not leave late: queued (:meth:`send`), it would wait for the
+        end of the pass, and a process stopped in between would send it stale on waking.
+        """
+        conn = self._conn
+        if conn is None:
+            return False
+        mav = conn.mav
+        try:
+            buf = msg.pack(mav)
+            if not still_wanted():
+                return False
+            conn.write(buf)
+        except OSError as exc:
+            self._drop_connection(str(exc))
+            return False
+        # What pymavlink's MAVLink.send does after its write.
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(buf)
+        self.protocol.count_sent(msg, now)
+        if self.recorder is not None and self.config.record_raw:
+            self.recorder.write(*_with_time(raw_frame_record("tx", msg), time.time_ns()))
+        return True
+
     def command_long(self, command: int, *params: float) -> None:
         """Send COMMAND_LONG ``command`` with up to seven parameters to the vehicle."""
         if self.vehicle is None:

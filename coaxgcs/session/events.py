@@ -122,17 +122,23 @@ SessionEvent = (
 
 @dataclass(frozen=True)
 class RequestStreams:
-    """Ask the vehicle for these message rates (MAV_CMD_SET_MESSAGE_INTERVAL)."""
+    """Ask the vehicle for these message rates (MAV_CMD_SET_MESSAGE_INTERVAL).
+
+    ``again``: ask even if these are the rates already asked for (another ground station
+    changed them on the vehicle).
+    """
 
     rates_hz: Mapping[str, float]
+    again: bool = False
 
 
 @dataclass(frozen=True)
 class RunCheck:
     """Perform a preflight check that needs I/O and answer with a :class:`CheckResult`.
 
-    Names: ``parameters_verified``, ``gains_uploaded`` (on-board), ``disturbance_set`` (a card
-    with a disturbance request).
+    Names: ``parameters_verified``, ``loop_timing`` (off-board: the loop's timing under the
+    current load against the vehicle's off-board timeout), ``gains_uploaded`` (on-board),
+    ``disturbance_set`` (a card with a disturbance request).
     """
 
     name: str

@@ -141,11 +141,35 @@ def io_checks(
         report = upload_gains(link, controller, airframe)
         return bool(report.ok), str(report.summary())
 
+    def loop_timing() -> tuple[bool, str]:
+        return check_loop_timing(link, card, airframe, controller)
+
     return {
         "parameters_verified": lambda: checks.verify_parameters(link, airframe, card, period_s),
+        "loop_timing": loop_timing,
         "disturbance_set": lambda: checks.set_disturbance(link, card.disturbance),
         "gains_uploaded": gains,
     }
+
+
+def check_loop_timing(
+    link: LinkRunner, card: StepCard, airframe: Airframe, controller: ControllerConfig
+) -> tuple[bool, str]:
+    """The ``loop_timing`` preflight check (:mod:`coaxgcs.session.loop_timing`): a controller of
+    its own (the flight's stays untouched) timed on the link thread for about a second, against
+    the vehicle's FS_OFFB_TO_MS."""
+    from coaxgcs.session import loop_timing
+    from coaxgcs.session.offboard import offboard_controller
+
+    known = link.params.values.get("FS_OFFB_TO_MS") if link.params is not None else None
+    timeout_ms = known.value if known is not None else link.read_param("FS_OFFB_TO_MS").value
+    ctrl = offboard_controller(airframe, controller)
+    timing = loop_timing.measure_on_link(link, ctrl)
+    if timing is None:
+        return False, "no ATTITUDE to time the loop on"
+    # The flight's loop holds back a command from a sample older than one control period.
+    period = float(ctrl.sample_time_s)
+    return loop_timing.judge(timing, period, period, float(timeout_ms) / 1000.0)
 
 
 def card_metadata(card: StepCard, card_path: Path | str) -> dict[str, str]:

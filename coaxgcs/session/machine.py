@@ -47,11 +47,12 @@ from coaxgcs.session.events import (
     VehicleReport,
     VehicleText,
 )
+from coaxgcs.session.rate_guard import RateGuard
 from coaxgcs.session.safing import Safing, SafingConfig
 from coaxgcs.session.timeline import StepSequence
 
 #: Preflight checks that need I/O: the machine asks with RunCheck, the runner answers.
-IO_CHECKS = ("parameters_verified", "gains_uploaded", "disturbance_set")
+IO_CHECKS = ("parameters_verified", "loop_timing", "gains_uploaded", "disturbance_set")
 #: Messages whose achieved rate preflight checks against the card's telemetry rate.
 CHECKED_STREAMS = ("ATTITUDE", "SERVO_OUTPUT_RAW")
 #: Messages asked for at the card's telemetry rate.
@@ -90,6 +91,11 @@ class SessionTiming:
     #: vehicle's state is then reported unknown), and how often they go out again.
     safing_give_up_s: float = 30.0
     safing_resend_s: float = 0.25
+    #: Off-board input rate: judged over this much vehicle time against the card's
+    #: ``min_rate_share`` of its telemetry rate; when short, the rates are asked again and the
+    #: run aborts unless they are back within ``rate_recovery_s``.
+    rate_window_s: float = 0.2
+    rate_recovery_s: float = 0.3
     #: Preflight "vehicle still": largest |rate| on the ground.
     still_rate_deg_s: float = 10.0
 
@@ -100,6 +106,8 @@ class SessionTiming:
 def preflight_checks(card: StepCard) -> tuple[str, ...]:
     """The checks, in the order they run, for ``card``."""
     checks = ["link_healthy", "message_rates", "parameters_verified"]
+    if card.mode == "offboard":
+        checks.append("loop_timing")  # after the parameters: it needs FS_OFFB_TO_MS
     if card.mode == "onboard":
         checks.append("gains_uploaded")
     if card.disturbance.kind != "none":
@@ -138,6 +146,10 @@ class Session:
         self._safing_outcome: Outcome = "aborted"
         #: The safing commands and their confirmation (None until safing begins).
         self.safing: Safing | None = None
+        self.rate_guard = RateGuard(
+            card.telemetry_rate_hz, card.min_rate_share, self.timing.rate_window_s
+        )
+        self._rate_short_since: float | None = None
 
     # ----------------------------------------------------------------------------------------
     # Public API
@@ -360,6 +372,10 @@ class Session:
             exceeded = self._limit_exceeded(event, t)
             if exceeded:
                 return self._abort(now, exceeded)
+        if self.card.mode == "offboard":
+            out += self._watch_rate(event)
+            if self.phase not in (Phase.SETTLING, Phase.RUNNING):
+                return out  # aborted
 
         if self.phase is Phase.SETTLING and t >= self.sequence.settle_end_s:
             unsettled = self._unsettled(t)
@@ -385,6 +401,39 @@ class Session:
             out.append(Mark(now, "card_complete", f"card {self.card.name!r} complete"))
             out += self._begin_safing(now, "completed", disarm=True)
         return out
+
+    def _watch_rate(self, event: SessionEvent) -> list[SessionAction]:
+        """The off-board loop's input rate (see SessionTiming.rate_window_s)."""
+        now = event.now_s
+        guard = self.rate_guard
+        if isinstance(event, AttitudeSample):
+            guard.observe(event.vehicle_time_s)
+            short = guard.short()
+            if short and self._rate_short_since is None:
+                self._rate_short_since = now
+                rate = self.card.telemetry_rate_hz
+                text = (
+                    f"ATTITUDE at {guard.rate_hz() or 0:.0f} Hz over "
+                    f"{guard.window_s:g} s, below {guard.needed_hz:.0f} Hz "
+                    f"({100 * guard.share:.0f} % of {rate:g} Hz): asking again"
+                )
+                return [
+                    Mark(now, "rate_shortfall", text, severity=SEVERITY_WARNING),
+                    RequestStreams({name: rate for name in STREAMS}, again=True),
+                ]
+            if not short and self._rate_short_since is not None:
+                back = now - self._rate_short_since
+                self._rate_short_since = None
+                return [Mark(now, "rate_recovered", f"ATTITUDE rate back after {back:.2f} s")]
+        since = self._rate_short_since
+        if since is not None and now - since > self.timing.rate_recovery_s:
+            got = guard.rate_hz()
+            return self._abort(
+                now,
+                f"telemetry rate: ATTITUDE at {got or 0:.0f} Hz, below {guard.needed_hz:.0f} Hz, "
+                f"not back {self.timing.rate_recovery_s:g} s after asking again",
+            )
+        return []
 
     def _check_link(self, now: float) -> list[SessionAction]:
         silence = self.card.limits.max_link_silence_s

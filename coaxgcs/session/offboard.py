@@ -11,9 +11,15 @@ Rules:
   triggered by the first sample at (or half a telemetry period before) each grid instant;
   the samples in between only update the record of what was received;
 - stale telemetry stops commands: a sample that is not newer than the last one controlled, or
-  older than ``stale_after_s`` (default one control period) when it is taken or when its
-  command is ready, gives no command.
+  older than ``stale_after_s`` (default one control period) *on the vehicle's clock*
+  (:class:`~coaxgcs.session.vehicle_clock.VehicleClock`: a sample that waited in a socket
+  buffer is old however recently it was read) when it is taken or when its command is ready,
+  gives no command; each control instant so skipped counts once in ``stale``.
   An old command is never re-sent: the vehicle's own timeout takes over;
+- after a stall only the newest sample is controlled: :meth:`OffboardLoop.observe` each sample
+  as it is read, then hand them over; one superseded by a newer sample already observed is
+  passed over (the newer one takes the control instant), so a backlog gives one command,
+  never a burst;
 - a failed solve gives the controller's documented fallback (``ok`` False), logged;
 - :func:`guard` is the last check before encoding: a non-finite or out-of-range command is
   never sent.
@@ -29,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from coaxgcs.session.events import AttitudeSample, FloatArray
+from coaxgcs.session.vehicle_clock import VehicleClock
 from controller.params import Airframe, ControllerConfig, PwmMapping
 from controller.types import AttitudeController, ControlOutput, Measurement
 from replay.schema import (
@@ -96,6 +103,8 @@ class CycleRecord:
     u_s_Nm: FloatArray
     y_s_rad: FloatArray
     expected_rate_rad_s: FloatArray  # the plan's next body rates (Figure 9's "expected rate")
+    #: The sample's age on the vehicle's clock then (not logged: replay's schema lacks it).
+    age_s: float = math.nan
 
     def to_record(self) -> dict[str, Any]:
         """Flat JSON-ready fields with units in their names (NaN where unknown)."""
@@ -135,6 +144,7 @@ class LoopCounters:
     cycles: int = 0
     sent: int = 0
     stale: int = 0
+    superseded: int = 0
     fallbacks: int = 0
     guarded: int = 0
 
@@ -162,6 +172,8 @@ class OffboardLoop:
         self._limit = np.asarray(airframe.actuator.torque_limit_Nm, dtype=float)
         self._next_due_s: float | None = None
         self._last_vehicle_time_s = -math.inf
+        self._rephase = False
+        self.vehicle_clock = VehicleClock()
         self.counters = LoopCounters()
 
     def reset(self, x0: FloatArray | None = None) -> None:
@@ -169,7 +181,19 @@ class OffboardLoop:
         self.controller.reset(np.zeros(6) if x0 is None else np.asarray(x0, dtype=float))
         self._next_due_s = None
         self._last_vehicle_time_s = -math.inf
+        self._rephase = False
+        self.vehicle_clock.reset()
         self.counters = LoopCounters()
+
+    def observe(self, sample: AttitudeSample) -> None:
+        """Note a sample as soon as it is read (before any is controlled): the vehicle's clock
+        estimate and the newest sample known. :meth:`on_attitude` does it for a sample newer
+        than any observed."""
+        self.vehicle_clock.observe(sample.vehicle_time_s, sample.now_s)
+
+    def age_s(self, sample: AttitudeSample, local_s: float) -> float:
+        """The sample's age on the vehicle's clock at local time ``local_s``."""
+        return self.vehicle_clock.age(sample.vehicle_time_s, local_s)
 
     def due(self, sample: AttitudeSample) -> bool:
         """True when ``sample`` is the one a control step should run on."""
@@ -187,16 +211,35 @@ class OffboardLoop:
         The record is None for samples between control instants (nothing ran).
         """
         self.counters.samples += 1
+        if sample.vehicle_time_s > self.vehicle_clock.newest_vehicle_s:
+            self.observe(sample)  # not observed yet (older ones were, or are a backlog's)
         fresh = sample.vehicle_time_s > self._last_vehicle_time_s
         if fresh and not self.due(sample):
             return None, None
         taken = self._clock()
         ref = np.asarray(reference_rad, dtype=float)
-        if not fresh or taken - sample.now_s > self.stale_after_s:
+        age = self.age_s(sample, taken)
+        newest = self.vehicle_clock.newest_vehicle_s
+        if fresh and age <= self.stale_after_s and sample.vehicle_time_s < newest:
+            # A newer sample was already read and comes next: it takes this control instant.
+            self.counters.superseded += 1
+            return None, None
+        if not fresh or age > self.stale_after_s:
             self.counters.stale += 1
-            why = "not newer than the last sample" if not fresh else "sample too old when taken"
+            why = (
+                "not newer than the last sample"
+                if not fresh
+                else f"sample {1000 * age:.0f} ms old on the vehicle clock when taken"
+            )
+            if fresh:  # the instant is skipped: the grid moves on, a later sample is judged anew
+                self._last_vehicle_time_s = sample.vehicle_time_s
+                self._advance_grid(sample.vehicle_time_s)
+                self._rephase = True
             return None, self._record(sample, ref, run_time_s, None, f"stale: {why}", taken)
         self._last_vehicle_time_s = sample.vehicle_time_s
+        if self._rephase:  # the first command after skipped instants: the grid starts here
+            self._rephase = False
+            self._next_due_s = None
         self._advance_grid(sample.vehicle_time_s)
         out = self.controller.step(Measurement(sample.angles_rad, sample.rates_rad_s), ref)
         self.counters.cycles += 1
@@ -207,14 +250,25 @@ class OffboardLoop:
         if controls is None:
             self.counters.guarded += 1
             return None, self._record(sample, ref, run_time_s, out, refused, ready)
-        if ready - sample.now_s > self.stale_after_s:
+        age = self.age_s(sample, ready)
+        if age > self.stale_after_s:
             self.counters.stale += 1
-            reason = f"stale: command ready {1000 * (ready - sample.now_s):.1f} ms after the sample"
+            reason = f"stale: command ready when the sample was {1000 * age:.1f} ms old"
             return None, self._record(sample, ref, run_time_s, out, reason, ready, controls)
         self.counters.sent += 1
         u = np.asarray(out.u_Nm, dtype=float)
         cmd = ActuatorCommand(controls, u, sample.vehicle_time_s)
         return cmd, self._record(sample, ref, run_time_s, out, "", ready, controls)
+
+    def withdraw(self, rec: CycleRecord, age_s: float) -> CycleRecord:
+        """The command of ``rec`` was not written after all (too old by the time it could be,
+        or no connection): counted stale instead of sent; the record says so."""
+        import dataclasses
+
+        self.counters.sent -= 1
+        self.counters.stale += 1
+        reason = f"stale: sample {1000 * age_s:.0f} ms old on the vehicle clock at the write"
+        return dataclasses.replace(rec, sent=False, reason=reason, age_s=age_s)
 
     def _advance_grid(self, vehicle_time_s: float) -> None:
         if self._next_due_s is None or vehicle_time_s - self._next_due_s > self.period_s:
@@ -242,6 +296,7 @@ class OffboardLoop:
             sent=reason == "",
             reason=reason,
             latency_s=at - s.now_s,
+            age_s=self.age_s(s, at),
             solve_time_s=0.0 if out is None else out.solve_time_s,
             status="not run" if out is None else out.status,
             ok=out is not None and out.ok,

@@ -9,6 +9,7 @@ status line, and turns SIGINT into an operator abort. Everything the session doe
 
 from __future__ import annotations
 
+import gc
 import math
 import queue
 import sys
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from coaxgcs.contract.modes import MODE_HOLD, MODE_NEUTRAL, MODE_OFFBOARD, MODE_ONBOARD_ATTITUDE
 from coaxgcs.errors import CoaxgcsError
 from coaxgcs.link.codec import mavlink, quaternion_from_euler
 from coaxgcs.link.runner import LinkRunner
@@ -50,7 +52,6 @@ from coaxgcs.session.events import (
 from coaxgcs.session.machine import Phase, Session
 from coaxgcs.session.offboard import OffboardLoop
 from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
-from coaxgcs.sitl.modes import MODE_HOLD, MODE_NEUTRAL, MODE_OFFBOARD, MODE_ONBOARD_ATTITUDE
 from controller.params import Airframe
 from replay.schema import (
     EVENTS,
@@ -149,6 +150,7 @@ class FlightRunner:
         self._check_requests: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._pending_commands: dict[int, str] = {}
         self._last_sample: AttitudeSample | None = None
+        self._batch: list[AttitudeSample] = []  # read in this pass of the link loop, not fed yet
         self._unix_minus_mono = time.time() - time.monotonic()
         self._next_link_report = 0.0
         #: The link's message rates a :class:`RequestStreams` replaced (put back at the end).
@@ -172,18 +174,31 @@ class FlightRunner:
         # 5 ms (measured: 4-11 ms telemetry-to-command latency). 0.5 ms keeps it near 1 ms.
         switch_interval = sys.getswitchinterval()
         sys.setswitchinterval(min(switch_interval, 0.0005))
+        # No garbage-collector pause inside a card (a full collection took tens of ms here):
+        # collect now, freeze what survives (the controller, the link, the recorder are
+        # long-lived), and run with the collector off; it runs again once the card is over.
+        gc_was_enabled = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         try:
             return self._run(timeout_s)
         finally:
             sys.setswitchinterval(switch_interval)
+            gc.unfreeze()
+            if gc_was_enabled:
+                gc.enable()
+            gc.collect()  # the safe point: the card is over
 
     def _run(self, timeout_s: float | None) -> FlightResult:
         # One link serves many cards in the console: the listener goes when the card does.
         self.link.add_listener(self._on_message)
+        self.link.add_pass_listener(self._end_of_pass)
         try:
             return self._fly(timeout_s)
         finally:
             self.link.remove_listener(self._on_message)
+            self.link.remove_pass_listener(self._end_of_pass)
             if self._restore_intervals:
                 self.link.request_intervals(self._restore_intervals)
 
@@ -287,6 +302,12 @@ class FlightRunner:
             if t is not None and self.session.phase in (Phase.SETTLING, Phase.RUNNING):
                 a = event.angles_rad
                 self._samples.append((t, float(a[0]), float(a[1]), float(a[2])))
+            if self.loop is not None:
+                self.loop.observe(event)
+            # Handed to the session at the end of the link's pass, once everything waiting was
+            # read: after a stall the loop then knows the newest sample and controls that one.
+            self._batch.append(event)
+            return
         elif kind == "HEARTBEAT":
             armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             event = VehicleReport(now, armed, _MODE_NAMES.get(int(msg.custom_mode), "unknown"))
@@ -304,6 +325,11 @@ class FlightRunner:
         else:
             return
         self._feed(event)
+
+    def _end_of_pass(self, _now: float) -> None:
+        batch, self._batch = self._batch, []
+        for sample in batch:
+            self._feed(sample)
 
     def _act(self, actions: list[SessionAction]) -> None:
         now = time.monotonic()
@@ -330,6 +356,9 @@ class FlightRunner:
                 self._finished.set()
 
     def _request_streams(self, action: RequestStreams) -> None:
+        if action.again:  # the same rates, asked again (another client changed them)
+            self.link.protocol.reassert_intervals(action.rates_hz)
+            return
         # The link's own rates (the console's, for its plots) come back when the card ends.
         before = self.link.requested_intervals_hz
         changed = [name for name, hz in action.rates_hz.items() if before.get(name, hz) != hz]
@@ -372,13 +401,22 @@ class FlightRunner:
     def _control(self, action: ControlCycle, now: float) -> None:
         assert self.loop is not None
         vehicle = self.link.vehicle
-        cmd, rec = self.loop.on_attitude(action.sample, action.reference_rad, action.run_time_s)
+        loop = self.loop
+        sample = action.sample
+        cmd, rec = loop.on_attitude(sample, action.reference_rad, action.run_time_s)
         if cmd is not None and vehicle is not None:
             controls = [float(c) for c in cmd.controls] + [0.0] * 5
             msg = mavlink.MAVLink_set_actuator_control_target_message(
                 int(cmd.vehicle_time_s * 1e6), 0, vehicle.system_id, vehicle.component_id, controls
             )
-            self.link.protocol.send(msg, time.monotonic())
+
+            # Written at once, the sample's age judged again right before the write: a process
+            # stopped after the loop's own check must not send the command when it wakes.
+            def fresh() -> bool:
+                return loop.age_s(sample, time.monotonic()) <= loop.stale_after_s
+
+            if not self.link.send_now(msg, time.monotonic(), fresh) and rec is not None:
+                rec = loop.withdraw(rec, loop.age_s(sample, time.monotonic()))
         if rec is not None and self.recorder is not None:
             self.recorder.write(OFFBOARD_CYCLE.topic, self._unix_ns(now), rec.to_record())
         self._record_reference(action.reference_rad, action.run_time_s, now)

@@ -7,17 +7,28 @@ import random
 import selectors
 import socket
 import threading
+import time
+from collections.abc import Callable
 
 
 class LossyUdpRelay:
     """Listens for the vehicle on ``vehicle_port`` and for the ground station on ``gcs_port``.
 
     The SITL runs ``--link udpout:127.0.0.1:<vehicle_port>``; the ground station connects with
-    ``udpout:127.0.0.1:<gcs_port>``. Each datagram is dropped with probability ``loss``.
+    ``udpout:127.0.0.1:<gcs_port>``. Each datagram is dropped with probability ``loss``
+    (1.0 black-holes the link). ``on_datagram(way, data, monotonic_s)``, if given, sees every
+    datagram as it arrives at the relay (``way``: ``"from_vehicle"`` or ``"from_gcs"``), before
+    the drop decision: the vehicle's side of the link, for measuring what reaches it and when.
     """
 
-    def __init__(self, loss: float, seed: int = 0) -> None:
+    def __init__(
+        self,
+        loss: float,
+        seed: int = 0,
+        on_datagram: Callable[[str, bytes, float], None] | None = None,
+    ) -> None:
         self.loss = loss
+        self.on_datagram = on_datagram
         self._rng = random.Random(seed)
         self._vehicle_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._vehicle_sock.bind(("127.0.0.1", 0))
@@ -42,6 +53,12 @@ class LossyUdpRelay:
         self._vehicle_sock.close()
         self._gcs_sock.close()
 
+    def inject_to_vehicle(self, data: bytes) -> None:
+        """Send ``data`` to the vehicle as if it came from the ground station's side (another
+        client behind the same router, as MAVProxy forwards its other outputs' commands)."""
+        if self._vehicle_addr is not None:
+            self._vehicle_sock.sendto(data, self._vehicle_addr)
+
     def _run(self) -> None:
         sel = selectors.DefaultSelector()
         sel.register(self._vehicle_sock, selectors.EVENT_READ, "from_vehicle")
@@ -53,6 +70,8 @@ class LossyUdpRelay:
                     data, addr = sock.recvfrom(65535)
                 except OSError:
                     continue
+                if self.on_datagram is not None:
+                    self.on_datagram(key.data, data, time.monotonic())
                 if key.data == "from_vehicle":
                     self._vehicle_addr = addr
                     self._forward(self._gcs_sock, data, self._gcs_addr, "to_gcs")

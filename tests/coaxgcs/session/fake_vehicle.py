@@ -22,6 +22,7 @@ from coaxgcs.session.events import (
     Disarm,
     Finished,
     LinkReport,
+    RequestStreams,
     RunCheck,
     SendAttitudeTarget,
     SessionAction,
@@ -49,6 +50,12 @@ class FakeVehicle:
     kick_rad_s: float = 0.0
     failsafe_at_s: float = math.inf  # leaves off-board mode on its own at that time
     natural_hz: float = 2.0
+    #: Another client sets ATTITUDE to ``dropped_rate_hz`` at that time; a RequestStreams
+    #: (asked again) puts the rate back when ``restores_on_request``.
+    rate_drop_at_s: float = math.inf
+    dropped_rate_hz: float = 10.0
+    restores_on_request: bool = True
+    _dropped: bool = False
     #: Link reports say the rates were measured after the interval requests from then on.
     rates_measured_from_s: float = 0.0
     armed: bool = False
@@ -68,6 +75,9 @@ class FakeVehicle:
         self.log.append((now, action))
         if self.silent(now):  # the link is gone both ways
             return []
+        if isinstance(action, RequestStreams) and action.again and self.restores_on_request:
+            self._dropped = False
+            self.rate_drop_at_s = math.inf
         if isinstance(action, RunCheck):
             ok = action.name != self.failing_check
             return [CheckResult(now, action.name, ok, "ok" if ok else "value mismatch: MPC_N")]
@@ -107,8 +117,11 @@ class FakeVehicle:
         self.vehicle_time_s += dt
         out: list[SessionEvent] = []
         silent = self.silent(now)
+        if now >= self.rate_drop_at_s and not self._dropped:
+            self._dropped = True
+            self.rate_drop_at_s = math.inf
         if now >= self._next_sample_s and not silent:
-            self._next_sample_s += 1.0 / self.rate_hz
+            self._next_sample_s += 1.0 / (self.dropped_rate_hz if self._dropped else self.rate_hz)
             angles = np.array([self.roll + self.tilt_rad, 0.0, 0.0])
             out.append(AttitudeSample(now, self.vehicle_time_s, angles, np.array([self.p, 0, 0])))
         if now >= self._next_heartbeat_s and not silent:

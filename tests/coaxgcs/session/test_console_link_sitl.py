@@ -7,6 +7,7 @@ step and back) so the whole file stays near half a minute on the shared machine.
 
 from __future__ import annotations
 
+import gc
 import re
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.params.gains import upload_gains
 from coaxgcs.session.card import StepCard
-from coaxgcs.session.checks import set_disturbance, verify_parameters
+from coaxgcs.session.flight import io_checks
 from coaxgcs.session.machine import Session
 from coaxgcs.session.offboard import OffboardLoop, offboard_controller
 from coaxgcs.session.runner import FlightResult, FlightRunner
@@ -62,17 +63,20 @@ def _fly_card(link: LinkRunner, card: StepCard) -> FlightResult:
         loop.reset()
     period = controller.sample_time_s
 
-    def gains() -> tuple[bool, str]:
-        report = upload_gains(link, controller, airframe)
-        return report.ok, report.summary()
+    checks = io_checks(link, card, airframe, controller, period)  # the console's checks
+    gc_during: list[bool] = []
+    verify = checks["parameters_verified"]
 
-    checks: dict[str, Any] = {
-        "parameters_verified": lambda: verify_parameters(link, airframe, card, period),
-        "disturbance_set": lambda: set_disturbance(link, card.disturbance),
-        "gains_uploaded": gains,
-    }
+    def verify_noting_gc() -> tuple[bool, str]:
+        gc_during.append(gc.isenabled())
+        return verify()
+
+    checks["parameters_verified"] = verify_noting_gc
     runner = FlightRunner(link, Session(card), airframe, loop=loop, checks=checks)
-    return runner.run(timeout_s=60.0)
+    result = runner.run(timeout_s=60.0)
+    # No collector pause inside a card: off while it runs, on again afterwards.
+    assert gc_during == [False] and gc.isenabled()
+    return result
 
 
 def _checked_rates(result: FlightResult) -> dict[str, float]:

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from coaxgcs.config import CONFIG_DIR, from_mapping
@@ -120,3 +121,213 @@ def test_link_blackholed_mid_card_ends_confirmed_hold_and_disarmed(
             f"confirmed safe {safe:.2f} s after the abort, {after_back:.2f} s after regain"
         )
         assert detect > 0.3 and after_back >= 0.0
+
+
+class VehicleSideClock:
+    """What reaches the vehicle and when, judged at the relay next to it on the vehicle's clock.
+
+    The vehicle's time at the relay is ``relay time - min(relay time - ATTITUDE time_boot_ms)``
+    (the SITL's clock follows the wall clock); a SET_ACTUATOR_CONTROL_TARGET's ``time_usec`` is
+    the sample it was computed from, so its age at arrival is that time now minus its stamp.
+    """
+
+    def __init__(self) -> None:
+        from coaxgcs.link.codec import mavlink
+
+        self._parsers = {way: mavlink.MAVLink(None) for way in ("from_vehicle", "from_gcs")}
+        for p in self._parsers.values():
+            p.robust_parsing = True
+        self._offset_s = float("inf")
+        #: (relay time, age on the vehicle clock, the sample's vehicle time) per command
+        self.commands: list[tuple[float, float, float]] = []
+
+    def __call__(self, way: str, data: bytes, t: float) -> None:
+        for msg in self._parsers[way].parse_buffer(data) or []:
+            kind = msg.get_type()
+            if kind == "ATTITUDE":
+                self._offset_s = min(self._offset_s, t - msg.time_boot_ms / 1000.0)
+            elif kind == "SET_ACTUATOR_CONTROL_TARGET":
+                stamp = msg.time_usec / 1e6
+                self.commands.append((t, (t - self._offset_s) - stamp, stamp))
+
+
+def _fly_process(relay: LossyUdpRelay, log: Path, stall_s: float) -> tuple[str, float, float]:
+    """``coaxgcs fly`` as a real process, stopped (SIGSTOP) for ``stall_s`` once running.
+    Returns its stdout and the relay times of the stop and the continue."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    card = log.with_suffix(".toml")
+    card.write_text(STALL_CARD)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "coaxgcs.cli", "fly", "--connect",
+         f"udpout:127.0.0.1:{relay.gcs_port}", "--card", str(card), "--log", str(log)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    assert proc.stderr is not None
+    stopped = resumed = float("nan")
+    running = 0
+    for line in proc.stderr:
+        # The second "running" status line (1 s apart): the step has settled, the command held
+        # through the stall is small (at the step's start it would throw the vehicle over).
+        running += line.startswith("running")
+        if running == 2:
+            os.kill(proc.pid, signal.SIGSTOP)
+            stopped = time.monotonic()
+            time.sleep(stall_s)  # the fault itself; nothing is judged by this sleep
+            resumed = time.monotonic()
+            os.kill(proc.pid, signal.SIGCONT)
+            break
+    out, err = proc.communicate(timeout=60)
+    assert resumed == resumed, f"the card never ran: {err}"
+    return out, stopped, resumed
+
+
+#: One roll step and back; 1 s of telemetry silence allowed, so a 0.4 s stall is survivable.
+STALL_CARD = """
+name = "stall"
+mode = "offboard"
+settle_s = 0.5
+[limits]
+max_link_silence_s = 1.0
+max_abs_roll_deg = 20.0
+[[roll]]
+kind = "step"
+angle_deg = 5.0
+duration_s = 3.0
+[[roll]]
+kind = "step"
+angle_deg = 0.0
+duration_s = 3.0
+"""
+
+
+@pytest.mark.parametrize("stall_s", [0.4, 2.0])
+def test_a_stopped_ground_station_never_sends_a_command_from_an_old_sample(
+    tmp_path: Path, stall_s: float
+) -> None:
+    import re
+
+    seen = VehicleSideClock()
+    parm = tmp_path / "sitl.parm"
+    parm.write_text("FS_OFFB_TO_MS 1000\n")  # the vehicle waits out a 0.4 s stall
+    limit_s = 0.05  # the loop's stale limit: one 20 Hz control period
+    with (
+        LossyUdpRelay(loss=0.0, on_datagram=seen) as relay,
+        SitlProcess(f"udpout:127.0.0.1:{relay.vehicle_port}", speedup=1.0, params_file=parm),
+    ):
+        for run in range(3):
+            log = tmp_path / f"stall{run}.mcap"
+            seen.commands.clear()
+            out, _stopped, resumed = _fly_process(relay, log, stall_s)
+            ages = [age for _, age, _ in seen.commands]
+            after = [(t, stamp) for t, _, stamp in seen.commands if t > resumed]
+            assert ages, out
+            # Checked where the vehicle is: no command from an over-age sample arrived
+            # (the limit plus 20 ms for the ground station's send and the relay's hop).
+            assert max(ages) <= limit_s + 0.02, (run, max(ages), out)
+            if stall_s > 1.0:  # past the card's silence limit and the vehicle's timeout
+                assert "aborted: " in out and ("link lost" in out or "for hold" in out), out
+                assert "safe state: vehicle confirmed HOLD + disarmed" in out
+            else:
+                assert after, out
+            # No burst after the stall: one command per control instant (on the fixed grid,
+            # 20 ms or more apart on the vehicle's clock), one in the first 10 ms.
+            stamps = np.array([stamp for _, stamp in after])
+            assert (np.diff(stamps) >= 0.02).all(), (run, np.diff(stamps)[:6].tolist())
+            assert not after or sum(t - after[0][0] < 0.01 for t, _ in after) == 1
+            # The stale counter says what was skipped, and it is what the log shows.
+            stale = int(re.search(r"stale (\d+)", out).group(1))  # type: ignore[union-attr]
+            cycles = [rec for _, _, rec in read_messages(log, "/offboard/cycle")]
+            skipped = [c for c in cycles if not c["sent"] and c["reason"].startswith("stale")]
+            assert stale == len(skipped), (stale, len(skipped))
+            assert stall_s > 1.0 or stale >= (stall_s - 0.2) / 0.05, stale  # instants skipped
+            old = [re.search(r"sample (\d+) ms old", c["reason"]) for c in skipped]
+            assert all(int(m.group(1)) >= 1000 * limit_s for m in old if m is not None)
+            print(f"stall {stall_s:g} s run {run}: {len(seen.commands)} commands reached the "
+                  f"vehicle, oldest sample {1000 * max(ages):.1f} ms at arrival, stale {stale}, "
+                  f"{len(after)} after SIGCONT")  # fmt: skip
+
+
+def _other_client_sets_attitude_rate(relay: LossyUdpRelay, hz: float) -> None:
+    """Another ground station (254/190) asks the vehicle for ATTITUDE at ``hz``."""
+    from coaxgcs.link.codec import mavlink
+
+    msg = mavlink.MAVLink_command_long_message(
+        1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+        float(mavlink.MAVLINK_MSG_ID_ATTITUDE), 1e6 / hz, 0, 0, 0, 0, 0,
+    )  # fmt: skip
+    relay.inject_to_vehicle(msg.pack(mavlink.MAVLink(None, 254, 190)))
+
+
+def test_another_client_cutting_the_attitude_rate_mid_card_is_caught(tmp_path: Path) -> None:
+    log = tmp_path / "rate.mcap"
+    cut: list[int] = []
+    link = "udpout:127.0.0.1:{}"
+    with LossyUdpRelay(loss=0.0) as relay, _sitl(tmp_path, link.format(relay.vehicle_port)):
+
+        def on_status(line: str) -> None:
+            if line.startswith("running") and not cut:
+                cut.append(time.time_ns())
+                _other_client_sets_attitude_rate(relay, 10.0)
+
+        result = fly(link.format(relay.gcs_port), _setup(log), on_status=on_status)
+    assert cut
+    events = _events(log)
+    kinds = [rec["kind"] for _, rec in events]
+    assert "rate_shortfall" in kinds, kinds
+    short_t = next(t for t, rec in events if rec["kind"] == "rate_shortfall")
+    # Recovered (asked again, the vehicle obliged) or aborted to a confirmed HOLD (the rate
+    # guard, or a card limit on this loaded machine); never diverged (the old loop reached
+    # 322-470 deg/s of roll rate).
+    assert result.outcome in ("completed", "aborted"), result.reason
+    assert result.safe_confirmed, result.safe_state
+    att = [(t, rec) for _, t, rec in read_messages(log, "/vehicle/attitude") if t > cut[0]]
+    rates = [rec for _, t, rec in read_messages(log, "/vehicle/rates") if t > cut[0]]
+    worst = max(max(abs(rec[k]) for k in ("p_rad_s", "q_rad_s")) for rec in rates)
+    assert np.degrees(worst) < 100.0, np.degrees(worst)
+    if result.outcome == "completed":
+        assert "rate_recovered" in kinds
+        # 100 Hz again on the vehicle's clock after the recovery.
+        back = next(t for t, rec in events if rec["kind"] == "rate_recovered")
+        vt = np.array([rec["vehicle_time_s"] for t, rec in att if t > back])
+        assert np.median(np.diff(vt)) == pytest.approx(0.01, abs=1e-3)
+    print(f"rate cut: shortfall noticed {(short_t - cut[0]) / 1e9:.2f} s after the request, "
+          f"outcome {result.outcome}, max |rate| {np.degrees(worst):.0f} deg/s")  # fmt: skip
+
+
+def test_the_link_asks_again_for_a_rate_another_client_changed(tmp_path: Path) -> None:
+    from coaxgcs.link.events import IntervalRequestResult, RateShortfall
+    from coaxgcs.link.protocol import LinkConfig
+
+    link = "udpout:127.0.0.1:{}"
+    with LossyUdpRelay(loss=0.0) as relay, _sitl(tmp_path, link.format(relay.vehicle_port)):
+        cfg = LinkConfig(intervals_hz={"ATTITUDE": 100.0, "SERVO_OUTPUT_RAW": 100.0})
+        with LinkRunner(link.format(relay.gcs_port), link_config=cfg) as runner:
+            events = runner.subscribe()
+            runner.wait_for_vehicle(10.0)
+            deadline = time.monotonic() + 20.0
+            while not runner.rates_measured and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert runner.health().rates_hz["ATTITUDE"] == pytest.approx(100.0, rel=0.1)
+            _other_client_sets_attitude_rate(relay, 4.0)  # what MAVProxy does every 15 s
+            seen: list[Any] = []
+            while time.monotonic() < deadline:
+                try:
+                    _, ev = events.get(timeout=0.5)
+                except Exception:
+                    continue
+                seen.append(ev)
+                if isinstance(ev, IntervalRequestResult) and any(
+                    isinstance(e, RateShortfall) for e in seen
+                ):
+                    break
+            short = [e for e in seen if isinstance(e, RateShortfall)]
+            assert short and short[0].message == "ATTITUDE", seen
+            after = seen[seen.index(short[0]) :]
+            asked = [e for e in after if isinstance(e, IntervalRequestResult)]
+            assert asked and asked[-1].message == "ATTITUDE" and asked[-1].accepted, seen
+            assert asked[-1].rate_hz == 100.0

@@ -149,6 +149,7 @@ def test_demo_flies_figure9_offboard_tracks_and_logs_everything(tmp_path: Path) 
         "link_healthy",
         "message_rates",
         "parameters_verified",
+        "loop_timing",
         "disturbance_set",
         "vehicle_state",
     ]

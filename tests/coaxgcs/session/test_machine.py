@@ -52,7 +52,8 @@ def test_offboard_card_completes_with_step_marks_and_disarms() -> None:
     assert run.finished is not None and run.finished.outcome == "completed", run.finished
     assert [name for name, ok, _ in session.check_results if ok] == list(session.checks)
     assert [a.name for _, a in run.of(RunCheck) if isinstance(a, RunCheck)] == [
-        "parameters_verified"
+        "parameters_verified",
+        "loop_timing",
     ]
     armed_at = session.armed_at_s
     assert armed_at is not None
@@ -327,3 +328,39 @@ def test_vehicle_that_never_enters_offboard_aborts() -> None:
     run = drive(Session(_card()), StubbornVehicle())
     assert run.finished is not None and run.finished.outcome == "aborted"
     assert "did not enter offboard mode within 1.5 s" in run.finished.reason
+
+
+def test_input_rate_drop_is_asked_again_and_the_card_goes_on_when_it_is_back() -> None:
+    vehicle = FakeVehicle(rate_drop_at_s=2.0, dropped_rate_hz=10.0)
+    run = drive(Session(_card()), vehicle)
+    assert run.finished is not None and run.finished.outcome == "completed", run.finished
+    short = _marks(run, "rate_shortfall")
+    assert len(short) == 1 and "below 90 Hz (90 % of 100 Hz)" in short[0].text
+    # Noticed within the window of vehicle time plus one slow sample, then asked again.
+    assert 2.0 < short[0].now_s <= 2.0 + 0.2 + 0.1 + 0.01
+    again = [(t, a) for t, a in run.of(RequestStreams) if isinstance(a, RequestStreams) and a.again]
+    assert len(again) == 1 and again[0][0] == short[0].now_s
+    assert _marks(run, "rate_recovered")
+
+
+def test_input_rate_not_back_in_time_aborts_to_hold() -> None:
+    vehicle = FakeVehicle(rate_drop_at_s=2.0, dropped_rate_hz=10.0, restores_on_request=False)
+    session = Session(_card())
+    run = drive(session, vehicle)
+    t_abort = _abort_checks(run, vehicle, "telemetry rate: ATTITUDE at")
+    short = _marks(run, "rate_shortfall")[0]
+    recovery = session.timing.rate_recovery_s
+    assert recovery < t_abort - short.now_s <= recovery + 0.002  # the next tick after it
+    assert not vehicle.armed and vehicle.mode == "hold"
+
+
+def test_offboard_preflight_refuses_a_loop_too_slow_for_the_vehicle_timeout() -> None:
+    vehicle = FakeVehicle(failing_check="loop_timing")
+    session = Session(_card())
+    run = drive(session, vehicle)
+    assert run.finished is not None and run.finished.outcome == "preflight_failed"
+    assert "preflight check loop_timing failed" in run.finished.reason
+    assert not run.of(Arm) and not vehicle.armed
+    # Only after the parameters (it needs FS_OFFB_TO_MS); on-board cards do not run it.
+    assert session.checks.index("loop_timing") == session.checks.index("parameters_verified") + 1
+    assert "loop_timing" not in Session(_card(mode="onboard")).checks

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -157,3 +158,54 @@ def test_guard_and_pwm_mapping() -> None:
     assert c is not None and c[0] == 1.0
     assert expected_pwm_us(np.array([0.0, 0, 0]), AIRFRAME.pwm)[0] == 1540.0
     assert expected_pwm_us(np.array([10.0, 0, 0]), AIRFRAME.pwm)[0] == AIRFRAME.pwm.max_us
+
+
+def _stalled_backlog(loop: OffboardLoop, clock: FakeClock, stall_s: float) -> list[Any]:
+    """1 s of 100 Hz telemetry read as it came, then ``stall_s`` of samples that waited in the
+    socket buffer and are read all at once (observed first, as the runner reads a backlog)."""
+    out = _feed(loop, clock, 100)
+    t_read = 1.0 + stall_s  # the process runs again
+    n = round(stall_s / 0.01)
+    backlog = [_sample(t_read, 11.0 + 0.01 * k) for k in range(n)]
+    for s in backlog:
+        loop.observe(s)
+    clock.t = t_read
+    return out + [loop.on_attitude(s, np.array([0.1, 0.0, 0.0]), 1.0) for s in backlog]
+
+
+@pytest.mark.parametrize("stall_s", [0.4, 2.0])
+def test_a_backlog_after_a_stall_gives_one_command_from_the_newest_sample(stall_s: float) -> None:
+    loop, clock = _loop()
+    results = _stalled_backlog(loop, clock, stall_s)
+    after = results[100:]
+    cmds = [cmd for cmd, _ in after if cmd is not None]
+    # One command, never a burst, from the newest sample (the vehicle's time now, within 10 ms).
+    assert len(cmds) == 1
+    assert cmds[0].vehicle_time_s == pytest.approx(11.0 + stall_s - 0.01)
+    # Every control instant of the backlog older than the limit was skipped and counted once.
+    stale = [rec for _, rec in after if rec is not None and not rec.sent]
+    assert all(rec.reason.startswith("stale: sample") for rec in stale)
+    assert all(rec.age_s > loop.stale_after_s for rec in stale)
+    assert loop.counters.stale == len(stale)
+    old_instants = (stall_s - loop.stale_after_s) / loop.period_s
+    assert old_instants - 1 <= len(stale) <= old_instants + 1
+    assert loop.counters.sent == 20 + 1
+    # The control grid starts again at that sample: the next command is one period later.
+    t0, vt0 = 1.0 + stall_s, 11.0 + stall_s - 0.01
+    nxt = []
+    for k in range(1, 11):
+        clock.t = t0 + 0.01 * k
+        cmd, _ = loop.on_attitude(_sample(clock.t, vt0 + 0.01 * k), np.zeros(3), 1.0)
+        nxt += [] if cmd is None else [cmd.vehicle_time_s - vt0]
+    assert nxt == pytest.approx([0.05, 0.10])
+
+
+def test_age_is_judged_on_the_vehicle_clock_not_the_receive_time() -> None:
+    # A sample read just now, but stamped 0.3 s before the vehicle's newest-known time plus the
+    # local time passed: it waited in a buffer, it is old.
+    loop, clock = _loop()
+    _feed(loop, clock, 10)  # vehicle 10.00 .. 10.09 at local 0.00 .. 0.09
+    clock.t = 0.5
+    cmd, rec = loop.on_attitude(_sample(0.5, 10.2), np.zeros(3), 0.5)
+    assert cmd is None and rec is not None and rec.reason.startswith("stale")
+    assert rec.age_s == pytest.approx(0.3, abs=1e-3)  # less the drift allowance (1e-3 s/s)

@@ -1,0 +1,119 @@
+"""Preflight: can this machine, loaded as it is now, keep the vehicle's off-board timeout?
+
+For about a second, on the link thread where the off-board loop runs, each pass that read an
+ATTITUDE steps a controller of its own (the flight's stays untouched) on the newest sample and
+measures, on the vehicle's clock (:class:`~coaxgcs.session.vehicle_clock.VehicleClock`), how old
+that sample is when the step is done: the wait before the link thread read it (the scheduler,
+the GIL, other processes) plus the work. That is what the vehicle sees of the loop: a command
+every control period plus that delay; it fails safe when none came for ``FS_OFFB_TO_MS``.
+
+:func:`judge` refuses, with the measured p99, when the control period plus twice the p99 (the
+margin) does not fit in the timeout, or when the p99 alone is past the loop's stale limit
+(commands would then be held back as stale, routinely).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coaxgcs.session.vehicle_clock import VehicleClock
+from controller.types import AttitudeController, Measurement
+
+#: How much longer than the measured p99 the budget must be.
+MARGIN = 2.0
+
+
+@dataclass(frozen=True)
+class LoopTiming:
+    """A sample's age on the vehicle clock when its control step is done, over the samples."""
+
+    samples: int
+    p50_s: float
+    p99_s: float
+    max_s: float
+    work_p99_s: float  # the control step alone
+
+    @staticmethod
+    def of(ages_s: list[float], work_s: list[float]) -> LoopTiming:
+        """The figures of measured ages and step times (both non-empty)."""
+        a, w = np.asarray(ages_s), np.asarray(work_s)
+        return LoopTiming(
+            samples=len(a),
+            p50_s=float(np.percentile(a, 50)),
+            p99_s=float(np.percentile(a, 99)),
+            max_s=float(a.max()),
+            work_p99_s=float(np.percentile(w, 99)),
+        )
+
+
+def measure_on_link(
+    link: Any, controller: AttitudeController, duration_s: float = 1.0
+) -> LoopTiming | None:
+    """Time ``controller`` on ``link``'s thread for ``duration_s`` (blocks the caller that long);
+    None when no ATTITUDE came. ``link`` is a :class:`~coaxgcs.link.runner.LinkRunner`."""
+    clock = VehicleClock()
+    newest: list[Any] = []
+    ages: list[float] = []
+    work: list[float] = []
+    zeros = np.zeros(3)
+    ref = np.array([0.05, 0.0, 0.0])
+    controller.reset(np.zeros(6))
+
+    def on_message(msg: Any, _ns: int) -> None:
+        if msg.get_type() == "ATTITUDE":
+            clock.observe(msg.time_boot_ms / 1000.0, time.monotonic())
+            newest[:] = [msg.time_boot_ms / 1000.0]
+
+    def on_pass(_now: float) -> None:
+        if not newest:
+            return
+        vehicle_s = newest.pop()
+        start = time.monotonic()
+        controller.step(Measurement(zeros, zeros), ref)
+        done = time.monotonic()
+        work.append(done - start)
+        ages.append(clock.age(vehicle_s, done))
+
+    link.add_listener(on_message)
+    link.add_pass_listener(on_pass)
+    try:
+        threading.Event().wait(duration_s)
+    finally:
+        link.remove_listener(on_message)
+        link.remove_pass_listener(on_pass)
+    # A pass under way when the listeners went may still step once: the link thread's next
+    # turn at its inbox comes after that pass.
+    drained = threading.Event()
+    link.call_soon(lambda _now: drained.set())
+    drained.wait(5.0)
+    return LoopTiming.of(ages, work) if ages else None
+
+
+def judge(
+    timing: LoopTiming, period_s: float, stale_after_s: float, timeout_s: float
+) -> tuple[bool, str]:
+    """``(ok, detail)`` for a loop of ``period_s`` and stale limit ``stale_after_s`` against the
+    vehicle's off-board timeout ``timeout_s``."""
+    p99_ms = timing.p99_s * 1e3
+    needed_s = period_s + MARGIN * timing.p99_s
+    text = (
+        f"loop p99 {p99_ms:.1f} ms (max {timing.max_s * 1e3:.1f} ms, step p99 "
+        f"{timing.work_p99_s * 1e3:.1f} ms, {timing.samples} samples under the current load)"
+    )
+    if timing.p99_s > stale_after_s:
+        return False, (
+            f"{text} is longer than the stale limit {stale_after_s * 1e3:.0f} ms: commands "
+            "would be held back routinely; lighten the machine's load"
+        )
+    if needed_s > timeout_s:
+        return False, (
+            f"{text}: period {period_s * 1e3:.0f} ms + {MARGIN:g} x p99 = "
+            f"{needed_s * 1e3:.0f} ms does not fit the vehicle's off-board timeout "
+            f"FS_OFFB_TO_MS {timeout_s * 1e3:.0f} ms"
+        )
+    return True, f"{text}; needs {needed_s * 1e3:.0f} ms of FS_OFFB_TO_MS {timeout_s * 1e3:.0f}"

@@ -1,0 +1,70 @@
+"""Preflight's loop-timing check: the off-board loop's own timing against FS_OFFB_TO_MS."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import pytest
+
+from coaxgcs.config import load_airframe, load_controller
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.session.loop_timing import LoopTiming, judge, measure_on_link
+from coaxgcs.session.offboard import offboard_controller
+from coaxgcs.sitl.launcher import SitlProcess
+
+AIRFRAME = load_airframe()
+CFG = load_controller()
+
+
+def _timing(p99_ms: float) -> LoopTiming:
+    return LoopTiming(100, p99_ms / 2e3, p99_ms / 1e3, p99_ms / 1e3, 0.0003)
+
+
+def test_judge_refuses_when_period_plus_twice_p99_exceeds_the_timeout() -> None:
+    ok, detail = judge(_timing(8.0), 0.05, 0.05, 0.3)
+    assert ok and "loop p99 8.0 ms" in detail and "needs 66 ms of FS_OFFB_TO_MS 300" in detail
+    ok, detail = judge(_timing(30.0), 0.05, 0.05, 0.1)
+    assert not ok
+    assert "loop p99 30.0 ms" in detail and "50 ms + 2 x p99 = 110 ms does not fit" in detail
+    assert "FS_OFFB_TO_MS 100 ms" in detail
+    ok, detail = judge(_timing(60.0), 0.05, 0.05, 5.0)  # a long timeout hides no stale commands
+    assert not ok and "longer than the stale limit 50 ms" in detail
+
+
+class SlowController:
+    """The real controller, each step 60 ms longer (a machine too loaded to fly)."""
+
+    name = "slow"
+
+    def __init__(self) -> None:
+        self._inner = offboard_controller(AIRFRAME, CFG)
+        self.sample_time_s = self._inner.sample_time_s
+        self.steps = 0
+
+    def reset(self, x0: Any) -> None:
+        self._inner.reset(x0)
+
+    def step(self, m: Any, ref: Any) -> Any:
+        self.steps += 1
+        time.sleep(0.06)
+        return self._inner.step(m, ref)
+
+
+@pytest.mark.e2e
+def test_a_loop_too_slow_for_the_timeout_is_refused_with_its_measured_p99() -> None:
+    with (
+        SitlProcess("udpin:127.0.0.1:0", speedup=1.0) as sitl,
+        LinkRunner(sitl.gcs_link) as link,
+    ):
+        link.wait_for_vehicle(10.0)
+        fast = measure_on_link(link, offboard_controller(AIRFRAME, CFG), duration_s=0.5)
+        slow_ctrl = SlowController()
+        slow = measure_on_link(link, slow_ctrl, duration_s=0.5)
+        assert (link.listener_count, link.link_up) == (0, True)  # its listeners are gone
+    assert fast is not None and slow is not None
+    # On the link thread, on the vehicle's clock: at least the 60 ms of each step, never less.
+    assert slow.work_p99_s >= 0.06 and slow.p99_s >= 0.06 and slow.samples == slow_ctrl.steps
+    assert fast.p99_s < slow.p99_s and fast.samples > slow.samples
+    ok, detail = judge(slow, 0.05, 0.05, 0.3)
+    assert not ok and f"loop p99 {slow.p99_s * 1e3:.1f} ms" in detail
