@@ -10,8 +10,10 @@ log's ``/offboard/cycle`` records:
   one period after its sample, or never ran (a hole in the vehicle-time grid), over all
   instants of the run.
 
-Prints a table per rate, then one JSON line (the last line). Target: p99 <= 2 ms at 250 Hz and
-no missed cycles. The SITL's off-board timeout is 300 ms here, as in ``coaxgcs demo``.
+Prints a table per rate (and the preflight ``loop_timing`` check's measurement; a rate it
+refuses under the current load is reported as such, with no figures), then one JSON line (the
+last line). Target: p99 <= 2 ms at 250 Hz and no missed cycles. The SITL's off-board timeout
+is 300 ms here, as in ``coaxgcs demo``.
 """
 
 from __future__ import annotations
@@ -70,8 +72,17 @@ def measure(rate_hz: float, tmp: Path) -> dict[str, float]:
     parm.write_text("FS_OFFB_TO_MS 300\n")
     with SitlProcess("udpin:127.0.0.1:0", speedup=1.0, params_file=parm) as sitl:
         result = fly(sitl.gcs_link, setup)
+    timing = next((d for name, _, d in result.checks if name == "loop_timing"), "not run")
+    print(f"{rate_hz:5.0f} Hz: preflight loop_timing: {timing}", flush=True)
     cycles = [rec for _, _, rec in read_messages(log, OFFBOARD_CYCLE.topic)]
     run = [c for c in cycles if c["run_time_s"] >= card.settle_s]
+    if not run:  # refused before flying (the loop_timing check under this load), or aborted
+        print(f"{rate_hz:5.0f} Hz: no cycles flown: {result.outcome}: {result.reason}")
+        nan = float("nan")
+        return {"rate_hz": rate_hz, "outcome_completed": 0.0, "cycles": 0.0,
+                "latency_ms_p50": nan, "latency_ms_p99": nan, "latency_ms_max": nan,
+                "solve_ms_p50": nan, "late": nan, "unsent": nan, "holes": nan,
+                "missed_share": nan}  # fmt: skip
     lat = np.array([c["latency_s"] for c in run]) * 1e3
     vt = np.array([c["vehicle_time_s"] for c in run])
     holes = int(np.sum(np.maximum(np.round(np.diff(vt) / period) - 1, 0)))
