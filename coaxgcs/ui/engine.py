@@ -260,6 +260,8 @@ class Engine:
         """Arm in the current mode (the UI asked the operator first)."""
         if self.run is not None and self.run.session.phase.value not in ("idle", "done"):
             raise FlightTestError("a card is running: it arms by itself")
+        if self.safing is not None and not self.safing.finished.is_set():
+            raise FlightTestError("the console is still safing the vehicle: not arming")
         self._require_link().command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         self.event("command", "arm requested")
 

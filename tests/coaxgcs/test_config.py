@@ -27,6 +27,10 @@ def _loader(path: Path):  # type: ignore[no-untyped-def]
         return load_sitl
     if rel.parts[0] == "scenarios":
         return load_scenario
+    if rel.parts[0] == "campaigns":
+        from coaxgcs.campaign.spec import load_campaign
+
+        return load_campaign
     if rel.parts[0] == "cards":
         from coaxgcs.session.card import load_card
 

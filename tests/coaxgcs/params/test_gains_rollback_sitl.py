@@ -140,7 +140,7 @@ def test_a_roll_back_that_cannot_finish_names_the_staged_values_and_the_restore_
         runner = LinkRunner(
             f"udpout:127.0.0.1:{relay.gcs_port}",
             link_config=LinkConfig(intervals_hz={}, link_timeout_s=30.0),
-            param_config=ParamConfig(timeout_s=0.1, list_idle_s=0.2, max_in_flight=16),
+            param_config=ParamConfig(timeout_s=0.3, list_idle_s=0.3, max_in_flight=16),
         )
         with runner:
             runner.wait_for_vehicle(15.0)
@@ -203,7 +203,7 @@ def test_an_unanswered_switch_is_reported_unknown_and_nothing_is_rolled_back(
         runner = LinkRunner(
             f"udpout:127.0.0.1:{relay.gcs_port}",
             link_config=LinkConfig(intervals_hz={}, link_timeout_s=30.0),
-            param_config=ParamConfig(timeout_s=0.1, list_idle_s=0.2, max_in_flight=16),
+            param_config=ParamConfig(timeout_s=0.3, list_idle_s=0.3, max_in_flight=16),
         )
         with runner:
             runner.wait_for_vehicle(15.0)

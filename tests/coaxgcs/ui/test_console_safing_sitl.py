@@ -8,6 +8,7 @@ never again: the vehicle stayed armed when the link came back, and the console h
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -112,7 +113,10 @@ async def test_a_link_lost_while_armed_is_safed_and_an_unknown_outcome_is_said(
             await wait_for(pilot, lambda: not app.snapshot.safing.active, 5.0, "give-up")
             safing = app.snapshot.safing
             assert not safing.confirmed
-            assert safing.summary == "vehicle state unknown: link still down after 2.0 s"
+            # given up at the first look at the clock past 2 s (a loaded machine looks late)
+            assert re.fullmatch(
+                r"vehicle state unknown: link still down after 2\.\d s", safing.summary
+            )
             assert f"SAFE STATE NOT CONFIRMED: {safing.summary}" in notices(app)
             relay.loss = 0.0
             await wait_for(pilot, lambda: app.snapshot.link.state == "up", 10.0, "link back")
