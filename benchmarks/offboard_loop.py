@@ -26,6 +26,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -58,7 +59,7 @@ def bench_card(rate_hz: float) -> StepCard:
     )
 
 
-def measure(rate_hz: float, tmp: Path) -> dict[str, float]:
+def measure(rate_hz: float, tmp: Path) -> dict[str, Any]:
     """Fly the card at ``rate_hz`` and compute the figures from its log."""
     period = 1.0 / rate_hz
     cfg = load_controller()
@@ -82,7 +83,7 @@ def measure(rate_hz: float, tmp: Path) -> dict[str, float]:
         return {"rate_hz": rate_hz, "outcome_completed": 0.0, "cycles": 0.0,
                 "latency_ms_p50": nan, "latency_ms_p99": nan, "latency_ms_max": nan,
                 "solve_ms_p50": nan, "late": nan, "unsent": nan, "holes": nan,
-                "missed_share": nan}  # fmt: skip
+                "missed_share": nan, "reason": result.reason}  # fmt: skip
     lat = np.array([c["latency_s"] for c in run]) * 1e3
     vt = np.array([c["vehicle_time_s"] for c in run])
     holes = int(np.sum(np.maximum(np.round(np.diff(vt) / period) - 1, 0)))
@@ -103,6 +104,7 @@ def measure(rate_hz: float, tmp: Path) -> dict[str, float]:
         "unsent": float(unsent),
         "holes": float(holes),
         "missed_share": missed / instants if instants else float("nan"),
+        "reason": result.reason,
     }
 
 
@@ -118,7 +120,7 @@ def main() -> int:
                 f"ms, p99 {r['latency_ms_p99']:.2f} ms, max {r['latency_ms_max']:.1f} ms, solve "
                 f"p50 {r['solve_ms_p50']:.2f} ms; missed {r['missed_share'] * 100:.2f} % "
                 f"(late {r['late']:.0f}, unsent {r['unsent']:.0f}, holes {r['holes']:.0f}); "
-                f"card {'completed' if r['outcome_completed'] else 'ABORTED'}",
+                f"card {'completed' if r['outcome_completed'] else 'ABORTED: ' + r['reason']}",
                 flush=True,
             )
             tag = f"{rate:.0f}hz"

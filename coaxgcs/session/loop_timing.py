@@ -8,7 +8,7 @@ the GIL, other processes) plus the work. That is what the vehicle sees of the lo
 every control period plus that delay; it fails safe when none came for ``FS_OFFB_TO_MS``.
 
 :func:`judge` refuses, with the measured p99, when the control period plus twice the p99 (the
-margin) does not fit in the timeout, or when the p99 alone is past the loop's stale limit
+margin) does not fit in the timeout, or when twice the p99 is past the loop's stale limit
 (commands would then be held back as stale, routinely).
 """
 
@@ -105,10 +105,11 @@ def judge(
         f"loop p99 {p99_ms:.1f} ms (max {timing.max_s * 1e3:.1f} ms, step p99 "
         f"{timing.work_p99_s * 1e3:.1f} ms, {timing.samples} samples under the current load)"
     )
-    if timing.p99_s > stale_after_s:
+    if MARGIN * timing.p99_s > stale_after_s:
         return False, (
-            f"{text} is longer than the stale limit {stale_after_s * 1e3:.0f} ms: commands "
-            "would be held back routinely; lighten the machine's load"
+            f"{text}: {MARGIN:g} x p99 is longer than the stale limit "
+            f"{stale_after_s * 1e3:.0f} ms: commands would be held back routinely; lighten the "
+            "machine's load or fly a longer control period"
         )
     if needed_s > timeout_s:
         return False, (

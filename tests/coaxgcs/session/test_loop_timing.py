@@ -24,12 +24,13 @@ def _timing(p99_ms: float) -> LoopTiming:
 def test_judge_refuses_when_period_plus_twice_p99_exceeds_the_timeout() -> None:
     ok, detail = judge(_timing(8.0), 0.05, 0.05, 0.3)
     assert ok and "loop p99 8.0 ms" in detail and "needs 66 ms of FS_OFFB_TO_MS 300" in detail
-    ok, detail = judge(_timing(30.0), 0.05, 0.05, 0.1)
+    ok, detail = judge(_timing(20.0), 0.05, 0.05, 0.08)
     assert not ok
-    assert "loop p99 30.0 ms" in detail and "50 ms + 2 x p99 = 110 ms does not fit" in detail
-    assert "FS_OFFB_TO_MS 100 ms" in detail
-    ok, detail = judge(_timing(60.0), 0.05, 0.05, 5.0)  # a long timeout hides no stale commands
-    assert not ok and "longer than the stale limit 50 ms" in detail
+    assert "loop p99 20.0 ms" in detail and "50 ms + 2 x p99 = 90 ms does not fit" in detail
+    assert "FS_OFFB_TO_MS 80 ms" in detail
+    ok, detail = judge(_timing(30.0), 0.05, 0.05, 5.0)  # a long timeout hides no stale commands
+    assert not ok and "2 x p99 is longer than the stale limit 50 ms" in detail
+    assert judge(_timing(24.0), 0.05, 0.05, 5.0)[0]
 
 
 class SlowController:
