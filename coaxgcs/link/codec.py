@@ -20,8 +20,6 @@ import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
-import numpy as np
-
 from controller.quaternion import euler_from_quaternion as euler_from_quaternion_array
 from replay.mavlink import mavlink, mavutil
 
@@ -138,8 +136,8 @@ def euler_from_quaternion(q: Sequence[float]) -> tuple[float, float, float]:
     The one conversion, :func:`controller.quaternion.euler_from_quaternion`, for one quaternion:
     a zero or non-finite one is refused with ValueError (it names no attitude).
     """
-    angles = euler_from_quaternion_array(q) if len(q) == 4 else None
-    if angles is None or not np.all(np.isfinite(angles)):
-        raise ValueError(f"quaternion: expected a non-zero finite [w, x, y, z], got {list(q)}")
-    roll, pitch, yaw = (float(a) for a in angles)
-    return roll, pitch, yaw
+    if len(q) == 4:
+        roll, pitch, yaw = euler_from_quaternion_array(q).tolist()
+        if math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw):
+            return roll, pitch, yaw
+    raise ValueError(f"quaternion: expected a non-zero finite [w, x, y, z], got {list(q)}")

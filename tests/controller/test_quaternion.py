@@ -64,3 +64,14 @@ def test_zero_and_non_finite_quaternions_are_nan_rows() -> None:
 def test_wrong_shape_is_refused() -> None:
     with pytest.raises(ValueError, match=r"expected shape \(4,\) or \(n, 4\)"):
         euler_from_quaternion([1.0, 0.0, 0.0])
+
+
+def test_one_at_a_time_agrees_with_many_at_once() -> None:
+    rng = np.random.default_rng(5)
+    q = Rotation.random(200, random_state=rng).as_quat()[:, [3, 0, 1, 2]]
+    q *= rng.uniform(0.5, 2.0, size=(200, 1))
+    q[7] = 0.0
+    many = euler_from_quaternion(q)
+    one = np.array([euler_from_quaternion(row) for row in q])
+    np.testing.assert_allclose(one, many, atol=1e-14)
+    assert np.isnan(one[7]).all() and np.isnan(many[7]).all()
