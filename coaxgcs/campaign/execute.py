@@ -87,14 +87,17 @@ def _drain(
     batch: Rows = []
     runs_in_batch = 0
     last = time.monotonic()
-    for _run_id, rows in results:
-        batch.extend(rows)
-        runs_in_batch += 1
-        if bar is not None:
-            bar.update(1, failed=0 if all(r["passed"] for r in rows) else 1)
-        now = time.monotonic()
-        if runs_in_batch >= options.batch_runs or now - last >= options.batch_seconds:
+    try:
+        for _run_id, rows in results:
+            batch.extend(rows)
+            runs_in_batch += 1
+            if bar is not None:
+                bar.update(1, failed=0 if all(r["passed"] for r in rows) else 1)
+            now = time.monotonic()
+            if runs_in_batch >= options.batch_runs or now - last >= options.batch_seconds:
+                store.write_batch(batch)
+                batch, runs_in_batch, last = [], 0, now
+    finally:
+        # Also on Ctrl-C: every run in the batch is complete, so --resume can keep it.
+        if batch:
             store.write_batch(batch)
-            batch, runs_in_batch, last = [], 0, now
-    if batch:
-        store.write_batch(batch)
