@@ -175,7 +175,9 @@ def speed(folder: Path) -> None:
 
 def closed_loop(folder: Path) -> None:
     """Section 3: figure9 with the nominal and the identified airframe on a mismatched SITL."""
-    scale, lag_s, delay_ms = (1.4, 1.4, 1.4), 0.03, 10
+    # inertia only: the off-board loop at 20 Hz did not fly figure9 with 10 ms delay and a
+    # 30 ms lag on top (both airframes aborted), and the airframe carries only the inertia
+    scale, lag_s, delay_ms = (1.4, 1.4, 1.4), 0.02, 0
     cfg = sitl_config(folder, scale, lag_s, delay_ms)
     log = folder / "cl-sysid.mcap"
     fly_card(CARD, cfg, log, controller=CONTROLLER, airframe=None)
@@ -198,8 +200,15 @@ def closed_loop(folder: Path) -> None:
     print("| step | end error nominal | end error identified | overshoot nominal | "
           "overshoot identified |")  # fmt: skip
     print("|---|---|---|---|---|")
+
+    def cell(v: float, unit: str, digits: int) -> str:
+        return "—" if not math.isfinite(v) else f"{v:.{digits}f} {unit}"
+
     for (label, e0, o0), (_l, e1, o1) in zip(rows["nominal"], rows["identified"], strict=False):
-        print(f"| {label} | {e0:.2f} deg | {e1:.2f} deg | {o0:.1f} % | {o1:.1f} % |")
+        print(
+            f"| {label} | {cell(e0, 'deg', 2)} | {cell(e1, 'deg', 2)} | {cell(o0, '%', 1)} | "
+            f"{cell(o1, '%', 1)} |"
+        )
 
 
 def main() -> int:
