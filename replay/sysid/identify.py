@@ -139,7 +139,14 @@ def identify(
         has_pwm = bool(np.isfinite(log.pwm_us[:, i]).any() or log.has(log.expected_pwm_us, axis))
         kind = "torque" if pmap is not None and has_pwm else "rate"
     inputs = input_samples(log, axis, kind, pmap, pwm_channels)
-    pieces = [segment_signals(log, s, inputs, kind) for s in segs]
+    pieces = []
+    for s in segs:
+        if log.in_gap(s.start_s, s.end_s) is not None and len(segs) > 1:
+            notes.append(f"{s.label}: a link gap lies inside it, left out")
+            continue  # the others still identify; with one segment, segment_signals refuses
+        pieces.append(segment_signals(log, s, inputs, kind))
+    if not pieces:
+        raise SysidError(f"{log.path}: every {axis} segment has a link gap inside it")
     for p in pieces:
         check_excitation(p)
     n = window_samples(pieces)

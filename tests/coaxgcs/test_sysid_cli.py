@@ -39,8 +39,11 @@ max_abs_roll_deg = 20.0
 max_abs_pitch_deg = 20.0
 max_abs_rate_deg_s = 300.0
 max_tracking_error_deg = 15.0
-max_link_silence_s = 0.5
+max_link_silence_s = 2.0
 """
+# 2 s, not the shipped card's 0.5 s: at 250 Hz telemetry on a loaded 2-core machine the ground
+# station's reader was measured to fall 0.51 s behind (load average 16-18); a gap inside a
+# segment only leaves that segment out of the identification.
 for _axis in ("roll", "pitch", "yaw"):
     SHORT_CARD += f"""
 [[{_axis}]]

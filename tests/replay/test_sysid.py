@@ -261,3 +261,27 @@ def test_torque_input_needs_pwm_and_a_map() -> None:
     log = rate_loop_log(1.0, 0.05, 10)
     with pytest.raises(SysidError, match="no PWM map"):
         identify(log, "roll", input_kind="torque")
+
+
+def test_segment_with_a_link_gap_is_left_out_and_a_single_one_refused() -> None:
+    import dataclasses
+
+    from replay.flightlog import Gap
+
+    log = synthetic_log(delay_ms=10)
+    gapped = dataclasses.replace(log, gaps=(Gap(5.0, 5.6, 60),))
+    with pytest.raises(SysidError, match=r"roll\[0\] chirp: a link gap lies inside"):
+        identify(gapped, "roll")
+    # two segments, one with the gap: the other identifies and the note says what was left out
+    two = dataclasses.replace(
+        gapped,
+        markers=(
+            StepMarker(2.0, "start", "roll", 0.0, "start roll[0] chirp"),
+            StepMarker(8.8, "end", "roll", 0.0, "end roll[0] chirp"),
+            StepMarker(8.8, "start", "roll", 0.0, "start roll[1] chirp"),
+            StepMarker(14.0, "end", "roll", 0.0, "end roll[1] chirp"),
+        ),
+    )
+    res = identify(two, "roll")
+    assert res.response.segments_used == ("roll[1] chirp",)
+    assert any("roll[0] chirp: a link gap" in n for n in res.notes)
