@@ -446,6 +446,32 @@ def _expected_counts(f: BinaryIO, size: int) -> dict[int, int]:
         f.seek(len(MAGIC))
 
 
+def _summary_definitions(f: BinaryIO, size: int, r: _Reader) -> None:
+    """Register the Schema and Channel records of the file's summary section (found through
+    the footer) before the walk, so that a channel whose definition sat in a corrupt chunk is
+    still known; nothing for a cut file or a damaged summary."""
+    from mcap.exceptions import McapError
+
+    try:
+        end = size - len(MAGIC) - _FOOTER.size
+        if end <= len(MAGIC):
+            return
+        f.seek(end)
+        op, _, summary_start, offsets_start, _ = _FOOTER.unpack(f.read(_FOOTER.size))
+        stop = offsets_start if offsets_start else end
+        if op != _OP_FOOTER or not len(MAGIC) < summary_start <= stop <= end:
+            return
+        f.seek(summary_start)
+        summary = f.read(stop - summary_start)
+        for rop, start, body_end in mcap_scan.walk_records(summary):
+            if rop in (_OP_SCHEMA, _OP_CHANNEL):
+                r.record(rop, summary[start:body_end])
+    except (McapError, OSError, ValueError, struct.error, EOFError, IndexError, UnicodeError):
+        return
+    finally:
+        f.seek(len(MAGIC))
+
+
 def read_mcap(
     path: Path | str,
     topics: Iterable[str] | None = None,
@@ -478,6 +504,7 @@ def read_mcap(
             BoundedPool(pool),
             _expected_counts(f, size),
         )
+        _summary_definitions(f, size, r)
         truncated = _walk_file(f, r, size, progress)
         content = r.result(truncated)
     _trim_heap()

@@ -76,3 +76,21 @@ def test_a_changed_message_index_cannot_move_samples(flight: Path, tmp_path: Pat
         np.testing.assert_array_equal(damaged.streams[name].t_s, stream.t_s, err_msg=name)
     np.testing.assert_array_equal(damaged.angle_rad, good.angle_rad)
     assert any("data section CRC mismatch" in w for w in damaged.warnings)
+
+
+def test_channels_defined_in_a_corrupt_chunk_come_from_the_summary(
+    flight: Path, tmp_path: Path
+) -> None:
+    """The first chunk holds the channel definitions: with it corrupt, every later message
+    would be on an unknown channel; the file's summary repeats the definitions."""
+    first = chunks(flight)[0]
+    data = bytearray(flight.read_bytes())
+    for k in range(first[2] + 10, first[2] + 40):
+        data[k] ^= 0xFF
+    bad = tmp_path / "first.mcap"
+    bad.write_bytes(bytes(data))
+    good, damaged = load(flight), load(bad)
+    assert any(f"corrupt chunk at byte {first[0]}" in w for w in damaged.warnings)
+    assert not any("undefined channel" in w for w in damaged.warnings)
+    # Only the first chunk's attitude samples are lost (it holds under half a second).
+    assert 0 < len(good) - len(damaged) <= 50
