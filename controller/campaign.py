@@ -407,14 +407,24 @@ class AxisOutcome:
     peak_input_Nm: float | None
 
 
+#: A step smaller than this (rad) is no step: its settling time is undefined and not judged.
+ZERO_STEP_RAD = 1e-9
+
+
 def failure_causes(
     criteria: Criteria,
     axes: dict[str, AxisOutcome],
     solver_failures: int,
     diverged: bool,
+    steps_rad: dict[str, float] | None = None,
 ) -> list[str]:
-    """Why a run of one controller fails ``criteria`` (empty: it passes), in a fixed order."""
+    """Why a run of one controller fails ``criteria`` (empty: it passes), in a fixed order.
+
+    ``steps_rad`` (reference minus initial angle, per axis): on an axis without a step
+    (``|step| < ZERO_STEP_RAD``) the settling criteria do not apply (no band is defined).
+    """
     causes: list[str] = []
+    no_step = {a for a, v in (steps_rad or {}).items() if abs(v) < ZERO_STEP_RAD}
     if diverged:
         causes.append("diverged")
     checks = (
@@ -428,6 +438,8 @@ def failure_causes(
         if limit is None:
             continue
         for axis, m in axes.items():
+            if metric.startswith("settling") and axis in no_step:
+                continue
             value = getattr(m, metric)
             if value is None or not math.isfinite(value) or value > limit:
                 causes.append(f"{metric}:{axis}")

@@ -3,7 +3,7 @@
 - ``metrics.png``: the distribution of each metric per controller (all axes pooled);
 - ``pass_rate_<column>.png``: the pass rate against each varied value (binned);
 - ``map_<x>_<y>[_<z>=<v>].png`` for grid campaigns: the fraction of runs that *converged* (not
-  diverged, no error, every axis inside its 5 % band at the end) over the first two grid
+  diverged, no error, every axis with a step inside its 5 % band at the end) over the first two grid
   dimensions, one panel per controller, one figure per value of a third grid dimension.
 """
 
@@ -17,7 +17,7 @@ import pyarrow.compute as pc  # type: ignore[import-untyped]
 import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
 from coaxgcs.campaign.runs import METRICS
-from controller.campaign import Campaign
+from controller.campaign import ZERO_STEP_RAD, Campaign
 
 DPI = 72
 
@@ -38,6 +38,7 @@ def run_outcomes(campaign: Campaign, runs_file: Path) -> dict[str, dict[str, np.
         "run_id",
         "controller",
         "axis",
+        "step_rad",
         "settling_5pct_s",
         "status",
         "passed",
@@ -49,7 +50,13 @@ def run_outcomes(campaign: Campaign, runs_file: Path) -> dict[str, dict[str, np.
         t = t.sort_by([("run_id", "ascending"), ("axis", "ascending")])
         n = t.num_rows // 3
         settled = np.array(
-            [v is not None for v in t["settling_5pct_s"].to_pylist()], dtype=bool
+            [
+                v is not None or (st is not None and abs(st) < ZERO_STEP_RAD)
+                for v, st in zip(
+                    t["settling_5pct_s"].to_pylist(), t["step_rad"].to_pylist(), strict=True
+                )
+            ],
+            dtype=bool,
         ).reshape(n, 3)
         status = np.array(t["status"].to_pylist(), dtype=object).reshape(n, 3)[:, 0]
         first = t.filter(pc.equal(t["axis"], "pitch"))  # any one axis: one row per run

@@ -56,13 +56,15 @@ def run_rows(campaign: Campaign, spec: RunSpec) -> list[dict[str, Any]]:
             diverged = results[name].diverged_at_s is not None
             failures = int(entry["solver_failures"])
             axes = {a: AxisOutcome(**entry["axes"][a]) for a in AXES}
-            causes = failure_causes(campaign.criteria, axes, failures, diverged)
+            steps = {a: scenario.reference_rad[i] - scenario.x0[i] for i, a in enumerate(AXES)}
+            causes = failure_causes(campaign.criteria, axes, failures, diverged, steps)
             for a in AXES:
                 m = entry["axes"][a]
                 rows.append(
                     {
                         **common,
                         "axis": a,
+                        "step_rad": steps[a],
                         **{k: _finite_or_none(m[k]) for k in METRICS},
                         "solver_failures": failures,
                         "diverged": diverged,
@@ -80,6 +82,7 @@ def run_rows(campaign: Campaign, spec: RunSpec) -> list[dict[str, Any]]:
                     {
                         **common,
                         "axis": a,
+                        "step_rad": None,
                         **{k: None for k in METRICS},
                         "solver_failures": None,
                         "diverged": None,

@@ -130,8 +130,11 @@ def _grid(path: Path, name: str, table: Mapping[str, Any]) -> GridParameter:
                 path, f"{key}.linspace", f"expected [start, stop, n] with n >= 1, got {list(ls)}"
             )
         n = int(ls[2])
+        # Rounded to 12 digits: 0.2 stays 0.2, so a zero step is exactly zero.
         values = (
-            tuple(ls[0] + (ls[1] - ls[0]) * i / (n - 1) for i in range(n)) if n > 1 else (ls[0],)
+            tuple(round(ls[0] + (ls[1] - ls[0]) * i / (n - 1), 12) for i in range(n))
+            if n > 1
+            else (ls[0],)
         )
     return GridParameter(name=name, values=values, **_axes(path, key, table))
 

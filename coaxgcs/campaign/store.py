@@ -40,6 +40,7 @@ def schema_for(campaign: Campaign) -> pa.Schema:
         pa.field("controller", pa.string()),
         *[pa.field(c, pa.float64()) for c in campaign.columns],
         pa.field("axis", pa.string()),
+        pa.field("step_rad", pa.float64()),
         *[pa.field(m, pa.float64()) for m in METRICS],
         pa.field("solver_failures", pa.int64()),
         pa.field("diverged", pa.bool_()),

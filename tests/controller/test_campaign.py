@@ -110,3 +110,7 @@ def test_failure_causes() -> None:
         "solver_failures",
     ]
     assert failure_causes(Criteria(solver_failures_max=None), axes, 9, False) == []
+    # No step on pitch (x0 = reference): its settling time is undefined and not judged.
+    steps = {"roll": 0.5, "pitch": 0.0, "yaw": 0.4}
+    assert failure_causes(crit, {**axes, "pitch": slow}, 0, False, steps) == []
+    assert failure_causes(crit, {**axes, "roll": slow}, 0, False, steps) == ["settling_5pct_s:roll"]

@@ -32,6 +32,10 @@ def test_grid_linspace_and_repeats(tmp_path: Path) -> None:
     c = load_campaign(write(tmp_path, text))
     assert c.grid_shape == (3, 3, 2) and c.n_runs == 36
     assert c.grid[0].values == (-1.0, 0.0, 1.0)
+    c11 = load_campaign(
+        write(tmp_path, text.replace("[-1.0, 1.0, 3]", "[-1.0, 1.0, 11]"), "b.toml")
+    )
+    assert 0.2 in c11.grid[0].values  # exactly: a zero step from x0 = 0.2 to y_r = 0.2
 
 
 @pytest.mark.parametrize(
