@@ -9,14 +9,14 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-from coaxgcs.link.codec import mavlink
-from coaxgcs.sitl import telemetry as tm
-from coaxgcs.sitl.modes import (
+from coaxgcs.contract.modes import (
     CONTROLLED_MODES,
     FORCE_ARM_MAGIC,
     MODE_NAMES,
     MODE_OFFBOARD,
 )
+from coaxgcs.link.codec import mavlink
+from coaxgcs.sitl import telemetry as tm
 
 if TYPE_CHECKING:
     from coaxgcs.sitl.vehicle import Vehicle

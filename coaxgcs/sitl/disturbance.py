@@ -26,7 +26,9 @@ import math
 import random
 from dataclasses import dataclass
 
-MODES: tuple[str, ...] = ("none", "paper", "constant", "sinusoid", "fan")
+from coaxgcs.contract.params import DISTURBANCE_MODES
+
+MODES: tuple[str, ...] = DISTURBANCE_MODES  # the DIST_MODE values (vehicle contract)
 
 Accel3 = tuple[float, float, float]
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coaxgcs.sitl.params import (
+from coaxgcs.contract.params import (
     AXES,
     ESO_MEASURED,
     ESO_ROWS,

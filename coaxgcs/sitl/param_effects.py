@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from coaxgcs.contract.modes import CONTROLLED_MODES
 from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl import telemetry as tm
-from coaxgcs.sitl.modes import CONTROLLED_MODES
 from coaxgcs.sitl.onboard import build_onboard
 from controller.params import InvalidParameter
 

@@ -23,18 +23,18 @@ from typing import Any
 
 import numpy as np
 
+from coaxgcs.contract.modes import (
+    CONTROLLED_MODES,
+    MODE_HOLD,
+    MODE_OFFBOARD,
+    MODE_ONBOARD_ATTITUDE,
+)
 from coaxgcs.errors import ConfigError
 from coaxgcs.link.codec import euler_from_quaternion, mavlink
 from coaxgcs.sitl import commands, param_effects
 from coaxgcs.sitl import telemetry as tm
 from coaxgcs.sitl.config import SitlSetup
 from coaxgcs.sitl.disturbance import MODES, DisturbanceModel, DisturbanceSpec
-from coaxgcs.sitl.modes import (
-    CONTROLLED_MODES,
-    MODE_HOLD,
-    MODE_OFFBOARD,
-    MODE_ONBOARD_ATTITUDE,
-)
 from coaxgcs.sitl.onboard import OnboardController, build_onboard, default_eso_gain
 from coaxgcs.sitl.params import ParamTable, build_specs
 from coaxgcs.sitl.plant import OutputMapping, Plant, Sensor

@@ -1,6 +1,6 @@
 """The console's parameter table: the vehicle's values, their known ranges, upload results.
 
-Ranges come from the coaxgcs vehicle contract's table (:func:`coaxgcs.sitl.params.build_specs`)
+Ranges come from the coaxgcs vehicle contract's table (:func:`coaxgcs.contract.params.table`)
 when the vehicle is the coaxgcs SITL (it has the SITL's own parameters); for another vehicle
 only the type is known (an integer parameter takes integers), and the vehicle's read-back is the
 final word. A value refused here is never sent.
@@ -12,6 +12,7 @@ import math
 import threading
 from collections.abc import Mapping
 
+from coaxgcs.contract.params import table
 from coaxgcs.link.codec import mavlink
 from coaxgcs.link.runner import is_sitl
 from coaxgcs.params.client import DownloadDone, ParamValue, SetDone
@@ -29,10 +30,7 @@ _INT_TYPES = {
 
 def contract_ranges() -> dict[str, tuple[float, float, str]]:
     """name -> (lo, hi, meaning) of the coaxgcs vehicle contract's parameters."""
-    from coaxgcs.sitl.config import load_sitl
-    from coaxgcs.sitl.params import build_specs
-
-    return {s.name: (s.lo, s.hi, s.doc) for s in build_specs(load_sitl(), None)}
+    return {s.name: (s.lo, s.hi, s.doc) for s in table()}
 
 
 def problem(row: ParamRow, value: float) -> str | None:

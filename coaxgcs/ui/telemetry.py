@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from coaxgcs.contract.modes import MODE_NAMES
 from coaxgcs.link.codec import euler_from_quaternion, mavlink
-from coaxgcs.sitl.modes import MODE_NAMES
 
 FloatArray = NDArray[np.float64]
 
