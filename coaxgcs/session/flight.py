@@ -12,14 +12,18 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from coaxgcs import __version__
 from coaxgcs.errors import FlightTestError
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.session.card import Mode, StepCard, load_card
 from coaxgcs.session.machine import STREAMS, Session, SessionTiming
-from coaxgcs.session.runner import FlightResult, FlightRunner
+from coaxgcs.session.runner import FlightResult, FlightRunner, RunObserver
 from controller.params import Airframe, ControllerConfig
+
+if TYPE_CHECKING:
+    from coaxgcs.recorder.writer import Recorder
 
 
 @dataclass(frozen=True)
@@ -70,8 +74,6 @@ def fly(
     """Connect, run the card, return its result (the log is closed when this returns)."""
     from coaxgcs.link.protocol import DEFAULT_INTERVALS_HZ, LinkConfig
     from coaxgcs.recorder.writer import Recorder
-    from coaxgcs.session.offboard import OffboardLoop, offboard_controller
-    from replay.schema import META_CARD, META_CONTROLLER_CONFIG
 
     card = setup.card
     intervals = dict(DEFAULT_INTERVALS_HZ)
@@ -80,13 +82,9 @@ def fly(
     recorder = Recorder(setup.log_path) if setup.log_path is not None else None
     try:
         if recorder is not None:
-            recorder.add_metadata(META_CARD, card_metadata(setup.card, setup.card_path))
-            recorder.add_metadata(
-                META_CONTROLLER_CONFIG,
-                {"config": json.dumps(dataclasses.asdict(setup.controller)),
-                 "airframe": json.dumps(dataclasses.asdict(setup.airframe)),
-                 "software_version": __version__},
-            )  # fmt: skip
+            write_card_metadata(
+                recorder, setup.card, setup.card_path, setup.airframe, setup.controller
+            )
         meta = {"sitl": "true" if setup.sitl else "unknown"}
         with LinkRunner(
             connect,
@@ -96,24 +94,9 @@ def fly(
             metadata=meta,
         ) as link:
             link.wait_for_vehicle(vehicle_timeout_s)
-            loop = None
-            period = setup.controller.sample_time_s
-            if card.mode == "offboard":
-                factory = controller_factory or offboard_controller
-                controller = factory(setup.airframe, setup.controller)
-                loop = OffboardLoop(
-                    controller,  # type: ignore[arg-type]
-                    setup.airframe,
-                    telemetry_period_s=1.0 / card.telemetry_rate_hz,
-                    clock=time.monotonic,
-                )
-                loop.reset()
-                period = loop.period_s
-            check_fns = io_checks(link, card, setup.airframe, setup.controller, period)
-            session = Session(card, setup.timing)
-            runner = FlightRunner(
-                link, session, setup.airframe, loop=loop, recorder=recorder,
-                checks=check_fns, on_status=on_status,
+            runner = assemble_runner(
+                link, card, setup.airframe, setup.controller, recorder=recorder,
+                timing=setup.timing, on_status=on_status, controller_factory=controller_factory,
             )  # fmt: skip
             result = runner.run()
             time.sleep(0.2)  # the last commands and acks reach the log
@@ -121,6 +104,68 @@ def fly(
     finally:
         if recorder is not None:
             recorder.close()
+
+
+def assemble_runner(
+    link: LinkRunner,
+    card: StepCard,
+    airframe: Airframe,
+    controller: ControllerConfig,
+    *,
+    recorder: Recorder | None = None,
+    timing: SessionTiming | None = None,
+    on_status: Callable[[str], None] | None = None,
+    controller_factory: Callable[[Airframe, ControllerConfig], object] | None = None,
+    observers: tuple[RunObserver, ...] = (),
+) -> FlightRunner:
+    """One card run over ``link``, ready to :meth:`~FlightRunner.run`: the off-board loop (for
+    an off-board card), the preflight checks that need I/O, the session and the runner, with
+    ``observers`` attached. ``fly``/``demo`` and the console build their card runs here."""
+    from coaxgcs.session.offboard import OffboardLoop, offboard_controller
+
+    loop = None
+    period = controller.sample_time_s
+    if card.mode == "offboard":
+        factory = controller_factory or offboard_controller
+        loop = OffboardLoop(
+            factory(airframe, controller),  # type: ignore[arg-type]
+            airframe,
+            telemetry_period_s=1.0 / card.telemetry_rate_hz,
+            clock=time.monotonic,
+        )
+        loop.reset()
+        period = loop.period_s
+    check_fns = io_checks(link, card, airframe, controller, period)
+    session = Session(card, timing or SessionTiming())
+    runner = FlightRunner(
+        link, session, airframe, loop=loop, recorder=recorder, checks=check_fns,
+        on_status=on_status,
+    )  # fmt: skip
+    for observer in observers:
+        runner.add_observer(observer)
+    return runner
+
+
+def write_card_metadata(
+    recorder: Recorder,
+    card: StepCard,
+    card_path: Path | str,
+    airframe: Airframe,
+    controller: ControllerConfig,
+) -> None:
+    """The card's and the controller's metadata records of a card's log (``fly`` and the
+    console alike)."""
+    from replay.schema import META_CARD, META_CONTROLLER_CONFIG
+
+    recorder.add_metadata(META_CARD, card_metadata(card, card_path))
+    recorder.add_metadata(
+        META_CONTROLLER_CONFIG,
+        {
+            "config": json.dumps(dataclasses.asdict(controller)),
+            "airframe": json.dumps(dataclasses.asdict(airframe)),
+            "software_version": __version__,
+        },
+    )
 
 
 def io_checks(

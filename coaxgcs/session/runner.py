@@ -50,7 +50,7 @@ from coaxgcs.session.events import (
     VehicleText,
 )
 from coaxgcs.session.machine import Phase, Session
-from coaxgcs.session.offboard import OffboardLoop
+from coaxgcs.session.offboard import CycleRecord, OffboardLoop
 from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
 from controller.params import Airframe
 from replay.schema import (
@@ -112,6 +112,20 @@ class FlightResult:
     safe_confirmed: bool = True
 
 
+class RunObserver:
+    """Watches a :class:`FlightRunner` (the console does): called on the link thread, so an
+    override must be quick and must not block. The defaults do nothing."""
+
+    def on_actions(self, actions: list[SessionAction]) -> None:
+        """What the session asked for after an event (marks among them)."""
+
+    def on_sample(self, sample: AttitudeSample, run_time_s: float) -> None:
+        """An ATTITUDE sample inside the run (settling or running), at its run time."""
+
+    def on_cycle(self, record: CycleRecord) -> None:
+        """A control cycle of the off-board loop, as recorded."""
+
+
 def mark_record(mark: Mark, vehicle_time_s: float | None) -> dict[str, Any]:
     """The ``/events`` record of a session mark (step marks carry axis and levels)."""
     rec: dict[str, Any] = {"kind": mark.kind, "text": mark.text, "severity": mark.severity}
@@ -156,10 +170,15 @@ class FlightRunner:
         #: The link's message rates a :class:`RequestStreams` replaced (put back at the end).
         self._restore_intervals: dict[str, float] = {}
         self._samples: list[tuple[float, float, float, float]] = []  # run time, angles
+        self._observers: list[RunObserver] = []
         self.result: FlightResult | None = None
         if recorder is not None:
             for spec in SESSION_TOPICS:
                 recorder.register_topic(spec)
+
+    def add_observer(self, observer: RunObserver) -> None:
+        """Have ``observer`` called on the link thread (add before :meth:`run`)."""
+        self._observers.append(observer)
 
     # ------------------------------------------------------------------ calling thread
 
@@ -302,6 +321,8 @@ class FlightRunner:
             if t is not None and self.session.phase in (Phase.SETTLING, Phase.RUNNING):
                 a = event.angles_rad
                 self._samples.append((t, float(a[0]), float(a[1]), float(a[2])))
+                for obs in self._observers:
+                    obs.on_sample(event, t)
             if self.loop is not None:
                 self.loop.observe(event)
             # Handed to the session at the end of the link's pass, once everything waiting was
@@ -333,6 +354,8 @@ class FlightRunner:
 
     def _act(self, actions: list[SessionAction]) -> None:
         now = time.monotonic()
+        for obs in self._observers:
+            obs.on_actions(actions)
         for action in actions:
             if isinstance(action, ControlCycle):
                 self._control(action, now)
@@ -417,6 +440,9 @@ class FlightRunner:
 
             if not self.link.send_now(msg, time.monotonic(), fresh) and rec is not None:
                 rec = loop.withdraw(rec, loop.age_s(sample, time.monotonic()))
+        if rec is not None:
+            for obs in self._observers:
+                obs.on_cycle(rec)
         if rec is not None and self.recorder is not None:
             self.recorder.write(OFFBOARD_CYCLE.topic, self._unix_ns(now), rec.to_record())
         self._record_reference(action.reference_rad, action.run_time_s, now)

@@ -1,24 +1,23 @@
 """One card flown from the console: the session's :class:`FlightRunner` on a worker thread.
 
-The flight logic is the session package's (:mod:`coaxgcs.session.runner`); this module only
-watches it for the console. :class:`ObservedSession` and :class:`ObservedLoop` subclass the
-session machine and the off-board loop to copy out, on the link thread, what the console shows
-(marks, samples for per-step numbers, the last control cycle); :class:`CardRun` gives the card
+The flight logic is the session package's (:mod:`coaxgcs.session.runner`), assembled by
+:func:`coaxgcs.session.flight.assemble_runner` as for ``fly``; this module only watches it for
+the console. :class:`CardWatch`, an observer of the runner, copies out on the link thread what
+the console shows (marks, samples for per-step numbers, the last control cycle); :class:`CardRun`
+gives the card
 its own MCAP log (swapped into the link runner for the duration of the card), runs the flight,
 then has replay draw Figure 9 from that log.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 import socket
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,45 +25,39 @@ from coaxgcs import __version__
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.card import StepCard
-from coaxgcs.session.events import AttitudeSample, Mark, SessionAction, SessionEvent
-from coaxgcs.session.flight import card_metadata
-from coaxgcs.session.machine import Phase, Session
-from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop
-from coaxgcs.session.runner import FlightResult, FlightRunner, StepResult, step_results
+from coaxgcs.session.events import AttitudeSample, Mark, SessionAction
+from coaxgcs.session.flight import assemble_runner, write_card_metadata
+from coaxgcs.session.offboard import CycleRecord, OffboardLoop
+from coaxgcs.session.runner import FlightResult, RunObserver, StepResult, step_results
 from coaxgcs.ui.state import CheckLine, ControllerView, StepRow
 from controller.params import Airframe, ControllerConfig
-from replay.schema import META_CARD, META_CONTROLLER_CONFIG, META_RECORDING
+
+if TYPE_CHECKING:
+    from coaxgcs.session.timeline import StepSequence
+from replay.schema import META_RECORDING
 
 MarkSink = Callable[[Mark], None]
 
 
-class ObservedSession(Session):
-    """The session machine, also keeping what the console shows (link thread only)."""
+class CardWatch(RunObserver):
+    """What the console shows of a card, copied out on the link thread by the runner's
+    observer hook: marks, samples for the per-step numbers, the off-board loop's last cycle."""
 
-    def __init__(self, card: StepCard, on_mark: MarkSink, on_reference: Callable[..., None]):
-        super().__init__(card)
+    def __init__(
+        self, card: StepCard, on_mark: MarkSink, on_reference: Callable[[float, float], None]
+    ) -> None:
+        self._card = card
         self._on_mark = on_mark
         self._on_reference = on_reference
+        #: The session's own reference (set once the runner is assembled).
+        self.sequence: StepSequence | None = None
         self.marks: list[str] = []
         self.samples: list[tuple[float, float, float, float]] = []
         self.steps_ended = 0
+        self.last_cycle: CycleRecord | None = None
 
-    def start(self, now_s: float) -> list[SessionAction]:
-        """See :meth:`Session.start`; marks are copied out."""
-        return self._observe(super().start(now_s))
-
-    def handle(self, event: SessionEvent) -> list[SessionAction]:
-        """See :meth:`Session.handle`; samples and marks are copied out."""
-        if isinstance(event, AttitudeSample):
-            t = self.run_time_s(event.now_s)
-            if t is not None and self.phase in (Phase.SETTLING, Phase.RUNNING):
-                a = event.angles_rad
-                self.samples.append((t, float(a[0]), float(a[1]), float(a[2])))
-                if self.card.mode == "offboard":
-                    self._on_reference(event.vehicle_time_s, self.sequence.reference_rad(t)[0])
-        return self._observe(super().handle(event))
-
-    def _observe(self, actions: list[SessionAction]) -> list[SessionAction]:
+    def on_actions(self, actions: list[SessionAction]) -> None:
+        """Marks go to the console's event log; step marks are kept for the card screen."""
         for a in actions:
             if isinstance(a, Mark):
                 if a.kind.startswith("step_"):
@@ -72,44 +65,41 @@ class ObservedSession(Session):
                     if a.kind == "step_end":
                         self.steps_ended += 1
                 self._on_mark(a)
-        return actions
+
+    def on_sample(self, sample: AttitudeSample, run_time_s: float) -> None:
+        """Kept for the per-step numbers; the reference drawn under an off-board card's plot."""
+        a = sample.angles_rad
+        self.samples.append((run_time_s, float(a[0]), float(a[1]), float(a[2])))
+        if self._card.mode == "offboard" and self.sequence is not None:
+            ref = self.sequence.reference_rad(run_time_s)[0]
+            self._on_reference(sample.vehicle_time_s, float(ref))
+
+    def on_cycle(self, record: CycleRecord) -> None:
+        """The off-board loop's last control cycle."""
+        self.last_cycle = record
 
 
-class ObservedLoop(OffboardLoop):
-    """The off-board loop, also keeping its last control cycle for the console."""
-
-    last: CycleRecord | None = None
-
-    def on_attitude(
-        self, sample: AttitudeSample, reference_rad: Any, run_time_s: float
-    ) -> tuple[ActuatorCommand | None, CycleRecord | None]:
-        """See :meth:`OffboardLoop.on_attitude`."""
-        cmd, rec = super().on_attitude(sample, reference_rad, run_time_s)
-        if rec is not None:
-            self.last = rec
-        return cmd, rec
-
-    def view(self) -> ControllerView:
-        """The loop's counters and its last cycle."""
-        c = self.counters
-        r = self.last
-        if r is None:
-            return ControllerView(True, c.cycles, c.sent, c.stale, c.fallbacks, c.guarded)
-        return ControllerView(
-            active=True,
-            cycles=c.cycles,
-            sent=c.sent,
-            stale=c.stale,
-            fallbacks=c.fallbacks,
-            guarded=c.guarded,
-            solve_time_ms=r.solve_time_s * 1e3,
-            latency_ms=r.latency_s * 1e3,
-            status=r.status if not r.reason else f"{r.status} ({r.reason})",
-            ok=r.ok,
-            d_hat_rad_s2=tuple(float(v) for v in r.d_hat_rad_s2),  # type: ignore[arg-type]
-            x_s=tuple(float(v) for v in r.x_s),
-            u_Nm=tuple(float(v) for v in r.u_Nm),  # type: ignore[arg-type]
-        )
+def controller_view(loop: OffboardLoop, last: CycleRecord | None) -> ControllerView:
+    """The off-board loop's counters and its last cycle, for the console."""
+    c = loop.counters
+    r = last
+    if r is None:
+        return ControllerView(True, c.cycles, c.sent, c.stale, c.fallbacks, c.guarded)
+    return ControllerView(
+        active=True,
+        cycles=c.cycles,
+        sent=c.sent,
+        stale=c.stale,
+        fallbacks=c.fallbacks,
+        guarded=c.guarded,
+        solve_time_ms=r.solve_time_s * 1e3,
+        latency_ms=r.latency_s * 1e3,
+        status=r.status if not r.reason else f"{r.status} ({r.reason})",
+        ok=r.ok,
+        d_hat_rad_s2=tuple(float(v) for v in r.d_hat_rad_s2),  # type: ignore[arg-type]
+        x_s=tuple(float(v) for v in r.x_s),
+        u_Nm=tuple(float(v) for v in r.u_Nm),  # type: ignore[arg-type]
+    )
 
 
 def step_rows(results: list[StepResult]) -> tuple[StepRow, ...]:
@@ -146,12 +136,10 @@ class CardRun:
         card_path: str,
         *,
         log_path: Path,
-        make_loop: Callable[[StepCard], ObservedLoop | None],
         airframe: Airframe,
-        controller_config: ControllerConfig | None = None,
-        checks: dict[str, Callable[[], tuple[bool, str]]],
+        controller_config: ControllerConfig,
         on_mark: MarkSink,
-        on_reference: Callable[..., None],
+        on_reference: Callable[[float, float], None],
         on_done: Callable[[CardRun], None],
         figures: bool = True,
     ) -> None:
@@ -159,22 +147,18 @@ class CardRun:
         self.card = card
         self.card_path = card_path
         self.log_path = log_path
-        self.session = ObservedSession(card, on_mark, on_reference)
         self.airframe = airframe
         self.controller_config = controller_config
-        self.loop = make_loop(card)
-        if self.loop is not None:
-            self.loop.reset()
+        self.watch = CardWatch(card, on_mark, on_reference)
         self.recorder = Recorder(log_path)
         self._write_metadata()
-        self.runner = FlightRunner(
-            link,
-            self.session,
-            airframe,
-            loop=self.loop,
-            recorder=self.recorder,
-            checks=checks,
-        )
+        self.runner = assemble_runner(
+            link, card, airframe, controller_config, recorder=self.recorder,
+            observers=(self.watch,),
+        )  # fmt: skip
+        self.session = self.runner.session
+        self.watch.sequence = self.session.sequence
+        self.loop = self.runner.loop
         self.result: FlightResult | None = None
         self.error: str | None = None
         self.figure_paths: tuple[str, ...] = ()
@@ -202,16 +186,9 @@ class CardRun:
                 "host": socket.gethostname(),
             },
         )
-        self.recorder.add_metadata(META_CARD, card_metadata(self.card, self.card_path))
-        if self.controller_config is not None:
-            self.recorder.add_metadata(
-                META_CONTROLLER_CONFIG,
-                {
-                    "config": json.dumps(dataclasses.asdict(self.controller_config)),
-                    "airframe": json.dumps(dataclasses.asdict(self.airframe)),
-                    "software_version": __version__,
-                },
-            )
+        write_card_metadata(
+            self.recorder, self.card, self.card_path, self.airframe, self.controller_config
+        )
 
     # ------------------------------------------------------------------ control
 
@@ -255,15 +232,24 @@ class CardRun:
         """Results of the steps that have ended (recomputed when another one ends)."""
         if self.result is not None:
             return step_rows(self.result.steps)
-        ended = self.session.steps_ended
+        ended = self.watch.steps_ended
         if ended != self._steps_cache[0]:
-            samples = np.array(list(self.session.samples)).reshape(-1, 4)
+            samples = np.array(list(self.watch.samples)).reshape(-1, 4)
             rows = step_results(self.session, samples)
             # step_results lists every step maneuver; keep the ones already over.
             t_now = samples[-1, 0] if len(samples) else 0.0
             over = [r for r, m in zip(rows, self._step_maneuvers(), strict=False) if m <= t_now]
             self._steps_cache = (ended, step_rows(over))
         return self._steps_cache[1]
+
+    @property
+    def marks(self) -> list[str]:
+        """The step marks so far (link thread appends; read a copy)."""
+        return self.watch.marks
+
+    def controller_view(self) -> ControllerView | None:
+        """The off-board loop's view (None for an on-board card)."""
+        return None if self.loop is None else controller_view(self.loop, self.watch.last_cycle)
 
     def _step_maneuvers(self) -> list[float]:
         return [m.end_s for m in self.session.sequence.maneuvers if m.kind == "step"]

@@ -20,11 +20,11 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from coaxgcs.config import CONFIG_DIR
+from coaxgcs.config import CONFIG_DIR, load_airframe, load_controller
 from coaxgcs.errors import CoaxgcsError, FlightTestError, LinkError
 from coaxgcs.link import signing
 from coaxgcs.link.codec import mavlink
@@ -37,7 +37,7 @@ from coaxgcs.session.events import Mark
 from coaxgcs.session.runner import MODE_IDS
 from coaxgcs.session.safing import Safing, SafingConfig
 from coaxgcs.session.timeline import StepSequence
-from coaxgcs.ui.card_run import CardRun, ObservedLoop
+from coaxgcs.ui.card_run import CardRun
 from coaxgcs.ui.params_model import ParamModel
 from coaxgcs.ui.safing_run import ConsoleSafing
 from coaxgcs.ui.state import (
@@ -78,6 +78,12 @@ class EngineOptions:
     #: Safing outside a card: how long HOLD/DISARM are re-sent, unconfirmed, before the console
     #: says the vehicle's state is unknown (s).
     safing_give_up_s: float = 30.0
+    #: The airframe and controller configuration cards are flown and gains uploaded with
+    #: (validated where they were read; the defaults are the repository's configs).
+    airframe: Airframe = field(default_factory=load_airframe)
+    controller: ControllerConfig = field(default_factory=load_controller)
+    #: Where the card screen lists cards from.
+    card_dir: Path = CARD_DIR
 
 
 def _enum_name(enum: str, value: int | None) -> str:
@@ -367,7 +373,7 @@ class Engine:
 
     def card_files(self) -> list[Path]:
         """The cards in ``configs/cards/``."""
-        return sorted(CARD_DIR.glob("*.toml"))
+        return sorted(self.options.card_dir.glob("*.toml"))
 
     def choose_card(self, path: Path | str) -> StepCard:
         """Load and validate a card (:class:`ConfigError` naming file and key if bad)."""
@@ -402,20 +408,14 @@ class Engine:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         log_path = self.options.log_dir / f"{card.name}-{stamp}.mcap"
         self.telemetry.external_reference = card.mode == "offboard"
-        from coaxgcs.config import load_airframe, load_controller
-        from coaxgcs.session.flight import io_checks
-
-        airframe, controller = load_airframe(), load_controller()
-
+        airframe, controller = self.options.airframe, self.options.controller
         self.run = CardRun(
             link,
             card,
             self.card_path,
             log_path=log_path,
-            make_loop=lambda c: self._make_loop(c, airframe, controller),
             airframe=airframe,
             controller_config=controller,
-            checks=io_checks(link, card, airframe, controller, controller.sample_time_s),
             on_mark=self._on_mark,
             on_reference=self.telemetry.add_reference,
             on_done=self._card_done,
@@ -424,22 +424,6 @@ class Engine:
         self._last_card_view = None
         self.run.start()
         self.event("card", f"card {card.name!r} started; log {log_path}")
-
-    @staticmethod
-    def _make_loop(
-        card: StepCard, airframe: Airframe, config: ControllerConfig
-    ) -> ObservedLoop | None:
-        if card.mode != "offboard":
-            return None
-        from coaxgcs.session.offboard import offboard_controller
-
-        controller = offboard_controller(airframe, config)
-        return ObservedLoop(
-            controller,
-            airframe,
-            telemetry_period_s=1.0 / card.telemetry_rate_hz,
-            clock=time.monotonic,
-        )
 
     def recorder_drops(self) -> int:
         """Records dropped so far by the console log and every card log."""
@@ -526,14 +510,13 @@ class Engine:
         """Upload the controller config's gains to the vehicle and switch (job)."""
 
         def run() -> None:
-            from coaxgcs.config import load_airframe, load_controller
             from coaxgcs.params.gains import upload_gains
 
             # A roll-back that cannot finish writes its restore file next to the logs.
             report = upload_gains(
                 self._require_link(),
-                load_controller(),
-                load_airframe(),
+                self.options.controller,
+                self.options.airframe,
                 restore_dir=self.options.log_dir,
             )
             self.params.record_results([], report.results)
@@ -645,9 +628,9 @@ class Engine:
 
     def _controller_view(self) -> ControllerView:
         run = self.run
-        if run is None or run.loop is None:
+        view = run.controller_view() if run is not None else None
+        if run is None or view is None:
             return self._last_controller
-        view = run.loop.view()
         if run.finished.is_set():
             view = replace(view, active=False)
         self._last_controller = view
@@ -669,7 +652,7 @@ class Engine:
                 else (run.session.sequence.end_s if res and res.outcome == "completed" else None),
                 end_s=run.session.sequence.end_s,
                 checks=run.check_lines(),
-                marks=tuple(run.session.marks[-12:]),
+                marks=tuple(run.marks[-12:]),
                 steps=run.step_rows(),
                 outcome=run.session.outcome,
                 reason=run.session.reason,

@@ -156,10 +156,8 @@ class RemoteEngine:
         return out
 
     def card_files(self) -> list[Path]:
-        """The cards in ``configs/cards/``."""
-        from coaxgcs.ui.engine import CARD_DIR
-
-        return sorted(CARD_DIR.glob("*.toml"))
+        """The cards in the options' card folder (``configs/cards/`` by default)."""
+        return sorted(Path(self.options.card_dir).glob("*.toml"))
 
     def choose_card(self, path: Path | str) -> None:
         """Load a card in the engine (its errors name file and key)."""

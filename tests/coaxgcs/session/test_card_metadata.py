@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from coaxgcs.config import CONFIG_DIR, load_airframe
+from coaxgcs.config import CONFIG_DIR, load_airframe, load_controller
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.repair import summarize
@@ -55,9 +55,8 @@ def test_the_console_writes_the_same_card_record_as_fly(tmp_path: Path) -> None:
         card,
         str(SHORT),
         log_path=tmp_path / "console-card.mcap",
-        make_loop=lambda _card: None,
         airframe=load_airframe(),
-        checks={},
+        controller_config=load_controller(),
         on_mark=lambda _m: None,
         on_reference=lambda *_a: None,
         on_done=lambda _r: None,
