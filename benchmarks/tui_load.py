@@ -112,9 +112,9 @@ def run_phase(link: str, card: Path, log_dir: Path, rate_hz: float, mode: str) -
     """Fly ``card`` once. ``mode``: ``without_ui`` (the engine alone), ``with_ui`` (the console
     as ``coaxgcs tui`` runs it: UI here, engine in its own process) or ``same_process`` (UI
     and engine threads in one interpreter)."""
+    from coaxgcs.console.engine import Engine, EngineOptions
+    from coaxgcs.console.remote import RemoteEngine
     from coaxgcs.ui.app import ConsoleApp
-    from coaxgcs.ui.engine import Engine, EngineOptions
-    from coaxgcs.ui.remote import RemoteEngine
 
     opts = EngineOptions(
         connect=link, card_path=card, log_dir=log_dir, telemetry_hz=rate_hz, figures=False

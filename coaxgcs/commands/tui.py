@@ -47,10 +47,10 @@ def run(args: argparse.Namespace) -> int:
     """Start the engine, run the console, close everything."""
     import logging
 
+    from coaxgcs.console.engine import EngineOptions
+    from coaxgcs.console.remote import RemoteEngine
     from coaxgcs.link.transport import parse_connection
     from coaxgcs.ui.app import ConsoleApp
-    from coaxgcs.ui.engine import EngineOptions
-    from coaxgcs.ui.remote import RemoteEngine
 
     if args.connect is not None:
         parse_connection(args.connect)  # a bad string is refused before anything starts
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
     # The engine (link, recorder, SITL, card runs) in its own process: the UI never holds the
-    # GIL the off-board loop needs (see coaxgcs.ui.remote).
+    # GIL the off-board loop needs (see coaxgcs.console.remote).
     engine = RemoteEngine(
         EngineOptions(
             connect=args.connect,

@@ -22,6 +22,7 @@ from textual.binding import Binding, BindingType
 from textual.screen import ModalScreen, Screen
 from textual.worker import get_current_worker
 
+from coaxgcs.console.state import Snapshot
 from coaxgcs.errors import CoaxgcsError
 from coaxgcs.ui.messages import Notice, SnapshotReady
 from coaxgcs.ui.screens.base import ConsoleScreen
@@ -31,7 +32,6 @@ from coaxgcs.ui.screens.flight import FlightScreen
 from coaxgcs.ui.screens.log import LogScreen
 from coaxgcs.ui.screens.params import ParamsScreen
 from coaxgcs.ui.source import Source
-from coaxgcs.ui.state import Snapshot
 
 log = logging.getLogger("coaxgcs.ui")
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from textual.message import Message
 
-from coaxgcs.ui.state import Snapshot
+from coaxgcs.console.state import Snapshot
 
 
 @dataclass

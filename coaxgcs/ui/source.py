@@ -1,6 +1,6 @@
 """What the console needs from its core, and a fixed source for screenshots and snapshot tests.
 
-:class:`~coaxgcs.ui.engine.Engine` is the real source. :class:`FixedSource` serves one
+:class:`~coaxgcs.console.engine.Engine` is the real source. :class:`FixedSource` serves one
 hand-made :class:`Snapshot` and records the commands it is given: it stands for the data a
 screen shows, not for the vehicle (the pilot tests use the real SITL).
 """
@@ -12,7 +12,7 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any, Protocol
 
-from coaxgcs.ui.state import Snapshot
+from coaxgcs.console.state import Snapshot
 
 
 class Source(Protocol):

@@ -6,7 +6,7 @@ from textual.app import ComposeResult
 from textual.screen import Screen
 from textual.widgets import Footer
 
-from coaxgcs.ui.state import Snapshot
+from coaxgcs.console.state import Snapshot
 from coaxgcs.ui.widgets.status import LinkBanner, StatusBar
 
 

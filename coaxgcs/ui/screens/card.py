@@ -12,8 +12,8 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, OptionList, ProgressBar, Static
 from textual.widgets.option_list import Option
 
+from coaxgcs.console.state import CardView, Snapshot, StepRow
 from coaxgcs.ui.screens.base import ConsoleScreen
-from coaxgcs.ui.state import CardView, Snapshot, StepRow
 from coaxgcs.ui.widgets.plot import Series, TracePlot
 
 STEP_COLUMNS = ("step", "start s", "size °", "rise s", "OS %", "settle5 s", "ss err °", "rms °")

@@ -6,8 +6,8 @@ import numpy as np
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 
+from coaxgcs.console.state import Snapshot
 from coaxgcs.ui.screens.base import ConsoleScreen
-from coaxgcs.ui.state import Snapshot
 from coaxgcs.ui.widgets.panels import (
     EventLog,
     Panel,

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from textual.app import ComposeResult
 
+from coaxgcs.console.state import Snapshot
 from coaxgcs.ui.screens.base import ConsoleScreen
-from coaxgcs.ui.state import Snapshot
 from coaxgcs.ui.widgets.panels import EventLog, Panel, recording_text
 
 

@@ -10,11 +10,11 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.widgets import DataTable, Input, Static
 
+from coaxgcs.console.params_model import problem
+from coaxgcs.console.state import ParamRow, ParamsView, Snapshot
 from coaxgcs.params.parmfile import format_value
-from coaxgcs.ui.params_model import problem
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.screens.dialogs import PromptScreen
-from coaxgcs.ui.state import ParamRow, ParamsView, Snapshot
 
 
 def _range(r: ParamRow) -> str:

@@ -1,1 +1,1 @@
-"""Widgets that render parts of a :class:`coaxgcs.ui.state.Snapshot`."""
+"""Widgets that render parts of a :class:`coaxgcs.console.state.Snapshot`."""

@@ -14,8 +14,8 @@ from typing import Any
 from rich.text import Text
 from textual.widgets import Static
 
-from coaxgcs.ui.state import ControllerView, EventLine, LinkView, RecordingView
-from coaxgcs.ui.telemetry import VehicleView
+from coaxgcs.console.state import ControllerView, EventLine, LinkView, RecordingView
+from coaxgcs.console.telemetry import VehicleView
 
 _SEVERITY_STYLE = {0: "bold red", 1: "bold red", 2: "bold red", 3: "red", 4: "yellow", 5: ""}
 

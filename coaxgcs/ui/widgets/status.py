@@ -9,7 +9,7 @@ from textual.app import ComposeResult
 from textual.containers import Horizontal
 from textual.widgets import Static
 
-from coaxgcs.ui.state import Snapshot
+from coaxgcs.console.state import Snapshot
 
 ABORT_KEY_LABEL = "Ctrl+X ABORT"
 BACK_BANNER_S = 5.0

@@ -7,11 +7,11 @@ import ast
 from pathlib import Path
 
 from coaxgcs.config import load_airframe, load_controller
+from coaxgcs.console.params_model import contract_ranges
 from coaxgcs.contract import params as contract
 from coaxgcs.params.gains import gain_parameters
 from coaxgcs.sitl.config import load_sitl
 from coaxgcs.sitl.params import build_specs
-from coaxgcs.ui.params_model import contract_ranges
 
 PACKAGE = Path(contract.__file__).resolve().parents[1]
 

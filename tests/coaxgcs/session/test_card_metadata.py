@@ -46,7 +46,7 @@ def test_a_card_file_gone_since_loading_leaves_the_text_empty(tmp_path: Path) ->
 def test_the_console_writes_the_same_card_record_as_fly(tmp_path: Path) -> None:
     import dataclasses
 
-    from coaxgcs.ui.card_run import CardRun
+    from coaxgcs.console.card_run import CardRun
 
     card = dataclasses.replace(load_card(SHORT), mode="onboard")  # no off-board loop to build
     link = LinkRunner("udpin:127.0.0.1:14550", link_config=LinkConfig(intervals_hz={}))

@@ -29,7 +29,7 @@ from coaxgcs.sitl.launcher import SitlProcess
 
 pytestmark = pytest.mark.slow
 
-#: What the console asks for when it connects (coaxgcs.ui.engine, default telemetry rate).
+#: What the console asks for when it connects (coaxgcs.console.engine, default telemetry rate).
 CONSOLE_INTERVALS_HZ = {"ATTITUDE": 100.0, "SERVO_OUTPUT_RAW": 100.0, "ATTITUDE_TARGET": 50.0}
 
 

@@ -10,9 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coaxgcs.session.card import load_card
-from coaxgcs.session.timeline import StepSequence
-from coaxgcs.ui.state import (
+from coaxgcs.console.state import (
     CardView,
     CheckLine,
     ControllerView,
@@ -25,7 +23,9 @@ from coaxgcs.ui.state import (
     Snapshot,
     StepRow,
 )
-from coaxgcs.ui.telemetry import PlotWindow, VehicleView
+from coaxgcs.console.telemetry import PlotWindow, VehicleView
+from coaxgcs.session.card import load_card
+from coaxgcs.session.timeline import StepSequence
 
 REPO = Path(__file__).resolve().parents[3]
 CARD = REPO / "configs" / "cards" / "short-roll-step.toml"

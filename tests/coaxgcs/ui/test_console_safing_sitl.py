@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
+from coaxgcs.console.engine import Engine, EngineOptions
 from coaxgcs.sitl.launcher import SitlProcess
 from coaxgcs.ui.app import ConsoleApp
-from coaxgcs.ui.engine import Engine, EngineOptions
 from tests.coaxgcs.link.lossy_relay import LossyUdpRelay
 from tests.coaxgcs.ui.fixtures import CARD
 from tests.coaxgcs.ui.test_pilot import (

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from coaxgcs.console.params_model import ParamModel, problem
+from coaxgcs.console.remote import thin
+from coaxgcs.console.state import ParamRow
+from coaxgcs.console.telemetry import Ring
 from coaxgcs.link.codec import mavlink
 from coaxgcs.params.client import DownloadDone, ParamValue, SetDone
-from coaxgcs.ui.params_model import ParamModel, problem
-from coaxgcs.ui.remote import thin
-from coaxgcs.ui.state import ParamRow
-from coaxgcs.ui.telemetry import Ring
 from coaxgcs.ui.widgets.plot import Series, _dots, y_range
 
 REAL = mavlink.MAV_PARAM_TYPE_REAL32
@@ -97,7 +97,7 @@ def test_param_model_refuses_before_sending_and_keeps_read_backs() -> None:
 @pytest.mark.e2e  # starts a process
 def test_the_engine_runs_without_textual() -> None:
     code = (
-        "import sys; import coaxgcs.ui.engine, coaxgcs.ui.remote; "
+        "import sys; import coaxgcs.console.engine, coaxgcs.console.remote; "
         "print(any(m == 'textual' or m.startswith('textual.') for m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -106,7 +106,7 @@ def test_the_engine_runs_without_textual() -> None:
 
 def test_the_card_view_shows_the_limits_and_says_which_are_defaults(tmp_path: Path) -> None:
     """A card without [limits] flies the defaults: the console's preflight panel says so."""
-    from coaxgcs.ui.engine import Engine, EngineOptions
+    from coaxgcs.console.engine import Engine, EngineOptions
     from coaxgcs.ui.screens.card import checks_text
 
     bare = tmp_path / "bare.toml"

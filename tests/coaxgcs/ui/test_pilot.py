@@ -18,11 +18,11 @@ from typing import Any
 import pytest
 from textual.screen import ModalScreen
 
+from coaxgcs.console.engine import Engine, EngineOptions
+from coaxgcs.console.remote import RemoteEngine
 from coaxgcs.recorder.repair import read_messages
 from coaxgcs.sitl.launcher import SitlProcess
 from coaxgcs.ui.app import ConsoleApp
-from coaxgcs.ui.engine import Engine, EngineOptions
-from coaxgcs.ui.remote import RemoteEngine
 from coaxgcs.ui.screens.card import CardScreen
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen, PromptScreen
 from coaxgcs.ui.screens.params import ParamsScreen

@@ -3,7 +3,7 @@
 :class:`Engine` starts (optionally) the built-in SITL, the :class:`LinkRunner` (its own thread),
 the :class:`Recorder` (its own thread) and, for a card, a :class:`CardRun` (its own thread).
 The UI calls :meth:`Engine.snapshot` from a worker thread to get an immutable
-:class:`~coaxgcs.ui.state.Snapshot` and calls the command methods, which never block: the slow
+:class:`~coaxgcs.console.state.Snapshot` and calls the command methods, which never block: the slow
 ones (parameter traffic, gain upload) run on the engine's job thread and report through the
 event log and :attr:`Engine.notices`. Nothing here imports textual, so the same engine runs
 under the benchmark without a UI.
@@ -25,6 +25,20 @@ from pathlib import Path
 from typing import Any
 
 from coaxgcs.config import CONFIG_DIR, load_airframe, load_controller
+from coaxgcs.console.card_run import CardRun
+from coaxgcs.console.params_model import ParamModel
+from coaxgcs.console.safing_run import ConsoleSafing
+from coaxgcs.console.state import (
+    CardView,
+    CheckLine,
+    ControllerView,
+    EventLine,
+    LinkView,
+    RecordingView,
+    SafingView,
+    Snapshot,
+)
+from coaxgcs.console.telemetry import TelemetryStore
 from coaxgcs.errors import CoaxgcsError, FlightTestError, LinkError
 from coaxgcs.link import signing
 from coaxgcs.link.codec import mavlink
@@ -37,23 +51,9 @@ from coaxgcs.session.events import Mark
 from coaxgcs.session.runner import MODE_IDS
 from coaxgcs.session.safing import Safing, SafingConfig
 from coaxgcs.session.timeline import StepSequence
-from coaxgcs.ui.card_run import CardRun
-from coaxgcs.ui.params_model import ParamModel
-from coaxgcs.ui.safing_run import ConsoleSafing
-from coaxgcs.ui.state import (
-    CardView,
-    CheckLine,
-    ControllerView,
-    EventLine,
-    LinkView,
-    RecordingView,
-    SafingView,
-    Snapshot,
-)
-from coaxgcs.ui.telemetry import TelemetryStore
 from controller.params import Airframe, ControllerConfig
 
-log = logging.getLogger("coaxgcs.ui")
+log = logging.getLogger("coaxgcs.console")
 
 CARD_DIR = CONFIG_DIR / "cards"
 MAX_EVENTS = 500

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from coaxgcs import __version__
+from coaxgcs.console.state import CheckLine, ControllerView, StepRow
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.card import StepCard
@@ -29,7 +30,6 @@ from coaxgcs.session.events import AttitudeSample, Mark, SessionAction
 from coaxgcs.session.flight import assemble_runner, write_card_metadata
 from coaxgcs.session.offboard import CycleRecord, OffboardLoop
 from coaxgcs.session.runner import FlightResult, RunObserver, StepResult, step_results
-from coaxgcs.ui.state import CheckLine, ControllerView, StepRow
 from controller.params import Airframe, ControllerConfig
 
 if TYPE_CHECKING:

@@ -13,7 +13,7 @@ from typing import Literal
 
 import numpy as np
 
-from coaxgcs.ui.telemetry import FloatArray, PlotWindow, VehicleView
+from coaxgcs.console.telemetry import FloatArray, PlotWindow, VehicleView
 
 LinkState = Literal["starting", "connecting", "up", "lost"]
 

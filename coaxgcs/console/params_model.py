@@ -12,11 +12,11 @@ import math
 import threading
 from collections.abc import Mapping
 
+from coaxgcs.console.state import ParamResult, ParamRow, ParamsView
 from coaxgcs.contract.params import table
 from coaxgcs.link.codec import mavlink
 from coaxgcs.link.runner import is_sitl
 from coaxgcs.params.client import DownloadDone, ParamValue, SetDone
-from coaxgcs.ui.state import ParamResult, ParamRow, ParamsView
 
 _INT_TYPES = {
     mavlink.MAV_PARAM_TYPE_UINT8,

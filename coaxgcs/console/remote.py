@@ -4,7 +4,7 @@ thread and the off-board loop.
 In one process, a Textual redraw or a garbage collection of the UI's objects holds the GIL
 while the link thread waits with a fresh ATTITUDE: the loop's p99 latency tripled in
 ``benchmarks/tui_load.py``. :class:`RemoteEngine` starts :func:`serve` in a child process (spawned,
-so it inherits no threads) that owns an :class:`~coaxgcs.ui.engine.Engine`, and forwards the
+so it inherits no threads) that owns an :class:`~coaxgcs.console.engine.Engine`, and forwards the
 :class:`~coaxgcs.ui.source.Source` calls over a pipe. Snapshots come back pickled, their plot
 windows thinned to what a terminal can draw.
 """
@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from coaxgcs.console.state import Snapshot
+from coaxgcs.console.telemetry import PlotWindow
 from coaxgcs.errors import CoaxgcsError, LinkError
-from coaxgcs.ui.state import Snapshot
-from coaxgcs.ui.telemetry import PlotWindow
 
 #: Points per plotted series sent to the UI (a wide terminal draws about 300 dot columns).
 MAX_PLOT_POINTS = 600
@@ -59,7 +59,7 @@ def thin_window(w: PlotWindow | None) -> PlotWindow | None:
 
 def serve(options: Any, conn: Connection) -> None:
     """The engine process: answer ``(method, args)`` requests until ``close``."""
-    from coaxgcs.ui.engine import Engine
+    from coaxgcs.console.engine import Engine
 
     log_dir = Path(options.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -87,7 +87,7 @@ def serve(options: Any, conn: Connection) -> None:
             conn.send((True, value))
         except Exception as exc:  # reported to the UI as one line; bugs also to the log file
             if not isinstance(exc, CoaxgcsError):
-                logging.getLogger("coaxgcs.ui").exception("%s failed", name)
+                logging.getLogger("coaxgcs.console").exception("%s failed", name)
             conn.send((False, f"{type(exc).__name__}: {exc}" if not isinstance(exc, CoaxgcsError)
                        else str(exc)))  # fmt: skip
         if name == "close":

@@ -1,0 +1,1 @@
+"""The console's headless core: engine, card runs, parameter jobs, views; no textual here."""
