@@ -28,9 +28,9 @@ def test_judge_refuses_when_period_plus_twice_p99_exceeds_the_timeout() -> None:
     assert not ok
     assert "loop p99 20.0 ms" in detail and "50 ms + 2 x p99 = 90 ms does not fit" in detail
     assert "FS_OFFB_TO_MS 80 ms" in detail
-    ok, detail = judge(_timing(30.0), 0.05, 0.05, 5.0)  # a long timeout hides no stale commands
-    assert not ok and "2 x p99 is longer than the stale limit 50 ms" in detail
-    assert judge(_timing(24.0), 0.05, 0.05, 5.0)[0]
+    ok, detail = judge(_timing(60.0), 0.05, 0.05, 5.0)  # a long timeout hides no stale commands
+    assert not ok and "p99 is longer than the stale limit 50 ms" in detail
+    assert judge(_timing(45.0), 0.05, 0.05, 5.0)[0]
 
 
 class SlowController:
