@@ -1,7 +1,8 @@
 """The ``coaxgcs`` command line: a table of sub-commands, each in :mod:`coaxgcs.commands`.
 
 Expected failures (:class:`coaxgcs.errors.CoaxgcsError`) end as one line on stderr and exit
-code 1; an interrupt exits 130. Anything else is a bug and keeps its traceback.
+code 1; an interrupt exits 130; a closed standard output (``| head``) ends quietly with 141, as
+for a Unix tool killed by SIGPIPE. Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from collections.abc import Sequence
 from types import ModuleType
 
 from coaxgcs import __version__
+from coaxgcs.commands.pipes import quiet_on_broken_pipe
 from coaxgcs.errors import CoaxgcsError
 
 #: Sub-command name -> module implementing it, in the order ``--help`` lists them.
@@ -70,9 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    command = mods[args.command]
     try:
-        code: int = mods[args.command].run(args)
-        return code
+        return quiet_on_broken_pipe(lambda: int(command.run(args)))
     except CoaxgcsError as exc:
         print(f"coaxgcs {args.command}: error: {exc}", file=sys.stderr)
         return 1

@@ -4,18 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 HELP = "flight logs: info (topics, counts, rates, metadata, damage) and repair (MCAP)"
-
-#: The exit status of a command whose reader went away (``| head``), as for a Unix tool
-#: killed by SIGPIPE (128 + 13).
-BROKEN_PIPE_EXIT = 141
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -45,25 +39,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def quiet_on_broken_pipe(fn: Callable[[], int]) -> int:
-    """Run ``fn``; when stdout's reader has gone (``| head``), stop quietly as Unix tools do."""
-    try:
-        code = fn()
-        sys.stdout.flush()
-        return code
-    except BrokenPipeError:
-        # Python would report the failed flush of stdout at exit: point it at /dev/null.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-        return BROKEN_PIPE_EXIT
-
-
 def run(args: argparse.Namespace) -> int:
     """Dispatch to ``info`` or ``repair``."""
     if args.log_command == "repair":
         return _repair(args)
-    return quiet_on_broken_pipe(lambda: _info(args))
+    return _info(args)
 
 
 def _repair(args: argparse.Namespace) -> int:

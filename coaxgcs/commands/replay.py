@@ -160,11 +160,10 @@ def _rrd_path(base: Path, log_path: Path, many: bool) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Analyse each log, write its figures (and rerun recording), print or JSON the metrics."""
-    from coaxgcs.commands.log import quiet_on_broken_pipe
     from replay.errors import ReplayError
 
     try:
-        return quiet_on_broken_pipe(lambda: _run(args))
+        return _run(args)
     except ReplayError as exc:
         raise LogError(str(exc)) from None
 
