@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -93,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     from coaxgcs.campaign.execute import Options, run_campaign
 
+    # SIGTERM (and a background job's ignored SIGINT) end the campaign like Ctrl-C: the batch in
+    # hand is written, so --resume keeps every finished run.
+    signal.signal(signal.SIGTERM, _interrupt)
     options = Options(
         backend=args.backend,
         workers=args.workers,
@@ -109,6 +113,10 @@ def run(args: argparse.Namespace) -> int:
         print(format_summary(summary))
         print(f"results in {args.out}/runs.parquet, summary.json and *.png")
     return 0
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def format_summary(summary: dict[str, Any]) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -238,3 +239,28 @@ def test_resume_after_a_kill(tmp_path: Path) -> None:
     fresh = tmp_path / "fresh"
     run_campaign(load_campaign(path), fresh, Options(backend="serial", plots=False, progress=False))
     assert _rows(out / "runs.parquet") == _rows(fresh / "runs.parquet")
+
+
+@pytest.mark.e2e
+def test_sigterm_keeps_the_finished_runs(tmp_path: Path) -> None:
+    """SIGTERM writes the batch in hand (here every run so far: one batch of 1000) before
+    exiting, so --resume loses none of the runs the progress bar counted."""
+    path = write(tmp_path, TINY.replace("runs = 4", "runs = 40"))
+    out = tmp_path / "out"
+    cmd = [_coaxgcs_cli(), "campaign", str(path), "--out", str(out), "--backend", "serial",
+           "--batch-runs", "1000", "--no-plots"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
+    assert proc.stderr is not None
+    seen, counted = b"", 0
+    while counted < 3:  # the progress bar (redrawn at most 4 times a second) counted three runs
+        ch = proc.stderr.read(1)
+        assert ch, "the campaign ended before three runs"
+        seen += ch
+        counted = max([0, *(int(n) for n in re.findall(rb"\] (\d+)/40 runs", seen))])
+    proc.send_signal(signal.SIGTERM)
+    proc.stderr.read()
+    assert proc.wait(timeout=60) == 130
+    done = {
+        r["run_id"] for f in (out / "parts").glob("*.parquet") for r in pq.read_table(f).to_pylist()
+    }
+    assert len(done) >= counted
