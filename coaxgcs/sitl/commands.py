@@ -1,13 +1,13 @@
 """COMMAND_LONG / COMMAND_INT handling of the vehicle: arming, modes, message intervals.
 
 Each handler returns the MAV_RESULT the vehicle acknowledges with; every command gets exactly one
-COMMAND_ACK (sent by :class:`coaxgcs.sitl.vehicle.Vehicle`).
+COMMAND_ACK (sent by the vehicle).
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from coaxgcs.contract.modes import (
     CONTROLLED_MODES,
@@ -17,9 +17,7 @@ from coaxgcs.contract.modes import (
 )
 from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl import telemetry as tm
-
-if TYPE_CHECKING:
-    from coaxgcs.sitl.vehicle import Vehicle
+from coaxgcs.sitl.core import VehicleCore
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -44,7 +42,7 @@ def whole_number(value: float, lo: int, hi: int) -> int | None:
     return int(value)
 
 
-def handle(v: Vehicle, msg: Any) -> int:
+def handle(v: VehicleCore, msg: Any) -> int:
     """Execute one command; the MAV_RESULT to acknowledge."""
     cmd = msg.command
     if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -54,7 +52,7 @@ def handle(v: Vehicle, msg: Any) -> int:
         if base_mode is None:
             return bad_input(v, f"DO_SET_MODE: base mode {msg.param1:g} is not 0..255")
         if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            v._text(mavlink.MAV_SEVERITY_WARNING, "DO_SET_MODE: set CUSTOM_MODE_ENABLED")
+            v.text(mavlink.MAV_SEVERITY_WARNING, "DO_SET_MODE: set CUSTOM_MODE_ENABLED")
             return DENIED
         return set_mode(v, msg.param2)
     if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -64,32 +62,32 @@ def handle(v: Vehicle, msg: Any) -> int:
     if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
         return request_message(v, msg.param1)
     if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-        v._out.append(tm.autopilot_version(v.sysid))
+        v.send(tm.autopilot_version(v.sysid))
         return ACCEPTED
     return UNSUPPORTED
 
 
-def bad_input(v: Vehicle, text: str) -> int:
+def bad_input(v: VehicleCore, text: str) -> int:
     """Refuse a command whose parameters are NaN, infinite or out of range: counted, DENIED."""
     v.refuse_bad_input(text)
     return DENIED
 
 
-def prearm_problem(v: Vehicle) -> str | None:
+def prearm_problem(v: VehicleCore) -> str | None:
     """Why the vehicle may not arm now, or None."""
     m = v.measurement()
     limit = v.params["ARM_LEVEL_DEG"]
     for name, angle in (("roll", m[0]), ("pitch", m[1])):
         if not math.isfinite(angle) or abs(math.degrees(angle)) > limit:
             return f"PreArm: {name} {math.degrees(angle):.1f} deg, limit {limit:g}"
-    staged = v._controller_values()
+    staged = v.controller_values()
     changed = sorted(n for n, x in staged.items() if v.onboard.values.get(n) != x)
     if changed:
         return f"PreArm: {changed[0]} staged, set CTRL_REV to apply"
     return None
 
 
-def arm(v: Vehicle, param1: float, param2: float) -> int:
+def arm(v: VehicleCore, param1: float, param2: float) -> int:
     """Arm, unless a pre-arm check fails (param2 = 21196 forces)."""
     if not math.isfinite(param2):
         return bad_input(v, f"ARM: param2 {param2} is not a number")
@@ -98,30 +96,30 @@ def arm(v: Vehicle, param1: float, param2: float) -> int:
     if param2 != FORCE_ARM_MAGIC:
         problem = prearm_problem(v)
         if problem is not None:
-            v._text(mavlink.MAV_SEVERITY_CRITICAL, problem)
+            v.text(mavlink.MAV_SEVERITY_CRITICAL, problem)
             return REJECTED
     v.armed = True
     v.arm_tick = v.tick
-    v.plant.disturbance = v._disturbance()  # the paper's d(t) starts at arming
+    v.plant.disturbance = v.new_disturbance()  # the paper's d(t) starts at arming
     v.reference_rad = (0.0, 0.0, v.measurement()[2])
     if v.mode == MODE_OFFBOARD:
         v.last_offboard_tick = v.tick
-    v._set_command((0.0, 0.0, 0.0))
-    v._start_controller()
-    v._text(mavlink.MAV_SEVERITY_INFO, f"Armed in {mode_name(v.mode)}")
+    v.set_command((0.0, 0.0, 0.0))
+    v.start_controller()
+    v.text(mavlink.MAV_SEVERITY_INFO, f"Armed in {mode_name(v.mode)}")
     return ACCEPTED
 
 
-def disarm(v: Vehicle, param1: float) -> int:
+def disarm(v: VehicleCore, param1: float) -> int:
     """Disarm: outputs neutral, plant held level."""
     if param1 != 0:
         return bad_input(v, f"ARM_DISARM: param1 {param1:g} is neither 1 nor 0")
     if v.armed:
         v.armed = False
         v.last_offboard_tick = None
-        v._set_command((0.0, 0.0, 0.0))
+        v.set_command((0.0, 0.0, 0.0))
         v.plant.hold_level()
-        v._text(mavlink.MAV_SEVERITY_INFO, "Disarmed")
+        v.text(mavlink.MAV_SEVERITY_INFO, "Disarmed")
     return ACCEPTED
 
 
@@ -130,7 +128,7 @@ def mode_name(mode: int) -> str:
     return MODE_NAMES.get(mode, str(mode))
 
 
-def set_mode(v: Vehicle, custom_mode: float) -> int:
+def set_mode(v: VehicleCore, custom_mode: float) -> int:
     """Switch mode; entering OFFBOARD starts the command timeout at once."""
     mode = whole_number(custom_mode, 0, max(MODE_NAMES))
     if mode is None or mode not in MODE_NAMES:
@@ -141,20 +139,20 @@ def set_mode(v: Vehicle, custom_mode: float) -> int:
     v.mode = mode
     if mode == MODE_OFFBOARD:
         v.last_offboard_tick = v.tick
-        v._set_command((0.0, 0.0, 0.0))
+        v.set_command((0.0, 0.0, 0.0))
     else:
         v.last_offboard_tick = None
     if mode in CONTROLLED_MODES:
         v.reference_rad = (0.0, 0.0, v.measurement()[2])
         if v.armed and old not in CONTROLLED_MODES:
-            v._start_controller()
+            v.start_controller()
     elif mode != MODE_OFFBOARD:
-        v._set_command((0.0, 0.0, 0.0))
-    v._text(mavlink.MAV_SEVERITY_INFO, f"Mode {MODE_NAMES[mode]}")
+        v.set_command((0.0, 0.0, 0.0))
+    v.text(mavlink.MAV_SEVERITY_INFO, f"Mode {MODE_NAMES[mode]}")
     return ACCEPTED
 
 
-def set_interval(v: Vehicle, message_id: float, interval_us: float) -> int:
+def set_interval(v: VehicleCore, message_id: float, interval_us: float) -> int:
     """MAV_CMD_SET_MESSAGE_INTERVAL: -1 off, 0 the boot rate, else the interval in µs."""
     mid = whole_number(message_id, 0, _MAX_MESSAGE_ID)
     if mid is None:
@@ -181,7 +179,7 @@ def set_interval(v: Vehicle, message_id: float, interval_us: float) -> int:
     return ACCEPTED
 
 
-def get_interval(v: Vehicle, message_id: float) -> int:
+def get_interval(v: VehicleCore, message_id: float) -> int:
     """MAV_CMD_GET_MESSAGE_INTERVAL: answered with MESSAGE_INTERVAL."""
     mid = whole_number(message_id, 0, _MAX_MESSAGE_ID)
     if mid is None:
@@ -193,21 +191,21 @@ def get_interval(v: Vehicle, message_id: float) -> int:
         interval = -1 if iv is None else round(iv)
     else:
         interval = 0
-    v._out.append(mavlink.MAVLink_message_interval_message(mid, interval))
+    v.send(mavlink.MAVLink_message_interval_message(mid, interval))
     return ACCEPTED
 
 
-def request_message(v: Vehicle, message_id: float) -> int:
+def request_message(v: VehicleCore, message_id: float) -> int:
     """MAV_CMD_REQUEST_MESSAGE for the messages the vehicle can produce once."""
     mid = whole_number(message_id, 0, _MAX_MESSAGE_ID)
     if mid is None:
         return bad_input(v, f"REQUEST_MESSAGE: message id {message_id:g} is not 0..2^24-1")
     if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-        v._out.append(tm.autopilot_version(v.sysid))
+        v.send(tm.autopilot_version(v.sysid))
     elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-        v._out.append(tm.heartbeat(v.armed, v.mode))
+        v.send(tm.heartbeat(v.armed, v.mode))
     elif mid in v.streams:
-        v._out.append(v._stream_message(mid))
+        v.send(v.stream_message(mid))
     else:
         return UNSUPPORTED
     return ACCEPTED

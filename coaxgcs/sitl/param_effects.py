@@ -8,19 +8,15 @@ except for staged controller parameters, which wait for ``CTRL_REV`` by design.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from coaxgcs.contract.modes import CONTROLLED_MODES
 from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl import telemetry as tm
+from coaxgcs.sitl.core import VehicleCore
 from coaxgcs.sitl.onboard import build_onboard
 from controller.params import InvalidParameter
 
-if TYPE_CHECKING:
-    from coaxgcs.sitl.vehicle import Vehicle
 
-
-def set_param(v: Vehicle, name: str, value: float) -> str | None:
+def set_param(v: VehicleCore, name: str, value: float) -> str | None:
     """Set ``name`` to ``value`` on ``v``; the reason for a refusal, or None when accepted."""
     problem = v.params.problem(name, value)
     if problem is not None:
@@ -51,40 +47,40 @@ def set_param(v: Vehicle, name: str, value: float) -> str | None:
     return None
 
 
-def apply_controller(v: Vehicle, rev: int) -> str | None:
+def apply_controller(v: VehicleCore, rev: int) -> str | None:
     """Rebuild the on-board controller from the staged values and swap it in at once."""
     try:
-        new = build_onboard(v._controller_values(), v.setup.controller, v.rate_hz)
+        new = build_onboard(v.controller_values(), v.setup.controller, v.rate_hz)
     except InvalidParameter as exc:
         return f"{exc.field}: {exc.problem}"
     v.onboard = new
     v.counters.controller_rebuilds += 1
     if v.armed and v.mode in CONTROLLED_MODES:
-        v._start_controller()
+        v.start_controller()
     cfg = new.config
-    v._text(
+    v.text(
         mavlink.MAV_SEVERITY_INFO,
         f"Controller rev {rev} applied: Ts {cfg.sample_time_s * 1000:g} ms, N {cfg.mpc.horizon}",
     )
     return None
 
 
-def apply_live(v: Vehicle, name: str) -> str | None:
+def apply_live(v: VehicleCore, name: str) -> str | None:
     """Make a live parameter's new value take effect."""
     if name.startswith(("AF_TLIM_", "PWM_")):
         try:
-            v.output = v._output_mapping(v.params.snapshot())
+            v.output = v.output_mapping(v.params.snapshot())
         except InvalidParameter as exc:
             return f"PWM mapping: {exc.problem}"
-        v._set_command(v.command_Nm)
+        v.set_command(v.command_Nm)
     elif name.startswith("SR_"):
         for mid, pname in tm.STREAM_PARAMS.items():
             if pname == name:
                 v.streams[mid].set_rate(v.params[name], v.tick * v.tick_us)
     elif name.startswith("DIST_"):
-        v.plant.disturbance = v._disturbance()
+        v.plant.disturbance = v.new_disturbance()
     elif name == "SIM_DELAY_MS":
-        v.plant.set_history(v._delay_steps())
+        v.plant.set_history(v.delay_steps())
     elif name.startswith("SIM_"):
         s = v.sensor
         s.angle_noise_rad = v.params["SIM_NOISE_ANG"]

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,7 @@ from coaxgcs.link.codec import euler_from_quaternion, mavlink
 from coaxgcs.sitl import commands, param_effects
 from coaxgcs.sitl import telemetry as tm
 from coaxgcs.sitl.config import SitlSetup
+from coaxgcs.sitl.core import Counters
 from coaxgcs.sitl.disturbance import MODES, DisturbanceModel, DisturbanceSpec
 from coaxgcs.sitl.onboard import OnboardController, build_onboard, default_eso_gain
 from coaxgcs.sitl.params import ParamTable, build_specs
@@ -57,26 +57,9 @@ _SEV_WARN = mavlink.MAV_SEVERITY_WARNING
 _SEV_CRIT = mavlink.MAV_SEVERITY_CRITICAL
 
 
-@dataclass
-class Counters:
-    """What the vehicle counted; SYS_STATUS carries most of them (README contract)."""
-
-    messages_received: int = 0
-    bad_frames: int = 0  # garbage, truncated frames, bad CRC
-    signing_rejected: int = 0  # unsigned or badly signed frames while a key is set
-    unknown_messages: int = 0  # ids not in the dialect
-    wrong_target: int = 0  # commands for another system or component
-    invalid_commands: int = 0  # NaN / inf / out-of-range command fields, bad quaternions
-    handler_faults: int = 0  # a handler raised on a message (a bug, but never fatal)
-    offboard_failsafes: int = 0  # timeouts and invalid off-board commands
-    controller_fallbacks: int = 0  # on-board steps whose QP was not solved
-    params_refused: int = 0
-    controller_rebuilds: int = 0
-    crashes: int = 0  # the airframe tumbled: disarmed by the simulation
-
-
 class Vehicle:
-    """The simulated vehicle; see the module docstring."""
+    """The simulated vehicle; see the module docstring. Its handlers (:mod:`.commands`,
+    :mod:`.param_effects`) see it as a :class:`coaxgcs.sitl.core.VehicleCore`."""
 
     def __init__(
         self,
@@ -117,8 +100,8 @@ class Vehicle:
             (true_inertia[0], true_inertia[1], true_inertia[2]),
             setup.airframe.actuator,
             self.rate_hz,
-            self._disturbance(),
-            history_steps=self._delay_steps(),
+            self.new_disturbance(),
+            history_steps=self.delay_steps(),
         )
         se = s.sensors
         self.sensor = Sensor(
@@ -129,7 +112,7 @@ class Vehicle:
             seed + 1,
         )
         try:
-            self.output = self._output_mapping(self.params.snapshot())
+            self.output = self.output_mapping(self.params.snapshot())
         except InvalidParameter as exc:
             raise ConfigError(
                 params_file or "parameters", f"PWM_*: {exc.field}", exc.problem
@@ -163,6 +146,10 @@ class Vehicle:
     @property
     def time_usec(self) -> int:
         return int(self.tick * self.tick_us)
+
+    def send(self, msg: Any) -> None:
+        """Queue ``msg`` (a pymavlink message object) for the ground station."""
+        self._out.append(msg)
 
     def take_outgoing(self) -> list[Any]:
         """Messages to send, oldest first; the list is emptied."""
@@ -207,7 +194,7 @@ class Vehicle:
             return
         self.counters.crashes += 1
         commands.disarm(self, 0)
-        self._text(_SEV_CRIT, "Crash: attitude out of range, disarmed")
+        self.text(_SEV_CRIT, "Crash: attitude out of range, disarmed")
 
     def _process_events(self) -> None:
         now_us = self.tick * self.tick_us
@@ -231,7 +218,7 @@ class Vehicle:
         st = self.streams[mid]
         due = st.due_tick(self.tick_us)
         if due is not None and self.tick >= due:
-            self._out.append(self._stream_message(mid))
+            self._out.append(self.stream_message(mid))
             st.fire(now_us)
 
     # ------------------------------------------------------------------ plant and control
@@ -240,7 +227,7 @@ class Vehicle:
         """What the sensors read now."""
         return self.sensor.read(self.plant, self.tick)
 
-    def _set_command(self, torque_Nm: tuple[float, float, float]) -> None:
+    def set_command(self, torque_Nm: tuple[float, float, float]) -> None:
         self.command_Nm = torque_Nm
         self.pwm_us = self.output.pwm_us(torque_Nm)
         if self.armed:
@@ -255,13 +242,13 @@ class Vehicle:
         if not out.ok:
             self.counters.controller_fallbacks += 1
         u = out.u_Nm
-        self._set_command((float(u[0]), float(u[1]), float(u[2])))
+        self.set_command((float(u[0]), float(u[1]), float(u[2])))
         self.next_ctrl_tick = self.tick + self._ctrl_ticks()
 
     def _ctrl_ticks(self) -> int:
         return max(1, round(self.onboard.config.sample_time_s * self.rate_hz))
 
-    def _start_controller(self) -> None:
+    def start_controller(self) -> None:
         m = self.measurement()
         self.onboard.controller.reset(np.array(m))
         self.last_output = None
@@ -275,14 +262,14 @@ class Vehicle:
 
     def _failsafe(self, text: str) -> None:
         self.counters.offboard_failsafes += 1
-        self._text(_SEV_CRIT, text)
+        self.text(_SEV_CRIT, text)
         self.reference_rad = (0.0, 0.0, self.measurement()[2])
         self.mode = MODE_HOLD
         self.last_offboard_tick = None
-        self._start_controller()
+        self.start_controller()
         self._control_step()
 
-    def _disturbance(self) -> DisturbanceModel:
+    def new_disturbance(self) -> DisturbanceModel:
         p = self.params
         spec = DisturbanceSpec(
             mode=MODES[p.get_int("DIST_MODE")],
@@ -295,11 +282,11 @@ class Vehicle:
         self._dist_serial += 1
         return DisturbanceModel(spec, self.dt_s, self.seed * 1000 + self._dist_serial)
 
-    def _delay_steps(self) -> int:
+    def delay_steps(self) -> int:
         return self.params.get_int("SIM_DELAY_MS") * self.rate_hz // 1000
 
     @staticmethod
-    def _output_mapping(v: dict[str, float]) -> OutputMapping:
+    def output_mapping(v: dict[str, float]) -> OutputMapping:
         pwm = PwmMapping(
             neutral_us=(v["PWM_NEUTRAL_1"], v["PWM_NEUTRAL_2"], v["PWM_NEUTRAL_3"]),
             us_per_Nm=(v["PWM_US_NM_1"], v["PWM_US_NM_2"], v["PWM_US_NM_3"]),
@@ -310,19 +297,19 @@ class Vehicle:
 
     def _build_controller_or_config_error(self) -> OnboardController:
         try:
-            return build_onboard(self._controller_values(), self.setup.controller, self.rate_hz)
+            return build_onboard(self.controller_values(), self.setup.controller, self.rate_hz)
         except InvalidParameter as exc:
             where = self.params_file if self.params_file is not None else "parameters"
             raise ConfigError(where, exc.field, exc.problem) from None
 
-    def _controller_values(self) -> dict[str, float]:
+    def controller_values(self) -> dict[str, float]:
         return {
             sp.name: self.params[sp.name] for sp in self.params.specs if sp.group == "controller"
         }
 
     # ------------------------------------------------------------------ telemetry
 
-    def _stream_message(self, mid: int) -> Any:
+    def stream_message(self, mid: int) -> Any:
         if mid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
             return tm.attitude(self.time_boot_ms, self.measurement())
         if mid == mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
@@ -372,7 +359,7 @@ class Vehicle:
             float(self.mode),
         ]
 
-    def _text(self, severity: int, text: str) -> None:
+    def text(self, severity: int, text: str) -> None:
         self._text_id = self._text_id % 65535 + 1
         self._out.extend(tm.statustext(severity, text, self._text_id))
 
@@ -381,7 +368,7 @@ class Vehicle:
         why in a STATUSTEXT (at most one per :data:`BAD_INPUT_TEXT_INTERVAL_S`)."""
         self.counters.invalid_commands += 1
         if self.tick >= self._bad_input_text_tick:
-            self._text(_SEV_WARN, text)
+            self.text(_SEV_WARN, text)
             self._bad_input_text_tick = self.tick + max(
                 1, round(BAD_INPUT_TEXT_INTERVAL_S * self.rate_hz)
             )
@@ -416,7 +403,7 @@ class Vehicle:
             # Every handler validates its fields; this net only keeps a missed case from ending
             # the vehicle (the fuzz tests assert it never catches anything).
             self.counters.handler_faults += 1
-            self._text(_SEV_CRIT, f"{kind}: refused: {type(exc).__name__}")
+            self.text(_SEV_CRIT, f"{kind}: refused: {type(exc).__name__}")
             if kind in ("COMMAND_LONG", "COMMAND_INT"):
                 self._ack(msg, msg.command, mavlink.MAV_RESULT_FAILED)
 
@@ -445,13 +432,13 @@ class Vehicle:
     def _on_param_request_read(self, msg: Any) -> None:
         if msg.param_index >= 0:
             if msg.param_index >= len(self.params):
-                self._text(_SEV_WARN, f"PARAM_REQUEST_READ: no index {msg.param_index}")
+                self.text(_SEV_WARN, f"PARAM_REQUEST_READ: no index {msg.param_index}")
                 return
             self._send_param(self.params.specs[msg.param_index].name)
             return
         name = _param_name(msg.param_id)
         if name not in self.params:
-            self._text(_SEV_WARN, f"{name}: unknown parameter")
+            self.text(_SEV_WARN, f"{name}: unknown parameter")
             return
         self._send_param(name)
 
@@ -460,7 +447,7 @@ class Vehicle:
         problem = param_effects.set_param(self, name, float(msg.param_value))
         if problem is not None:
             self.counters.params_refused += 1
-            self._text(_SEV_WARN, f"{name}: refused: {problem}")
+            self.text(_SEV_WARN, f"{name}: refused: {problem}")
             if name not in self.params:
                 return
         self._send_param(name)
@@ -478,12 +465,12 @@ class Vehicle:
         n = math.sqrt(sum(v * v for v in q)) if all(math.isfinite(v) for v in q) else math.nan
         if not (0.9 <= n <= 1.1):
             self.counters.invalid_commands += 1
-            self._text(_SEV_WARN, "SET_ATTITUDE_TARGET refused: q not a unit quaternion")
+            self.text(_SEV_WARN, "SET_ATTITUDE_TARGET refused: q not a unit quaternion")
             return
         ref = euler_from_quaternion(q)
         if abs(ref[0]) > MAX_TILT_RAD or abs(ref[1]) > MAX_TILT_RAD:
             self.counters.invalid_commands += 1
-            self._text(_SEV_WARN, f"SET_ATTITUDE_TARGET refused: tilt beyond {MAX_TILT_RAD} rad")
+            self.text(_SEV_WARN, f"SET_ATTITUDE_TARGET refused: tilt beyond {MAX_TILT_RAD} rad")
             return
         self.reference_rad = ref
 
@@ -496,7 +483,7 @@ class Vehicle:
             self._failsafe("Failsafe: offboard command NaN or out of range, HOLD")
             return
         lim = self.output.torque_limit_Nm
-        self._set_command((c[0] * lim[0], c[1] * lim[1], c[2] * lim[2]))
+        self.set_command((c[0] * lim[0], c[1] * lim[1], c[2] * lim[2]))
         self.last_offboard_tick = self.tick
 
     def _on_set_mode(self, msg: Any) -> None:

@@ -174,6 +174,6 @@ def test_sys_status_error_counters_wrap_modulo_65536(setup: Any) -> None:
     v = Vehicle(setup, seed=1)
     v.counters.bad_frames = 182_503
     v.counters.signing_rejected = 65_536 + 7
-    status = v._stream_message(mavlink.MAVLINK_MSG_ID_SYS_STATUS)
+    status = v.stream_message(mavlink.MAVLINK_MSG_ID_SYS_STATUS)
     assert status.errors_comm == 182_503 % 65_536 == 51_431
     assert status.errors_count1 == 7
