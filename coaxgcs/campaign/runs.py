@@ -2,7 +2,7 @@
 turn it into rows (one per controller and axis).
 
 The metrics are ``coaxgcs sim --json``'s, computed by the same functions
-(:func:`coaxgcs.commands.sim.simulate_and_measure` and :func:`~coaxgcs.commands.sim.metrics_json`),
+(:func:`coaxgcs.sim_measure.simulate_and_measure` and :func:`~coaxgcs.sim_measure.metrics_json`),
 so a campaign row and ``coaxgcs sim`` on the run's scenario agree number for number. A
 controller whose run raises, or gives a non-finite metric where a finite one is required, is a
 row with its status and error, never an exception out of here: the campaign goes on.
@@ -37,7 +37,7 @@ def _finite_or_none(v: Any) -> float | None:
 
 def run_rows(campaign: Campaign, spec: RunSpec) -> list[dict[str, Any]]:
     """Every row of run ``spec``: controllers in the campaign's order, axes roll, pitch, yaw."""
-    from coaxgcs.commands.sim import metrics_json, simulate_and_measure
+    from coaxgcs.sim_measure import metrics_json, simulate_and_measure
 
     rows: list[dict[str, Any]] = []
     for controller in campaign.controllers:

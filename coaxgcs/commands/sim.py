@@ -12,12 +12,15 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from coaxgcs.sim_measure import metrics_json, simulate_and_measure
 
 if TYPE_CHECKING:
     from controller.metrics import RunMetrics
     from controller.scenario import Scenario
-    from controller.sim import SimResult
+
+__all__ = ["HELP", "configure", "format_table", "metrics_json", "run", "simulate_and_measure"]
 
 HELP = "simulate a scenario (configs/scenarios/*.toml) and print the paper's metrics"
 
@@ -35,32 +38,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--plot", type=Path, metavar="DIR", help="write Figure 3-8 style PNGs into DIR"
     )
-
-
-def _finite_or_none(v: float | None) -> float | None:
-    return v if v is not None and math.isfinite(v) else None
-
-
-def metrics_json(scenario: Scenario, metrics: dict[str, RunMetrics]) -> dict[str, Any]:
-    """The ``--json`` object: non-finite values (a diverged run) become null."""
-    controllers: dict[str, Any] = {}
-    for name, m in metrics.items():
-        controllers[name] = {
-            "axes": {
-                axis: {
-                    "settling_2pct_s": _finite_or_none(a.settling_2pct_s),
-                    "settling_5pct_s": _finite_or_none(a.settling_5pct_s),
-                    "overshoot_pct": _finite_or_none(a.overshoot_pct),
-                    "steady_state_error_rad": _finite_or_none(a.steady_state_error_rad),
-                    "oscillation_amplitude_rad": _finite_or_none(a.oscillation_amplitude_rad),
-                    "peak_input_Nm": _finite_or_none(a.peak_input_Nm),
-                }
-                for axis, a in m.axes.items()
-            },
-            "solver_failures": m.solver_failures,
-            "step_time_us_p50": m.step_time_us_p50,
-        }
-    return {"scenario": scenario.name, "dt_s": scenario.dt_s, "controllers": controllers}
 
 
 def _fmt(v: float | None, spec: str, none: str = "never") -> str:
@@ -99,20 +76,6 @@ def format_table(scenario: Scenario, metrics: dict[str, RunMetrics]) -> str:
         "fail: samples where the controller used its fallback."
     )
     return "\n".join(lines)
-
-
-def simulate_and_measure(scenario: Scenario) -> tuple[dict[str, SimResult], dict[str, RunMetrics]]:
-    """Run the scenario and compute each controller's metrics."""
-    from controller.metrics import run_metrics
-    from controller.sim import run_scenario
-
-    results = run_scenario(scenario)
-    omega = scenario.disturbance.oscillation_frequency_rad_s()
-    metrics = {
-        name: run_metrics(name, r.t, r.x, r.reference_rad[0], r.u, r.ok, r.step_time_s, omega)
-        for name, r in results.items()
-    }
-    return results, metrics
 
 
 def run(args: argparse.Namespace) -> int:
