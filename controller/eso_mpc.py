@@ -11,6 +11,14 @@ One :meth:`EsoMpcController.step` per sample:
    next step, so ``d_hat`` holds only what that model leaves out;
 4. the MPC solves Problem (10) with ``d_hat`` (or zero, for the paper's model-based baseline).
 
+``input_delay_s`` (default 0) is the time from the sample to when a command acts: the airframe's
+servo lag (a first-order lag ``T`` is, to first order in frequency, a delay ``T``) plus any
+transport latency. With it the ESO predicts with the inputs that *acted* over the last period
+(their time-weighted mean, exact for the rates) and ``x_t`` is carried over the delay with the
+commands already sent (a Smith predictor on the model linearized at ``x_t``), so the MPC plans
+the command for when it acts. Without it, at 20 Hz a 20 ms servo lag leaves the loop with a
+model of the right inertia about 10 ms of delay margin (``benchmarks/sysid_truth.py``).
+
 A non-finite measurement never reaches the solver: the ESO only predicts and the MPC's fallback
 gives the input (``ok`` False, ``status`` says why). The input is always finite and within bounds;
 the other outputs are None where the fallback has no such value (no plan, no steady state).
@@ -20,6 +28,7 @@ the other outputs are None where the fallback has no such value (no plan, no ste
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -36,6 +45,7 @@ class EsoMpcController:
     ``eso_gain`` overrides the placed gain (e.g. parameters read back from a vehicle);
     ``use_disturbance_estimate=False`` gives the paper's "model-based MPC": the ESO still runs
     (for the state estimate, and ``d_hat`` is still reported) but the prediction uses zero.
+    ``input_delay_s``: see the module docstring.
     """
 
     name = "proposed"
@@ -48,7 +58,10 @@ class EsoMpcController:
         eso_gain: FloatArray | None = None,
         use_disturbance_estimate: bool = True,
         name: str = "proposed",
+        input_delay_s: float = 0.0,
     ) -> None:
+        if not (math.isfinite(input_delay_s) and 0.0 <= input_delay_s <= 10.0):
+            raise ValueError(f"input_delay_s: expected 0 to 10 s, got {input_delay_s!r}")
         self.name = name
         self.model = model
         self.cfg = cfg
@@ -62,6 +75,10 @@ class EsoMpcController:
         self._u_prev = np.zeros(3)
         self._dm_prev: DiscreteModel | None = None
         self.last_solution: MpcSolution | None = None
+        self.input_delay_s = float(input_delay_s)
+        # The inputs sent, newest last: enough to cover the delay and the period before it.
+        self._depth = math.ceil(self.input_delay_s / self.sample_time_s) + 2
+        self._sent: deque[FloatArray] = deque([np.zeros(3)] * self._depth, maxlen=self._depth)
 
     @classmethod
     def from_config(
@@ -72,6 +89,7 @@ class EsoMpcController:
         eso_gain: FloatArray | None = None,
         use_disturbance_estimate: bool = True,
         name: str = "proposed",
+        input_delay_s: float = 0.0,
     ) -> EsoMpcController:
         """The controller of ``configs/controller.toml`` for an airframe's rigid body."""
         return cls(
@@ -80,6 +98,7 @@ class EsoMpcController:
             eso_gain=eso_gain,
             use_disturbance_estimate=use_disturbance_estimate,
             name=name,
+            input_delay_s=input_delay_s,
         )
 
     @property
@@ -94,6 +113,7 @@ class EsoMpcController:
         self._u_prev = np.zeros(3)
         self._dm_prev = None
         self.last_solution = None
+        self._sent = deque([np.zeros(3)] * self._depth, maxlen=self._depth)
 
     def step(self, measurement: Measurement, reference_rad: FloatArray) -> ControlOutput:
         """One sample; see the module docstring. Never raises or warns for bad values."""
@@ -108,14 +128,23 @@ class EsoMpcController:
         if angles.shape != (3,) or rates.shape != (3,):  # treated as not finite, not raised
             angles, rates = np.full(3, np.nan), np.full(3, np.nan)
         y = np.concatenate([angles, rates]) if self._rates_measured else angles
-        est = self.eso._update(y, self._u_prev, self._dm_prev)
+        delayed = self.input_delay_s > 0.0
+        u_acted = self._acted_mean() if delayed else self._u_prev
+        est = self.eso._update(y, u_acted, self._dm_prev)
         x_t = np.concatenate([angles, rates]) if self._x_from_measurement else est.x_hat
         d_hat = est.d_hat
         d_used = d_hat if self.use_disturbance_estimate else self._zero_d
         dm: DiscreteModel | None = None
         if est.corrected and math.isfinite(float(x_t @ x_t)):
             dm = discretize(self.model.linearize(x_t), self.sample_time_s)
-            sol = self.mpc._solve(x_t, d_used, reference_rad, dm)
+            x0, dm0 = x_t, dm
+            if delayed:
+                x0 = self._over_the_delay(x_t, d_used)
+                if math.isfinite(float(x0 @ x0)):
+                    dm0 = discretize(self.model.linearize(x0), self.sample_time_s)
+                else:  # an overflow in the carry: plan from x_t rather than refuse
+                    x0 = x_t
+            sol = self.mpc._solve(x0, d_used, reference_rad, dm0)
             status = sol.status
             if est.reinitialized:
                 status = "observer re-initialized from the measurement; " + status
@@ -126,6 +155,7 @@ class EsoMpcController:
             status = "invalid measurement: not finite; " + sol.status
         self.last_solution = sol
         self._u_prev = sol.u
+        self._sent.append(sol.u)
         # The model the ESO predicts with next: the MPC's, or (None) its own at x_hat.
         self._dm_prev = dm
         if sol.ok:  # a solved plan and the state it started from are finite (checked)
@@ -153,6 +183,40 @@ class EsoMpcController:
             y_s=_finite_or_none(sol.y_s),
             x_pred=_finite_or_none(sol.x_plan[1]),
         )
+
+    def _acting(self, s: float) -> tuple[FloatArray, float]:
+        """The input acting at ``t_k + s`` (``t_k`` this sample's instant, ``s`` from one period
+        before it to the end of the delay after it) and the time from there until the next one
+        takes over. The input sent at ``t_j`` acts over ``[t_j + delay, t_{j+1} + delay)``; the
+        one being computed now is not among them (it acts from ``t_k + delay``)."""
+        Ts, D = self.sample_time_s, self.input_delay_s
+        j = math.floor((s - D) / Ts + 1e-9)  # sent at t_{k+j}, j <= -1; self._sent[-1] is k-1
+        return self._sent[j], (j + 1) * Ts + D - s
+
+    def _acted_mean(self) -> FloatArray:
+        """The time-weighted mean of the inputs that acted over the last period."""
+        Ts = self.sample_time_s
+        total = np.zeros(3)
+        s = -Ts
+        while s < -1e-9:
+            u, left = self._acting(s)
+            dt = min(left, -s)
+            total += dt * u
+            s += dt
+        out: FloatArray = total / Ts
+        return out
+
+    def _over_the_delay(self, x_t: FloatArray, d: FloatArray) -> FloatArray:
+        """``x_t`` carried over the delay with the inputs sent but not yet acting."""
+        x = x_t
+        s = 0.0
+        while s < self.input_delay_s - 1e-9:
+            u, left = self._acting(s)
+            dt = min(left, self.input_delay_s - s)
+            dd = discretize(self.model.linearize(x), dt)
+            x = dd.Ad @ x + dd.Bd @ u + dd.Gd @ d + dd.c
+            s += dt
+        return x
 
 
 def _finite_or_none(v: FloatArray) -> FloatArray | None:

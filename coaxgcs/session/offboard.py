@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from coaxgcs.contract.bounds import mpc_input_bounds
 from coaxgcs.session.events import AttitudeSample, FloatArray
 from coaxgcs.session.vehicle_clock import VehicleClock
 from controller.params import Airframe, ControllerConfig, PwmMapping
@@ -315,12 +316,20 @@ class OffboardLoop:
 def offboard_controller(airframe: Airframe, cfg: ControllerConfig) -> AttitudeController:
     """The ESO + MPC of ``cfg`` (a ControllerConfig) for flying ``airframe`` off-board.
 
-    The MPC's input bounds become the airframe's torque limits: the vehicle refuses anything
-    beyond them (a normalized control outside [-1, 1]), so the plan must respect them.
+    The MPC's input bounds are :func:`coaxgcs.contract.bounds.mpc_input_bounds`, at most the
+    airframe's torque limits: the vehicle refuses anything beyond them (a normalized control
+    outside [-1, 1]), so the plan must respect them. The
+    airframe's servo lag is the controller's input delay (the ESO predicts with the inputs that
+    acted, the MPC plans from the state when the command acts): without it the 20 Hz loop with
+    the right inertia had about 10 ms of delay margin left and diverged at load.
     """
     import dataclasses
 
     from controller.eso_mpc import EsoMpcController
 
-    mpc = dataclasses.replace(cfg.mpc, input_limit_Nm=airframe.actuator.torque_limit_Nm)
-    return EsoMpcController.from_config(airframe.rigid_body, dataclasses.replace(cfg, mpc=mpc))
+    mpc = dataclasses.replace(cfg.mpc, input_limit_Nm=mpc_input_bounds(airframe, cfg))
+    return EsoMpcController.from_config(
+        airframe.rigid_body,
+        dataclasses.replace(cfg, mpc=mpc),
+        input_delay_s=airframe.actuator.time_constant_s,
+    )
