@@ -42,7 +42,8 @@ def _fly() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Times, roll (deg) and roll rate (deg/s) at each control instant."""
     nominal = load_airframe()
     cfg = load_controller()
-    true_j = tuple(j * SCALE for j in nominal.rigid_body.inertia_kg_m2)
+    jx, jy, jz = (j * SCALE for j in nominal.rigid_body.inertia_kg_m2)
+    true_j = (jx, jy, jz)
     identified = dataclasses.replace(
         nominal, rigid_body=dataclasses.replace(nominal.rigid_body, inertia_kg_m2=true_j)
     )
