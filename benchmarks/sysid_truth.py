@@ -10,6 +10,11 @@
    whole ``coaxgcs sysid`` command (with PNG figures) on it; the goal is 2 s.
 3. ``--closed-loop``: the figure9 card (off board) on a mismatched SITL, flown with the nominal
    airframe and with the identified one; per-step error and overshoot side by side.
+4. ``--delay-margin`` (in process, no SITL, deterministic): figure9's roll steps on the SITL's
+   plant (1.4x inertia, 20 ms servo lag with slew, fan) under the off-board ESO+MPC at 20 Hz,
+   each command acting a fixed latency after its sample; the worst overshoot per latency with
+   the nominal and the identified (true) inertia, with and without the servo lag as the
+   controller's input delay.
 
 Every flight is wall time (the card's clock): the full run takes about 8 minutes.
 """
@@ -211,16 +216,98 @@ def closed_loop(folder: Path) -> None:
         )
 
 
+FIG9_STEPS = [(1.0, 0.0), (2.0, 10.0), (1.5, 0.0), (2.0, -10.0), (2.0, 5.0), (1.5, 0.0)]
+
+
+def fly_steps_in_process(
+    model_j: tuple[float, float, float], input_delay_s: float, latency_ms: int
+) -> float:
+    """Worst overshoot (%) of figure9's roll steps in process; inf when |rate| > 300 deg/s."""
+    import dataclasses
+
+    import numpy as np
+
+    from coaxgcs.config import load_airframe, load_controller
+    from coaxgcs.sitl.disturbance import DisturbanceModel, DisturbanceSpec
+    from coaxgcs.sitl.plant import OutputMapping, Plant
+    from controller.eso_mpc import EsoMpcController
+    from controller.types import Measurement
+
+    af = load_airframe()
+    cfg = load_controller()
+    cfg = dataclasses.replace(
+        cfg, mpc=dataclasses.replace(cfg.mpc, input_limit_Nm=af.actuator.torque_limit_Nm)
+    )
+    body = dataclasses.replace(af.rigid_body, inertia_kg_m2=model_j)
+    ctrl = EsoMpcController.from_config(body, cfg, input_delay_s=input_delay_s)
+    jx, jy, jz = (j * 1.4 for j in af.rigid_body.inertia_kg_m2)
+    fan = DisturbanceSpec("fan", (3.0, 0.0, 0.0), gust_std_rad_s2=1.0, gust_bandwidth_hz=1.0)
+    plant = Plant((jx, jy, jz), af.actuator, 1000, DisturbanceModel(fan, 0.001, 1))
+    out = OutputMapping(af.actuator.torque_limit_Nm, af.pwm)
+    ctrl.reset(np.zeros(6))
+    period = round(cfg.sample_time_s * 1000)
+    bounds, start = [], 0.0
+    for duration, angle in FIG9_STEPS:
+        bounds.append((start, start + duration, angle))
+        start += duration
+    t_ms, prev, worst = 0, 0.0, 0.0
+    for _t0, t1, angle in bounds:
+        peak = -math.inf
+        while t_ms < t1 * 1000 - 1e-6:
+            x = plant.x
+            ref = np.array([math.radians(angle), 0.0, 0.0])
+            u = ctrl.step(Measurement(np.array(x[:3]), np.array(x[3:])), ref).u_Nm
+            pwm = out.pwm_us((float(u[0]), float(u[1]), float(u[2])))
+            plant.run(latency_ms, t_ms / 1000)
+            plant.servo_target_Nm = out.torque_of_pwm((round(pwm[0]), round(pwm[1]), round(pwm[2])))
+            plant.run(period - latency_ms, (t_ms + latency_ms) / 1000)
+            t_ms += period
+            if abs(plant.x[3]) > math.radians(300) or not math.isfinite(plant.x[0]):
+                return math.inf
+            jump = angle - prev
+            if jump:
+                peak = max(peak, (math.degrees(plant.x[0]) - angle) * math.copysign(1, jump))
+        if angle != prev:
+            worst = max(worst, max(0.0, peak) / abs(angle - prev) * 100)
+        prev = angle
+    return worst
+
+
+def delay_margin() -> None:
+    """Section 4: worst overshoot against a fixed command latency, in process."""
+    from coaxgcs.config import load_airframe
+
+    af = load_airframe()
+    nominal = af.rigid_body.inertia_kg_m2
+    jx, jy, jz = (j * 1.4 for j in nominal)
+    lag = af.actuator.time_constant_s
+    latencies = (0, 5, 10, 15, 20, 25, 30, 35)
+    print("| model inertia | controller input delay | " + " | ".join(
+        f"{ms} ms" for ms in latencies) + " |")  # fmt: skip
+    print("|---|---|" + "---|" * len(latencies))
+    for name, j in (("nominal", nominal), ("identified (1.4x)", (jx, jy, jz))):
+        for delay in (0.0, lag):
+            cells = []
+            for ms in latencies:
+                v = fly_steps_in_process(j, delay, ms)
+                cells.append("abort" if not math.isfinite(v) else f"{v:.0f} %")
+            print(f"| {name} | {delay * 1e3:g} ms | " + " | ".join(cells) + " |")
+
+
 def main() -> int:
     """Run the sections asked for."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="two plants only, no speed run")
     ap.add_argument("--closed-loop", action="store_true", help="also the figure9 comparison")
     ap.add_argument("--only-closed-loop", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--delay-margin", action="store_true", help="only the in-process latency sweep")
     ap.add_argument(
         "--logs", type=Path, help="keep the flight logs here; logs already there are reused"
     )
     args = ap.parse_args()
+    if args.delay_margin:
+        delay_margin()
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) if args.logs is None else args.logs
         folder.mkdir(parents=True, exist_ok=True)
