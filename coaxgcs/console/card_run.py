@@ -3,10 +3,9 @@
 The flight logic is the session package's (:mod:`coaxgcs.session.runner`), assembled by
 :func:`coaxgcs.session.flight.assemble_runner` as for ``fly``; this module only watches it for
 the console. :class:`CardWatch`, an observer of the runner, copies out on the link thread what
-the console shows (marks, samples for per-step numbers, the last control cycle); :class:`CardRun`
-gives the card
-its own MCAP log (swapped into the link runner for the duration of the card), runs the flight,
-then has replay draw Figure 9 from that log.
+the console shows (marks, samples for per-step numbers, the last control cycle).
+:class:`CardRun` gives the card its own MCAP log (swapped into the link runner for the duration
+of the card), runs the flight, then has replay draw Figure 9 from that log.
 """
 
 from __future__ import annotations

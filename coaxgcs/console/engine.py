@@ -1,44 +1,47 @@
 """The console's headless core: owns the link, the recorder, the SITL and the card runs.
 
-:class:`Engine` starts (optionally) the built-in SITL, the :class:`LinkRunner` (its own thread),
-the :class:`Recorder` (its own thread) and, for a card, a :class:`CardRun` (its own thread).
-The UI calls :meth:`Engine.snapshot` from a worker thread to get an immutable
-:class:`~coaxgcs.console.state.Snapshot` and calls the command methods, which never block: the slow
-ones (parameter traffic, gain upload) run on the engine's job thread and report through the
-event log and :attr:`Engine.notices`. Nothing here imports textual, so the same engine runs
-under the benchmark without a UI.
+:class:`Engine` is handed its configuration (:class:`EngineOptions`: connection, airframe,
+controller, card folder, log folder), starts (optionally) the built-in SITL, the
+:class:`LinkRunner` (its own thread), the :class:`Recorder` (its own thread) and, for a card, a
+:class:`~coaxgcs.console.card_run.CardRun` (its own thread). The UI calls :meth:`Engine.snapshot`
+from a worker thread to get an immutable :class:`~coaxgcs.console.state.Snapshot` (views built
+in :mod:`coaxgcs.console.views`) and calls the command methods, which never block: parameter
+traffic and gain upload are :mod:`coaxgcs.console.param_jobs` on one job thread, reporting
+through the event log and :attr:`Engine.notices`. Nothing here imports textual, so the same
+engine runs under the benchmark without a UI.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import queue
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Mapping
+from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from coaxgcs.config import CONFIG_DIR, load_airframe, load_controller
 from coaxgcs.console.card_run import CardRun
+from coaxgcs.console.param_jobs import ParamJobs
 from coaxgcs.console.params_model import ParamModel
 from coaxgcs.console.safing_run import ConsoleSafing
 from coaxgcs.console.state import (
     CardView,
-    CheckLine,
     ControllerView,
     EventLine,
+    LinkState,
     LinkView,
     RecordingView,
     SafingView,
     Snapshot,
 )
 from coaxgcs.console.telemetry import TelemetryStore
+from coaxgcs.console.views import CardViews, enum_name, link_view
 from coaxgcs.errors import CoaxgcsError, FlightTestError, LinkError
 from coaxgcs.link import signing
 from coaxgcs.link.codec import mavlink
@@ -50,7 +53,6 @@ from coaxgcs.session.card import StepCard, load_card
 from coaxgcs.session.events import Mark
 from coaxgcs.session.runner import MODE_IDS
 from coaxgcs.session.safing import Safing, SafingConfig
-from coaxgcs.session.timeline import StepSequence
 from controller.params import Airframe, ControllerConfig
 
 log = logging.getLogger("coaxgcs.console")
@@ -86,16 +88,6 @@ class EngineOptions:
     card_dir: Path = CARD_DIR
 
 
-def _enum_name(enum: str, value: int | None) -> str:
-    if value is None:
-        return "-"
-    entry = mavlink.enums[enum].get(value)
-    if entry is None:
-        return str(value)
-    name: str = entry.name
-    return name.removeprefix(enum + "_")
-
-
 class Engine:
     """The console's core; see the module docstring. Call :meth:`start`, then :meth:`close`."""
 
@@ -116,11 +108,20 @@ class Engine:
         self._events: deque[EventLine] = deque(maxlen=MAX_EVENTS)
         self._events_lock = threading.Lock()
         self._link_events: queue.SimpleQueue[tuple[int, Any]] | None = None
-        self._jobs = ThreadPoolExecutor(max_workers=1, thread_name_prefix="console-job")
-        self._busy = ""
+        self.jobs = ParamJobs(
+            self.params,
+            require_link=self._require_link,
+            event=self.event,
+            notify=self.notify,
+            airframe=options.airframe,
+            controller=options.controller,
+            restore_dir=options.log_dir,
+            is_sitl=lambda: self.sitl is not None,
+            connection=lambda: self._connection,
+        )
         self._seq = 0
         self._outages = 0
-        self._link_state = "starting"
+        self._link_state: LinkState = "starting"
         self._signing = "off"
         self._connection = options.connect or "built-in SITL"
         self._closed = False
@@ -128,7 +129,7 @@ class Engine:
         self._last_card_view: CardView | None = None
         self._pending_notices: list[tuple[str, str]] = []
         self._card_drops = 0
-        self._timelines: dict[int, Any] = {}
+        self._card_views = CardViews()
         if options.card_path is not None:
             self.choose_card(options.card_path)
 
@@ -192,7 +193,7 @@ class Engine:
             # Quitting waits for it in the UI; here only what is left of a short wait.
             safing.join(5.0)
             safing.cancel()
-        self._jobs.shutdown(wait=False, cancel_futures=True)
+        self.jobs.shutdown()
         if self.link is not None:
             self.link.close()
         if self.recorder is not None:
@@ -217,8 +218,8 @@ class Engine:
     def _on_ack(self, msg: Any, _ground_ns: int) -> None:
         if msg.get_type() != "COMMAND_ACK":
             return
-        cmd = _enum_name("MAV_CMD", int(msg.command))
-        result = _enum_name("MAV_RESULT", int(msg.result))
+        cmd = enum_name("MAV_CMD", int(msg.command))
+        result = enum_name("MAV_RESULT", int(msg.result))
         ok = msg.result == mavlink.MAV_RESULT_ACCEPTED
         self.event("ack", f"{cmd}: {result}", 6 if ok else 4)
 
@@ -456,100 +457,29 @@ class Engine:
 
     # ------------------------------------------------------------------ parameters (jobs)
 
-    def _job(self, what: str, fn: Callable[[], Any]) -> Future[Any]:
-        def wrapped() -> Any:
-            self._busy = what
-            try:
-                return fn()
-            except CoaxgcsError as exc:
-                self.notify(f"{what}: {exc}", "error")
-                return None
-            except Exception as exc:  # a bug: say it, keep the console alive, log the trace
-                log.exception("%s failed", what)
-                self.notify(f"{what}: internal error {type(exc).__name__}: {exc}", "error")
-                return None
-            finally:
-                self._busy = ""
-
-        return self._jobs.submit(wrapped)
-
     def refresh_params(self) -> Future[Any]:
-        """Download the whole parameter table (job)."""
-
-        def run() -> None:
-            link = self._require_link()
-            self.params.begin_download()
-            done = link.pull_params(timeout_s=60.0, progress=self.params.progress)
-            self.params.downloaded(done, sitl=self.sitl is not None)
-            missing = f", {len(done.missing)} missing" if done.missing else ""
-            self.event("params", f"{len(done.values)} parameters downloaded{missing}")
-
-        return self._job("parameter download", run)
+        """Download the whole parameter table (job; see :class:`ParamJobs`)."""
+        return self.jobs.refresh()
 
     def upload_params(self, values: Mapping[str, float]) -> Future[Any]:
-        """Range-check, then set with read-back; the result per parameter in the snapshot."""
-
-        def run() -> None:
-            link = self._require_link()
-            allowed, refused = self.params.check(values)
-            results = link.set_params(allowed, timeout_s=30.0) if allowed else {}
-            rows = self.params.record_results(refused, results)
-            bad = [r for r in rows if not r.ok]
-            for r in rows:
-                self.event("param_set", f"{r.name}: {r.reason}", 6 if r.ok else 4)
-            if bad:
-                self.notify(
-                    f"{len(bad)} of {len(rows)} parameters not set: {bad[0].reason}", "warning"
-                )
-            else:
-                self.notify(f"{len(rows)} parameters set and verified")
-
-        return self._job("parameter upload", run)
+        """Range-check, then set with read-back (job)."""
+        return self.jobs.upload(values)
 
     def upload_gains(self) -> Future[Any]:
         """Upload the controller config's gains to the vehicle and switch (job)."""
-
-        def run() -> None:
-            from coaxgcs.params.gains import upload_gains
-
-            # A roll-back that cannot finish writes its restore file next to the logs.
-            report = upload_gains(
-                self._require_link(),
-                self.options.controller,
-                self.options.airframe,
-                restore_dir=self.options.log_dir,
-            )
-            self.params.record_results([], report.results)
-            self.event("gains", report.summary(), 6 if report.ok else 4)
-            self.notify(report.summary(), "information" if report.ok else "warning")
-
-        return self._job("gain upload", run)
+        return self.jobs.upload_gains()
 
     def save_params(self, path: Path | str) -> None:
         """Write the downloaded table to a ``.parm`` file."""
-        from coaxgcs.params import parmfile
-
-        values = self.params.values()
-        if not values:
-            raise FlightTestError("no parameters downloaded yet")
-        parmfile.save(path, values, header=f"coaxgcs console, {self._connection}")
-        self.event("params", f"{len(values)} parameters saved to {path}")
+        self.jobs.save(path)
 
     def diff_params(self, path: Path | str) -> list[str]:
         """The differences from the vehicle's table to a ``.parm`` file, one per line."""
-        from coaxgcs.params import parmfile
-
-        return parmfile.diff(self.params.values(), parmfile.load(path)).lines()
+        return self.jobs.diff(path)
 
     def load_params(self, path: Path | str) -> Future[Any]:
         """Upload every value of a ``.parm`` file that differs from the vehicle (job)."""
-        from coaxgcs.params import parmfile
-
-        d = parmfile.diff(self.params.values(), parmfile.load(path))
-        wanted = {k: new for k, (_old, new) in d.changed.items()}
-        wanted.update(d.added)
-        self.event("params", f"{path}: {len(wanted)} values differ from the vehicle")
-        return self.upload_params(wanted)
+        return self.jobs.load(path)
 
     # ------------------------------------------------------------------ snapshot (any thread)
 
@@ -586,7 +516,7 @@ class Engine:
             params=self.params.view(),
             recording=recording,
             events=events,
-            busy=self._busy,
+            busy=self.jobs.busy,
             safing=self.safing_view(),
         )
 
@@ -596,34 +526,12 @@ class Engine:
         return out
 
     def _link_view(self) -> LinkView:
-        link = self.link
-        if link is None:
-            return LinkView(connection=self._connection, state="starting", signing=self._signing)
-        h = link.health()
-        v = link.vehicle
-        state = self._link_state
-        if state == "up" and not link.link_up:
-            state = "lost"
-        detail = link.last_error or ""
-        return LinkView(
+        return link_view(
+            self.link,
             connection=self._connection,
-            state=state,  # type: ignore[arg-type]
-            vehicle=(v.system_id, v.component_id) if v else None,
-            vehicle_type=_enum_name("MAV_TYPE", v.mav_type if v else None),
-            autopilot=_enum_name("MAV_AUTOPILOT", v.autopilot if v else None),
-            heartbeat_age_s=h.heartbeat_age_s,
-            rates_hz=dict(h.rates_hz),
-            requested_hz=dict(h.requested_hz),
-            rx_msgs_per_s=h.rx_msgs_per_s,
-            seq_lost=h.seq_lost_total,
-            loss_percent=h.seq_loss_percent,
-            bad_crc=h.bad_crc_total,
-            bad_signature=h.bad_signature_total,
-            latency_ms=None if h.latency_s is None else h.latency_s * 1e3,
+            state=self._link_state,
             signing=self._signing,
-            reconnects=h.reconnects_total,
             outages=self._outages,
-            detail=detail if state != "up" else "",
         )
 
     def _controller_view(self) -> ControllerView:
@@ -640,61 +548,9 @@ class Engine:
         card = self.card
         run = self.run
         if run is not None and (card is None or run.card is card):
-            res = run.result
-            return CardView(
-                path=run.card_path,
-                name=run.card.name,
-                description=run.card.description,
-                mode=run.card.mode,
-                phase=run.phase,
-                run_time_s=run.session.run_time_s(time.monotonic())
-                if run.session.armed_at_s is not None and run.phase != "done"
-                else (run.session.sequence.end_s if res and res.outcome == "completed" else None),
-                end_s=run.session.sequence.end_s,
-                checks=run.check_lines(),
-                marks=tuple(run.marks[-12:]),
-                steps=run.step_rows(),
-                outcome=run.session.outcome,
-                reason=run.session.reason,
-                timeline=self._timeline(run.card),
-                maneuvers=self._maneuvers(run.card),
-                log_path=str(run.log_path),
-                figure_paths=run.figure_paths,
-                limits=run.card.limits.describe(),
-            )
+            return self._card_views.flying(run)
         if card is None:
             return CardView(reason=self.card_error)
         if self._last_card_view is None:
-            from coaxgcs.session.machine import preflight_checks
-
-            self._last_card_view = CardView(
-                path=self.card_path,
-                name=card.name,
-                description=card.description,
-                mode=card.mode,
-                end_s=StepSequence(card).end_s,
-                checks=tuple(CheckLine(n, None) for n in preflight_checks(card)),
-                timeline=self._timeline(card),
-                maneuvers=self._maneuvers(card),
-                limits=card.limits.describe(),
-            )
+            self._last_card_view = self._card_views.chosen(card, self.card_path)
         return self._last_card_view
-
-    def _timeline(self, card: StepCard) -> Any:
-        import numpy as np
-
-        key = id(card)
-        if key not in self._timelines:
-            seq = StepSequence(card)
-            t = np.linspace(0.0, max(seq.end_s, 0.1), 400)
-            self._timelines[key] = np.column_stack([t, np.degrees(seq.sample(t)[:, 0])])
-        return self._timelines[key]
-
-    @staticmethod
-    def _maneuvers(card: StepCard) -> tuple[str, ...]:
-        seq = StepSequence(card)
-        return tuple(
-            f"{m.start_s:6.2f}-{m.end_s:6.2f} s  {m.label}  "
-            f"{math.degrees(m.from_rad):+.1f} -> {math.degrees(m.to_rad):+.1f} deg"
-            for m in seq.maneuvers
-        )

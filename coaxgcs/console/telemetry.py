@@ -2,8 +2,9 @@
 
 :class:`TelemetryStore` is a link listener (called on the link thread for every vehicle message)
 that keeps the latest vehicle state and rolling windows of the plotted signals on the vehicle's
-own time base. It only appends into preallocated arrays under a short lock, so it costs the
-link thread microseconds; :meth:`TelemetryStore.view` copies a consistent snapshot for the UI.
+own time base, from the typed samples of :mod:`coaxgcs.link.samples` (decoded once there). It
+only appends into preallocated arrays under a short lock, so it costs the link thread
+microseconds; :meth:`TelemetryStore.view` copies a consistent snapshot for the UI.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coaxgcs.contract.modes import MODE_NAMES
-from coaxgcs.link.codec import euler_from_quaternion, mavlink
+from coaxgcs.link.samples import Attitude, AttitudeTarget, Heartbeat, Sample, ServoOutput, decode
 
 FloatArray = NDArray[np.float64]
 
@@ -115,45 +116,46 @@ class TelemetryStore:
     # ------------------------------------------------------------------ link thread
 
     def on_message(self, msg: Any, _ground_ns: int) -> None:
-        """A :meth:`LinkRunner.add_listener` callback (link thread)."""
-        kind = msg.get_type()
-        f = self._fields
+        """A :meth:`LinkRunner.add_listener` callback (link thread): the message's typed sample
+        (:func:`coaxgcs.link.samples.decode`) goes to :meth:`on_sample`."""
         self._messages += 1
-        if kind == "ATTITUDE":
-            t = msg.time_boot_ms / 1000.0
+        sample = decode(msg)
+        if sample is not None:
+            self.on_sample(sample)
+
+    def on_sample(self, sample: Sample) -> None:
+        """One decoded sample into the vehicle state and the plot windows (link thread)."""
+        f = self._fields
+        if isinstance(sample, Attitude):
+            t = sample.vehicle_time_s
             with self._lock:
                 if t + 1.0 < self._attitude.last_time:  # the vehicle rebooted
                     self._attitude.clear()
                     self._reference.clear()
                     self._pwm.clear()
-                self._attitude.append(t, math.degrees(msg.roll), math.degrees(msg.rollspeed))
+                self._attitude.append(
+                    t, math.degrees(sample.roll_rad), math.degrees(sample.p_rad_s)
+                )
             f["vehicle_time_s"] = t
-            f["attitude_deg"] = _deg3(msg.roll, msg.pitch, msg.yaw)
-            f["rates_deg_s"] = _deg3(msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-        elif kind == "SERVO_OUTPUT_RAW":
-            pwm = (int(msg.servo1_raw), int(msg.servo2_raw), int(msg.servo3_raw))
+            f["attitude_deg"] = _deg3(*sample.angles_rad)
+            f["rates_deg_s"] = _deg3(*sample.rates_rad_s)
+        elif isinstance(sample, ServoOutput):
+            pwm = (sample.pwm_us[0], sample.pwm_us[1], sample.pwm_us[2])  # servos 1-3
             f["pwm_us"] = pwm
-            t = self._fields.get("vehicle_time_s")
-            if t is not None:
+            if f.get("vehicle_time_s") is not None:
                 with self._lock:
-                    self._pwm.append(msg.time_usec / 1e6, *pwm)
-        elif kind == "ATTITUDE_TARGET":
-            try:
-                ref = euler_from_quaternion(msg.q)
-            except ValueError:
-                return
-            f["target_deg"] = _deg3(*ref)
-            f["target_rates_deg_s"] = _deg3(
-                msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate
-            )
+                    self._pwm.append(sample.vehicle_time_s, *pwm)
+        elif isinstance(sample, AttitudeTarget):
+            f["target_deg"] = _deg3(*sample.angles_rad)
+            f["target_rates_deg_s"] = _deg3(*sample.rates_rad_s)
             if not self.external_reference:
                 with self._lock:
-                    self._reference.append(msg.time_boot_ms / 1000.0, math.degrees(ref[0]))
-        elif kind == "HEARTBEAT":
-            f["armed"] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            f["custom_mode"] = int(msg.custom_mode)
-            f["mode"] = MODE_NAMES.get(int(msg.custom_mode), f"custom {msg.custom_mode}")
-            f["system_status"] = int(msg.system_status)
+                    self._reference.append(sample.vehicle_time_s, math.degrees(sample.roll_rad))
+        elif isinstance(sample, Heartbeat):
+            f["armed"] = sample.armed
+            f["custom_mode"] = sample.custom_mode
+            f["mode"] = MODE_NAMES.get(sample.custom_mode, f"custom {sample.custom_mode}")
+            f["system_status"] = sample.system_status
         else:
             return
         self._vehicle = VehicleView(**f, messages=self._messages)

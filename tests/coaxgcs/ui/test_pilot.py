@@ -281,9 +281,13 @@ async def test_edit_and_upload_a_parameter(sitl: SitlProcess, tmp_path: Path) ->
     async with console(sitl, tmp_path) as (engine, app, pilot):
         await pilot.press("3", "r")
         await wait_for(pilot, lambda: len(app.snapshot.params.rows) > 100, 20.0, "table")
-        await pilot.press("slash", *"ARM_LEVEL", "enter")
         screen = app.screen
         assert isinstance(screen, ParamsScreen)
+        # Typed only once "/" has moved the focus to the search box: a key that comes before
+        # that reaches the screen and the app ("A" is arm, and its dialog took the rest).
+        await pilot.press("slash")
+        await wait_for(pilot, lambda: app.focused is screen.search, 3.0, "the search box")
+        await pilot.press(*"ARM_LEVEL", "enter")
         await wait_for(pilot, lambda: screen.table.row_count == 1, 3.0, "the filter")
         await pilot.press("e")
         assert isinstance(app.screen, PromptScreen)

@@ -1,0 +1,155 @@
+"""The console's parameter jobs: download, upload with read-back, gain upload, ``.parm`` files.
+
+Each slow job runs on one job thread (parameter traffic is one conversation at a time) and
+reports through the event log and notifications; a job's failure never ends the console. The
+results land in the :class:`~coaxgcs.console.params_model.ParamModel` the snapshot shows.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from coaxgcs.console.params_model import ParamModel
+from coaxgcs.errors import CoaxgcsError, FlightTestError
+from coaxgcs.link.runner import LinkRunner
+from controller.params import Airframe, ControllerConfig
+
+log = logging.getLogger("coaxgcs.console")
+
+#: Adds a line to the event log: ``(kind, text, severity)``.
+EventSink = Callable[[str, str, int], None]
+#: A notification for the operator: ``(text, severity)``.
+NoticeSink = Callable[[str, str], None]
+
+
+class ParamJobs:
+    """Parameter traffic for the console, one job at a time; see the module docstring."""
+
+    def __init__(
+        self,
+        params: ParamModel,
+        *,
+        require_link: Callable[[], LinkRunner],
+        event: EventSink,
+        notify: NoticeSink,
+        airframe: Airframe,
+        controller: ControllerConfig,
+        restore_dir: Path,
+        is_sitl: Callable[[], bool],
+        connection: Callable[[], str],
+    ) -> None:
+        self.params = params
+        self._require_link = require_link
+        self._event = event
+        self._notify = notify
+        self._airframe = airframe
+        self._controller = controller
+        self._restore_dir = restore_dir
+        self._is_sitl = is_sitl
+        self._connection = connection
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="console-job")
+        #: What the job thread is doing now ("" when idle), shown in the status bar.
+        self.busy = ""
+
+    def shutdown(self) -> None:
+        """Drop queued jobs; a running one finishes on its own."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def _job(self, what: str, fn: Callable[[], Any]) -> Future[Any]:
+        def wrapped() -> Any:
+            self.busy = what
+            try:
+                return fn()
+            except CoaxgcsError as exc:
+                self._notify(f"{what}: {exc}", "error")
+                return None
+            except Exception as exc:  # a bug: say it, keep the console alive, log the trace
+                log.exception("%s failed", what)
+                self._notify(f"{what}: internal error {type(exc).__name__}: {exc}", "error")
+                return None
+            finally:
+                self.busy = ""
+
+        return self._pool.submit(wrapped)
+
+    def refresh(self) -> Future[Any]:
+        """Download the whole parameter table (job)."""
+
+        def run() -> None:
+            link = self._require_link()
+            self.params.begin_download()
+            done = link.pull_params(timeout_s=60.0, progress=self.params.progress)
+            self.params.downloaded(done, sitl=self._is_sitl())
+            missing = f", {len(done.missing)} missing" if done.missing else ""
+            self._event("params", f"{len(done.values)} parameters downloaded{missing}", 6)
+
+        return self._job("parameter download", run)
+
+    def upload(self, values: Mapping[str, float]) -> Future[Any]:
+        """Range-check, then set with read-back; the result per parameter in the snapshot."""
+
+        def run() -> None:
+            link = self._require_link()
+            allowed, refused = self.params.check(values)
+            results = link.set_params(allowed, timeout_s=30.0) if allowed else {}
+            rows = self.params.record_results(refused, results)
+            bad = [r for r in rows if not r.ok]
+            for r in rows:
+                self._event("param_set", f"{r.name}: {r.reason}", 6 if r.ok else 4)
+            if bad:
+                self._notify(
+                    f"{len(bad)} of {len(rows)} parameters not set: {bad[0].reason}", "warning"
+                )
+            else:
+                self._notify(f"{len(rows)} parameters set and verified", "information")
+
+        return self._job("parameter upload", run)
+
+    def upload_gains(self) -> Future[Any]:
+        """Upload the controller config's gains to the vehicle and switch (job)."""
+
+        def run() -> None:
+            from coaxgcs.params.gains import upload_gains
+
+            # A roll-back that cannot finish writes its restore file next to the logs.
+            report = upload_gains(
+                self._require_link(),
+                self._controller,
+                self._airframe,
+                restore_dir=self._restore_dir,
+            )
+            self.params.record_results([], report.results)
+            self._event("gains", report.summary(), 6 if report.ok else 4)
+            self._notify(report.summary(), "information" if report.ok else "warning")
+
+        return self._job("gain upload", run)
+
+    def save(self, path: Path | str) -> None:
+        """Write the downloaded table to a ``.parm`` file."""
+        from coaxgcs.params import parmfile
+
+        values = self.params.values()
+        if not values:
+            raise FlightTestError("no parameters downloaded yet")
+        parmfile.save(path, values, header=f"coaxgcs console, {self._connection()}")
+        self._event("params", f"{len(values)} parameters saved to {path}", 6)
+
+    def diff(self, path: Path | str) -> list[str]:
+        """The differences from the vehicle's table to a ``.parm`` file, one per line."""
+        from coaxgcs.params import parmfile
+
+        return parmfile.diff(self.params.values(), parmfile.load(path)).lines()
+
+    def load(self, path: Path | str) -> Future[Any]:
+        """Upload every value of a ``.parm`` file that differs from the vehicle (job)."""
+        from coaxgcs.params import parmfile
+
+        d = parmfile.diff(self.params.values(), parmfile.load(path))
+        wanted = {k: new for k, (_old, new) in d.changed.items()}
+        wanted.update(d.added)
+        self._event("params", f"{path}: {len(wanted)} values differ from the vehicle", 6)
+        return self.upload(wanted)
