@@ -49,7 +49,7 @@ def simulate_and_measure(scenario: Scenario) -> tuple[dict[str, SimResult], dict
     from controller.sim import run_scenario
 
     results = run_scenario(scenario)
-    omega = scenario.disturbance.oscillation_frequency_rad_s()
+    omega = scenario.disturbance.oscillation_frequencies_rad_s()
     metrics = {
         name: run_metrics(name, r.t, r.x, r.reference_rad[0], r.u, r.ok, r.step_time_s, omega)
         for name, r in results.items()

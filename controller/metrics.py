@@ -30,6 +30,7 @@ Conventions (the same as python-control's ``step_info`` where both define a metr
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,19 +106,35 @@ def oscillation_fit(t: ArrayLike, e: ArrayLike, omega_rad_s: float) -> tuple[flo
     return float(coef[0]), float(coef[1]), float(coef[2])
 
 
-def oscillation_amplitude(t: ArrayLike, e: ArrayLike, omega_rad_s: float) -> float:
-    """Amplitude of the error's component at ``omega_rad_s`` over the second half of the run.
+def oscillation_amplitude(
+    t: ArrayLike, e: ArrayLike, omega_rad_s: float | Sequence[float]
+) -> float:
+    """Amplitude of the error's periodic component over the second half of the run.
 
-    With ``omega_rad_s == 0`` (no periodic disturbance), half the peak-to-peak of ``e`` there.
+    ``omega_rad_s``: the disturbance's sine frequency, or all of them (a campaign draws one per
+    axis, and the coupled plant and ESO carry each axis's sine into the others). One frequency:
+    the amplitude of the fitted sine (:func:`oscillation_fit`). Several: ``e`` is fitted with a
+    sine at each at once, and the amplitude is the peak of the fitted periodic part over the
+    half (the coefficients alone are ill-defined when two frequencies are close; the fitted
+    curve is not). No frequency (or only zeros): half the peak-to-peak of ``e`` there.
     """
     ta, ea = _arrays(t, e)
     if not np.all(np.isfinite(ea)):
         return float("inf")
-    if omega_rad_s <= 0.0:
+    given = (omega_rad_s,) if isinstance(omega_rad_s, float | int) else tuple(omega_rad_s)
+    omegas = sorted({float(w) for w in given if w > 0.0})
+    if not omegas:
         half = ea[ta >= ta[0] + 0.5 * (ta[-1] - ta[0])]
         return float(0.5 * (half.max() - half.min()))
-    _a, b, c = oscillation_fit(ta, ea, omega_rad_s)
-    return float(np.hypot(b, c))
+    if len(omegas) == 1:
+        _a, b, c = oscillation_fit(ta, ea, omegas[0])
+        return float(np.hypot(b, c))
+    mask = ta >= ta[0] + 0.5 * (ta[-1] - ta[0])
+    tt, ee = ta[mask], ea[mask]
+    periodic = np.column_stack([f(w * tt) for w in omegas for f in (np.sin, np.cos)])
+    basis = np.column_stack([np.ones_like(tt), periodic])
+    coef, *_ = np.linalg.lstsq(basis, ee, rcond=None)
+    return float(np.max(np.abs(periodic @ coef[1:])))
 
 
 def peak_abs(u: ArrayLike) -> float:
@@ -157,7 +174,7 @@ def axis_metrics(
     y: FloatArray,
     y_ref: float,
     u: FloatArray,
-    omega_rad_s: float,
+    omega_rad_s: float | Sequence[float],
     *,
     window_s: float = 3.0,
 ) -> AxisMetrics:
@@ -188,7 +205,7 @@ def run_metrics(
     u: FloatArray,
     ok: NDArray[np.bool_],
     step_time_s: FloatArray,
-    omega_rad_s: float,
+    omega_rad_s: float | Sequence[float],
 ) -> RunMetrics:
     """Metrics of a run of a constant step ``reference_rad`` (3,) from ``x[0]``.
 

@@ -142,6 +142,22 @@ class DisturbanceSpec:
             return 0.0
         return float(self.sine_freq_rad_s[int(np.argmax(amps))])
 
+    def oscillation_frequencies_rad_s(self) -> tuple[float, ...]:
+        """Every sine frequency of the disturbance (the axes with a non-zero amplitude), sorted.
+
+        What each axis's oscillation amplitude is fitted at: a campaign draws a frequency per
+        axis, and a fit at the strongest sine's alone misses the other axes' own sines.
+        """
+        return tuple(
+            sorted(
+                {
+                    float(f)
+                    for a, f in zip(self.sine_amplitude, self.sine_freq_rad_s, strict=True)
+                    if a != 0.0 and f > 0.0
+                }
+            )
+        )
+
 
 @dataclass(frozen=True)
 class Scenario:

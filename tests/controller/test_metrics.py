@@ -100,3 +100,21 @@ def test_run_metrics_per_axis() -> None:
     assert m.axes["pitch"].peak_input_Nm == 3.0
     assert m.solver_failures == 4
     assert m.step_time_us_p50 == pytest.approx(200.0)
+
+
+def test_oscillation_amplitude_at_several_frequencies_finds_each_axis_own_sine() -> None:
+    # A campaign axis oscillating at its own 2.7 rad/s while the strongest sine (another axis)
+    # is at 3.6: a fit at 3.6 alone sees almost nothing of it.
+    t = np.linspace(0.0, 20.0, 401)
+    e = 0.003 + 0.02 * np.sin(2.7 * t + 1.0) + 0.002 * np.sin(3.6 * t)
+    assert metrics.oscillation_amplitude(t, e, 3.6) < 0.01
+    both = metrics.oscillation_amplitude(t, e, (3.6, 2.7))
+    assert both == pytest.approx(0.022, rel=0.05)  # the peak of the fitted periodic part
+    # close frequencies: the fitted curve stays right even if its coefficients do not
+    e2 = 0.02 * np.sin(1.0 * t) + 0.01 * np.sin(1.02 * t)
+    half = e2[t >= 10]
+    assert metrics.oscillation_amplitude(t, e2, (1.0, 1.02)) == pytest.approx(
+        np.abs(half).max(), rel=0.1
+    )
+    # one frequency in a sequence is the single-frequency fit
+    assert metrics.oscillation_amplitude(t, e, (2.7,)) == metrics.oscillation_amplitude(t, e, 2.7)

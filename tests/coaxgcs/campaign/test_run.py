@@ -264,3 +264,23 @@ def test_sigterm_keeps_the_finished_runs(tmp_path: Path) -> None:
         r["run_id"] for f in (out / "parts").glob("*.parquet") for r in pq.read_table(f).to_pylist()
     }
     assert len(done) >= counted
+
+
+def test_oscillation_amplitude_of_an_axis_is_fitted_at_its_own_sine() -> None:
+    # Robustness run 32: roll's sine (6.5 rad/s² at 3.6 rad/s) is the strongest, pitch has its
+    # own (1.6 at 2.7 rad/s). The pitch amplitude must be that of pitch's oscillation (about
+    # half its peak-to-peak over the second half), not that of its small component at roll's
+    # frequency (0.0035 rad where pitch swings by 0.02 rad before the fix).
+    from coaxgcs.config import CONFIG_DIR
+    from coaxgcs.sim_measure import simulate_and_measure
+    from controller.campaign import run_spec, scenario_for
+
+    campaign = load_campaign(CONFIG_DIR / "campaigns" / "robustness.toml")
+    scenario = scenario_for(campaign, run_spec(campaign, 32), "proposed")
+    results, metrics = simulate_and_measure(scenario)
+    r = results["proposed"]
+    pitch_e = r.error_rad[r.t >= 10.0, 1]
+    half_ptp = 0.5 * (pitch_e.max() - pitch_e.min())
+    amp = metrics["proposed"].axes["pitch"].oscillation_amplitude_rad
+    assert half_ptp > 0.01
+    assert amp == pytest.approx(half_ptp, rel=0.2)
