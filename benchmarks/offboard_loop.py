@@ -10,10 +10,10 @@ log's ``/offboard/cycle`` records:
   one period after its sample, or never ran (a hole in the vehicle-time grid), over all
   instants of the run.
 
-Prints a table per rate (and the preflight ``loop_timing`` check's measurement; a rate it
-refuses under the current load is reported as such, with no figures), then one JSON line (the
-last line). Target: p99 <= 2 ms at 250 Hz and no missed cycles. The SITL's off-board timeout
-is 300 ms here, as in ``coaxgcs demo``.
+Prints a table per rate (and the preflight ``loop_timing`` check's measurement and verdict,
+which the benchmark does not enforce: it measures the loop at rates a loaded machine should not
+fly), then one JSON line (the last line). Target: p99 <= 2 ms at 250 Hz and no missed cycles.
+The SITL's off-board timeout is 300 ms here, as in ``coaxgcs demo``.
 """
 
 from __future__ import annotations
@@ -57,6 +57,21 @@ def bench_card(rate_hz: float) -> StepCard:
             "roll": steps,
         },
     )
+
+
+def _measure_loop_timing_without_enforcing() -> None:
+    """The benchmark measures the loop at rates a loaded machine should refuse to fly: the
+    preflight ``loop_timing`` check still measures and its verdict is printed, but it does not
+    stop the benchmark's card."""
+    from coaxgcs.session import flight
+
+    check = flight.check_loop_timing
+
+    def measured_only(*args: Any) -> tuple[bool, str]:
+        ok, detail = check(*args)
+        return True, f"{'ok' if ok else 'WOULD REFUSE'}: {detail} (not enforced here)"
+
+    flight.check_loop_timing = measured_only  # type: ignore[assignment]
 
 
 def measure(rate_hz: float, tmp: Path) -> dict[str, Any]:
@@ -109,6 +124,7 @@ def measure(rate_hz: float, tmp: Path) -> dict[str, Any]:
 
 
 def main() -> int:
+    _measure_loop_timing_without_enforcing()
     print(f"off-board loop benchmark, {time.strftime('%Y-%m-%d %H:%M')} on {platform.machine()} "
           f"({os.cpu_count()} cores), Python {platform.python_version()}")  # fmt: skip
     out: dict[str, float] = {}

@@ -45,7 +45,7 @@ from coaxgcs.link.events import (
 )
 from coaxgcs.link.health import LinkHealth
 from coaxgcs.link.protocol import LinkConfig, LinkProtocol
-from coaxgcs.link.transport import Endpoint, open_connection, parse_connection
+from coaxgcs.link.transport import Endpoint, UdpServer, open_connection, parse_connection
 from coaxgcs.params.client import (
     DownloadDone,
     DownloadProgress,
@@ -71,6 +71,8 @@ AnyEvent = LinkEvent | ParamEvent
 
 #: Most messages read in one pass of the link loop before acting on them (see ``_step``).
 MAX_PASS_MESSAGES = 5000
+#: ... and the longest a pass reads before acting on what it read (s).
+MAX_PASS_S = 0.002
 
 #: Parameters only the coaxgcs SITL has: their presence marks a simulated vehicle.
 SITL_MARKER_PARAMS = ("SIM_NOISE_ANG", "DIST_MODE")
@@ -524,9 +526,12 @@ class LinkRunner:
         received = 0
         try:
             # Drain what is waiting (a backlog after a stall, too) before acting on any of it:
-            # pass listeners then see the newest sample; the cap keeps a flood from starving
-            # the inbox and the sends.
-            while received < MAX_PASS_MESSAGES:
+            # pass listeners then see the newest sample. The bounds keep a flood, or a steady
+            # stream read more slowly than it comes on a loaded machine, from holding back the
+            # listeners, the inbox and the sends: samples' ages are judged on the vehicle
+            # clock anyway, a pass only saves commands from samples already superseded.
+            pass_ends = time.monotonic() + MAX_PASS_S
+            while received < MAX_PASS_MESSAGES and (received == 0 or time.monotonic() < pass_ends):
                 msg = self._conn.recv_msg()
                 if msg is None:
                     break
@@ -594,6 +599,8 @@ class LinkRunner:
         vehicle = self.protocol.vehicle
         if vehicle is None or (msg.get_srcSystem(), msg.get_srcComponent()) != vehicle:
             return
+        if isinstance(self._conn, UdpServer):
+            self._conn.heard_vehicle()  # udpin replies to the vehicle, not to whoever sent last
         buf = msg.get_msgbuf()
         # incompat_flags bit 0 marks a signed MAVLink 2 frame (get_signed() is only True when
         # we checked the signature, i.e. when we have a key)

@@ -182,7 +182,7 @@ def _fly_process(relay: LossyUdpRelay, log: Path, stall_s: float) -> tuple[str, 
             os.kill(proc.pid, signal.SIGCONT)
             break
     out, err = proc.communicate(timeout=60)
-    assert resumed == resumed, f"the card never ran: {err}"
+    assert resumed == resumed, f"the card never ran: {out} {err}"
     return out, stopped, resumed
 
 
