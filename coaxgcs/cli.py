@@ -11,7 +11,7 @@ import argparse
 import importlib
 import importlib.util
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from types import ModuleType
 
 from coaxgcs import __version__
@@ -62,12 +62,25 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, ModuleType]]:
     return parser, mods
 
 
+#: Options of ``coaxgcs`` itself; any other leading option belongs to the default command.
+TOP_LEVEL_OPTIONS = frozenset({"-h", "--help", "--version"})
+
+
+def default_command_argv(argv: list[str], mods: Mapping[str, ModuleType]) -> list[str]:
+    """``coaxgcs [OPTIONS]`` is ``coaxgcs tui [OPTIONS]``: nothing, or an option that is not
+    ``coaxgcs``'s own, first, runs the default command with the same arguments."""
+    if DEFAULT_COMMAND not in mods:
+        return argv
+    first = argv[0].split("=", 1)[0] if argv else ""
+    if not argv or (first.startswith("-") and first not in TOP_LEVEL_OPTIONS):
+        return [DEFAULT_COMMAND, *argv]
+    return argv
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``coaxgcs`` console script."""
     parser, mods = build_parser()
-    args_list = list(sys.argv[1:] if argv is None else argv)
-    if not args_list and DEFAULT_COMMAND in mods:
-        args_list = [DEFAULT_COMMAND]
+    args_list = default_command_argv(list(sys.argv[1:] if argv is None else argv), mods)
     args = parser.parse_args(args_list)
     if args.command is None:
         parser.print_help()

@@ -1,4 +1,4 @@
-"""``coaxgcs tui`` (also plain ``coaxgcs``): the keyboard-driven flight-test console.
+"""``coaxgcs tui`` (also plain ``coaxgcs [OPTIONS]``): the keyboard-driven flight-test console.
 
 Without ``--connect`` it starts the built-in SITL on a free loopback port and connects to it,
 so ``coaxgcs`` alone is a complete demo.
@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     """Start the engine, run the console, close everything."""
     import logging
 
+    from coaxgcs.config import load_airframe, load_controller
     from coaxgcs.console.engine import EngineOptions
     from coaxgcs.console.remote import RemoteEngine
     from coaxgcs.link.transport import parse_connection
@@ -54,6 +55,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.connect is not None:
         parse_connection(args.connect)  # a bad string is refused before anything starts
+    # The console is handed its configuration, validated here before anything starts.
+    airframe, controller = load_airframe(), load_controller()
     args.log_dir.mkdir(parents=True, exist_ok=True)
     logging.basicConfig(
         filename=args.log_dir / "console.log",
@@ -69,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
             signing_key_path=args.signing_key,
             log_dir=args.log_dir,
             telemetry_hz=args.rate,
+            airframe=airframe,
+            controller=controller,
         )
     )
     try:
