@@ -10,6 +10,10 @@ The string is parsed here and the matching pymavlink class built directly, never
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,12 +73,79 @@ class _TcpClient(mavutil.mavtcp):
         raise ConnectionResetError("the TCP connection was reset by the peer")
 
 
+class UdpServer(mavutil.mavudp):
+    """``udpin``: pymavlink's UDP server, but its replies go to the vehicle only.
+
+    pymavlink sends every datagram to each address it has heard from, so one datagram from
+    anyone (another ground station, a stray tool) makes the vehicle's commands go there too.
+    Here, once the link has found its vehicle, :meth:`heard_vehicle` (called by the link runner
+    for a message from the vehicle's system/component id) locks the send address to where that
+    message came from; datagrams from other addresses are still read (the link ignores what is
+    not the vehicle's) but never move the send address, and are counted in
+    :attr:`foreign_datagrams`. Before that, replies go to every address heard (the vehicle is
+    not known yet). Each datagram is parsed whole, so a message's address is its datagram's.
+    """
+
+    def __init__(self, address: str, **ids: int) -> None:
+        super().__init__(address, input=True, **ids)
+        self.peer: tuple[str, int] | None = None
+        #: Datagrams from an address other than the locked peer's (after the lock).
+        self.foreign_datagrams = 0
+        self._from: tuple[str, int] | None = None  # the datagram of the last message returned
+        self._pending: deque[tuple[Any, tuple[str, int] | None]] = deque()
+
+    def recv(self, n: int | None = None) -> bytes:
+        try:
+            data, addr = self.port.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+        except OSError as exc:
+            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                return b""
+            raise
+        self._from = addr
+        if self.peer is None:
+            self.clients.add(addr)  # not locked yet: pymavlink's reply-to-all
+            self.clients_last_alive[addr] = time.time()
+        elif addr != self.peer:
+            self.foreign_datagrams += 1
+        return bytes(data)
+
+    def recv_msg(self) -> Any:
+        if not self._pending:
+            data = self.recv()
+            if data and self.first_byte:
+                self.auto_mavlink_version(data)
+            # Every frame of the datagram now (bytes a refused frame left behind are parsed
+            # with the next call, as pymavlink does), each with the datagram's address.
+            sender = self._from
+            msg = self.mav.parse_char(data)
+            while msg is not None:
+                self._pending.append((msg, sender))
+                msg = self.mav.parse_char(b"")
+            if not self._pending:
+                return None
+        msg, self._from = self._pending.popleft()
+        self.post_message(msg)
+        return msg
+
+    def heard_vehicle(self) -> None:
+        """The message :meth:`recv_msg` returned last came from the vehicle: reply there only."""
+        if self._from is not None:
+            self.peer = self._from
+
+    def write(self, buf: bytes) -> None:
+        if self.peer is None:
+            super().write(buf)
+            return
+        with contextlib.suppress(OSError):  # as pymavlink: a lost datagram, not a link error
+            self.port.sendto(buf, self.peer)
+
+
 def open_connection(endpoint: Endpoint, source_system: int, source_component: int) -> Any:
     """Open ``endpoint`` (a pymavlink ``mavfile``); :class:`OSError` if it cannot be opened."""
     ids = {"source_system": source_system, "source_component": source_component}
     scheme, addr = endpoint.scheme, endpoint.address
     if scheme == "udpin":
-        conn = mavutil.mavudp(addr, input=True, **ids)
+        conn = UdpServer(addr, **ids)
     elif scheme == "udpout":
         conn = mavutil.mavudp(addr, input=False, **ids)
     elif scheme == "tcp":

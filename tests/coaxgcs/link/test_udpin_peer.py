@@ -1,0 +1,48 @@
+"""``udpin`` replies to the vehicle only: one datagram from a stray sender does not make the
+ground station's commands go to it (issue 11 item 1), over real loopback with the real SITL."""
+
+from __future__ import annotations
+
+import socket
+
+import pytest
+
+from coaxgcs.link.codec import mavlink
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.link.transport import UdpServer
+from coaxgcs.sitl.launcher import SitlProcess, free_udp_port
+
+
+@pytest.mark.e2e
+def test_a_stray_sender_does_not_redirect_the_ground_stations_commands() -> None:
+    port = free_udp_port()
+    with (
+        SitlProcess(f"udpout:127.0.0.1:{port}", speedup=1),
+        LinkRunner(f"udpin:127.0.0.1:{port}") as runner,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stray,
+    ):
+        runner.wait_for_vehicle(15.0)
+        assert runner.read_param("MPC_N").value == 4.0  # the vehicle answers: peer locked
+        stray.bind(("127.0.0.1", 0))
+        stray.setblocking(False)
+        # another ground station's heartbeat, one datagram
+        other = mavlink.MAVLink(None, srcSystem=42, srcComponent=190)
+        hb = mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
+        )
+        stray.sendto(hb.pack(other), ("127.0.0.1", port))
+        # Commands after it (the runner drains its socket before it sends, so the stray
+        # datagram was read by then); each answered by the vehicle, so each was sent.
+        for _ in range(3):
+            assert runner.read_param("MPC_N").value == 4.0
+        runner.command_long(
+            mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+        )
+        assert runner.read_param("MPC_Q1").value == 100.0
+        # loopback delivers at sendto: whatever the ground station sent the stray is here now
+        with pytest.raises(BlockingIOError):
+            stray.recv(4096)
+        conn = runner._conn  # the open transport (the counter is the transport's own)
+        assert isinstance(conn, UdpServer)
+        assert conn.foreign_datagrams == 1
+        assert conn.peer is not None and conn.peer != stray.getsockname()
