@@ -202,6 +202,14 @@ class EsoConfig:
         )
 
 
+#: MPC horizons the numerics accept (simulation, the off-board loop on the ground station).
+HORIZON_RANGE = (1, 100)
+#: MPC horizons a vehicle runs on board: its QP must solve within one control period on the
+#: flight computer, so the vehicle refuses longer ones (the vehicle contract's ``MPC_N`` range
+#: is this one). A controller file meant for upload is checked with :func:`check_onboard`.
+ONBOARD_HORIZON_RANGE = (1, 30)
+
+
 @dataclass(frozen=True)
 class MpcConfig:
     """Steady-state MPC, Problem (10) of the paper."""
@@ -225,7 +233,8 @@ class MpcConfig:
     soft_terminal_weight: float = 1.0e4
 
     def __post_init__(self) -> None:
-        _require(1 <= self.horizon <= 100, "horizon", f"expected 1..100, got {self.horizon}")
+        lo, hi = HORIZON_RANGE
+        _require(lo <= self.horizon <= hi, "horizon", f"expected {lo}..{hi}, got {self.horizon}")
         _positive((self.soft_terminal_weight,), "soft_terminal_weight")
         _non_negative(self.q_diag, "q_diag")
         _positive(self.r_diag, "r_diag")
@@ -329,3 +338,11 @@ class ControllerConfig:
             "sample_time_s",
             f"expected a period in [0.0001, 1] s, got {self.sample_time_s}",
         )
+
+
+def check_onboard(config: ControllerConfig) -> None:
+    """Refuse a controller a vehicle cannot run on board (:class:`InvalidParameter` naming the
+    field): today its horizon, beyond :data:`ONBOARD_HORIZON_RANGE`."""
+    lo, hi = ONBOARD_HORIZON_RANGE
+    n = config.mpc.horizon
+    _require(lo <= n <= hi, "mpc.horizon", f"expected {lo}..{hi} on board, got {n}")

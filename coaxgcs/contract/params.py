@@ -14,7 +14,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
-from controller.params import ControllerConfig
+from controller.params import ONBOARD_HORIZON_RANGE, ControllerConfig
 
 Kind = Literal["int", "float"]
 Group = Literal["controller", "live", "apply"]
@@ -37,7 +37,8 @@ ESO_TUNE_GAIN = ESO_TUNINGS.index("gain")
 #: Setting it rebuilds the on-board controller from the staged values.
 APPLY_PARAM = "CTRL_REV"
 #: The vehicle's MPC horizon range (MPC_N): the on-board QP must solve within a control period.
-MPC_HORIZON_RANGE = (1, 30)
+#: The controller package owns the number (controller.params.ONBOARD_HORIZON_RANGE).
+MPC_HORIZON_RANGE = ONBOARD_HORIZON_RANGE
 
 
 @dataclass(frozen=True)
@@ -145,6 +146,19 @@ def table(defaults: Mapping[str, float] | None = None) -> list[ParamSpec]:
         ParamSpec(name, kind, float(values.get(name, 0.0)), float(lo), float(hi), group, doc)
         for name, kind, lo, hi, group, doc in _rows()
     ]
+
+
+def problems(values: Mapping[str, float]) -> list[str]:
+    """Why the vehicle contract refuses each of ``values`` (unknown name, type or range), in
+    the order given; empty when every value is acceptable."""
+    specs = {s.name: s for s in table()}
+    out: list[str] = []
+    for name, value in values.items():
+        spec = specs.get(name)
+        problem = f"unknown parameter {name!r}" if spec is None else spec.problem(value)
+        if problem is not None:
+            out.append(problem)
+    return out
 
 
 def controller_parameters(

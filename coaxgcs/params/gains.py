@@ -32,10 +32,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from coaxgcs.contract.bounds import mpc_input_bounds
 from coaxgcs.contract.params import (
     APPLY_PARAM,
     ESO_TUNE_GAIN,
     controller_parameters,
+    problems,
 )
 from coaxgcs.contract.params import (
     eso_gain_name as eso_gain_name,  # re-exported: callers name L_c entries through gains
@@ -44,7 +46,7 @@ from coaxgcs.errors import ConfigError, ParameterError
 from coaxgcs.params import parmfile
 from coaxgcs.params.client import DownloadDone, ParamValue, SetDone
 from coaxgcs.params.encoding import same_value
-from controller.params import Airframe, ControllerConfig
+from controller.params import Airframe, ControllerConfig, InvalidParameter, check_onboard
 
 #: Restore rounds (each a set with read-back of what is still not confirmed) after a partial
 #: upload; with the client's 5 attempts per set, 40 % loss both ways leaves a value unconfirmed
@@ -66,18 +68,34 @@ def eso_gain(controller: ControllerConfig, airframe: Airframe) -> np.ndarray:
 
 
 def gain_parameters(controller: ControllerConfig, airframe: Airframe) -> dict[str, float]:
-    """Every staged controller parameter and its value, in upload order (not ``CTRL_REV``)."""
+    """Every staged controller parameter and its value, in upload order (not ``CTRL_REV``).
+
+    Raises :class:`ParameterError` when the controller cannot run on board or any value is one
+    the vehicle contract refuses (``contract.params.table()``): nothing is sent for those. The
+    MPC input bounds are :func:`coaxgcs.contract.bounds.mpc_input_bounds`.
+    """
     c = controller
+    try:
+        check_onboard(c)
+    except InvalidParameter as exc:
+        raise ParameterError(f"controller.{exc.field}: {exc.problem}") from None
     gain = eso_gain(c, airframe)
     if not np.all(np.isfinite(gain)):
         raise ParameterError("ESO gain: not finite (check the poles and the sample time)")
-    return controller_parameters(
+    planned = controller_parameters(
         c,
         airframe.rigid_body.inertia_kg_m2,
         eso_tuning=ESO_TUNE_GAIN,
         eso_gain=gain.tolist(),
-        input_limit_Nm=c.mpc.input_limit_Nm,
+        input_limit_Nm=mpc_input_bounds(airframe, c),
     )
+    refused = problems(planned)
+    if refused:
+        more = f" (+{len(refused) - 3} more)" if len(refused) > 3 else ""
+        raise ParameterError(
+            f"the vehicle contract refuses {'; '.join(refused[:3])}{more}: nothing sent"
+        )
+    return planned
 
 
 class ParamPort(Protocol):

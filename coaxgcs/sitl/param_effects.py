@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from coaxgcs.contract.modes import CONTROLLED_MODES
 from coaxgcs.link.codec import mavlink
+from coaxgcs.params.encoding import f32
 from coaxgcs.sitl import telemetry as tm
 from coaxgcs.sitl.core import VehicleCore
 from coaxgcs.sitl.onboard import build_onboard
@@ -18,7 +19,7 @@ from controller.params import InvalidParameter
 
 def set_param(v: VehicleCore, name: str, value: float) -> str | None:
     """Set ``name`` to ``value`` on ``v``; the reason for a refusal, or None when accepted."""
-    problem = v.params.problem(name, value)
+    problem = v.params.problem(name, value) or _beyond_actuators(v, name, value)
     if problem is not None:
         return problem
     spec = v.params.spec(name)
@@ -44,6 +45,19 @@ def set_param(v: VehicleCore, name: str, value: float) -> str | None:
             return problem
     if v.params_file is not None:
         v.params.save(v.params_file)
+    return None
+
+
+def _beyond_actuators(v: VehicleCore, name: str, value: float) -> str | None:
+    """An MPC input bound beyond the vehicle's own torque limit (``AF_TLIM_*``, its state: the
+    contract's ranges cannot know it) would plan torques the actuators do not deliver; refused
+    unless the SITL is set to let its MPC plan beyond the airframe."""
+    if not name.startswith("MPC_UMAX_") or not v.setup.sitl.controller.limit_inputs_to_airframe:
+        return None
+    limit_name = "AF_TLIM_" + name.removeprefix("MPC_UMAX_")
+    limit = v.params[limit_name]
+    if f32(value) > limit:
+        return f"{name}={value:g} > {limit_name}={limit:g}"  # STATUSTEXT: 50 characters
     return None
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
+from coaxgcs.contract.bounds import mpc_input_bounds
 from coaxgcs.contract.params import (
     AXES,
     ESO_COLS,
@@ -69,10 +70,11 @@ def boot_values(setup: SitlSetup, eso_gain: Iterable[Iterable[float]] | None) ->
     """Every parameter's boot value from the SITL configuration (``eso_gain`` fills
     ``ESO_L_*``; None: zeros)."""
     s, af, cc = setup.sitl, setup.airframe, setup.controller
-    limits = [
-        min(lim, af_lim) if s.controller.limit_inputs_to_airframe else lim
-        for lim, af_lim in zip(cc.mpc.input_limit_Nm, af.actuator.torque_limit_Nm, strict=True)
-    ]
+    # The bound every flight path uses (contract.bounds), unless the SITL is told to let its
+    # MPC plan beyond the airframe (the plant saturates instead).
+    limits = (
+        mpc_input_bounds(af, cc) if s.controller.limit_inputs_to_airframe else cc.mpc.input_limit_Nm
+    )
     values: dict[str, float] = {"CTRL_REV": 0.0, "CTRL_AUTOAPPLY": 0.0, "CTRL_USE_DHAT": 1.0}
     values |= controller_parameters(
         cc,

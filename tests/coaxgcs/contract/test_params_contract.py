@@ -66,3 +66,12 @@ def test_the_contract_imports_neither_the_sitl_nor_the_ground_station() -> None:
         bad = [m for m in _imports(path) if m.startswith("coaxgcs.") and not m.startswith(
             ("coaxgcs.contract", "coaxgcs.link.codec", "coaxgcs.errors"))]  # fmt: skip
         assert bad == [], f"{path.name}: {bad}"
+
+
+def test_one_mode_table_and_one_horizon_range() -> None:
+    from coaxgcs.contract import modes, profiles
+    from controller.params import ONBOARD_HORIZON_RANGE
+
+    assert profiles.COAXGCS_MODES is modes.MODE_NAMES
+    spec = {s.name: s for s in contract.table()}["MPC_N"]
+    assert (spec.lo, spec.hi) == ONBOARD_HORIZON_RANGE == (1, 30)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from coaxgcs.config import load_airframe, load_controller
+from coaxgcs.contract.bounds import mpc_input_bounds
 from coaxgcs.errors import ParameterError
 from coaxgcs.params.encoding import f32
 from coaxgcs.params.gains import APPLY_PARAM, eso_gain, eso_gain_name, gain_parameters
@@ -25,7 +26,8 @@ def test_plan_carries_the_config_and_the_gain_placed_on_the_ground() -> None:
     assert gain.shape == (9, 3)  # angles measured (the paper's C)
     assert plan["CTRL_TS"] == cc.sample_time_s and plan["MPC_N"] == cc.mpc.horizon
     assert [plan[f"MPC_Q{i}"] for i in range(1, 7)] == list(cc.mpc.q_diag)
-    assert [plan[f"MPC_UMAX_{a}"] for a in "RPY"] == list(cc.mpc.input_limit_Nm)
+    # the controller file's 8 N·m, bound by the airframe's 4/4/2 (contract.bounds)
+    assert [plan[f"MPC_UMAX_{a}"] for a in "RPY"] == list(mpc_input_bounds(af, cc)) == [4, 4, 2]
     assert plan["ESO_TUNE"] == 2.0  # explicit gain: the vehicle does not place poles itself
     for r in range(9):
         for c in range(6):
@@ -64,3 +66,23 @@ def test_a_gain_that_cannot_be_placed_is_refused_before_anything_is_sent() -> No
     bad = dataclasses.replace(cc, eso=EsoConfig(poles=poles))
     with pytest.raises(ParameterError, match="ESO gain"):
         gain_parameters(bad, load_airframe())
+
+
+def test_a_horizon_beyond_the_vehicles_is_refused_before_anything_is_sent() -> None:
+    """The numerics take N = 50 (simulation, off-board); the vehicle's solver does not."""
+    cc = load_controller()
+    long = dataclasses.replace(cc, mpc=dataclasses.replace(cc.mpc, horizon=50))
+    with pytest.raises(ParameterError, match=r"controller\.mpc\.horizon: expected 1\.\.30 on "
+                       "board, got 50"):  # fmt: skip
+        gain_parameters(long, load_airframe())
+    ok = dataclasses.replace(cc, mpc=dataclasses.replace(cc.mpc, horizon=30))
+    assert gain_parameters(ok, load_airframe())["MPC_N"] == 30
+
+
+def test_every_value_is_checked_against_the_contract_before_anything_is_sent() -> None:
+    """A value the controller file accepts but the vehicle contract refuses (MPC_Q* up to 1e6)
+    stops the plan, naming the parameter."""
+    cc = load_controller()
+    heavy = dataclasses.replace(cc, mpc=dataclasses.replace(cc.mpc, q_diag=(2e6,) + (1.0,) * 5))
+    with pytest.raises(ParameterError, match=r"contract refuses MPC_Q1=2e\+06 out of range"):
+        gain_parameters(heavy, load_airframe())

@@ -1,7 +1,9 @@
 """A failed gain upload at 40 % packet loss both ways leaves nothing staged (issue 10, item 6).
 
 The vehicle is the real SITL behind :class:`LossyUdpRelay`. The upload is made to fail for sure
-(``MPC_N = 50`` is beyond the vehicle's range) while the other values differ from the vehicle's,
+(the vehicle's own roll torque limit is lowered to 3 N·m, so it refuses ``MPC_UMAX_R = 4``, a
+value the contract's ranges accept: only the vehicle's state refuses it; a value the contract
+refuses is never sent) while the other values differ from the vehicle's,
 so some of them are accepted by the vehicle with their replies lost: exactly the values a
 roll-back that trusts only the verified replies leaves behind. The vehicle's own view is read
 from its ``--params-file`` (written on every accepted change, no loss in between), and arming is
@@ -36,6 +38,13 @@ pytestmark = [pytest.mark.slow, pytest.mark.e2e]
 LOSS = 0.4
 
 
+def _lower_the_vehicles_roll_limit(runner: LinkRunner) -> None:
+    """AF_TLIM_R (and MPC_UMAX_R) to 3 N·m on the vehicle, applied (nothing staged): the ground's
+    airframe file still says 4, so gain upload's ``MPC_UMAX_R = 4`` is refused mid-upload."""
+    for name, value in (("MPC_UMAX_R", 3.0), ("AF_TLIM_R", 3.0), (APPLY_PARAM, 1.0)):
+        assert runner.set_params({name: value})[name].ok, name
+
+
 def _arm_answer(runner: LinkRunner, timeout_s: float = 10.0) -> str:
     """Arm on a clean link: "armed", or the vehicle's PreArm refusal."""
     events = runner.subscribe()
@@ -56,11 +65,11 @@ def _arm_answer(runner: LinkRunner, timeout_s: float = 10.0) -> str:
 @pytest.mark.parametrize("seed", [11, 12, 13])
 def test_failed_upload_at_40_percent_loss_leaves_no_value_staged(seed: int, tmp_path: Path) -> None:
     controller, airframe = load_controller(), load_airframe()
-    # Another sample time moves the whole ESO gain; MPC_N = 50 is refused, so the upload fails.
+    # Another sample time moves the whole ESO gain; MPC_UMAX_R = 4 is refused, so it fails.
     bad = dataclasses.replace(
         controller,
         sample_time_s=0.02,
-        mpc=dataclasses.replace(controller.mpc, horizon=50, q_diag=(7.0,) * 6),
+        mpc=dataclasses.replace(controller.mpc, q_diag=(7.0,) * 6),
     )
     planned = gain_parameters(bad, airframe)
     store = tmp_path / "vehicle.parm"
@@ -76,19 +85,20 @@ def test_failed_upload_at_40_percent_loss_leaves_no_value_staged(seed: int, tmp_
         )
         with runner:
             runner.wait_for_vehicle(15.0)
+            _lower_the_vehicles_roll_limit(runner)
             before = {n: v.value for n, v in runner.pull_params().values.items()}
             relay.loss = LOSS
             report = upload_gains(runner, bad, airframe, restore_dir=tmp_path)
             relay.loss = 0.0
             assert not report.ok and not report.switched
-            assert "MPC_N" in [r.name for r in report.failed]
+            assert "MPC_UMAX_R" in [r.name for r in report.failed]
             assert relay.dropped["to_gcs"] > 0 and relay.dropped["to_vehicle"] > 0
             # the vehicle's own table (written on every accepted change): back to the snapshot
             on_vehicle = parmfile.load(store)
             staged = sorted(n for n in planned if not same_value(on_vehicle[n], before[n]))
             assert staged == [], report.summary()
             assert report.staged == {} and report.restore_file is None
-            assert on_vehicle[APPLY_PARAM] == before[APPLY_PARAM] == 0.0
+            assert on_vehicle[APPLY_PARAM] == before[APPLY_PARAM] == 1.0
             assert _arm_answer(runner) == "armed"
 
 
@@ -130,7 +140,7 @@ def test_a_roll_back_that_cannot_finish_names_the_staged_values_and_the_restore_
 ) -> None:
     controller, airframe = load_controller(), load_airframe()
     bad = dataclasses.replace(
-        controller, mpc=dataclasses.replace(controller.mpc, horizon=50, q_diag=(7.0,) * 6)
+        controller, mpc=dataclasses.replace(controller.mpc, q_diag=(7.0,) * 6)
     )
     store = tmp_path / "vehicle.parm"
     with (
@@ -144,15 +154,16 @@ def test_a_roll_back_that_cannot_finish_names_the_staged_values_and_the_restore_
         )
         with runner:
             runner.wait_for_vehicle(15.0)
+            _lower_the_vehicles_roll_limit(runner)
             before = {n: v.value for n, v in runner.pull_params().values.items()}
             port = _BlackoutAfterUpload(runner, relay)
             report = upload_gains(port, bad, airframe, restore_dir=tmp_path)
             relay.loss = 0.0
-            assert [r.name for r in report.failed] == ["MPC_N"]
+            assert [r.name for r in report.failed] == ["MPC_UMAX_R"]
             # every value the vehicle accepted that differs from its boot value is now staged
             planned = gain_parameters(bad, airframe)
             changed = sorted(
-                n for n in planned if n != "MPC_N" and not same_value(planned[n], before[n])
+                n for n in planned if n != "MPC_UMAX_R" and not same_value(planned[n], before[n])
             )
             assert len(changed) > 20 and "MPC_Q1" in changed
             assert sorted(report.staged) == changed

@@ -10,6 +10,7 @@ import pytest
 
 from coaxgcs.cli import main
 from coaxgcs.config import load_airframe, load_controller
+from coaxgcs.errors import ParameterError
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.params import parmfile
@@ -145,15 +146,28 @@ def test_gain_upload_over_a_lossy_link_verified_then_a_refusal_keeps_the_old_con
             assert np.max(np.abs(gain)) > 1.0  # a real, non-trivial gain went over
             assert runner.read_param("CTRL_REV").value == 1.0
 
-            # MPC_N = 50 is beyond the vehicle's range: partial upload, no switch, rollback
-            bad = dataclasses.replace(
+            # MPC_N = 50 is beyond the vehicle's range: refused on the ground, nothing sent
+            long = dataclasses.replace(
                 controller,
                 mpc=dataclasses.replace(controller.mpc, horizon=50, q_diag=(1.0,) * 6),
             )
+            with pytest.raises(ParameterError, match=r"mpc\.horizon: expected 1\.\.30 on board"):
+                upload_gains(runner, long, airframe)
+            assert (
+                runner.read_param("MPC_Q1").value == 100.0 and runner.read_param("MPC_N").value == 4
+            )
+
+            # a value only the vehicle's state refuses (its roll torque limit lowered to 3 N·m:
+            # the ground's airframe file says 4): partial upload, no switch, rollback
+            for name in ("MPC_UMAX_R", "AF_TLIM_R"):
+                assert runner.set_params({name: 3.0})[name].ok
+            bad = dataclasses.replace(
+                controller, mpc=dataclasses.replace(controller.mpc, q_diag=(1.0,) * 6)
+            )
             report = upload_gains(runner, bad, airframe)
             assert not report.ok and not report.switched
-            assert [r.name for r in report.failed] == ["MPC_N"]
-            assert report.failed[0].actual == 4.0
+            assert [r.name for r in report.failed] == ["MPC_UMAX_R"]
+            assert report.failed[0].actual == 3.0
             assert "partial upload" in report.summary() and "kept controller revision 1" in (
                 report.summary()
             )

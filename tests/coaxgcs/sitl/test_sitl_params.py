@@ -70,6 +70,10 @@ def test_refusals_name_the_parameter_and_change_nothing(start_sitl: StartSitl) -
     assert "MPC_R1" in text
     _, text = _refused(conn, "PWM_MIN", 1600)  # above the 1540 µs neutral
     assert "PWM" in text
+    # in the contract's range, but beyond the vehicle's own actuators (AF_TLIM_R = 4 N·m)
+    _, text = _refused(conn, "MPC_UMAX_R", 5.0)
+    assert "MPC_UMAX_R=5 > AF_TLIM_R=4" in text
+    assert set_param(conn, "MPC_UMAX_R", 3.5).param_value == 3.5
     # unknown: a STATUSTEXT naming it and no PARAM_VALUE at all
     conn.mav.param_set_send(conn.target_system, conn.target_component, b"NO_SUCH_PARAM", 1.0,
                             mavlink.MAV_PARAM_TYPE_REAL32)  # fmt: skip
