@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Literal
 
+from coaxgcs.contract.modes import MODE_NAMES
 from coaxgcs.link.codec import (
     ardupilot_mode_name,
     ardupilot_mode_number,
@@ -272,8 +273,8 @@ def _maybe(value: float | None) -> float | None:
     return None if value is None else float(value)
 
 
-#: This project's SITL (coaxgcs.sitl.modes, README "MAVLink contract").
-COAXGCS_MODES: dict[int, str] = {0: "NEUTRAL", 1: "ONBOARD_ATTITUDE", 2: "OFFBOARD", 3: "HOLD"}
+#: This project's SITL: the contract's one mode table (README "MAVLink contract").
+COAXGCS_MODES: dict[int, str] = MODE_NAMES
 
 #: ArduPilot SERVOn_FUNCTION of the coax/single copter's roll flap (k_motor1).
 ARDUPILOT_ROLL_SERVO_FUNCTION = 33
