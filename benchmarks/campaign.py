@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
 """Campaign throughput on the study-1 scenario (proposed controller, 20 s simulated).
 
-Prints: runs per second serially (``run_rows`` in this process), with a 2-worker
-``LocalCluster`` (cluster start-up excluded, the campaign scattered once), the scheduling
-overhead per run (a no-op task through the same bounded-window submission, and the 2-worker
-wall time against the serial time per run), and memory: this process's resident set after N and
-after 3N serial runs through the whole store (parquet parts and the final merge), and its peak.
-The last line is one JSON object.
+Prints, all from one invocation (so at the same load): runs per second serially (``run_rows`` in
+this process) with the CPU time per run; the ``LocalCluster``'s start-up and the campaign's
+scatter; the 2-worker cluster with one run per task and with ``--chunk`` runs per task: wall
+time, the ratio to serial, the CPU time per run on the workers (measured in each task) and the
+share of a core each worker got; the round trip of a no-op task; memory of the serial store. On
+a loaded machine the wall-time ratio says how much CPU the scheduler gave the workers against
+this process, not how well the campaign scales: the CPU time per run says that (a worker's run
+costs as much CPU as a serial one when the per-task overhead is small). The last line is one
+JSON object.
 """
 
 from __future__ import annotations
@@ -43,10 +46,22 @@ def _noop(x: int) -> int:
     return x
 
 
+def _cluster_pass(session, campaign: Campaign, chunk: int) -> tuple[float, float, int]:  # type: ignore[no-untyped-def]
+    """Wall seconds, worker CPU seconds and tasks for every run of ``campaign``."""
+    cpu: list[float] = []
+    t0 = time.perf_counter()
+    for _ in run_dask(
+        session, campaign, run_specs(campaign), chunk=chunk, on_chunk=lambda n, c: cpu.append(c)
+    ):
+        pass
+    return time.perf_counter() - t0, sum(cpu), len(cpu)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--runs", type=int, default=24, help="runs per timing (default 24)")
+    ap.add_argument("--runs", type=int, default=32, help="runs per timing (default 32)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--chunk", type=int, default=8, help="runs per task, batched pass (8)")
     args = ap.parse_args()
     base = load_scenario(CONFIG_DIR / "scenarios" / "paper-disturbance.toml")
     campaign = Campaign(name="bench", base=base, controllers=("proposed",), runs=args.runs)
@@ -61,20 +76,18 @@ def main() -> None:
     serial_cpu = time.process_time() - cpu0
     serial_rate = args.runs / serial_s
 
+    t0 = time.perf_counter()
     session = connect(args.workers, None)
+    startup_s = time.perf_counter() - t0
     try:
-        list(
-            run_dask(
-                session,
-                dataclasses.replace(campaign, runs=session.n_workers * 2),
-                run_specs(dataclasses.replace(campaign, runs=session.n_workers * 2)),
-            )
-        )
-        t0 = time.perf_counter()
-        for _ in run_dask(session, campaign, run_specs(campaign)):
-            pass
-        dask_s = time.perf_counter() - t0
         client = session.client
+        t0 = time.perf_counter()
+        client.scatter([campaign], broadcast=True)
+        scatter_s = time.perf_counter() - t0
+        warm = dataclasses.replace(campaign, runs=session.n_workers * 2)
+        list(run_dask(session, warm, run_specs(warm), chunk=1))  # imports and caches, per worker
+        one_s, one_cpu, one_tasks = _cluster_pass(session, campaign, 1)
+        chunk_s, chunk_cpu, chunk_tasks = _cluster_pass(session, campaign, args.chunk)
         n_noop = 200
         t0 = time.perf_counter()
         futs = [client.submit(_noop, i, pure=False) for i in range(n_noop)]
@@ -82,8 +95,6 @@ def main() -> None:
         noop_s = (time.perf_counter() - t0) / n_noop
     finally:
         session.close()
-    dask_rate = args.runs / dask_s
-    overhead_s = dask_s * args.workers / args.runs - serial_s / args.runs
 
     with tempfile.TemporaryDirectory() as tmp:
         opts = Options(backend="serial", plots=False, progress=False)
@@ -93,38 +104,51 @@ def main() -> None:
         rss_3n = _rss_mb()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     load1 = os.getloadavg()
+    n, w = args.runs, args.workers
+
+    def ms(x: float) -> float:
+        return round(x * 1e3, 1)
 
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
     )
     print(f"load average (1 min) before / after: {load0[0]:.2f} / {load1[0]:.2f}")
     print(
-        f"serial: {args.runs} runs in {serial_s:.2f} s = {serial_rate:.2f} runs/s "
-        f"(CPU {serial_cpu / args.runs * 1e3:.0f} ms per run; target >= 8 runs/s)"
+        f"serial: {n} runs in {serial_s:.2f} s = {serial_rate:.2f} runs/s; CPU "
+        f"{ms(serial_cpu / n)} ms per run, {serial_cpu / serial_s:.2f} of a core"
     )
+    print(f"LocalCluster of {w}: start-up {startup_s:.2f} s, scatter {ms(scatter_s)} ms")
+    for label, wall, cpu, tasks in (
+        ("1 run per task", one_s, one_cpu, one_tasks),
+        (f"{args.chunk} runs per task", chunk_s, chunk_cpu, chunk_tasks),
+    ):
+        print(
+            f"  {label} ({tasks} tasks): {n / wall:.2f} runs/s = {serial_s / wall:.2f}x serial "
+            f"(target >= 1.7x on a quiet machine); worker CPU {ms(cpu / n)} ms per run, "
+            f"{cpu / wall / w:.2f} of a core per worker"
+        )
+    print(f"no-op task round trip: {ms(noop_s)} ms")
     print(
-        f"LocalCluster of {args.workers}: {dask_rate:.2f} runs/s = {dask_rate / serial_rate:.2f}x "
-        "serial (target >= 1.7x)"
-    )
-    print(
-        f"scheduling overhead: no-op task {noop_s * 1e3:.2f} ms; per run (workers x wall - "
-        f"serial) {overhead_s * 1e3:.1f} ms"
-    )
-    print(
-        f"memory: RSS {rss_n:.0f} MB after {args.runs} runs, {rss_3n:.0f} MB after "
-        f"{3 * args.runs} more; peak {peak_mb:.0f} MB"
+        f"memory: RSS {rss_n:.0f} MB after {n} runs, {rss_3n:.0f} MB after "
+        f"{3 * n} more; peak {peak_mb:.0f} MB"
     )
     print(
         json.dumps(
             {
-                "runs": args.runs,
+                "runs": n,
+                "workers": w,
+                "chunk": args.chunk,
                 "serial_runs_per_s": round(serial_rate, 3),
-                "serial_cpu_ms_per_run": round(serial_cpu / args.runs * 1e3, 1),
-                "dask_workers": args.workers,
-                "dask_runs_per_s": round(dask_rate, 3),
-                "dask_speedup": round(dask_rate / serial_rate, 3),
-                "noop_task_ms": round(noop_s * 1e3, 3),
-                "overhead_ms_per_run": round(overhead_s * 1e3, 2),
+                "serial_cpu_ms_per_run": ms(serial_cpu / n),
+                "serial_core_share": round(serial_cpu / serial_s, 3),
+                "cluster_startup_s": round(startup_s, 2),
+                "scatter_ms": ms(scatter_s),
+                "speedup_chunk1": round(serial_s / one_s, 3),
+                "worker_cpu_ms_per_run_chunk1": ms(one_cpu / n),
+                "speedup_chunked": round(serial_s / chunk_s, 3),
+                "worker_cpu_ms_per_run_chunked": ms(chunk_cpu / n),
+                "worker_core_share_chunked": round(chunk_cpu / chunk_s / w, 3),
+                "noop_task_ms": ms(noop_s),
                 "rss_mb_after_n": round(rss_n, 1),
                 "rss_mb_after_3n_more": round(rss_3n, 1),
                 "peak_rss_mb": round(peak_mb, 1),

@@ -10,7 +10,9 @@ not depend on the backend: each run is a pure function of the campaign and its i
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
+import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -23,11 +25,24 @@ Rows = list[dict[str, Any]]
 Backend = Literal["serial", "dask"]
 
 
+#: Small matrices in a loop: a multi-threaded BLAS only adds stalls (LIBRARY-NOTES.md).
+ONE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: Runs per Dask task by default: a task costs the scheduler some ms and a round trip, a run
+#: about 150 ms of CPU, and a chunk much larger than this leaves a worker idle at the end.
+DEFAULT_CHUNK = 16
+
+
 def _one_thread_blas() -> None:
-    # Small matrices in a loop: a multi-threaded BLAS only adds stalls (LIBRARY-NOTES.md), and
-    # worker processes inherit this environment.
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
+    # This process, and the worker processes, which also get it through the nanny's env.
+    for var, value in ONE_THREAD_BLAS.items():
+        os.environ.setdefault(var, value)
+
+
+def run_chunk(campaign: Campaign, specs: list[RunSpec]) -> tuple[list[Rows], float]:
+    """The rows of each run of ``specs`` (one Dask task), and the CPU seconds they took here."""
+    cpu0 = time.process_time()
+    rows = [run_rows(campaign, spec) for spec in specs]
+    return rows, time.process_time() - cpu0
 
 
 def run_serial(campaign: Campaign, specs: Iterable[RunSpec]) -> Iterator[tuple[int, Rows]]:
@@ -73,13 +88,19 @@ def connect(workers: int | None, scheduler: str | None) -> DaskSession:
         info = client.scheduler_info()
         n = max(1, len(info.get("workers", {})))
         return DaskSession(client, None, n)
+    import dask
+
     n = workers if workers is not None else (os.cpu_count() or 1)
+    # The workers' statistical profiler samples every thread every 10 ms: CPU taken from the
+    # runs on a loaded 2-core machine, for a dashboard nobody reads during a campaign.
+    dask.config.set({"distributed.worker.profile.enabled": False})
     cluster = LocalCluster(
         n_workers=n,
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
         dashboard_address="127.0.0.1:0",
+        env=dict(ONE_THREAD_BLAS),
     )
     return DaskSession(Client(cluster), cluster, n)
 
@@ -90,27 +111,35 @@ def run_dask(
     specs: Iterable[RunSpec],
     *,
     window: int | None = None,
+    chunk: int = DEFAULT_CHUNK,
     on_submit: Callable[[int], None] | None = None,
+    on_chunk: Callable[[int, float], None] | None = None,
 ) -> Iterator[tuple[int, Rows]]:
-    """Each run as one Dask task, at most ``window`` in flight (default 4 per worker)."""
+    """The runs in Dask tasks of ``chunk`` runs each, at most ``window`` tasks in flight
+    (default 2 per worker); the campaign is scattered to every worker once, not sent per task.
+
+    ``on_submit(run_id)`` for each run submitted; ``on_chunk(runs, cpu_s)`` for each task done,
+    with the CPU time its runs took on the worker.
+    """
     from distributed import as_completed
 
+    if chunk < 1:
+        raise ValueError(f"chunk: expected >= 1, got {chunk}")
     client = session.client
-    limit = window if window is not None else max(8, 4 * session.n_workers)
+    limit = window if window is not None else max(4, 2 * session.n_workers)
     [campaign_f] = client.scatter([campaign], broadcast=True)
     it = iter(specs)
     pending = as_completed()
 
     def submit_next() -> bool:
-        spec = next(it, None)
-        if spec is None:
+        batch = list(itertools.islice(it, chunk))
+        if not batch:
             return False
-        fut = client.submit(
-            run_rows, campaign_f, spec, key=f"run-{campaign.name}-{spec.index}", pure=False
-        )
-        pending.add(fut)
+        key = f"runs-{campaign.name}-{batch[0].index}-{batch[-1].index}"
+        pending.add(client.submit(run_chunk, campaign_f, batch, key=key, pure=False))
         if on_submit is not None:
-            on_submit(spec.index)
+            for spec in batch:
+                on_submit(spec.index)
         return True
 
     for _ in range(limit):
@@ -118,10 +147,12 @@ def run_dask(
             break
     for fut in pending:
         try:
-            rows: Rows = fut.result()
+            rows_of_runs, cpu_s = fut.result()
         except Exception as exc:  # a worker lost, or a task killed: the run is an error row
             raise CoaxgcsError(f"dask task {fut.key} failed: {type(exc).__name__}: {exc}") from exc
-        run_id = int(rows[0]["run_id"])
         fut.release()
         submit_next()
-        yield run_id, rows
+        if on_chunk is not None:
+            on_chunk(len(rows_of_runs), cpu_s)
+        for rows in rows_of_runs:
+            yield int(rows[0]["run_id"]), rows

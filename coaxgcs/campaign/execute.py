@@ -11,7 +11,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from coaxgcs.campaign.backends import Backend, Rows, connect, run_dask, run_serial
+from coaxgcs.campaign.backends import (
+    DEFAULT_CHUNK,
+    Backend,
+    Rows,
+    connect,
+    run_dask,
+    run_serial,
+)
 from coaxgcs.campaign.progress import ProgressBar
 from coaxgcs.campaign.store import ResultStore
 from coaxgcs.campaign.summary import summarize
@@ -30,6 +37,7 @@ class Options:
     resume: bool = False
     batch_runs: int = 25  # runs per parquet part
     batch_seconds: float = 10.0  # or this long since the last part, whichever comes first
+    chunk_runs: int = DEFAULT_CHUNK  # runs per Dask task
     plots: bool = True
     progress: bool = True
 
@@ -61,7 +69,7 @@ def run_campaign(
                 f"dask dashboard: {dash if dash else 'not served (bokeh is not installed)'}",
                 file=err,
             )
-            results = run_dask(session, campaign, specs)
+            results = run_dask(session, campaign, specs, chunk=options.chunk_runs)
         _drain(results, store, options, bar)
     finally:
         if bar is not None:

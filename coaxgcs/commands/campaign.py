@@ -42,6 +42,8 @@ def _run_id(text: str) -> int:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``coaxgcs campaign``."""
+    #: 16 runs per task: about 2.4 s of CPU against some ms of scheduling (benchmarks/campaign.py)
+    default_chunk = 16
     parser.add_argument("campaign", type=Path, help="campaign TOML file (configs/campaigns/)")
     parser.add_argument("--out", type=Path, metavar="DIR", help="results directory")
     parser.add_argument(
@@ -66,6 +68,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=25,
         metavar="N",
         help="runs per parquet part written while running (default 25)",
+    )
+    parser.add_argument(
+        "--chunk",
+        type=_positive_int,
+        default=default_chunk,
+        metavar="N",
+        help=f"runs per Dask task (default {default_chunk})",
     )
 
 
@@ -104,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         plots=not args.no_plots,
         batch_runs=args.batch_runs,
+        chunk_runs=args.chunk,
     )
     summary = run_campaign(campaign, args.out, options)
     if args.json:

@@ -84,6 +84,38 @@ def test_serial_and_local_cluster_give_identical_rows(tiny: Path, tmp_path: Path
     assert _rows(tmp_path / "s" / "runs.parquet") == _rows(tmp_path / "d" / "runs.parquet")
 
 
+@pytest.mark.e2e
+def test_chunked_dask_tasks_give_the_serial_rows_and_report_cpu(tiny: Path) -> None:
+    # 4 runs in tasks of 3: two tasks (3 + 1 runs), each reporting the CPU its runs took.
+    from coaxgcs.campaign.backends import connect, run_dask, run_serial
+    from controller.campaign import run_specs
+
+    campaign = load_campaign(tiny)
+    serial = dict(run_serial(campaign, run_specs(campaign)))
+    chunks: list[tuple[int, float]] = []
+    session = connect(2, None)
+    try:
+        got = dict(
+            run_dask(
+                session,
+                campaign,
+                run_specs(campaign),
+                chunk=3,
+                on_chunk=lambda n, cpu: chunks.append((n, cpu)),
+            )
+        )
+    finally:
+        session.close()
+
+    def strip(rows: list[dict[str, object]]) -> list[dict[str, object]]:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
+
+    assert sorted(got) == sorted(serial) == [0, 1, 2, 3]
+    assert all(strip(got[i]) == strip(serial[i]) for i in serial)
+    assert sorted(n for n, _ in chunks) == [1, 3]
+    assert all(cpu > 0.0 for _, cpu in chunks)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
