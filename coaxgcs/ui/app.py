@@ -56,6 +56,10 @@ def tune_interpreter() -> None:
     sys.setswitchinterval(SWITCH_INTERVAL_S)
 
 
+#: The four screen keys, one footer entry ("1234 screens") so the footer fits 80 columns.
+SCREENS = Binding.Group("screens", compact=True)
+
+
 class ConsoleApp(App[int]):
     """The flight-test console; see the module docstring."""
 
@@ -68,18 +72,19 @@ class ConsoleApp(App[int]):
         "log": LogScreen,
     }
     DEFAULT_MODE = "flight"
+    #: Letter keys work in both cases (the footer and the help show them as capitals).
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("ctrl+x", "abort", "ABORT", priority=True, show=True),
-        Binding("1", "switch_mode('flight')", "Flight"),
-        Binding("2", "switch_mode('card')", "Card"),
-        Binding("3", "switch_mode('params')", "Params"),
-        Binding("4", "switch_mode('log')", "Log"),
-        Binding("A", "arm", "Arm"),
-        Binding("D", "disarm", "Disarm", show=False),
-        Binding("H", "hold", "Hold", show=False),
+        Binding("1", "switch_mode('flight')", "Flight", group=SCREENS),
+        Binding("2", "switch_mode('card')", "Card", group=SCREENS),
+        Binding("3", "switch_mode('params')", "Params", group=SCREENS),
+        Binding("4", "switch_mode('log')", "Log", group=SCREENS),
+        Binding("A,a", "arm", "Arm"),
+        Binding("D,d", "disarm", "Disarm"),
+        Binding("H,h", "hold", "Hold"),
         Binding("question_mark,f1", "help", "Help"),
         Binding("ctrl+t", "toggle_dark", "Light/dark", show=False),
-        Binding("q", "quit_console", "Quit"),
+        Binding("Q,q", "quit_console", "Quit"),
     ]
 
     def __init__(self, source: Source, *, redraw_hz: float = 20.0) -> None:

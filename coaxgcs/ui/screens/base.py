@@ -22,7 +22,9 @@ class ConsoleScreen(Screen[None]):
         yield self.status_bar
         yield self.banner
         yield from self.body()
-        yield Footer()
+        # Compact and without the palette's entry (Ctrl+P is in the help): ABORT to Quit fit
+        # 80 columns.
+        yield Footer(compact=True, show_command_palette=False)
 
     def body(self) -> ComposeResult:
         """The screen's own widgets."""

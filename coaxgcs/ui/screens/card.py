@@ -79,7 +79,7 @@ class CardScreen(ConsoleScreen):
 
     NAME = "card"
     AUTO_FOCUS = "#card-list"
-    BINDINGS: ClassVar[list[BindingType]] = [Binding("s", "app.start_card", "Start card")]
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("S,s", "app.start_card", "Start card")]
 
     def body(self) -> ComposeResult:
         """The list of cards on the left, the chosen card on the right."""

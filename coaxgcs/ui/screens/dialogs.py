@@ -95,6 +95,7 @@ Card: [b]Enter[/b] choose, [b]S[/b] start (asks; a failed preflight blocks it an
 Params: [b]/[/b] search  [b]E[/b] edit (range-checked)  [b]U[/b] upload with read-back
         [b]R[/b] refresh  [b]G[/b] gains  [b]W[/b] save  [b]L[/b] load  [b]F[/b] diff (.parm files)
 
+Letter keys work in either case. [b]Esc[/b] leaves the search box and closes dialogs.
 Errors become notifications and go to the log file; times are UTC;
 plots use the vehicle's own clock.
 """

@@ -47,6 +47,20 @@ def results_text(v: ParamsView, staged: dict[str, float]) -> Text:
     return t
 
 
+#: Save, load and diff a .parm file: one footer entry.
+PARM_FILES = Binding.Group(".parm", compact=True)
+#: The app's bindings this screen's footer leaves out (key, action, description).
+HIDDEN_APP_KEYS = (
+    ("1", "app.switch_mode('flight')", "Flight"),
+    ("2", "app.switch_mode('card')", "Card"),
+    ("3", "app.switch_mode('params')", "Params"),
+    ("4", "app.switch_mode('log')", "Log"),
+    ("A,a", "app.arm", "Arm"),
+    ("D,d", "app.disarm", "Disarm"),
+    ("H,h", "app.hold", "Hold"),
+)
+
+
 class ParamsScreen(ConsoleScreen):
     """The vehicle's parameter table."""
 
@@ -54,13 +68,17 @@ class ParamsScreen(ConsoleScreen):
     AUTO_FOCUS = "#param-table"
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("slash", "search", "Search"),
-        Binding("e", "edit", "Edit"),
-        Binding("u", "upload", "Upload"),
-        Binding("r", "app.refresh_params", "Refresh"),
-        Binding("g", "app.upload_gains", "Gains"),
-        Binding("w", "save", "Save"),
-        Binding("l", "load", "Load"),
-        Binding("f", "diff", "Diff"),
+        Binding("escape", "leave_search", "Leave search", show=False),
+        Binding("E,e", "edit", "Edit"),
+        Binding("U,u", "upload", "Upload"),
+        Binding("R,r", "app.refresh_params", "Refresh"),
+        Binding("G,g", "app.upload_gains", "Gains"),
+        Binding("W,w", "save", "Save", group=PARM_FILES),
+        Binding("L,l", "load", "Load", group=PARM_FILES),
+        Binding("F,f", "diff", "Diff", group=PARM_FILES),
+        # The app's keys work here too; left out of this footer so the screen's own fit 80
+        # columns (the help lists them all).
+        *(Binding(k, a, d, show=False) for k, a, d in HIDDEN_APP_KEYS),
     ]
 
     def body(self) -> ComposeResult:
@@ -122,6 +140,11 @@ class ParamsScreen(ConsoleScreen):
     def action_search(self) -> None:
         """Focus the search box."""
         self.search.focus()
+
+    def action_leave_search(self) -> None:
+        """Esc in the search box goes back to the table (the filter stays)."""
+        if self.search.has_focus:
+            self.table.focus()
 
     def action_edit(self) -> None:
         """Edit the selected parameter; the value is range-checked before it is staged."""
