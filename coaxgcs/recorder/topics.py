@@ -1,7 +1,10 @@
-"""Decoded MAVLink messages into the recorder's topic records (:mod:`replay.schema`).
+"""Received MAVLink messages into the recorder's topic records (:mod:`replay.schema`).
 
-Works on any pymavlink message object (duck-typed: ``get_type()`` and the message's fields), so
-ArduPilot and PX4 telemetry records the same way as the coaxial SITL's.
+The numbers come from the typed samples of :mod:`coaxgcs.link.samples`, the one place telemetry
+is decoded (and the target quaternion turned into Euler angles, normalized, by
+:func:`controller.quaternion.euler_from_quaternion`), so the log holds what the session and the
+console saw. Messages are taken duck-typed (``get_type()`` and the message's fields), so ArduPilot
+and PX4 telemetry records the same way as the coaxial SITL's.
 """
 
 from __future__ import annotations
@@ -9,6 +12,16 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from coaxgcs.link.samples import (
+    SERVO_CHANNELS,
+    Attitude,
+    AttitudeTarget,
+    Heartbeat,
+    Sample,
+    ServoOutput,
+    Status,
+    decode,
+)
 from replay.schema import (
     ATTITUDE,
     ATTITUDE_TARGET,
@@ -16,128 +29,141 @@ from replay.schema import (
     MAVLINK_RAW,
     PARAM_CHANGES,
     RATES,
-    SERVO_CHANNELS,
     SERVO_OUTPUT,
     SYS_STATUS,
 )
 
-#: MAV_MODE_FLAG_SAFETY_ARMED
-_ARMED_FLAG = 128
-
 Record = tuple[str, dict[str, Any]]
 
 
-def quaternion_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """Roll, pitch, yaw (rad, ZYX order) of a unit quaternion, as MAVLink defines them."""
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    sinp = max(-1.0, min(1.0, 2.0 * (w * y - z * x)))
-    pitch = math.asin(sinp)
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
-def _attitude(m: Any) -> list[Record]:
-    t = m.time_boot_ms / 1000.0
+def _attitude(s: Attitude) -> list[Record]:
+    t = s.vehicle_time_s
     return [
         (
             ATTITUDE.topic,
-            {"vehicle_time_s": t, "roll_rad": m.roll, "pitch_rad": m.pitch, "yaw_rad": m.yaw},
+            {"vehicle_time_s": t, "roll_rad": s.roll_rad, "pitch_rad": s.pitch_rad,
+             "yaw_rad": s.yaw_rad},
         ),
         (
             RATES.topic,
-            {
-                "vehicle_time_s": t,
-                "p_rad_s": m.rollspeed,
-                "q_rad_s": m.pitchspeed,
-                "r_rad_s": m.yawspeed,
-            },
+            {"vehicle_time_s": t, "p_rad_s": s.p_rad_s, "q_rad_s": s.q_rad_s,
+             "r_rad_s": s.r_rad_s},
         ),
-    ]
+    ]  # fmt: skip
 
 
-def _servo(m: Any) -> list[Record]:
-    rec: dict[str, Any] = {"vehicle_time_s": m.time_usec / 1e6, "port": m.port}
+def _servo(s: ServoOutput) -> list[Record]:
+    rec: dict[str, Any] = {"vehicle_time_s": s.vehicle_time_s, "port": s.port}
     for i in range(1, SERVO_CHANNELS + 1):
-        rec[f"servo{i}_us"] = float(getattr(m, f"servo{i}_raw", 0) or 0)
+        rec[f"servo{i}_us"] = float(s.channel(i))
     return [(SERVO_OUTPUT.topic, rec)]
 
 
-def _attitude_target(m: Any) -> list[Record]:
-    w, x, y, z = (float(v) for v in m.q)
-    roll, pitch, yaw = quaternion_to_euler(w, x, y, z)
+def _target_record(
+    vehicle_time_s: float,
+    angles: tuple[float | None, float | None, float | None],
+    q: tuple[float | None, ...],
+    rates: tuple[float, float, float],
+    thrust: float,
+    type_mask: int,
+) -> Record:
+    return (
+        ATTITUDE_TARGET.topic,
+        {
+            "vehicle_time_s": vehicle_time_s,
+            "roll_rad": angles[0],
+            "pitch_rad": angles[1],
+            "yaw_rad": angles[2],
+            "q_w": q[0],
+            "q_x": q[1],
+            "q_y": q[2],
+            "q_z": q[3],
+            "p_rad_s": rates[0],
+            "q_rad_s": rates[1],
+            "r_rad_s": rates[2],
+            "thrust": thrust,
+            "type_mask": type_mask,
+        },
+    )
+
+
+def _attitude_target(s: AttitudeTarget) -> list[Record]:
     return [
-        (
-            ATTITUDE_TARGET.topic,
-            {
-                "vehicle_time_s": m.time_boot_ms / 1000.0,
-                "roll_rad": roll,
-                "pitch_rad": pitch,
-                "yaw_rad": yaw,
-                "q_w": w,
-                "q_x": x,
-                "q_y": y,
-                "q_z": z,
-                "p_rad_s": m.body_roll_rate,
-                "q_rad_s": m.body_pitch_rate,
-                "r_rad_s": m.body_yaw_rate,
-                "thrust": m.thrust,
-                "type_mask": m.type_mask,
-            },
-        )
+        _target_record(s.vehicle_time_s, s.angles_rad, s.q, s.rates_rad_s, s.thrust, s.type_mask)
     ]
 
 
-def _heartbeat(m: Any) -> list[Record]:
+def _unreadable_target(m: Any) -> list[Record]:
+    """An ATTITUDE_TARGET whose quaternion names no attitude (zero or not finite): kept as sent,
+    with null angles (JSON has no NaN), so the log loses nothing."""
+    q = tuple(float(v) if math.isfinite(float(v)) else None for v in m.q)
+    rates = (float(m.body_roll_rate), float(m.body_pitch_rate), float(m.body_yaw_rate))
+    return [
+        _target_record(
+            m.time_boot_ms / 1000.0, (None, None, None), q, rates, float(m.thrust),
+            int(m.type_mask),
+        )
+    ]  # fmt: skip
+
+
+def _heartbeat(s: Heartbeat) -> list[Record]:
     return [
         (
             HEARTBEAT.topic,
             {
-                "system_id": m.get_srcSystem(),
-                "component_id": m.get_srcComponent(),
-                "type": m.type,
-                "autopilot": m.autopilot,
-                "base_mode": m.base_mode,
-                "custom_mode": m.custom_mode,
-                "system_status": m.system_status,
-                "armed": 1 if m.base_mode & _ARMED_FLAG else 0,
+                "system_id": s.system_id,
+                "component_id": s.component_id,
+                "type": s.type,
+                "autopilot": s.autopilot,
+                "base_mode": s.base_mode,
+                "custom_mode": s.custom_mode,
+                "system_status": s.system_status,
+                "armed": 1 if s.armed else 0,
             },
         )
     ]
 
 
-def _sys_status(m: Any) -> list[Record]:
+def _status(s: Status) -> list[Record]:
     return [
         (
             SYS_STATUS.topic,
             {
-                "battery_voltage_V": None
-                if m.voltage_battery == 65535
-                else m.voltage_battery / 1e3,
-                "battery_current_A": None if m.current_battery == -1 else m.current_battery / 100,
-                "battery_remaining_percent": (
-                    None if m.battery_remaining == -1 else float(m.battery_remaining)
-                ),
-                "load_percent": m.load / 10.0,
-                "drop_rate_comm_percent": m.drop_rate_comm / 100.0,
-                "errors_comm": m.errors_comm,
+                "battery_voltage_V": s.battery_voltage_V,
+                "battery_current_A": s.battery_current_A,
+                "battery_remaining_percent": s.battery_remaining_percent,
+                "load_percent": s.load_percent,
+                "drop_rate_comm_percent": s.drop_rate_comm_percent,
+                "errors_comm": s.errors_comm,
             },
         )
     ]
 
 
-_CONVERTERS = {
-    "ATTITUDE": _attitude,
-    "SERVO_OUTPUT_RAW": _servo,
-    "ATTITUDE_TARGET": _attitude_target,
-    "HEARTBEAT": _heartbeat,
-    "SYS_STATUS": _sys_status,
-}
+def sample_records(sample: Sample) -> list[Record]:
+    """The topic records of one decoded sample (ATTITUDE gives attitude and rates)."""
+    if isinstance(sample, Attitude):
+        return _attitude(sample)
+    if isinstance(sample, ServoOutput):
+        return _servo(sample)
+    if isinstance(sample, AttitudeTarget):
+        return _attitude_target(sample)
+    if isinstance(sample, Heartbeat):
+        return _heartbeat(sample)
+    return _status(sample)
 
 
-def telemetry_records(msg: Any) -> list[Record]:
-    """The topic records one decoded vehicle message yields (none for other message types)."""
-    convert = _CONVERTERS.get(msg.get_type())
-    return convert(msg) if convert is not None else []
+def telemetry_records(msg: Any, sample: Sample | None = None) -> list[Record]:
+    """The topic records one received vehicle message yields (none for other message types).
+
+    ``sample`` is ``decode(msg)`` when the caller has decoded it already (decoded once).
+    """
+    decoded = decode(msg) if sample is None else sample
+    if decoded is not None:
+        return sample_records(decoded)
+    if msg.get_type() == "ATTITUDE_TARGET":
+        return _unreadable_target(msg)
+    return []
 
 
 def param_change_record(msg: Any, previous: float | None) -> Record:
