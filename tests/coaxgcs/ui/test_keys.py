@@ -13,6 +13,7 @@ from textual.widgets import DataTable, Input
 from textual.widgets._footer import FooterKey
 
 from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.ui.screens.card import CardScreen
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, PromptScreen
 from coaxgcs.ui.screens.params import ParamsScreen
 from tests.coaxgcs.ui.test_pilot import (
@@ -53,7 +54,9 @@ async def test_shifted_keys_on_the_card_and_parameter_screens_and_esc_leaves_sea
     tmp_path: Path,
 ) -> None:
     async with console(sitl, tmp_path) as (_engine, app, pilot):
-        await pilot.press("2", "S")  # Shift+S: start the card (asks first)
+        await pilot.press("2")
+        await wait_for(pilot, lambda: isinstance(app.screen, CardScreen), 3.0, "the card screen")
+        await pilot.press("S")  # Shift+S: start the card (asks first)
         assert isinstance(app.screen, ConfirmScreen)
         await pilot.press("n")
         assert not app.snapshot.card.running
