@@ -45,7 +45,7 @@ from coaxgcs.contract.params import (
 from coaxgcs.errors import ConfigError, ParameterError
 from coaxgcs.params import parmfile
 from coaxgcs.params.client import DownloadDone, ParamValue, SetDone
-from coaxgcs.params.encoding import same_value
+from coaxgcs.params.encoding import f32, same_value
 from controller.params import Airframe, ControllerConfig, InvalidParameter, check_onboard
 
 #: Restore rounds (each a set with read-back of what is still not confirmed) after a partial
@@ -89,7 +89,7 @@ def gain_parameters(controller: ControllerConfig, airframe: Airframe) -> dict[st
         eso_gain=gain.tolist(),
         input_limit_Nm=mpc_input_bounds(airframe, c),
     )
-    refused = problems(planned)
+    refused = problems({n: f32(v) for n, v in planned.items()})  # as the vehicle stores them
     if refused:
         more = f" (+{len(refused) - 3} more)" if len(refused) > 3 else ""
         raise ParameterError(
@@ -189,7 +189,9 @@ def upload_gains(
 ) -> GainUploadReport:
     """Upload, verify, then switch (see the module docstring). Never raises for a refusal:
     the report says what happened; :class:`ParameterError` only when the vehicle lacks the
-    controller parameters altogether or stops answering before anything was sent.
+    controller parameters altogether or stops answering before anything was sent, or when the
+    controller file holds a value the vehicle contract refuses (:func:`gain_parameters`: then
+    nothing is sent at all).
 
     ``restore_dir`` (default: the working directory) receives the ``.parm`` file of the values a
     failed roll-back could not confirm; ``connect`` is the link as the restore command spells it
