@@ -132,7 +132,7 @@ def figure9(
         )
     c.set_ylabel("PWM (µs)")
     c.set_title(f"(c) {axis} PWM output", loc="left", fontsize=10)
-    c.set_xlabel("time (s, vehicle clock)")
+    c.set_xlabel(f"time (s, {log.time_axis})")
     for ax in axes:
         _decorate(ax, log, starts)
         # Beside the plot, never over the data.

@@ -103,6 +103,10 @@ class FlightLog:
     pwm_neutral_source: str | None = None
     #: Card aborts the log records: (time on ``t_s``, reason).
     aborts: tuple[tuple[float, str], ...] = ()
+    #: What ``t_s`` counts: "card time" (seconds of the card's timeline, as the console and
+    #: ``card show`` give them) when the log holds a card, else "vehicle time" (from the first
+    #: attitude sample). The table, the JSON and the figure all use this one axis.
+    time_axis: str = "vehicle time"
 
     def __len__(self) -> int:
         return int(self.t_s.size)
@@ -245,12 +249,15 @@ def build(
     pwm_limits_us: tuple[float, float] = (1000.0, 2000.0),
     pwm_neutral_source: str | None = None,
     aborts: tuple[tuple[float, str], ...] = (),
+    time_origin_s: float | None = None,
+    time_axis: str = "vehicle time",
 ) -> FlightLog:
     """A :class:`FlightLog` from columns already on the attitude samples' vehicle times.
 
-    ``vehicle_time_s`` is the vehicle's clock (any origin); the log's ``t_s`` starts at zero.
-    Samples are sorted by time and exact duplicates dropped. ``streams`` and ``markers`` must
-    already be on the same origin as ``t_s`` (i.e. ``vehicle_time - vehicle_time_s[0]``).
+    ``vehicle_time_s`` is the vehicle's clock (any origin); the log's ``t_s`` is
+    ``vehicle_time - time_origin_s``, by default from the first sample (``t_s`` starts at zero),
+    and ``time_axis`` names it. Samples are sorted by time and exact duplicates dropped.
+    ``streams``, ``markers`` and ``aborts`` must already be on the same origin as ``t_s``.
     ``dropped_samples`` overrides the count inferred from the spacing (a reader that knows
     better, e.g. from sequence numbers).
     """
@@ -263,7 +270,8 @@ def build(
         order = np.argsort(vt, kind="stable")
         keep = order[np.concatenate(([True], np.diff(vt[order]) > 0))]
     t = vt[keep]
-    origin = float(t[0]) if t.size else 0.0
+    first = float(t[0]) if t.size else 0.0
+    origin = first if time_origin_s is None else float(time_origin_s)
     t = t - origin
     n = t.size
 
@@ -298,6 +306,7 @@ def build(
         warnings=warnings,
         pwm_neutral_us=pwm_neutral_us,
         pwm_limits_us=pwm_limits_us,
+        time_axis=time_axis,
         pwm_neutral_source=pwm_neutral_source,
         aborts=aborts,
     )

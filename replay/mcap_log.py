@@ -139,6 +139,26 @@ def _aborts(ev: Topic | None, clock: Callable[[FloatArray], FloatArray]) -> list
     ]
 
 
+def _card_origin(topics: dict[str, Topic]) -> float | None:
+    """The vehicle time at which the log's card timeline starts (its time 0), or None.
+
+    The session stamps its reference records with both ``vehicle_time_s`` and the card's
+    ``run_time_s``; their difference is the card's origin on the vehicle clock (the median, so
+    one late record does not move it).
+    """
+    ref = _reference_topic(topics)
+    candidates = [ref] if ref is not None else []
+    candidates += [t for t in topics.values() if t is not ref]
+    for topic in candidates:
+        vt, run = topic.columns.get("vehicle_time_s"), topic.columns.get("run_time_s")
+        if vt is None or run is None:
+            continue
+        ok = np.isfinite(vt) & np.isfinite(run) & (run >= 0)
+        if ok.any():
+            return float(np.median(vt[ok] - run[ok]))
+    return None
+
+
 def flightlog_from_content(
     content: McapContent, path: Path | str, pwm_channels: tuple[int, int, int] = (1, 2, 3)
 ) -> FlightLog:
@@ -196,7 +216,11 @@ def flightlog_from_content(
     found_pwm = _find_fields(topics, EXPECTED_PWM_FIELDS)
     expected_pwm = on_base(*found_pwm) if found_pwm else None
 
-    origin = float(np.min(vt)) if vt.size else 0.0
+    card_origin = _card_origin(topics)
+    if card_origin is not None:
+        origin, time_axis = card_origin, "card time"
+    else:
+        origin, time_axis = (float(np.min(vt)) if vt.size else 0.0), "vehicle time"
     markers = [
         StepMarker(m.t_s - origin, m.kind, m.axis, m.target_rad, m.text)
         for m in _markers(topics.get(schema.EVENTS.topic), clock)
@@ -235,6 +259,8 @@ def flightlog_from_content(
         aborts=tuple(
             (t - origin, why) for t, why in _aborts(topics.get(schema.EVENTS.topic), clock)
         ),
+        time_origin_s=origin,
+        time_axis=time_axis,
     )
 
 

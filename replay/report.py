@@ -55,9 +55,21 @@ def step_json(m: StepMetrics) -> dict[str, Any]:
     return out
 
 
-def logs_json(results: Sequence[tuple[str, Sequence[StepMetrics]]]) -> dict[str, Any]:
-    """``{"logs": [{"path": ..., "steps": [...]}]}`` for ``(path, metrics)`` pairs."""
-    return {"logs": [{"path": path, "steps": [step_json(m) for m in ms]} for path, ms in results]}
+def logs_json(
+    results: Sequence[tuple[str, Sequence[StepMetrics]]],
+    time_axes: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """``{"logs": [{"path": ..., "steps": [...]}]}`` for ``(path, metrics)`` pairs; with
+    ``time_axes`` (one per log) each log also says what its ``start_s`` counts
+    (``"time_axis": "card time"`` or ``"vehicle time"``)."""
+    logs: list[dict[str, Any]] = []
+    for k, (path, ms) in enumerate(results):
+        entry: dict[str, Any] = {"path": path}
+        if time_axes is not None:
+            entry["time_axis"] = time_axes[k]
+        entry["steps"] = [step_json(m) for m in ms]
+        logs.append(entry)
+    return {"logs": logs}
 
 
 def _fmt(name: str, v: float | None) -> str:

@@ -212,7 +212,8 @@ def _run(args: argparse.Namespace) -> int:
         if not args.json:
             title = (
                 f"{path} ({flight.source}, {flight.duration_s:.1f} s at {flight.rate_hz:.0f} Hz, "
-                f"{len(flight.gaps)} link gaps, {flight.dropped_samples} dropped samples)"
+                f"{len(flight.gaps)} link gaps, {flight.dropped_samples} dropped samples; "
+                f"times in {flight.time_axis})"
             )
             info(report.table(ms, title=title, units=args.units))
         info("wrote " + ", ".join(str(p) for p in written))
@@ -233,5 +234,6 @@ def _run(args: argparse.Namespace) -> int:
         paths = compare.write_compare_figure(comp, args.out, args.format)
         info("wrote " + ", ".join(str(p) for p in paths))
     if args.json:
-        sys.stdout.write(json.dumps(report.logs_json(results)) + "\n")
+        axes = [f.time_axis for f in loaded]
+        sys.stdout.write(json.dumps(report.logs_json(results, time_axes=axes)) + "\n")
     return 0

@@ -24,12 +24,15 @@ def write_flight(
     params: dict[str, float] | None = None,
     gap: tuple[float, float] | None = None,
     chunk_size: int = 32 * 1024,
+    card_start_s: float = 0.0,
 ) -> dict[str, np.ndarray]:
     """Record a synthetic roll-step flight; returns the signals written (vehicle time base).
 
     Attitude, rates and servo outputs at ``rate_hz``, the reference and the off-board cycle at
     half that, step markers on /events, a parameter snapshot as metadata. ``gap`` drops the
-    vehicle's messages in that interval of vehicle time (a link gap).
+    vehicle's messages in that interval of vehicle time (a link gap). The card's timeline
+    (``run_time_s`` of the reference and cycle records) starts ``card_start_s`` after the first
+    attitude sample; the session records neither before it.
     """
     t, ref, roll, rate = roll_flight(steps_rad, hold_s, rate_hz)
     vt = t + 50.0  # seconds since the vehicle booted
@@ -66,13 +69,13 @@ def write_flight(
                 servo.update({f"servo{i}_us": 0.0 for i in range(1, 17)})
                 servo.update(servo1_us=pwm[k], servo2_us=1540.0, servo3_us=1540.0)
                 rec.write(schema.SERVO_OUTPUT.topic, ns, servo)
-            if k % 2 == 0:
+            if k % 2 == 0 and t[k] >= card_start_s:
                 rec.write(
                     REFERENCE.topic,
                     ns,
                     {
                         "vehicle_time_s": vt[k],
-                        "run_time_s": t[k],
+                        "run_time_s": t[k] - card_start_s,
                         "roll_rad": ref[k],
                         "pitch_rad": 0.0,
                         "yaw_rad": 0.0,
@@ -80,7 +83,7 @@ def write_flight(
                 )
                 cycle = {
                     "vehicle_time_s": vt[k],
-                    "run_time_s": t[k],
+                    "run_time_s": t[k] - card_start_s,
                     "sent": 1,
                     "reason": "",
                     "latency_s": 0.001,

@@ -138,3 +138,42 @@ def test_lines_break_at_link_gaps() -> None:
         assert int(np.isnan(y).sum()) == 1  # one break, where the gap is
         x = np.asarray(actual.get_xdata(), dtype=float)
         assert x[np.isnan(y)][0] == pytest.approx(log.gaps[0].start_s)
+
+
+def test_table_and_figure_share_card_time_when_the_log_holds_a_card(tmp_path: Path) -> None:
+    from matplotlib.lines import Line2D
+
+    from replay.log import load
+    from replay.report import logs_json
+    from replay.steps import find_steps
+    from tests.replay.mcap_fixtures import write_flight
+
+    starts: dict[float, list[float]] = {}
+    for card_start_s in (0.0, 0.5):
+        path = tmp_path / f"card{card_start_s}.mcap"
+        write_flight(path, (0.1, -0.1, 0.2), hold_s=2.0, card_start_s=card_start_s)
+        log = load(path)
+        assert log.time_axis == "card time"
+        steps = find_steps(log, "roll")
+        starts[card_start_s] = [s.start_s for s in steps]
+        fig = figure9(log, "roll", steps=steps)
+        a, _b, c = fig.axes[:3]
+        assert c.get_xlabel() == "time (s, card time)"
+        step_lines = [
+            float(np.asarray(ln.get_xdata())[0]) for ln in a.get_lines()
+            if isinstance(ln, Line2D) and ln.get_linestyle() == ":"
+        ]  # fmt: skip
+        assert step_lines == pytest.approx(starts[card_start_s])  # the table's start_s
+        # the first marker on the figure's axis is where the session marked the step
+        assert log.markers[0].t_s == pytest.approx(1.0 - card_start_s, abs=0.02)
+    assert len(starts[0.0]) == 3
+    # a card that starts 0.5 s into the log moves every step 0.5 s earlier, in table and figure
+    assert np.array(starts[0.5]) == pytest.approx(np.array(starts[0.0]) - 0.5, abs=1e-6)
+    doc = logs_json([("x", [])], time_axes=[log.time_axis])
+    assert doc["logs"][0]["time_axis"] == "card time"
+
+
+def test_a_log_without_a_card_is_on_vehicle_time() -> None:
+    log = synthetic_log()
+    assert log.time_axis == "vehicle time"
+    assert figure9(log).axes[2].get_xlabel() == "time (s, vehicle time)"
