@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -41,16 +42,23 @@ _COAXGCS = (
 )
 
 
-def _timed(cmd: list[str], repeat: int) -> float:
-    times = []
+def _timed(cmd: list[str], repeat: int) -> tuple[float, float]:
+    """Median wall time and median CPU time (user + system of the child) over ``repeat`` runs.
+
+    CPU time is what to compare on a loaded machine: wall time there includes waiting for a core.
+    """
+    walls, cpus = [], []
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
     for _ in range(repeat):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run(
             cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env
         )
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        walls.append(time.perf_counter() - t0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return statistics.median(walls), statistics.median(cpus)
 
 
 def _reference(path: Path) -> list[str]:
@@ -97,22 +105,27 @@ def main() -> None:
             logs += _synthetic(Path(tmp), args.minutes)
         print(f"{platform.node()} {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
         for path in logs:
-            ours = _timed([sys.executable, "-c", _COAXGCS, str(path)], args.repeat)
-            ref = _timed(_reference(path), args.repeat)
+            ours, ours_cpu = _timed([sys.executable, "-c", _COAXGCS, str(path)], args.repeat)
+            ref, ref_cpu = _timed(_reference(path), args.repeat)
             row = {
                 "log": path.name,
                 "bytes": path.stat().st_size,
                 "coaxgcs_s": round(ours, 3),
+                "coaxgcs_cpu_s": round(ours_cpu, 3),
                 "reference": Path(_reference(path)[1 if path.suffix != ".ulg" else 0]).name,
                 "reference_s": round(ref, 3),
+                "reference_cpu_s": round(ref_cpu, 3),
                 "ratio": round(ours / ref, 2),
+                "cpu_ratio": round(ours_cpu / ref_cpu, 2),
             }
             results.append(row)
             print(
-                f"{path.name:<28} {path.stat().st_size / 1e6:6.2f} MB  coaxgcs {ours:6.2f} s  "
-                f"{row['reference']} {ref:6.2f} s  ratio {ours / ref:4.2f}"
+                f"{path.name:<28} {path.stat().st_size / 1e6:6.2f} MB  coaxgcs {ours:6.2f} s "
+                f"(CPU {ours_cpu:5.2f} s)  {row['reference']} {ref:6.2f} s (CPU {ref_cpu:5.2f} s)"
+                f"  ratio {ours / ref:4.2f} (CPU {ours_cpu / ref_cpu:4.2f})"
             )
     load = os.getloadavg()[0]
+    print(f"load at the end {load:.2f}")
     print(json.dumps({"load_avg_1min": round(load, 2), "repeat": args.repeat, "logs": results}))
 
 

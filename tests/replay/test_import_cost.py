@@ -1,0 +1,38 @@
+"""Loading a log and measuring its steps imports neither the solvers nor scipy.signal.
+
+``controller/__init__`` imports its public names on first use (PEP 562), so the replay path,
+which needs only ``controller.metrics`` and ``controller.quaternion``, starts fast (issue 13
+item 7: most of a ``.ulg``'s start-up was the controller package's imports).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+import controller
+
+
+def test_every_public_controller_name_still_resolves() -> None:
+    for name in controller.__all__:
+        assert getattr(controller, name) is not None, name
+    assert set(controller.__all__) <= set(dir(controller))
+    with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
+        _ = controller.not_a_name
+
+
+@pytest.mark.e2e
+def test_the_replay_path_does_not_import_the_solvers_or_scipy_signal() -> None:
+    code = (
+        "import sys\n"
+        "import replay.foreign, replay.log, replay.mcap_log, replay.metrics, replay.steps\n"
+        "print(' '.join(sorted(sys.modules)))\n"
+    )
+    loaded = set(subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=120
+    ).stdout.split())  # fmt: skip
+    assert "controller.metrics" in loaded  # the path under test did run
+    heavy = {"scipy.signal", "controller.mpc", "controller.sim", "controller.ltv_mpc", "control"}
+    assert not heavy & loaded, heavy & loaded
