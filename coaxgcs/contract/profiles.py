@@ -324,6 +324,11 @@ ARDUPILOT_EXCLUSIONS = (
     "TCAL_BARO_EXP",
     "VTX_FREQ",
     "RALLY_TOTAL",  # kept by the rally-point protocol, like MIS_TOTAL and FENCE_TOTAL
+    # Gyro offsets and their temperature, measured at every boot (INS_GYR_CAL = 1): a pulled
+    # file holds an older boot's (seen on the SITL: 0 and -300 written over the fresh ones).
+    "INS_GYROFFS_?",
+    "INS_GYR?OFFS_?",
+    "INS_GYR?_CALTEMP",
 )
 
 PX4_EXCLUSIONS = (

@@ -146,6 +146,9 @@ def test_parameters_never_written_back() -> None:
         "INS_GYR_ID",
         "COMPASS_DEV_ID3",
         "SYS_NUM_RESETS",
+        "INS_GYROFFS_X",
+        "INS_GYR2OFFS_Z",
+        "INS_GYR1_CALTEMP",
     ]
     kept = ["ATC_RAT_RLL_P", "SERVO1_TRIM", "GUID_TIMEOUT", "BARO1_WCF_FWD", "INS_ACCOFFS_X"]
     assert ARDUPILOT.split_exclusions(skipped + kept) == (kept, skipped)
