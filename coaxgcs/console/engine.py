@@ -42,10 +42,11 @@ from coaxgcs.console.state import (
 )
 from coaxgcs.console.telemetry import TelemetryStore
 from coaxgcs.console.views import CardViews, enum_name, link_view
+from coaxgcs.contract.profiles import profile_for_autopilot
 from coaxgcs.errors import CoaxgcsError, FlightTestError, LinkError
 from coaxgcs.link import signing
 from coaxgcs.link.codec import mavlink
-from coaxgcs.link.events import LinkLost, LinkRegained, StatusText, VehicleFound
+from coaxgcs.link.events import LinkLost, LinkRegained, ModeChanged, StatusText, VehicleFound
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner, event_record
 from coaxgcs.recorder.writer import Recorder
@@ -224,7 +225,16 @@ class Engine:
         self.event("ack", f"{cmd}: {result}", 6 if ok else 4)
 
     def _on_mark(self, mark: Mark) -> None:
-        self.event(mark.kind, mark.text, mark.severity)
+        # A STATUSTEXT is already a line: the link's own event (as on the card's log).
+        if mark.kind != "statustext":
+            self.event(mark.kind, mark.text, mark.severity)
+
+    def mode_name(self, custom_mode: int) -> str:
+        """The vehicle's mode name for ``custom_mode``, from its autopilot's profile."""
+        v = self.link.vehicle if self.link is not None else None
+        if v is None:
+            return profile_for_autopilot(-1).mode_name(custom_mode)
+        return profile_for_autopilot(v.autopilot).mode_name(custom_mode, v.mav_type)
 
     def _drain_link_events(self) -> None:
         q = self._link_events
@@ -249,6 +259,9 @@ class Engine:
                 self._link_state = "up"
                 self.notify(f"link back after {ev.outage_s:.1f} s", "information")
             rec = event_record(ev)
+            if isinstance(ev, ModeChanged) and rec is not None:
+                state = "armed" if ev.armed else "disarmed"
+                rec = {**rec, "text": f"{state}, {self.mode_name(ev.custom_mode)}"}
             if rec is not None:
                 kind = "statustext" if isinstance(ev, StatusText) else rec["kind"]
                 with self._events_lock:
@@ -331,9 +344,10 @@ class Engine:
         was actually sent and to whom (the outcome follows as a notification once the vehicle
         confirms it or the safing gives up).
         """
-        self.event("abort", reason, 2)
         run = self.run
         flying = self._card_flying()
+        if not flying:  # a flying card's session logs its own abort line with the reason
+            self.event("abort", reason, 2)
         stopped = ""
         if run is not None and not run.finished.is_set():
             run.abort(reason)

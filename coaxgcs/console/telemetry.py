@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from coaxgcs.contract.modes import MODE_NAMES
+from coaxgcs.contract.profiles import profile_for_autopilot
 from coaxgcs.link.samples import Attitude, AttitudeTarget, Heartbeat, Sample, ServoOutput, decode
 
 FloatArray = NDArray[np.float64]
@@ -154,7 +154,8 @@ class TelemetryStore:
         elif isinstance(sample, Heartbeat):
             f["armed"] = sample.armed
             f["custom_mode"] = sample.custom_mode
-            f["mode"] = MODE_NAMES.get(sample.custom_mode, f"custom {sample.custom_mode}")
+            profile = profile_for_autopilot(sample.autopilot)
+            f["mode"] = profile.mode_name(sample.custom_mode, sample.type)
             f["system_status"] = sample.system_status
         else:
             return

@@ -12,6 +12,8 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from rich.text import Text
+from textual.app import ComposeResult
+from textual.containers import VerticalScroll
 from textual.widgets import Static
 
 from coaxgcs.console.state import ControllerView, EventLine, LinkView, RecordingView
@@ -169,3 +171,24 @@ class EventLog(Static):
             return
         self._key = key
         self.update(events_text(events, max(self.size.height, 1)))
+
+
+class ScrollingEventLog(VerticalScroll):
+    """Every event kept, oldest first, scrolled with the keys (Up, PageUp, Home, ...) and the
+    mouse wheel; it follows the newest events while scrolled to the end."""
+
+    def compose(self) -> ComposeResult:
+        """One text with every line."""
+        self.lines = Static("", classes="event-lines")
+        yield self.lines
+
+    def show(self, events: Sequence[EventLine]) -> None:
+        """Draw ``events`` (only when they changed); stay at the end if it was there."""
+        key = (len(events), events[-1] if events else None)
+        if key == getattr(self, "_key", None):
+            return
+        self._key = key
+        following = self.scroll_y >= self.max_scroll_y
+        self.lines.update(events_text(events, len(events)))
+        if following:
+            self.call_after_refresh(self.scroll_end, animate=False)

@@ -235,7 +235,13 @@ async def test_failed_preflight_blocks_the_start_and_says_why(
 
 
 async def _start_card(pilot: Any, app: ConsoleApp) -> None:
-    await pilot.press("2", "s", "y")
+    # Each key once the screen it is meant for is shown (a key sent before the card screen is
+    # mounted reaches the flight screen, which has no "s").
+    await pilot.press("2")
+    await wait_for(pilot, lambda: isinstance(app.screen, CardScreen), 3.0, "the card screen")
+    await pilot.press("s")
+    await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), 3.0, "the question")
+    await pilot.press("y")
     await wait_for(
         pilot,
         lambda: app.snapshot.card.phase in ("settling", "running"),
