@@ -104,15 +104,20 @@ class SessionTiming:
 
 
 def preflight_checks(card: StepCard) -> tuple[str, ...]:
-    """The checks, in the order they run, for ``card``."""
-    checks = ["link_healthy", "message_rates", "parameters_verified"]
+    """The checks, in the order they run, for ``card``.
+
+    Every check that can refuse without changing the vehicle runs first (link, rates, the
+    vehicle's state, its parameters read back, the loop's timing), the ones that write to it
+    (gain upload, disturbance set-up) last: an armed or tilted vehicle is refused before
+    anything is uploaded to it.
+    """
+    checks = ["link_healthy", "message_rates", "vehicle_state", "parameters_verified"]
     if card.mode == "offboard":
-        checks.append("loop_timing")  # after the parameters: it needs FS_OFFB_TO_MS
+        checks.append("loop_timing")  # after the parameters: it needs the off-board timeout
     if card.mode == "onboard":
         checks.append("gains_uploaded")
     if card.disturbance.kind != "none":
         checks.append("disturbance_set")
-    checks.append("vehicle_state")
     return tuple(checks)
 
 

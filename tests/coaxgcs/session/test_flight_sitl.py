@@ -148,10 +148,10 @@ def test_demo_flies_figure9_offboard_tracks_and_logs_everything(tmp_path: Path) 
     assert [name for name, ok, _ in result.checks if ok] == [
         "link_healthy",
         "message_rates",
+        "vehicle_state",
         "parameters_verified",
         "loop_timing",
         "disturbance_set",
-        "vehicle_state",
     ]
     # 20 Hz for 12 s. A command the machine stalled past one period is held back as stale
     # (correct behaviour): seen for 0-2 of 240 here; more than 3 % would be a real problem.
@@ -331,3 +331,53 @@ def test_preflight_refuses_a_vehicle_whose_airframe_differs_and_never_arms(
     assert "armed" not in kinds and "arming" not in kinds
     texts = [rec["text"] for _, rec in _events(log) if rec["kind"] == "statustext"]
     assert not any(t.startswith("Armed") for t in texts)
+
+
+def _arm_from_another_client(sitl: SitlProcess) -> None:
+    """Arm the SITL (forced, as another ground station might) and wait for its heartbeat to
+    say armed, judged by the vehicle's own messages."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(sitl.gcs_link, source_system=200)
+    try:
+        for _ in range(10):  # udpout: the vehicle answers once it has heard from us
+            conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, 0, 0, 0, 0)
+            if conn.wait_heartbeat(timeout=1) is not None:
+                break
+        else:
+            raise AssertionError("no heartbeat from the SITL")
+        armed_flag = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        for _ in range(20):
+            conn.mav.command_long_send(
+                conn.target_system, conn.target_component,
+                mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 21196, 0, 0, 0, 0, 0,
+            )  # fmt: skip
+            hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=2)
+            if hb is not None and hb.base_mode & armed_flag:
+                return
+        raise AssertionError("the SITL did not report armed")
+    finally:
+        conn.close()
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("mode", ["onboard", "offboard"])
+def test_an_armed_vehicle_is_refused_before_any_parameter_is_sent(
+    tmp_path: Path, mode: str
+) -> None:
+    # Issue 10 item 7c: gain upload and disturbance set-up write parameters; an armed vehicle
+    # is refused by vehicle_state before either runs. Counted on the wire: every frame the
+    # ground station wrote is in the log's raw channel.
+    log = tmp_path / "armed.mcap"
+    card = _card(mode=mode, disturbance={"kind": "fan"})
+    with _sitl(tmp_path) as sitl:
+        _arm_from_another_client(sitl)
+        result = _fly(sitl, _setup(card, log))
+    assert result.outcome == "preflight_failed"
+    assert "vehicle_state failed: vehicle already armed" in result.reason
+    param_set_id = 23  # MAVLink PARAM_SET
+    tx = [rec for _, _, rec in read_messages(log, "/mavlink/raw") if rec["direction"] == "tx"]
+    assert tx, "the log's raw channel holds the frames sent"
+    assert [r for r in tx if r["msg_id"] == param_set_id] == []
+    names = [name for name, _, _ in result.checks]
+    assert "gains_uploaded" not in names and "disturbance_set" not in names

@@ -122,6 +122,31 @@ def test_failed_preflight_check_names_itself_and_never_arms(
     assert session.check_results[-1][:2] == (check, False)
 
 
+@pytest.mark.parametrize("mode", ["onboard", "offboard"])
+def test_an_armed_vehicle_is_refused_before_anything_is_uploaded(mode: str) -> None:
+    # Issue 10 item 7c: the checks that change the vehicle (gain upload, disturbance set-up)
+    # run only after those that can refuse without changing it.
+    session = Session(_card(mode=mode, disturbance={"kind": "fan"}))
+    vehicle = FakeVehicle(armed=True)
+    run = drive(session, vehicle)
+    assert run.finished is not None and run.finished.outcome == "preflight_failed"
+    assert "vehicle_state failed: vehicle already armed" in run.finished.reason
+    asked = [a.name for _, a in run.of(RunCheck) if isinstance(a, RunCheck)]
+    assert "gains_uploaded" not in asked and "disturbance_set" not in asked
+
+
+def test_checks_that_write_to_the_vehicle_come_last() -> None:
+    from coaxgcs.session.machine import preflight_checks
+
+    for mode in ("onboard", "offboard"):
+        names = preflight_checks(_card(mode=mode, disturbance={"kind": "fan"}))
+        writes = [i for i, n in enumerate(names) if n in ("gains_uploaded", "disturbance_set")]
+        assert writes and min(writes) > names.index("vehicle_state")
+        assert min(writes) > names.index("parameters_verified")
+        if mode == "offboard":
+            assert min(writes) > names.index("loop_timing")
+
+
 def test_rates_are_judged_only_once_measured_after_the_streams_were_requested() -> None:
     card = _card(telemetry_rate_hz=50.0)
     session = Session(card)
