@@ -6,6 +6,10 @@ import argparse
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from coaxgcs.session.card import AbortLimits
 
 HELP = "fly a step card (off-board ESO+MPC or on-board) against a vehicle, and log it"
 
@@ -19,6 +23,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="the step card (TOML), e.g. configs/cards/figure9.toml")  # fmt: skip
     parser.add_argument("--mode", choices=("offboard", "onboard"),
                         help="override the card's mode")  # fmt: skip
+    parser.add_argument("--autopilot", choices=("coaxgcs", "ardupilot", "px4"),
+                        help="fly by this autopilot's profile (default: the vehicle's "
+                             "HEARTBEAT)")  # fmt: skip
     parser.add_argument("--log", type=Path, metavar="FILE", help="write the MCAP log here")
     parser.add_argument("--signing-key", type=Path, metavar="FILE",
                         help="MAVLink 2 signing key file")  # fmt: skip
@@ -46,13 +53,16 @@ def status_printer() -> Callable[[str], None]:
     return show
 
 
-def print_result(result: object) -> None:
-    """Checks, per-step table and counters on stdout."""
+def print_result(result: object, limits: AbortLimits | None = None) -> None:
+    """Checks (after the card's ``limits``, saying which are defaults), per-step table and
+    counters on stdout."""
     from coaxgcs.session.runner import FlightResult, format_steps
 
     assert isinstance(result, FlightResult)
     if sys.stderr.isatty():
         sys.stderr.write("\n")
+    if limits is not None:
+        print(f"preflight limits: {limits.describe()}")
     for name, ok, detail in result.checks:
         print(f"preflight {name}: {'ok' if ok else 'FAILED'} ({detail})")
     if result.outcome == "preflight_failed":
@@ -82,9 +92,10 @@ def run(args: argparse.Namespace) -> int:
         controller_path=args.controller,
         log_path=args.log,
         signing_key_path=args.signing_key,
+        autopilot=args.autopilot,
     )
     result = fly(args.connect, setup, on_status=status_printer())
-    print_result(result)
+    print_result(result, setup.card.limits)
     if args.log is not None:
         print(f"log: {args.log}")
     if not result.safe_confirmed:

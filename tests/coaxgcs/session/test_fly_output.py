@@ -37,3 +37,19 @@ def test_flown_card_prints_its_steps_and_the_confirmed_safe_state(
     out = capsys.readouterr().out
     assert "rise_s" in out and "roll 1" in out
     assert "safe state: vehicle confirmed HOLD + disarmed at +0.1 s" in out
+
+
+def test_preflight_output_prints_the_card_limits_and_which_are_defaults(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from coaxgcs.config import from_mapping
+    from coaxgcs.session.card import AbortLimits
+
+    limits = from_mapping(AbortLimits, {"max_abs_roll_deg": 20.0})
+    checks = [("link_healthy", False, "no heartbeat")]
+    print_result(FlightResult("preflight_failed", "link", checks, []), limits)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"preflight limits: {limits.describe()}"
+    assert "|roll| < 20 deg" in lines[0] and "(defaults: " in lines[0]
+    assert "max_abs_roll_deg" not in lines[0].split("(defaults: ")[1]
+    assert lines[1].startswith("preflight link_healthy: FAILED")
