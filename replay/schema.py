@@ -349,6 +349,8 @@ def _cycle_properties() -> dict[str, dict[str, Any]]:
         "reason": string("empty when sent; else why not (stale: ..., guard: ...)"),
         "latency_s": number("ATTITUDE received -> command ready"),
         "solve_time_s": number("QP solve time"),
+        # Optional (logs written before it have no age): null before the vehicle clock is known.
+        "age_s": optional_number("the sample's age on the vehicle clock when the cycle ended"),
         "status": string("solver status, or the fallback's reason"),
         "ok": integer("1 when the MPC solved, 0 when the command is the fallback"),
     }
@@ -374,7 +376,11 @@ OFFBOARD_CYCLE = TopicSpec(
     topic="/offboard/cycle",
     schema_name="coaxgcs.OffboardCycle",
     description="one off-board control cycle: latency, solver, ESO and MPC internals, command",
-    schema=object_schema("coaxgcs.OffboardCycle", _cycle_properties()),
+    schema=object_schema(
+        "coaxgcs.OffboardCycle",
+        _cycle_properties(),
+        tuple(name for name in _cycle_properties() if name != "age_s"),
+    ),
 )
 
 #: The topics a session registers with the recorder.

@@ -104,7 +104,8 @@ class CycleRecord:
     u_s_Nm: FloatArray
     y_s_rad: FloatArray
     expected_rate_rad_s: FloatArray  # the plan's next body rates (Figure 9's "expected rate")
-    #: The sample's age on the vehicle's clock then (not logged: replay's schema lacks it).
+    #: The sample's age on the vehicle's clock at ``received_s + latency_s`` (or at the write,
+    #: when withdrawn there); NaN before the vehicle's clock is known.
     age_s: float = math.nan
 
     def to_record(self) -> dict[str, Any]:
@@ -116,6 +117,7 @@ class CycleRecord:
             "reason": self.reason,
             "latency_s": self.latency_s,
             "solve_time_s": self.solve_time_s,
+            "age_s": self.age_s,
             "status": self.status,
             "ok": int(self.ok),
         }

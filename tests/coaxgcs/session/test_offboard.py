@@ -70,6 +70,8 @@ def test_record_holds_latency_solve_time_internals_and_expected_pwm() -> None:
     assert rec.latency_s == pytest.approx(0.0008)
     assert rec.solve_time_s > 0 and rec.status == "solved" and rec.ok
     fields = rec.to_record()
+    # Received at once (the least delay seen): the age at the ready time is the latency.
+    assert fields["age_s"] == pytest.approx(0.0008)
     for key in (
         "d_hat_roll_rad_s2",
         "x_s_roll_rad",
