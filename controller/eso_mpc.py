@@ -137,14 +137,14 @@ class EsoMpcController:
         dm: DiscreteModel | None = None
         if est.corrected and math.isfinite(float(x_t @ x_t)):
             dm = discretize(self.model.linearize(x_t), self.sample_time_s)
-            x0, dm0 = x_t, dm
+            x0 = x_t
             if delayed:
+                # The plan keeps the model linearized at x_t: x0 is one delay (a fraction of a
+                # period here) away, and one discretization less per step.
                 x0 = self._over_the_delay(x_t, d_used)
-                if math.isfinite(float(x0 @ x0)):
-                    dm0 = discretize(self.model.linearize(x0), self.sample_time_s)
-                else:  # an overflow in the carry: plan from x_t rather than refuse
+                if not math.isfinite(float(x0 @ x0)):  # an overflow: plan from x_t, not refuse
                     x0 = x_t
-            sol = self.mpc._solve(x0, d_used, reference_rad, dm0)
+            sol = self.mpc._solve(x0, d_used, reference_rad, dm)
             status = sol.status
             if est.reinitialized:
                 status = "observer re-initialized from the measurement; " + status
