@@ -23,6 +23,7 @@ from coaxgcs.session.runner import FlightResult, FlightRunner, RunObserver
 from controller.params import Airframe, ControllerConfig
 
 if TYPE_CHECKING:
+    from coaxgcs.contract.profiles import AutopilotProfile
     from coaxgcs.recorder.writer import Recorder
 
 
@@ -38,6 +39,8 @@ class FlightSetup:
     signing_key: bytes | None = None
     sitl: bool = False
     timing: SessionTiming = dataclasses.field(default_factory=SessionTiming)
+    #: ``--autopilot``: the profile to fly by (None: from the vehicle's HEARTBEAT).
+    autopilot: str | None = None
 
 
 def load_setup(
@@ -49,10 +52,15 @@ def load_setup(
     log_path: Path | None = None,
     signing_key_path: Path | None = None,
     sitl: bool = False,
+    autopilot: str | None = None,
 ) -> FlightSetup:
     """Read and validate every file before anything connects."""
     from coaxgcs.config import load_airframe, load_controller
+    from coaxgcs.contract.profiles import profile_named
     from coaxgcs.link.signing import load_key
+
+    if autopilot is not None:
+        profile_named(autopilot)  # a wrong name is refused before anything connects
 
     card = load_card(card_path)
     if mode is not None and mode != card.mode:
@@ -60,7 +68,9 @@ def load_setup(
     airframe = load_airframe(airframe_path) if airframe_path else load_airframe()
     controller = load_controller(controller_path) if controller_path else load_controller()
     key = load_key(signing_key_path) if signing_key_path is not None else None
-    return FlightSetup(card, card_path, airframe, controller, log_path, key, sitl)
+    return FlightSetup(
+        card, card_path, airframe, controller, log_path, key, sitl, autopilot=autopilot
+    )
 
 
 def fly(
@@ -97,6 +107,7 @@ def fly(
             runner = assemble_runner(
                 link, card, setup.airframe, setup.controller, recorder=recorder,
                 timing=setup.timing, on_status=on_status, controller_factory=controller_factory,
+                autopilot=setup.autopilot,
             )  # fmt: skip
             result = runner.run()
             time.sleep(0.2)  # the last commands and acks reach the log
@@ -117,10 +128,16 @@ def assemble_runner(
     on_status: Callable[[str], None] | None = None,
     controller_factory: Callable[[Airframe, ControllerConfig], object] | None = None,
     observers: tuple[RunObserver, ...] = (),
+    autopilot: str | None = None,
 ) -> FlightRunner:
     """One card run over ``link``, ready to :meth:`~FlightRunner.run`: the off-board loop (for
     an off-board card), the preflight checks that need I/O, the session and the runner, with
-    ``observers`` attached. ``fly``/``demo`` and the console build their card runs here."""
+    ``observers`` attached. ``fly``/``demo`` and the console build their card runs here.
+
+    The autopilot profile (``autopilot``, else the vehicle's HEARTBEAT) decides what the
+    session's modes, checks and setpoints mean (:mod:`coaxgcs.session.autopilot_vehicle`)."""
+    from coaxgcs.contract.profiles import Autopilot, select_profile
+    from coaxgcs.session.autopilot_vehicle import vehicle_adapter
     from coaxgcs.session.offboard import OffboardLoop, offboard_controller
 
     loop = None
@@ -135,11 +152,26 @@ def assemble_runner(
         )
         loop.reset()
         period = loop.period_s
-    check_fns = io_checks(link, card, airframe, controller, period)
-    session = Session(card, timing or SessionTiming())
+    found = link.vehicle
+    profile = select_profile(found.autopilot if found is not None else None, autopilot)
+    timing = timing or SessionTiming()
+    if profile.autopilot is not Autopilot.ARDUPILOT:  # PX4 is refused by these, as before
+        check_fns = io_checks(link, card, airframe, controller, period, profile)
+    else:
+        from coaxgcs.session.autopilot_checks import ardupilot_checks, ardupilot_timing
+
+        check_fns = ardupilot_checks(link, card)
+        timing = ardupilot_timing(timing)
+    adapter = vehicle_adapter(
+        profile,
+        takeoff_altitude_m=card.takeoff_altitude_m,
+        reference_period_s=1.0 / card.reference_rate_hz,
+        mav_type=found.mav_type if found is not None else 0,
+    )
+    session = Session(card, timing)
     runner = FlightRunner(
         link, session, airframe, loop=loop, recorder=recorder, checks=check_fns,
-        on_status=on_status,
+        on_status=on_status, vehicle=adapter,
     )  # fmt: skip
     for observer in observers:
         runner.add_observer(observer)
@@ -174,11 +206,13 @@ def io_checks(
     airframe: Airframe,
     controller: ControllerConfig,
     period_s: float,
+    profile: AutopilotProfile | None = None,
 ) -> dict[str, Callable[[], tuple[bool, str]]]:
     """The preflight checks that need I/O, by :class:`~coaxgcs.session.events.RunCheck` name,
     for a :class:`FlightRunner`: the vehicle's parameters against ``airframe`` and the control
     period ``period_s``, the card's disturbance set, and (on-board) the controller's gains
-    uploaded, verified and switched to in one step."""
+    uploaded, verified and switched to in one step; ``loop_timing`` against ``profile``'s
+    off-board timeout (default: by the vehicle's HEARTBEAT)."""
     from coaxgcs.params.gains import upload_gains
     from coaxgcs.session import checks
 
@@ -187,7 +221,7 @@ def io_checks(
         return bool(report.ok), str(report.summary())
 
     def loop_timing() -> tuple[bool, str]:
-        return check_loop_timing(link, card, airframe, controller)
+        return check_loop_timing(link, card, airframe, controller, profile)
 
     return {
         "parameters_verified": lambda: checks.verify_parameters(link, airframe, card, period_s),
@@ -198,23 +232,38 @@ def io_checks(
 
 
 def check_loop_timing(
-    link: LinkRunner, card: StepCard, airframe: Airframe, controller: ControllerConfig
+    link: LinkRunner,
+    card: StepCard,
+    airframe: Airframe,
+    controller: ControllerConfig,
+    profile: AutopilotProfile | None = None,
 ) -> tuple[bool, str]:
     """The ``loop_timing`` preflight check (:mod:`coaxgcs.session.loop_timing`): a controller of
     its own (the flight's stays untouched) timed on the link thread for about a second, against
-    the vehicle's FS_OFFB_TO_MS."""
+    the vehicle's off-board timeout, the failsafe parameter of ``profile`` (default: by the
+    vehicle's HEARTBEAT)."""
+    from coaxgcs.contract.profiles import select_profile
     from coaxgcs.session import loop_timing
     from coaxgcs.session.offboard import offboard_controller
 
-    known = link.params.values.get("FS_OFFB_TO_MS") if link.params is not None else None
-    timeout_ms = known.value if known is not None else link.read_param("FS_OFFB_TO_MS").value
+    if profile is None:
+        found = link.vehicle
+        profile = select_profile(found.autopilot if found is not None else None)
+
+    def read(name: str) -> float | None:
+        known = link.params.values.get(name) if link.params is not None else None
+        return float(known.value if known is not None else link.read_param(name).value)
+
+    timeout_s, timeout_name = loop_timing.offboard_timeout(profile, read)
+    if timeout_s is None:
+        return False, f"{timeout_name} unknown: the vehicle's off-board timeout is needed"
     ctrl = offboard_controller(airframe, controller)
     timing = loop_timing.measure_on_link(link, ctrl)
     if timing is None:
         return False, "no ATTITUDE to time the loop on"
     # The flight's loop holds back a command from a sample older than one control period.
     period = float(ctrl.sample_time_s)
-    return loop_timing.judge(timing, period, period, float(timeout_ms) / 1000.0)
+    return loop_timing.judge(timing, period, period, timeout_s, timeout_name)
 
 
 def card_metadata(card: StepCard, card_path: Path | str) -> dict[str, str]:

@@ -5,7 +5,9 @@ ATTITUDE steps a controller of its own (the flight's stays untouched) on the new
 measures, on the vehicle's clock (:class:`~coaxgcs.session.vehicle_clock.VehicleClock`), how old
 that sample is when the step is done: the wait before the link thread read it (the scheduler,
 the GIL, other processes) plus the work. That is what the vehicle sees of the loop: a command
-every control period plus that delay; it fails safe when none came for ``FS_OFFB_TO_MS``.
+every control period plus that delay; it fails safe when none came for its off-board timeout
+(the autopilot profile's failsafe parameter, :func:`offboard_timeout`: ``FS_OFFB_TO_MS`` on this
+SITL, ``GUID_TIMEOUT`` on ArduPilot, ``COM_OF_LOSS_T`` on PX4).
 
 :func:`judge` refuses, with the measured p99, when the control period plus twice the p99 (the
 margin) does not fit in the timeout, or when the p99 is past the loop's stale limit (commands
@@ -19,11 +21,13 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from coaxgcs.contract.profiles import AutopilotProfile
 from coaxgcs.session.vehicle_clock import VehicleClock
 from controller.types import AttitudeController, Measurement
 
@@ -97,11 +101,26 @@ def measure_on_link(
     return LoopTiming.of(ages, work) if ages else None
 
 
+def offboard_timeout(
+    profile: AutopilotProfile, read: Callable[[str], float | None]
+) -> tuple[float | None, str]:
+    """The vehicle's off-board timeout in seconds (None when it lacks the parameter) and the
+    parameter's name, by ``profile``'s failsafe parameter; ``read(name)`` gives a parameter's
+    value as the vehicle reports it (None: unknown)."""
+    fs = profile.failsafe
+    value = read(fs.name)
+    return (None if value is None else fs.timeout_s({fs.name: value})), fs.name
+
+
 def judge(
-    timing: LoopTiming, period_s: float, stale_after_s: float, timeout_s: float
+    timing: LoopTiming,
+    period_s: float,
+    stale_after_s: float,
+    timeout_s: float,
+    timeout_name: str = "FS_OFFB_TO_MS",
 ) -> tuple[bool, str]:
     """``(ok, detail)`` for a loop of ``period_s`` and stale limit ``stale_after_s`` against the
-    vehicle's off-board timeout ``timeout_s``."""
+    vehicle's off-board timeout ``timeout_s`` (its parameter ``timeout_name``)."""
     p99_ms = timing.p99_s * 1e3
     needed_s = period_s + MARGIN * timing.p99_s
     text = (
@@ -118,6 +137,8 @@ def judge(
         return False, (
             f"{text}: period {period_s * 1e3:.0f} ms + {MARGIN:g} x p99 = "
             f"{needed_s * 1e3:.0f} ms does not fit the vehicle's off-board timeout "
-            f"FS_OFFB_TO_MS {timeout_s * 1e3:.0f} ms"
+            f"{timeout_name} {timeout_s * 1e3:.0f} ms"
         )
-    return True, f"{text}; needs {needed_s * 1e3:.0f} ms of FS_OFFB_TO_MS {timeout_s * 1e3:.0f}"
+    return True, (
+        f"{text}; needs {needed_s * 1e3:.0f} ms of {timeout_name} {timeout_s * 1e3:.0f} ms"
+    )

@@ -69,3 +69,42 @@ def test_a_loop_too_slow_for_the_timeout_is_refused_with_its_measured_p99() -> N
     assert fast.p99_s < slow.p99_s and fast.samples > slow.samples
     ok, detail = judge(slow, 0.05, 0.05, 0.3)
     assert not ok and f"loop p99 {slow.p99_s * 1e3:.1f} ms" in detail
+
+
+@pytest.mark.parametrize(
+    ("profile_name", "params", "timeout_s", "name"),
+    [
+        ("coaxgcs", {"FS_OFFB_TO_MS": 300.0, "GUID_TIMEOUT": 9.0}, 0.3, "FS_OFFB_TO_MS"),
+        ("ardupilot", {"FS_OFFB_TO_MS": 300.0, "GUID_TIMEOUT": 3.0}, 3.0, "GUID_TIMEOUT"),
+        ("px4", {"FS_OFFB_TO_MS": 300.0, "COM_OF_LOSS_T": 1.0}, 1.0, "COM_OF_LOSS_T"),
+    ],
+)
+def test_the_timeout_is_the_autopilot_profiles_failsafe_parameter(
+    profile_name: str, params: dict[str, float], timeout_s: float, name: str
+) -> None:
+    from coaxgcs.contract.profiles import profile_named
+    from coaxgcs.session.loop_timing import offboard_timeout
+
+    asked: list[str] = []
+
+    def read(n: str) -> float | None:
+        asked.append(n)
+        return params.get(n)
+
+    got_s, got_name = offboard_timeout(profile_named(profile_name), read)
+    assert (got_s, got_name) == (pytest.approx(timeout_s), name) and asked == [name]
+    ok, detail = judge(_timing(8.0), 0.05, 0.05, got_s, got_name)
+    assert ok and f"of {name} {timeout_s * 1e3:.0f} ms" in detail
+    # A loop that needs more than the timeout is refused naming the vehicle's parameter.
+    ok, detail = judge(_timing(8.0), 0.05, 0.05, 0.06, got_name)
+    assert not ok and f"off-board timeout {name} 60 ms" in detail
+
+
+def test_a_vehicle_without_the_failsafe_parameter_gives_no_timeout() -> None:
+    from coaxgcs.contract.profiles import profile_named
+    from coaxgcs.session.loop_timing import offboard_timeout
+
+    assert offboard_timeout(profile_named("px4"), {"FS_OFFB_TO_MS": 300.0}.get) == (
+        None,
+        "COM_OF_LOSS_T",
+    )
