@@ -93,6 +93,7 @@ def test_the_timeout_is_the_autopilot_profiles_failsafe_parameter(
 
     got_s, got_name = offboard_timeout(profile_named(profile_name), read)
     assert (got_s, got_name) == (pytest.approx(timeout_s), name) and asked == [name]
+    assert got_s is not None
     ok, detail = judge(_timing(8.0), 0.05, 0.05, got_s, got_name)
     assert ok and f"of {name} {timeout_s * 1e3:.0f} ms" in detail
     # A loop that needs more than the timeout is refused naming the vehicle's parameter.
