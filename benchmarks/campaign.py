@@ -46,15 +46,41 @@ def _noop(x: int) -> int:
     return x
 
 
-def _cluster_pass(session, campaign: Campaign, chunk: int) -> tuple[float, float, int]:  # type: ignore[no-untyped-def]
-    """Wall seconds, worker CPU seconds and tasks for every run of ``campaign``."""
+def _process_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system, every thread) of process ``pid`` so far."""
+    with open(f"/proc/{pid}/stat") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@dataclasses.dataclass
+class Pass:
+    """One pass of every run over the cluster."""
+
+    wall_s: float
+    task_cpu_s: float  # CPU the runs took, measured inside each task
+    worker_cpu_s: float  # CPU of the worker processes, every thread, over the pass
+    client_cpu_s: float  # CPU of this process, every thread, over the pass
+    tasks: int
+
+
+def _cluster_pass(session, campaign: Campaign, chunk: int, pids: list[int]) -> Pass:  # type: ignore[no-untyped-def]
     cpu: list[float] = []
+    w0 = sum(_process_cpu_s(p) for p in pids)
+    c0 = _process_cpu_s(os.getpid())
     t0 = time.perf_counter()
     for _ in run_dask(
         session, campaign, run_specs(campaign), chunk=chunk, on_chunk=lambda n, c: cpu.append(c)
     ):
         pass
-    return time.perf_counter() - t0, sum(cpu), len(cpu)
+    wall = time.perf_counter() - t0
+    return Pass(
+        wall,
+        sum(cpu),
+        sum(_process_cpu_s(p) for p in pids) - w0,
+        _process_cpu_s(os.getpid()) - c0,
+        len(cpu),
+    )
 
 
 def main() -> None:
@@ -82,12 +108,13 @@ def main() -> None:
     try:
         client = session.client
         t0 = time.perf_counter()
-        client.scatter([campaign], broadcast=True)
+        client.scatter([campaign], broadcast=True, hash=False)
         scatter_s = time.perf_counter() - t0
         warm = dataclasses.replace(campaign, runs=session.n_workers * 2)
         list(run_dask(session, warm, run_specs(warm), chunk=1))  # imports and caches, per worker
-        one_s, one_cpu, one_tasks = _cluster_pass(session, campaign, 1)
-        chunk_s, chunk_cpu, chunk_tasks = _cluster_pass(session, campaign, args.chunk)
+        pids = sorted(client.run(os.getpid).values())
+        one = _cluster_pass(session, campaign, 1, pids)
+        chunked = _cluster_pass(session, campaign, args.chunk, pids)
         n_noop = 200
         t0 = time.perf_counter()
         futs = [client.submit(_noop, i, pure=False) for i in range(n_noop)]
@@ -96,11 +123,12 @@ def main() -> None:
     finally:
         session.close()
 
+    store_runs = 8
     with tempfile.TemporaryDirectory() as tmp:
         opts = Options(backend="serial", plots=False, progress=False)
-        run_campaign(campaign, Path(tmp) / "a", opts)
+        run_campaign(dataclasses.replace(campaign, runs=store_runs), Path(tmp) / "a", opts)
         rss_n = _rss_mb()
-        run_campaign(dataclasses.replace(campaign, runs=3 * args.runs), Path(tmp) / "b", opts)
+        run_campaign(dataclasses.replace(campaign, runs=3 * store_runs), Path(tmp) / "b", opts)
         rss_3n = _rss_mb()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     load1 = os.getloadavg()
@@ -118,19 +146,18 @@ def main() -> None:
         f"{ms(serial_cpu / n)} ms per run, {serial_cpu / serial_s:.2f} of a core"
     )
     print(f"LocalCluster of {w}: start-up {startup_s:.2f} s, scatter {ms(scatter_s)} ms")
-    for label, wall, cpu, tasks in (
-        ("1 run per task", one_s, one_cpu, one_tasks),
-        (f"{args.chunk} runs per task", chunk_s, chunk_cpu, chunk_tasks),
-    ):
+    for label, p in (("1 run per task", one), (f"{args.chunk} runs per task", chunked)):
         print(
-            f"  {label} ({tasks} tasks): {n / wall:.2f} runs/s = {serial_s / wall:.2f}x serial "
-            f"(target >= 1.7x on a quiet machine); worker CPU {ms(cpu / n)} ms per run, "
-            f"{cpu / wall / w:.2f} of a core per worker"
+            f"  {label} ({p.tasks} tasks): {n / p.wall_s:.2f} runs/s = {serial_s / p.wall_s:.2f}x "
+            f"serial (target >= 1.7x on a quiet machine); CPU per run: {ms(p.task_cpu_s / n)} ms "
+            f"in the runs, {ms(p.worker_cpu_s / n)} ms in the worker processes, "
+            f"{ms(p.client_cpu_s / n)} ms in this process; {p.worker_cpu_s / p.wall_s / w:.2f} "
+            "of a core per worker"
         )
     print(f"no-op task round trip: {ms(noop_s)} ms")
     print(
-        f"memory: RSS {rss_n:.0f} MB after {n} runs, {rss_3n:.0f} MB after "
-        f"{3 * n} more; peak {peak_mb:.0f} MB"
+        f"memory: RSS {rss_n:.0f} MB after {store_runs} runs, {rss_3n:.0f} MB after "
+        f"{3 * store_runs} more; peak {peak_mb:.0f} MB"
     )
     print(
         json.dumps(
@@ -143,11 +170,17 @@ def main() -> None:
                 "serial_core_share": round(serial_cpu / serial_s, 3),
                 "cluster_startup_s": round(startup_s, 2),
                 "scatter_ms": ms(scatter_s),
-                "speedup_chunk1": round(serial_s / one_s, 3),
-                "worker_cpu_ms_per_run_chunk1": ms(one_cpu / n),
-                "speedup_chunked": round(serial_s / chunk_s, 3),
-                "worker_cpu_ms_per_run_chunked": ms(chunk_cpu / n),
-                "worker_core_share_chunked": round(chunk_cpu / chunk_s / w, 3),
+                **{
+                    f"{key}_{name}": value
+                    for name, p in (("chunk1", one), ("chunked", chunked))
+                    for key, value in (
+                        ("speedup", round(serial_s / p.wall_s, 3)),
+                        ("task_cpu_ms_per_run", ms(p.task_cpu_s / n)),
+                        ("worker_cpu_ms_per_run", ms(p.worker_cpu_s / n)),
+                        ("client_cpu_ms_per_run", ms(p.client_cpu_s / n)),
+                        ("worker_core_share", round(p.worker_cpu_s / p.wall_s / w, 3)),
+                    )
+                },
                 "noop_task_ms": ms(noop_s),
                 "rss_mb_after_n": round(rss_n, 1),
                 "rss_mb_after_3n_more": round(rss_3n, 1),

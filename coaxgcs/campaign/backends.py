@@ -127,7 +127,9 @@ def run_dask(
         raise ValueError(f"chunk: expected >= 1, got {chunk}")
     client = session.client
     limit = window if window is not None else max(4, 2 * session.n_workers)
-    [campaign_f] = client.scatter([campaign], broadcast=True)
+    # hash=False: a key of its own, so another run_dask of the same campaign releasing its copy
+    # cannot take this one away ("lost dependencies").
+    [campaign_f] = client.scatter([campaign], broadcast=True, hash=False)
     it = iter(specs)
     pending = as_completed()
 
