@@ -20,7 +20,6 @@ import contextlib
 import dataclasses
 import queue
 import select
-import socket
 import sys
 import threading
 import time
@@ -29,7 +28,6 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from coaxgcs import __version__
 from coaxgcs.errors import LinkError, ParameterError
 from coaxgcs.link import signing
 from coaxgcs.link.codec import mavlink
@@ -56,6 +54,7 @@ from coaxgcs.params.client import (
     ReadDone,
     SetDone,
 )
+from coaxgcs.recorder.metadata import recording_metadata
 from coaxgcs.recorder.topics import (
     bad_frame_record,
     param_change_record,
@@ -154,6 +153,9 @@ class LinkRunner:
         self._inbox: queue.SimpleQueue[Callable[[float], None]] = queue.SimpleQueue()
         self._listeners: list[Listener] = []
         self._pass_listeners: list[Callable[[float], None]] = []
+        #: Link thread only: when (monotonic) the message now handed to the listeners was
+        #: read off the connection (a pass reads everything waiting before handling any).
+        self.message_read_s = time.monotonic()
         #: Each returns True once its operation is over (and is then dropped).
         self._param_handlers: list[Callable[[ParamEvent], bool]] = []
         self._subscribers: list[queue.SimpleQueue[tuple[int, AnyEvent]]] = []
@@ -242,9 +244,11 @@ class LinkRunner:
             self._listeners = kept
 
     def add_pass_listener(self, listener: Callable[[float], None]) -> None:
-        """Call ``listener(now)`` on the link thread after each pass that read messages: every
-        message waiting was handed to the listeners, and nothing was sent yet, so what it sends
-        goes out in this pass. A listener that batches samples acts here on the newest.
+        """Call ``listener(now)`` on the link thread once in each pass that read messages,
+        right after the pass's newest ATTITUDE (else its last message) was handed to the
+        message listeners: everything waiting up to the newest sample was handed over (the
+        messages read after it are handed over after this call), and the pass's queued sends
+        go out after it. A listener that batches samples acts here on the newest.
         Removed with :meth:`remove_pass_listener`."""
         with self._attach_lock:
             self._pass_listeners = [*self._pass_listeners, listener]
@@ -523,25 +527,41 @@ class LinkRunner:
                 self._health = self.protocol.health(now)
                 self._stop.wait(0.05)
                 return
-        received = 0
+        # Drain what is waiting (a backlog after a stall, too) before acting on any of it:
+        # pass listeners then see the newest sample. Reading is only parsing; the handling
+        # (protocol, recorder, listeners) comes after, and the pass listeners run right after
+        # the pass's newest ATTITUDE was handled: the messages that came with it in the same
+        # burst (SERVO_OUTPUT_RAW, ATTITUDE_TARGET) are handled after the command went out,
+        # not before (they held each command back by their handling: 0.44 ms median, 2.7 ms
+        # p90 at 100 Hz, against 0.16 / 0.25 ms when every ATTITUDE was acted on at once).
+        # The bounds keep a flood, or a steady stream read more slowly than it comes on a
+        # loaded machine, from holding back the listeners, the inbox and the sends: samples'
+        # ages are judged on the vehicle clock anyway, a pass only saves commands from
+        # samples already superseded.
+        frames: list[tuple[Any, float]] = []
+        failure: OSError | None = None
         try:
-            # Drain what is waiting (a backlog after a stall, too) before acting on any of it:
-            # pass listeners then see the newest sample. The bounds keep a flood, or a steady
-            # stream read more slowly than it comes on a loaded machine, from holding back the
-            # listeners, the inbox and the sends: samples' ages are judged on the vehicle
-            # clock anyway, a pass only saves commands from samples already superseded.
             pass_ends = time.monotonic() + MAX_PASS_S
-            while received < MAX_PASS_MESSAGES and (received == 0 or time.monotonic() < pass_ends):
+            while len(frames) < MAX_PASS_MESSAGES and (not frames or time.monotonic() < pass_ends):
                 msg = self._conn.recv_msg()
                 if msg is None:
                     break
-                received += 1
-                self._on_message(msg, time.monotonic())
+                frames.append((msg, time.monotonic()))
         except OSError as exc:
-            self._drop_connection(str(exc) or type(exc).__name__)
+            failure = exc
+        received = len(frames)
+        act_after = max(
+            (i for i, (msg, _) in enumerate(frames) if msg.get_type() == "ATTITUDE"),
+            default=received - 1,
+        )
+        for i, (msg, read_s) in enumerate(frames):
+            self.message_read_s = read_s
+            self._on_message(msg, read_s)
+            if i == act_after:
+                self._end_of_pass(time.monotonic())
+        if failure is not None:
+            self._drop_connection(str(failure) or type(failure).__name__)
             return
-        if received:
-            self._end_of_pass(time.monotonic())
         now = time.monotonic()
         self._dispatch(self.protocol.poll(now))
         if self.params is not None:
@@ -677,22 +697,14 @@ class LinkRunner:
         if self.recorder is None or self._metadata_written:
             return
         self._metadata_written = True
-        self._recording_metadata = {
-            k: str(v)
-            for k, v in {
-                "software_version": __version__,
-                "connection": str(self.endpoint),
-                "vehicle_system_id": event.system_id,
-                "vehicle_component_id": event.component_id,
-                "vehicle_type": event.mav_type,
-                "vehicle_autopilot": event.autopilot,
-                "sitl": self.extra_metadata.pop("sitl", "unknown"),
-                "started_unix_ns": ground_ns,
-                "host": socket.gethostname(),
-                "signed": "true" if self.signing_key is not None else "false",
-                **self.extra_metadata,
-            }.items()
-        }
+        self._recording_metadata = recording_metadata(
+            connection=str(self.endpoint),
+            vehicle=event,
+            started_unix_ns=ground_ns,
+            sitl=self.extra_metadata.pop("sitl", "unknown"),
+            signed=self.signing_key is not None,
+            extra=self.extra_metadata,
+        )
         self.recorder.add_metadata(META_RECORDING, self._recording_metadata)
 
 
