@@ -306,7 +306,7 @@ class FlightRunner:
         self._act(self.session.handle(event))
 
     def _on_message(self, msg: Any, _ground_ns: int) -> None:
-        now = time.monotonic()
+        now = self.link.message_read_s  # when it was read: latency counts from there
         kind = msg.get_type()
         event: SessionEvent
         if kind == "ATTITUDE":
