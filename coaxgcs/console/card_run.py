@@ -32,7 +32,7 @@ from coaxgcs.session.runner import FlightResult, RunObserver, StepResult, step_r
 from controller.params import Airframe, ControllerConfig
 
 if TYPE_CHECKING:
-    from coaxgcs.session.timeline import StepSequence
+    from coaxgcs.session.timeline import Maneuver, StepSequence
 from replay.schema import META_RECORDING
 
 MarkSink = Callable[[Mark], None]
@@ -164,7 +164,7 @@ class CardRun:
         self.figure_error: str = ""
         self._figures = figures
         self._on_done = on_done
-        self._steps_cache: tuple[int, tuple[StepRow, ...]] = (0, ())
+        self._steps_cache: tuple[tuple[int, bool], tuple[StepRow, ...]] = ((0, False), ())
         self._previous_recorder: Recorder | None = None
         self.finished = threading.Event()
         self._thread = threading.Thread(target=self._run, name="card-run", daemon=True)
@@ -228,18 +228,35 @@ class CardRun:
         )
 
     def step_rows(self) -> tuple[StepRow, ...]:
-        """Results of the steps that have ended (recomputed when another one ends)."""
+        """Results of the steps that have ended (recomputed when another one ends); once the
+        session is over, of every step that began (one an abort cut short keeps its row, one
+        never reached has none)."""
+        flown_s = self.flown_s()
         if self.result is not None:
-            return step_rows(self.result.steps)
-        ended = self.watch.steps_ended
-        if ended != self._steps_cache[0]:
+            if flown_s is None:
+                return ()
+            return step_rows([r for r in self.result.steps if r.start_s < flown_s])
+        # The session can be over (phase "done") a moment before its result is handed back.
+        over = self.session.phase.value == "done"
+        key = (self.watch.steps_ended, over)
+        if key != self._steps_cache[0]:
             samples = np.array(list(self.watch.samples)).reshape(-1, 4)
             rows = step_results(self.session, samples)
-            # step_results lists every step maneuver; keep the ones already over.
-            t_now = samples[-1, 0] if len(samples) else 0.0
-            over = [r for r, m in zip(rows, self._step_maneuvers(), strict=False) if m <= t_now]
-            self._steps_cache = (ended, step_rows(over))
+            # step_results lists every step maneuver; keep the ones already over (or begun).
+            t_now = samples[-1, 0] if len(samples) else -np.inf
+            bounds = [(m.start_s, m.end_s) for m in self._step_maneuvers()]
+            kept = [
+                r
+                for r, (start, end) in zip(rows, bounds, strict=False)
+                if (start < t_now if over else end <= t_now)
+            ]
+            self._steps_cache = (key, step_rows(kept))
         return self._steps_cache[1]
+
+    def flown_s(self) -> float | None:
+        """Run time of the last sample inside the run (None: nothing was flown)."""
+        samples = self.watch.samples
+        return samples[-1][0] if samples else None
 
     @property
     def marks(self) -> list[str]:
@@ -250,8 +267,8 @@ class CardRun:
         """The off-board loop's view (None for an on-board card)."""
         return None if self.loop is None else controller_view(self.loop, self.watch.last_cycle)
 
-    def _step_maneuvers(self) -> list[float]:
-        return [m.end_s for m in self.session.sequence.maneuvers if m.kind == "step"]
+    def _step_maneuvers(self) -> list[Maneuver]:
+        return [m for m in self.session.sequence.maneuvers if m.kind == "step"]
 
     # ------------------------------------------------------------------ worker thread
 

@@ -550,8 +550,11 @@ class Engine:
 
     def _controller_view(self) -> ControllerView:
         run = self.run
-        view = run.controller_view() if run is not None else None
-        if run is None or view is None:
+        if run is None:
+            return self._last_controller
+        view = run.controller_view()
+        if view is None:  # an on-board card: no off-board loop, no numbers of an earlier one
+            self._last_controller = ControllerView()
             return self._last_controller
         if run.finished.is_set():
             view = replace(view, active=False)

@@ -93,8 +93,10 @@ class CardViews:
         session = run.session
         if session.armed_at_s is not None and run.phase != "done":
             run_time = session.run_time_s(time.monotonic())
-        else:
-            run_time = session.sequence.end_s if res and res.outcome == "completed" else None
+        elif res and res.outcome == "completed":
+            run_time = session.sequence.end_s
+        else:  # an aborted card's progress stays where it stopped
+            run_time = run.flown_s()
         return CardView(
             path=run.card_path,
             name=run.card.name,

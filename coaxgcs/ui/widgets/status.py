@@ -26,9 +26,17 @@ def status_text(s: Snapshot, screen: str) -> Text:
     t.append(f"{v.mode} ")
     c = s.card
     if c.name:
-        t.append(f"| {c.name} {c.phase}")
-        if c.running:
-            t.append(f" {100 * c.progress:.0f}%")
+        t.append(f"| {c.name} ")
+        if c.phase == "done" and c.outcome:
+            # How it ended, not just "done": an abort must not read like a finished card.
+            ok = c.outcome == "completed"
+            t.append(c.outcome.replace("_", " "), style="bold green" if ok else "bold red")
+            if not ok and c.progress > 0:
+                t.append(f" at {100 * c.progress:.0f}%")
+        else:
+            t.append(c.phase)
+            if c.running:
+                t.append(f" {100 * c.progress:.0f}%")
         t.append(" ")
     if s.busy:
         t.append(f"| {s.busy}… ", style="italic")

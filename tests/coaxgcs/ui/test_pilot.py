@@ -242,12 +242,17 @@ async def _start_card(pilot: Any, app: ConsoleApp) -> None:
     await pilot.press("s")
     await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), 3.0, "the question")
     await pilot.press("y")
-    await wait_for(
-        pilot,
-        lambda: app.snapshot.card.phase in ("settling", "running"),
-        20.0,
-        "the card in flight",
-    )
+    try:
+        await wait_for(
+            pilot,
+            lambda: app.snapshot.card.phase in ("settling", "running"),
+            20.0,
+            "the card in flight",
+        )
+    except AssertionError as exc:  # say why (a failed preflight check names its reason)
+        c = app.snapshot.card
+        failed = [f"{k.name}: {k.detail}" for k in c.checks if k.ok is False]
+        raise AssertionError(f"{exc}; phase {c.phase}, {c.outcome}: {c.reason}; {failed}") from None
 
 
 @pytest.mark.parametrize("where", ["1", "3", "4", "question_mark", "A"])

@@ -1,0 +1,90 @@
+"""How a card ended, told truthfully (issue 14 item 5), against the real SITL: an abort reads
+as an abort with the progress where it stopped, no row for a step that never flew, and an
+on-board card shows no numbers of the off-board card before it."""
+
+from __future__ import annotations
+
+import asyncio
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from coaxgcs.sitl.launcher import SitlProcess
+from tests.coaxgcs.ui.fixtures import CARD
+from tests.coaxgcs.ui.test_pilot import (
+    _start_card,
+    console,
+    quick_keys,  # noqa: F401 - the autouse fixture, for this module too
+    sitl,  # noqa: F401 - the module's SITL
+    sync,
+    text_of,
+    wait_for,
+)
+
+pytestmark = pytest.mark.e2e
+
+
+def _onboard_copy(tmp: Path) -> Path:
+    """The fixture card flown on board (the same file with mode = "onboard")."""
+    text = CARD.read_text()
+    assert tomllib.loads(text).get("mode") == "offboard"
+    path = tmp / "onboard.toml"
+    path.write_text(text.replace('mode = "offboard"', 'mode = "onboard"'))
+    return path
+
+
+@sync
+async def test_an_abort_reads_aborted_keeps_its_progress_then_an_onboard_card_clears_the_panel(
+    sitl: SitlProcess,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    async with console(sitl, tmp_path) as (engine, app, pilot):
+        await _start_card(pilot, app)
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "running", 20.0, "running")
+        await wait_for(pilot, lambda: app.snapshot.card.progress > 0.3, 10.0, "a third flown")
+        await wait_for(pilot, lambda: app.snapshot.controller.cycles > 0, 3.0, "control cycles")
+        await pilot.press("ctrl+x")
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
+        card = app.snapshot.card
+        assert card.outcome == "aborted"
+        assert 0.3 < card.progress < 1.0  # where it stopped, not 0
+        flown = card.progress * card.end_s
+        assert card.steps and all(r.start_s < flown for r in card.steps)  # none never flown
+        await wait_for(
+            pilot, lambda: "aborted at" in text_of(app, "#status-text"), 3.0, "the header"
+        )
+        assert " done" not in text_of(app, "#status-text")
+        assert app.screen.progress.percentage == pytest.approx(card.progress, abs=0.02)  # type: ignore[attr-defined]
+        await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarmed")
+        assert app.snapshot.controller.cycles > 0  # the off-board card's numbers, kept
+
+        engine.choose_card(_onboard_copy(tmp_path))
+        await asyncio.to_thread(engine.start_card)
+        await wait_for(pilot, lambda: app.snapshot.card.phase != "idle", 10.0, "the start")
+        await wait_for(pilot, lambda: app.snapshot.card.mode == "onboard", 3.0, "the new card")
+        ctrl = app.snapshot.controller
+        assert not ctrl.active and ctrl.cycles == 0 and ctrl.solve_time_ms is None
+        await pilot.press("ctrl+x")
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 10.0, "the abort")
+
+
+@sync
+async def test_a_failed_preflight_shows_no_step_rows(
+    sitl: SitlProcess,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    async with console(sitl, tmp_path) as (engine, app, pilot):
+        await asyncio.to_thread(engine.refresh_params().result, 20.0)
+        await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 3.0}).result, 20.0)
+        await asyncio.to_thread(engine.start_card)  # the preflight fails before anything flies
+        await pilot.press("2")
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 20.0, "the verdict")
+        card = app.snapshot.card
+        assert card.outcome == "preflight_failed"
+        assert card.steps == ()
+        assert app.screen.steps.row_count == 0  # type: ignore[attr-defined]
+        await wait_for(
+            pilot, lambda: "preflight failed" in text_of(app, "#status-text"), 3.0, "the header"
+        )
+        await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 4.0}).result, 20.0)
