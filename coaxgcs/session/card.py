@@ -256,6 +256,8 @@ class StepCard:
     settle_tolerance_deg: float = 5.0
     #: "disarm": level on-board hold, then disarm (SITL, bench). "hold": stay armed in hold.
     on_abort: Literal["disarm", "hold"] = "disarm"
+    #: Autopilots that fly (ArduPilot): climb to this height above home before time 0 (m).
+    takeoff_altitude_m: float = 2.0
     limits: AbortLimits = field(default_factory=AbortLimits)
     disturbance: DisturbanceRequest = field(default_factory=DisturbanceRequest)
     roll: tuple[Segment, ...] = ()
@@ -283,6 +285,11 @@ class StepCard:
             math.isfinite(self.settle_tolerance_deg) and 0 < self.settle_tolerance_deg <= 45,
             "settle_tolerance_deg",
             f"expected (0, 45] deg, got {self.settle_tolerance_deg}",
+        )
+        _require(
+            math.isfinite(self.takeoff_altitude_m) and 0.5 <= self.takeoff_altitude_m <= 50,
+            "takeoff_altitude_m",
+            f"expected 0.5..50 m, got {self.takeoff_altitude_m}",
         )
         _require(
             bool(self.roll or self.pitch or self.yaw),

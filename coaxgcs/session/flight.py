@@ -244,7 +244,7 @@ def check_loop_timing(
     vehicle's HEARTBEAT)."""
     from coaxgcs.contract.profiles import select_profile
     from coaxgcs.session import loop_timing
-    from coaxgcs.session.offboard import offboard_controller
+    from coaxgcs.session.offboard import default_stale_after_s, offboard_controller
 
     if profile is None:
         found = link.vehicle
@@ -261,9 +261,10 @@ def check_loop_timing(
     timing = loop_timing.measure_on_link(link, ctrl)
     if timing is None:
         return False, "no ATTITUDE to time the loop on"
-    # The flight's loop holds back a command from a sample older than one control period.
+    # The flight's loop holds back a command from a sample older than its stale limit.
     period = float(ctrl.sample_time_s)
-    return loop_timing.judge(timing, period, period, timeout_s, timeout_name)
+    stale_s = default_stale_after_s(period)
+    return loop_timing.judge(timing, period, stale_s, timeout_s, timeout_name)
 
 
 def card_metadata(card: StepCard, card_path: Path | str) -> dict[str, str]:

@@ -23,9 +23,10 @@ import numpy as np
 
 from coaxgcs.contract.modes import MODE_HOLD, MODE_NEUTRAL, MODE_OFFBOARD, MODE_ONBOARD_ATTITUDE
 from coaxgcs.errors import CoaxgcsError
-from coaxgcs.link.codec import mavlink, quaternion_from_euler
+from coaxgcs.link.codec import mavlink
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
+from coaxgcs.session.autopilot_vehicle import VehicleAdapter
 from coaxgcs.session.card import AXES, StepCard
 from coaxgcs.session.events import (
     Arm,
@@ -149,6 +150,7 @@ class FlightRunner:
         recorder: Recorder | None = None,
         checks: Mapping[str, CheckFn] | None = None,
         on_status: Callable[[str], None] | None = None,
+        vehicle: VehicleAdapter | None = None,
     ) -> None:
         if session.card.mode == "offboard" and loop is None:
             raise ValueError("an off-board card needs an OffboardLoop")
@@ -160,6 +162,8 @@ class FlightRunner:
         self.recorder = recorder
         self.checks = dict(checks or {})
         self.on_status = on_status
+        #: What the session's modes, "armed" and setpoints mean on this autopilot.
+        self.vehicle_adapter = vehicle or VehicleAdapter()
         self._finished = threading.Event()
         self._check_requests: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._pending_commands: dict[int, str] = {}
@@ -268,6 +272,8 @@ class FlightRunner:
             c = self.loop.counters
             parts.append(f"cmd {c.sent} stale {c.stale} fallback {c.fallbacks} guard {c.guarded}")
         h = self.link.health()
+        if self.vehicle_adapter.status():
+            parts.append(self.vehicle_adapter.status())
         parts.append(
             f"link {'up' if h.link_up else 'DOWN'} att {h.rates_hz.get('ATTITUDE', 0):.0f}Hz"
         )
@@ -295,6 +301,12 @@ class FlightRunner:
     def _tick(self, _now: float) -> None:
         now = time.monotonic()
         self._feed(Tick(now))
+        vehicle = self.link.vehicle
+        if vehicle is not None:  # the adapter's own setpoints (ArduPilot's take-off)
+            for msg in self.vehicle_adapter.tick(
+                now, self._boot_ms(now), vehicle.system_id, vehicle.component_id
+            ):
+                self.link.protocol.send(msg, now)
         if now >= self._next_link_report:
             self._next_link_report = now + LINK_REPORT_S
             h = self.link.health()
@@ -309,6 +321,7 @@ class FlightRunner:
         now = self.link.message_read_s  # when it was read: latency counts from there
         kind = msg.get_type()
         event: SessionEvent
+        self.vehicle_adapter.observe(msg, now)
         if kind == "ATTITUDE":
             event = AttitudeSample(
                 now,
@@ -331,7 +344,7 @@ class FlightRunner:
             return
         elif kind == "HEARTBEAT":
             armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            event = VehicleReport(now, armed, _MODE_NAMES.get(int(msg.custom_mode), "unknown"))
+            event = VehicleReport(now, armed, self.vehicle_adapter.mode_name(msg.custom_mode))
         elif kind == "COMMAND_ACK":
             name = self._pending_commands.pop(int(msg.command), None)
             if name is None:
@@ -345,7 +358,8 @@ class FlightRunner:
             event = VehicleText(now, int(msg.severity), str(text).rstrip("\x00"))
         else:
             return
-        self._feed(event)
+        for translated in self.vehicle_adapter.filter(event):
+            self._feed(translated)
 
     def _end_of_pass(self, _now: float) -> None:
         batch, self._batch = self._batch, []
@@ -365,8 +379,7 @@ class FlightRunner:
                 self._record_mark(action)
             elif isinstance(action, SetMode):
                 self._command(mavlink.MAV_CMD_DO_SET_MODE, f"mode:{action.mode}", now,
-                              float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                              float(MODE_IDS[action.mode]))  # fmt: skip
+                              *self.vehicle_adapter.mode_params(action.mode))  # fmt: skip
             elif isinstance(action, Arm):
                 self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, "arm", now, 1.0)
             elif isinstance(action, Disarm):
@@ -386,7 +399,9 @@ class FlightRunner:
         before = self.link.requested_intervals_hz
         changed = [name for name, hz in action.rates_hz.items() if before.get(name, hz) != hz]
         self._restore_intervals = {name: before[name] for name in changed}
-        self.link.protocol.request_intervals(action.rates_hz)  # on the link thread already
+        self.link.protocol.request_intervals(
+            {**self.vehicle_adapter.extra_streams, **action.rates_hz}
+        )  # on the link thread already
 
     def _command(self, command: int, name: str, now: float, *params: float) -> None:
         vehicle = self.link.vehicle
@@ -411,12 +426,9 @@ class FlightRunner:
         vehicle = self.link.vehicle
         if vehicle is None:
             return
-        ref = [float(v) for v in action.reference_rad]
-        ignore_rates_and_thrust = 0b0100_0111  # body rates (bits 0-2) and throttle (bit 6)
-        msg = mavlink.MAVLink_set_attitude_target_message(
-            self._boot_ms(now), vehicle.system_id, vehicle.component_id,
-            ignore_rates_and_thrust, quaternion_from_euler(*ref), 0.0, 0.0, 0.0, 0.0,
-        )  # fmt: skip
+        msg = self.vehicle_adapter.attitude_target(
+            self._boot_ms(now), vehicle.system_id, vehicle.component_id, action.reference_rad
+        )
         self.link.protocol.send(msg, now)
         if action.run_time_s >= 0:
             self._record_reference(action.reference_rad, action.run_time_s, now)

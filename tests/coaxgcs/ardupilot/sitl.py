@@ -70,8 +70,12 @@ def free_instance() -> int:
 class ArduPilotSitl:
     """``arducopter --model coaxcopter`` in a scratch directory (a context manager)."""
 
-    def __init__(self, exe: Path, speedup: float = 1.0) -> None:
+    def __init__(
+        self, exe: Path, speedup: float = 1.0, params: dict[str, float] | None = None
+    ) -> None:
         self.exe = exe
+        #: Parameters set over the frame's defaults (a last defaults file), e.g. LOG_BITMASK.
+        self.params = dict(params or {})
         self.instance = free_instance()
         self.port = 5760 + 10 * self.instance
         self.workdir = Path(tempfile.mkdtemp(prefix="coaxgcs-ardupilot-"))
@@ -84,7 +88,12 @@ class ArduPilotSitl:
         return f"tcp:127.0.0.1:{self.port}"
 
     def __enter__(self) -> ArduPilotSitl:
-        defaults = ",".join(str(p) for p in default_params(self.exe))
+        files = default_params(self.exe)
+        if self.params:
+            extra = self.workdir / "coaxgcs-extra.parm"
+            extra.write_text("".join(f"{k} {v:g}\n" for k, v in self.params.items()))
+            files.append(extra)
+        defaults = ",".join(str(p) for p in files)
         cmd = [str(self.exe), "--model", "coaxcopter", "--speedup", f"{self.speedup:g}",
                "-I", str(self.instance), "--home", HOME, "--defaults", defaults, "-w"]  # fmt: skip
         log = (self.workdir / "arducopter.log").open("wb")
@@ -116,3 +125,47 @@ class ArduPilotSitl:
                 self.proc.kill()
                 self.proc.wait(10)
         shutil.rmtree(self.workdir, ignore_errors=True)
+
+
+def wait_until_armable(link: str, timeout_s: float = 180.0) -> float:
+    """Connect to ``link``, wait until the vehicle's own pre-arm checks pass (SYS_STATUS
+    health bit MAV_SYS_STATUS_PREARM_CHECK: EKF settled, GPS locked) and disconnect (its TCP
+    port serves one client). Returns the vehicle's boot time (s) it took; RuntimeError if not
+    within ``timeout_s`` of wall time (a loaded machine boots slowly)."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(link, source_system=254)
+    try:
+        deadline = time.monotonic() + timeout_s
+        prearm = mavutil.mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        boot_s = 0.0
+        next_ask = 0.0
+        while time.monotonic() < deadline:
+            if time.monotonic() >= next_ask:  # SYS_STATUS and SYSTEM_TIME at 2 Hz, asked again
+                next_ask = time.monotonic() + 2.0
+                for msg_id in (mavutil.mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+                               mavutil.mavlink.MAVLINK_MSG_ID_SYSTEM_TIME):  # fmt: skip
+                    conn.mav.command_long_send(
+                        1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                        msg_id, 500_000, 0, 0, 0, 0, 0,
+                    )  # fmt: skip
+            msg = conn.recv_match(type=["SYS_STATUS", "SYSTEM_TIME"], blocking=True, timeout=1.0)
+            if msg is None:
+                continue
+            if msg.get_type() == "SYSTEM_TIME":
+                boot_s = msg.time_boot_ms / 1000.0
+            elif msg.onboard_control_sensors_health & prearm:
+                return boot_s
+        raise RuntimeError(f"ArduPilot's pre-arm checks did not pass within {timeout_s:g} s")
+    finally:
+        conn.close()
+
+
+#: DataFlash logging of a flight for replay: the attitude at the loop rate (LOG_BITMASK bit 0,
+#: ATTITUDE_FAST, over ArduCopter's default 176126), RATE and RCOU included.
+FAST_ATTITUDE_LOGGING = {"LOG_BITMASK": 176127.0}
+
+
+def dataflash_logs(workdir: Path) -> list[Path]:
+    """The DataFlash ``.BIN`` logs the SITL wrote under its working directory, oldest first."""
+    return sorted((workdir / "logs").glob("*.BIN"))

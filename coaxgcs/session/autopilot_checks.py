@@ -1,0 +1,91 @@
+"""The preflight checks that need I/O, on ArduPilot (the session names them; this says what
+they mean there), and the session timing a flying autopilot needs.
+
+- ``parameters_verified``: SET_ATTITUDE_TARGET thrust is read as a climb rate (GUID_OPTIONS
+  bit 3 clear), so 0.5 holds altitude; GUID_TIMEOUT, the vehicle's own setpoint failsafe, is
+  read back and named.
+- ``gains_uploaded`` (on-board cards): ArduPilot flies its own attitude controller (ATC_*);
+  nothing of this project's controller is uploaded, and the check says so.
+- ``loop_timing`` (off-board cards): the rate-level off-board loop is not built for ArduPilot
+  yet, so an off-board card is refused here, before anything is armed.
+- ``disturbance_set``: ArduPilot takes no injected disturbance over MAVLink: refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from coaxgcs.contract.profiles import (
+    ARDUPILOT,
+    ARDUPILOT_GUID_OPTIONS_THRUST_BIT,
+    ardupilot_thrust_is_climb_rate,
+)
+from coaxgcs.session.machine import SessionTiming
+
+if TYPE_CHECKING:
+    from coaxgcs.link.runner import LinkRunner
+    from coaxgcs.session.card import StepCard
+
+#: Arming, then the climb to the take-off altitude, counts as "arming" for the session (s).
+ARDUPILOT_READY_TIMEOUT_S = 60.0
+#: LAND from the take-off altitude, touchdown and the vehicle's own disarm (s).
+ARDUPILOT_SAFING_GIVE_UP_S = 120.0
+
+
+def ardupilot_timing(timing: SessionTiming) -> SessionTiming:
+    """``timing`` with room for ArduPilot's take-off (arming) and its LAND (safing)."""
+    return dataclasses.replace(
+        timing,
+        arm_timeout_s=max(timing.arm_timeout_s, ARDUPILOT_READY_TIMEOUT_S),
+        safing_give_up_s=max(timing.safing_give_up_s, ARDUPILOT_SAFING_GIVE_UP_S),
+    )
+
+
+def _param(link: LinkRunner, name: str) -> float | None:
+    known = link.params.values.get(name) if link.params is not None else None
+    if known is not None:
+        return float(known.value)
+    return float(link.read_param(name).value)
+
+
+def check_guided_parameters(link: LinkRunner) -> tuple[bool, str]:
+    """GUID_OPTIONS makes thrust a climb rate; GUID_TIMEOUT exists and is positive."""
+    options = _param(link, "GUID_OPTIONS")
+    timeout = _param(link, "GUID_TIMEOUT")
+    params = {"GUID_OPTIONS": options or 0.0}
+    if options is None or not ardupilot_thrust_is_climb_rate(params):
+        return False, (
+            f"GUID_OPTIONS = {options}: bit {ARDUPILOT_GUID_OPTIONS_THRUST_BIT} set makes "
+            "SET_ATTITUDE_TARGET thrust a thrust; expected it clear (thrust as climb rate)"
+        )
+    if timeout is None:
+        return False, "GUID_TIMEOUT missing"
+    problem = ARDUPILOT.failsafe_problem({"GUID_TIMEOUT": timeout}, 0.02)
+    if problem is not None:
+        return False, problem
+    return True, (
+        f"GUID_OPTIONS = {options:g} (thrust is a climb rate, 0.5 holds), "
+        f"GUID_TIMEOUT = {timeout:g} s (the vehicle's setpoint failsafe)"
+    )
+
+
+def ardupilot_checks(link: LinkRunner, card: StepCard) -> dict[str, Callable[[], tuple[bool, str]]]:
+    """The I/O checks of a card on ArduPilot, by RunCheck name (module docstring)."""
+
+    def gains() -> tuple[bool, str]:
+        return True, "ArduPilot flies its own attitude controller (ATC_*): nothing uploaded"
+
+    def loop_timing() -> tuple[bool, str]:
+        return False, "off-board (rate level) cards are not supported on ArduPilot yet"
+
+    def disturbance() -> tuple[bool, str]:
+        return False, f"ArduPilot takes no injected disturbance ({card.disturbance.kind!r} asked)"
+
+    return {
+        "parameters_verified": lambda: check_guided_parameters(link),
+        "gains_uploaded": gains,
+        "loop_timing": loop_timing,
+        "disturbance_set": disturbance,
+    }
