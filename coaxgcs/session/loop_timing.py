@@ -73,7 +73,7 @@ def measure_on_link(
 
     def on_message(msg: Any, _ns: int) -> None:
         if msg.get_type() == "ATTITUDE":
-            clock.observe(msg.time_boot_ms / 1000.0, time.monotonic())
+            clock.observe(msg.time_boot_ms / 1000.0, link.message_read_s)
             newest[:] = [msg.time_boot_ms / 1000.0]
 
     def on_pass(_now: float) -> None:

@@ -11,7 +11,8 @@ Rules:
   triggered by the first sample at (or half a telemetry period before) each grid instant;
   the samples in between only update the record of what was received;
 - stale telemetry stops commands: a sample that is not newer than the last one controlled, or
-  older than ``stale_after_s`` (default one control period) *on the vehicle's clock*
+  older than ``stale_after_s`` (default one control period, at least 20 ms:
+  :func:`default_stale_after_s`) *on the vehicle's clock*
   (:class:`~coaxgcs.session.vehicle_clock.VehicleClock`: a sample that waited in a socket
   buffer is old however recently it was read) when it is taken or when its command is ready,
   gives no command; each control instant so skipped counts once in ``stale``.
@@ -50,6 +51,21 @@ from replay.schema import (
 #: Share of the torque limit a command may exceed (solver tolerance) before it is refused
 #: rather than clipped.
 RANGE_TOLERANCE = 1e-3
+
+#: The least default stale limit (s). One control period alone was 10 ms at 100 Hz: a sample's
+#: age on the vehicle clock includes the SITL's and the network's delay as well as ours, and
+#: on a 2-core machine at load 7-9 the 100 Hz loop's p99 age was 12 ms, so a tenth of the
+#: commands were held back as stale (the vehicle then times out): no safer, only silent. 20 ms
+#: is met with room by a quiet machine (preflight loop_timing p99 1-4 ms) and still catches a
+#: stall 20 times shorter than the 0.4 s one the fault tests inject. At 20 Hz (the shipped
+#: cards) the period, 50 ms, is the limit, as before.
+MIN_STALE_AFTER_S = 0.02
+
+
+def default_stale_after_s(period_s: float) -> float:
+    """The stale limit when none is given: one control period (by then the next sample is
+    due), but not under :data:`MIN_STALE_AFTER_S`."""
+    return max(float(period_s), MIN_STALE_AFTER_S)
 
 
 def guard(u_Nm: FloatArray, torque_limit_Nm: FloatArray) -> tuple[FloatArray | None, str]:
@@ -168,9 +184,11 @@ class OffboardLoop:
         self.airframe = airframe
         self.period_s = float(controller.sample_time_s)
         self.telemetry_period_s = float(telemetry_period_s)
-        #: Default: one control period; by then the next sample is due, and a command from
-        #: older data is not sent.
-        self.stale_after_s = self.period_s if stale_after_s is None else stale_after_s
+        #: Default (:func:`default_stale_after_s`): one control period, at least 20 ms; a
+        #: command from older data is not sent.
+        self.stale_after_s = (
+            default_stale_after_s(self.period_s) if stale_after_s is None else stale_after_s
+        )
         self._clock = clock
         self._limit = np.asarray(airframe.actuator.torque_limit_Nm, dtype=float)
         self._next_due_s: float | None = None

@@ -211,3 +211,27 @@ def test_age_is_judged_on_the_vehicle_clock_not_the_receive_time() -> None:
     cmd, rec = loop.on_attitude(_sample(0.5, 10.2), np.zeros(3), 0.5)
     assert cmd is None and rec is not None and rec.reason.startswith("stale")
     assert rec.age_s == pytest.approx(0.3, abs=1e-3)  # less the drift allowance (1e-3 s/s)
+
+
+def test_default_stale_limit_is_one_period_but_at_least_20_ms() -> None:
+    import dataclasses
+
+    from coaxgcs.session.offboard import default_stale_after_s
+
+    assert default_stale_after_s(0.05) == 0.05  # the shipped 20 Hz loop: one period
+    assert default_stale_after_s(0.01) == 0.02  # 100 Hz: not one 10 ms period
+    fast = dataclasses.replace(CFG, sample_time_s=0.01)
+    loop, clock = _loop(offboard_controller(AIRFRAME, fast))
+    assert loop.stale_after_s == 0.02
+    # The first sample sets the least delay; then one 15 ms older than that on the vehicle
+    # clock is still controlled at 100 Hz (a 10 ms limit held it back), one 25 ms old is not.
+    clock.t = 1.0
+    cmd, _ = loop.on_attitude(_sample(1.0, 0.0), np.zeros(3), 0.0)
+    assert cmd is not None
+    clock.t = 1.025
+    cmd, rec = loop.on_attitude(_sample(1.025, 0.01), np.zeros(3), 0.0)
+    assert cmd is not None and rec is not None and rec.age_s == pytest.approx(0.015, abs=1e-4)
+    clock.t = 1.045
+    cmd, rec = loop.on_attitude(_sample(1.045, 0.02), np.zeros(3), 0.0)
+    assert cmd is None and rec is not None and rec.reason.startswith("stale")
+    assert rec.age_s == pytest.approx(0.025, abs=1e-4)
