@@ -96,20 +96,14 @@ def holds(t: FloatArray, ref: FloatArray, det: StepDetection) -> list[Hold]:
     n = t.size
     if n < 2:
         return []
-    from scipy.ndimage import maximum_filter1d, minimum_filter1d
-
     dt = float(np.median(np.diff(t)))
     if not (dt > 0):
         return []
     w = max(2, math.ceil(det.dwell_s / dt) + 1)
     if w > n:
         return []
-    finite = np.isfinite(ref)
-    hi = maximum_filter1d(np.where(finite, ref, np.inf), size=w, mode="nearest")
-    lo = minimum_filter1d(np.where(finite, ref, -np.inf), size=w, mode="nearest")
-    # The filters' windows are centred: the window starting at k is centred at k + w // 2.
-    c = np.arange(n - w + 1) + w // 2
-    starts_hold = (hi[c] - lo[c]) <= 2 * det.band
+    # Row k: the window of w samples starting at sample k.
+    starts_hold = _window_spread(ref, w) <= 2 * det.band
     # ... and the window must span dwell_s of real time (no gap inside).
     k = np.arange(n - w + 1)
     starts_hold &= (t[k + w - 1] - t[k]) <= det.dwell_s * 1.5 + 2 * dt
@@ -140,17 +134,28 @@ def holds(t: FloatArray, ref: FloatArray, det: StepDetection) -> list[Hold]:
 def _at_rest(t: FloatArray, ref: FloatArray, det: StepDetection) -> tuple[np.ndarray, int]:
     """Samples where the reference has stayed within the band over the last ~0.1 s, and
     that window's length in samples."""
-    from scipy.ndimage import maximum_filter1d, minimum_filter1d
-
     n = t.size
     dt = float(np.median(np.diff(t))) if n > 1 else 1.0
     m = max(2, round(min(0.1, det.rise_s / 3) / dt) + 1) if dt > 0 else 2
-    finite = np.isfinite(ref)
-    hi = maximum_filter1d(np.where(finite, ref, np.inf), size=m, origin=(m - 1) // 2)
-    lo = minimum_filter1d(np.where(finite, ref, -np.inf), size=m, origin=(m - 1) // 2)
-    rest = (hi - lo) <= 2 * det.band
-    rest[: m - 1] = False
+    rest = np.zeros(n, dtype=bool)
+    if m <= n:
+        # Sample i is at rest when the window of m samples ending at it is.
+        rest[m - 1 :] = _window_spread(ref, m) <= 2 * det.band
     return rest, m
+
+
+def _window_spread(ref: FloatArray, w: int) -> FloatArray:
+    """``max - min`` of ``ref`` over every window of ``w`` samples (row k starts at sample k;
+    ``n - w + 1`` rows); a NaN in a window makes its spread infinite.
+
+    numpy's strided view rather than scipy.ndimage's running filters: importing scipy.ndimage
+    cost more than the whole analysis of a small log (issue 13 item 7).
+    """
+    finite = np.isfinite(ref)
+    view = np.lib.stride_tricks.sliding_window_view
+    hi = view(np.where(finite, ref, np.inf), w).max(axis=1)
+    lo = view(np.where(finite, ref, -np.inf), w).min(axis=1)
+    return np.asarray(hi - lo, dtype=np.float64)
 
 
 def _changes(
