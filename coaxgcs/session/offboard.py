@@ -56,9 +56,9 @@ RANGE_TOLERANCE = 1e-3
 #: age on the vehicle clock includes the SITL's and the network's delay as well as ours, and
 #: on a 2-core machine at load 7-9 the 100 Hz loop's p99 age was 12 ms, so a tenth of the
 #: commands were held back as stale (the vehicle then times out): no safer, only silent. 20 ms
-#: is met with room by a quiet machine (preflight loop_timing p99 1-4 ms) and still catches a
-#: stall 20 times shorter than the 0.4 s one the fault tests inject. At 20 Hz (the shipped
-#: cards) the period, 50 ms, is the limit, as before.
+#: is met with room by a quiet machine (the off-board benchmark's 100 Hz p99 was 1.1 ms at load
+#: 1.6) and still catches a stall 20 times shorter than the 0.4 s one the fault tests inject.
+#: At 20 Hz (the shipped cards) the period, 50 ms, is the limit, as before.
 MIN_STALE_AFTER_S = 0.02
 
 
