@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 
+from coaxgcs.errors import LinkError
 from coaxgcs.link import runner as link_runner
 from coaxgcs.link.codec import mavlink
 from coaxgcs.link.protocol import LinkConfig
@@ -42,8 +43,15 @@ def test_pass_listeners_run_after_the_newest_attitude_before_the_frames_behind_i
         LinkRunner(f"udpin:127.0.0.1:{port}", link_config=LinkConfig(intervals_hz={})) as link,
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle,
     ):
-        vehicle.sendto(wire._pack(wire.heartbeat_msg()), ("127.0.0.1", port))
-        link.wait_for_vehicle(10.0)
+        # The link opens its socket on its own thread: heartbeats until it has heard one.
+        for _ in range(100):
+            vehicle.sendto(wire._pack(wire.heartbeat_msg()), ("127.0.0.1", port))
+            try:
+                link.wait_for_vehicle(0.2)
+                break
+            except LinkError:
+                continue
+        assert link.vehicle is not None
 
         def on_message(msg: Any, _ns: int) -> None:
             t = msg.get_type()
