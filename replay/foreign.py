@@ -359,7 +359,9 @@ def load_dataflash(
 
     p = Path(path)
     warnings: list[str] = []
-    got: dict[str, list[dict[str, Any]]] = {"ATT": [], "RATE": [], "RCOU": [], "PARM": []}
+    got: dict[str, list[dict[str, Any]]] = {
+        "ATT": [], "ANG": [], "RATE": [], "RCOU": [], "PARM": []
+    }  # fmt: skip
     with quiet_reader(p, warnings, fds=True):
         try:
             dlog = DFReader.DFReader_binary(str(p), zero_time_base=False)
@@ -376,15 +378,18 @@ def load_dataflash(
             n += 1
             if progress is not None and n % 5000 == 0:
                 progress(dlog.offset / max(1, dlog.data_len))
-    if not got["ATT"]:
+    # ArduCopter 4.6+ logs its attitude controller at the loop rate as ANG (same fields,
+    # degrees) when LOG_BITMASK asks for fast attitude; ATT then stays at 10 Hz.
+    att = "ANG" if len(got["ANG"]) > len(got["ATT"]) else "ATT"
+    if not got[att]:
         raise LogReadError(p, "no ATT messages: nothing to analyse")
     rad = math.pi / 180.0
-    a = _rows(got["ATT"], ["TimeUS", "Roll", "Pitch", "Yaw", "DesRoll", "DesPitch", "DesYaw"])
+    a = _rows(got[att], ["TimeUS", "Roll", "Pitch", "Yaw", "DesRoll", "DesPitch", "DesYaw"])
     t = a["TimeUS"] / 1e6
     angle = np.column_stack([a["Roll"], a["Pitch"], a["Yaw"]]) * rad
     target = np.column_stack([a["DesRoll"], a["DesPitch"], a["DesYaw"]]) * rad
     series: dict[str, tuple[FloatArray, FloatArray] | None] = {"target_rad": (t, target)}
-    streams = {"ATT": Stream("ATT", t, {k: v for k, v in a.items() if k != "TimeUS"})}
+    streams = {att: Stream(att, t, {k: v for k, v in a.items() if k != "TimeUS"})}
     if got["RATE"]:
         r = _rows(got["RATE"], ["TimeUS", "R", "P", "Y", "RDes", "PDes", "YDes"])
         rt = r["TimeUS"] / 1e6
