@@ -182,16 +182,23 @@ def param_change_record(msg: Any, previous: float | None) -> Record:
 
 
 def raw_frame_record(direction: str, msg: Any) -> Record:
-    """A frame for ``/mavlink/raw``; ``msg`` is a pymavlink message that was sent or received."""
+    """A frame for ``/mavlink/raw``; ``msg`` is a pymavlink message that was sent or received.
+
+    Sender and sequence come from the frame's own header (:func:`codec.message_header`), so a
+    message outside the dialect (pymavlink's ``UNKNOWN_<id>``, whose own fields read 0) keeps
+    them too; the message's fields where the frame has no readable header."""
+    from coaxgcs.link.codec import message_header
+
+    header = message_header(msg)
     return (
         MAVLINK_RAW.topic,
         {
             "direction": direction,
             "msg_id": msg.get_msgId(),
             "msg_name": msg.get_type(),
-            "system_id": msg.get_srcSystem(),
-            "component_id": msg.get_srcComponent(),
-            "seq": msg.get_seq(),
+            "system_id": header.system if header is not None else msg.get_srcSystem(),
+            "component_id": header.component if header is not None else msg.get_srcComponent(),
+            "seq": header.seq if header is not None else msg.get_seq(),
             "frame_b64": bytes(msg.get_msgbuf()),
         },
     )
