@@ -30,6 +30,7 @@ BLOCK_BYTES = 8 << 20
 _DATA_END_HEAD = REC_HEAD.pack(0x0F, 4)
 #: A chunk's uncompressed size above this is taken as a corrupt length (the recorder's are KB).
 MAX_CHUNK_BYTES = 1 << 31
+_RUNS_PAST = "runs past the end"
 
 
 @dataclass(frozen=True)
@@ -187,6 +188,8 @@ class RecordScanner:
         #: Why the data section's CRC does not match (None when it does or none is stored).
         self.data_crc_problem: str | None = None
         self._crc = zlib.crc32(MAGIC) if start == len(MAGIC) else None
+        #: Offsets checked as a possible resynchronisation point (linear in the file size).
+        self.candidates_examined = 0
 
     def _get(self, off: int, n: int) -> memoryview | None:
         """Bytes ``[off, off + n)`` of the file, or None past its end."""
@@ -211,8 +214,9 @@ class RecordScanner:
         if op not in KNOWN_OPS:
             return f"unknown opcode 0x{op:02x}"
         if off + 9 + length > self.size:
-            # A length running past the end: a cut file, or a corrupt length field.
-            return "cut" if self._nothing_after(off) else f"length {length} runs past the end"
+            # A cut file, or a corrupt length field: only the caller, which scans on once,
+            # can tell (judging it here by scanning on would rescan for every such byte).
+            return f"length {length} {_RUNS_PAST}"
         probe = self._get(off + 9, min(length, 64)) or memoryview(b"")
         if not _plausible_head(op, length, probe):
             return f"opcode 0x{op:02x} with implausible length {length}"
@@ -221,10 +225,6 @@ class RecordScanner:
             if body is None or chunk_head(body) is None:
                 return "chunk whose header fields disagree with its length"
         return op, length
-
-    def _nothing_after(self, off: int) -> bool:
-        """True when no plausible chunk starts after ``off`` (the file was cut there)."""
-        return self._resync(off + 1) is None
 
     def _resync(self, off: int) -> int | None:
         """The offset of the next plausible Chunk or Data End record at or after ``off``."""
@@ -249,6 +249,12 @@ class RecordScanner:
         return None
 
     def _candidate(self, off: int) -> bool:
+        """True when a plausible Chunk or Data End record starts at ``off``.
+
+        Never scans on: a candidate whose length runs past the end is simply not one, so
+        finding the next record is one linear pass over the file.
+        """
+        self.candidates_examined += 1
         got = self._record_at(off)
         if not isinstance(got, tuple):
             return False
@@ -263,10 +269,11 @@ class RecordScanner:
         while off < self.size:
             got = self._record_at(off)
             if isinstance(got, str):
-                if got == "cut":
+                nxt = None if got == "cut" else self._resync(off + 1)
+                if nxt is None and (got == "cut" or got.endswith(_RUNS_PAST)):
+                    # Nothing plausible after a record running past the end: the file was cut.
                     self.cut_at = off
                     return
-                nxt = self._resync(off + 1)
                 end = nxt if nxt is not None else self.size
                 self.damage.append(Damage(off, end, got))
                 self._crc = None  # the data section is damaged: its CRC can only disagree

@@ -104,6 +104,26 @@ _RECORD_TYPES: dict[int, str] = {
 }
 
 
+#: What mcap's record decoders raise on a corrupt body (a flipped bit in a length or a string).
+_DECODE_ERRORS = (struct.error, UnicodeDecodeError, ValueError, EOFError)
+
+
+def _parse_or_damage(
+    op: int, body: bytes | memoryview, offset: int, damage: list[mcap_scan.Damage]
+) -> Any | None:
+    """:func:`_parse`, but a record that does not decode is noted in ``damage`` (its bytes
+    ``[offset, offset + 9 + len(body))``) and skipped (None)."""
+    from mcap.exceptions import McapError  # EndOfFile: a length running past the body
+
+    try:
+        return _parse(op, body)
+    except (*_DECODE_ERRORS, McapError) as exc:
+        name = _RECORD_TYPES.get(op, f"0x{op:02x}")
+        problem = f"{name} record does not decode ({type(exc).__name__}: {exc})"
+        damage.append(mcap_scan.Damage(offset, offset + 9 + len(body), problem))
+        return None
+
+
 def _parse(op: int, body: bytes | memoryview) -> Any | None:
     """The mcap record object of a record this module uses (None for the others)."""
     from mcap import records
@@ -172,6 +192,7 @@ def iter_records(path: Path | str, status: dict[str, Any] | None = None) -> Iter
             yield rec
         scanner = mcap_scan.RecordScanner(fh, size)
         decompress = mcap_scan.Decompressor()
+        undecodable: list[mcap_scan.Damage] = []
         last_bad: BadChunk | None = None
         for op, body, offset in scanner:
             if op == mcap_scan.OP_MESSAGE_INDEX:
@@ -183,7 +204,7 @@ def iter_records(path: Path | str, status: dict[str, Any] | None = None) -> Iter
                 continue
             last_bad = None
             if op != mcap_scan.OP_CHUNK:
-                rec = _parse(op, body)
+                rec = _parse_or_damage(op, body, offset, undecodable)
                 if rec is not None:
                     yield rec
                 continue
@@ -194,13 +215,15 @@ def iter_records(path: Path | str, status: dict[str, Any] | None = None) -> Iter
                 bad.append(last_bad)
                 continue
             for iop, start, end in mcap_scan.walk_records(inner):
-                rec = _parse(iop, inner[start:end])
+                # The chunk passed its CRC, so a record that does not decode was written so;
+                # it is named by its chunk's offset (its bytes are compressed in the file).
+                rec = _parse_or_damage(iop, inner[start:end], offset, undecodable)
                 if rec is None:
                     continue
                 if iop == mcap_scan.OP_CHANNEL:
                     topics.setdefault(rec.id, rec.topic)
                 yield rec
-        state["damage"] = list(scanner.damage)
+        state["damage"] = sorted(scanner.damage + undecodable, key=lambda d: d.offset)
         state["crc_problem"] = scanner.data_crc_problem
         state["complete"] = scanner.footer
         if scanner.cut_at is not None:
@@ -425,15 +448,28 @@ def _chain(first: Any, rest: Iterator[Any]) -> Iterator[Any]:
     yield from rest
 
 
-def read_messages(path: Path | str, topic: str | None = None) -> Iterator[tuple[str, int, Any]]:
-    """``(topic, log_time_ns, decoded JSON)`` for every message, truncated files included."""
+def read_messages(
+    path: Path | str, topic: str | None = None, status: dict[str, Any] | None = None
+) -> Iterator[tuple[str, int, Any]]:
+    """``(topic, log_time_ns, decoded JSON)`` for every message, truncated files included.
+
+    A message whose data is not JSON is skipped; ``status`` (if given) receives what
+    :func:`iter_records` reports, plus ``undecodable_messages`` (how many were skipped).
+    """
     from mcap.records import Channel, Message
 
+    state = status if status is not None else {}
+    state["undecodable_messages"] = 0
     topics: dict[int, str] = {}
-    for record in iter_records(path):
+    for record in iter_records(path, state):
         if isinstance(record, Channel):
             topics[record.id] = record.topic
         elif isinstance(record, Message):
             name = topics.get(record.channel_id)
             if name is not None and (topic is None or name == topic):
-                yield name, record.log_time, json.loads(record.data)
+                try:
+                    data = json.loads(record.data)
+                except _DECODE_ERRORS:
+                    state["undecodable_messages"] += 1
+                    continue
+                yield name, record.log_time, data
