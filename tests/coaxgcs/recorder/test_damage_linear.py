@@ -45,6 +45,10 @@ def test_a_chunk_length_running_past_the_end_loses_only_that_chunk(
     report = repair(bad, tmp_path / "fixed.mcap")
     assert report.messages == total - chunks[2][3]
     assert sum(1 for _ in read_messages(bad)) == total - chunks[2][3]
+    out = tmp_path / "figures"
+    out.mkdir()
+    assert main(["replay", str(bad), "--out", str(out), "--format", "png", "--json"]) == 0
+    assert list(out.glob("*.png"))
 
 
 def test_random_bytes_after_the_magic_are_scanned_in_linear_work(tmp_path: Path) -> None:
