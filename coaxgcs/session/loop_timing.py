@@ -33,6 +33,8 @@ from controller.types import AttitudeController, Measurement
 
 #: How much longer than the measured p99 the budget must be.
 MARGIN = 2.0
+#: How long the measurement waits for the link thread to finish a pass under way (s).
+DRAIN_TIMEOUT_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,14 @@ class LoopTiming:
     p99_s: float
     max_s: float
     work_p99_s: float  # the control step alone
+    #: Why the measurement did not finish ("" when it did): its figures are then not known.
+    unfinished: str = ""
+
+    @staticmethod
+    def not_finished(reason: str) -> LoopTiming:
+        """A measurement that did not finish, for ``reason``: :func:`judge` refuses it."""
+        nan = float("nan")
+        return LoopTiming(0, nan, nan, nan, nan, unfinished=reason)
 
     @staticmethod
     def of(ages_s: list[float], work_s: list[float]) -> LoopTiming:
@@ -97,7 +107,12 @@ def measure_on_link(
     # turn at its inbox comes after that pass.
     drained = threading.Event()
     link.call_soon(lambda _now: drained.set())
-    drained.wait(5.0)
+    if not drained.wait(DRAIN_TIMEOUT_S):
+        # The link thread may still be appending: its lists are not read while it might.
+        return LoopTiming.not_finished(
+            f"loop timing did not finish: the link thread did not come back within "
+            f"{DRAIN_TIMEOUT_S:.0f} s"
+        )
     return LoopTiming.of(ages, work) if ages else None
 
 
@@ -121,6 +136,8 @@ def judge(
 ) -> tuple[bool, str]:
     """``(ok, detail)`` for a loop of ``period_s`` and stale limit ``stale_after_s`` against the
     vehicle's off-board timeout ``timeout_s`` (its parameter ``timeout_name``)."""
+    if timing.unfinished:
+        return False, timing.unfinished
     p99_ms = timing.p99_s * 1e3
     needed_s = period_s + MARGIN * timing.p99_s
     text = (

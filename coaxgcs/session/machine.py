@@ -132,6 +132,9 @@ class Session:
         self.phase = Phase.IDLE
         self.outcome: Outcome | None = None
         self.reason = ""
+        #: The vehicle's name of the safe state, for the safing summary (the runner sets it
+        #: from its vehicle adapter: LAND on ArduPilot).
+        self.safe_mode_name = "HOLD"
         self.check_results: list[tuple[str, bool, str]] = []
         self.armed_at_s: float | None = None
         self.last_sample: AttitudeSample | None = None
@@ -519,7 +522,7 @@ class Session:
         self._safing_outcome = outcome
         self._enter(Phase.SAFING, now)
         cfg = SafingConfig(self.timing.safing_resend_s, self.timing.safing_give_up_s)
-        self.safing = Safing(disarm=disarm, config=cfg)
+        self.safing = Safing(disarm=disarm, config=cfg, safe_mode_name=self.safe_mode_name)
         # Re-sent until the vehicle itself confirms them: a command sent into an outage is lost.
         return self.safing.start(now)
 

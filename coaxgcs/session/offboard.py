@@ -281,14 +281,16 @@ class OffboardLoop:
         cmd = ActuatorCommand(controls, u, sample.vehicle_time_s)
         return cmd, self._record(sample, ref, run_time_s, out, "", ready, controls)
 
-    def withdraw(self, rec: CycleRecord, age_s: float) -> CycleRecord:
+    def withdraw(self, rec: CycleRecord, age_s: float, reason: str | None = None) -> CycleRecord:
         """The command of ``rec`` was not written after all (too old by the time it could be,
-        or no connection): counted stale instead of sent; the record says so."""
+        or no connection): counted stale instead of sent; the record says so (``reason``, by
+        default the sample's age at the write)."""
         import dataclasses
 
         self.counters.sent -= 1
         self.counters.stale += 1
-        reason = f"stale: sample {1000 * age_s:.0f} ms old on the vehicle clock at the write"
+        if reason is None:
+            reason = f"stale: sample {1000 * age_s:.0f} ms old on the vehicle clock at the write"
         return dataclasses.replace(rec, sent=False, reason=reason, age_s=age_s)
 
     def _advance_grid(self, vehicle_time_s: float) -> None:

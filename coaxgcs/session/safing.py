@@ -52,10 +52,20 @@ class SafingConfig:
 
 
 class Safing:
-    """HOLD (and DISARM unless ``disarm`` is False), re-sent until confirmed; see the module."""
+    """HOLD (and DISARM unless ``disarm`` is False), re-sent until confirmed; see the module.
 
-    def __init__(self, *, disarm: bool = True, config: SafingConfig | None = None) -> None:
+    ``safe_mode_name`` is what the session's "hold" is on the vehicle (the autopilot profile's
+    safe mode: HOLD on this SITL, LAND on ArduPilot); the summary names it."""
+
+    def __init__(
+        self,
+        *,
+        disarm: bool = True,
+        config: SafingConfig | None = None,
+        safe_mode_name: str = "HOLD",
+    ) -> None:
         self.disarm = disarm
+        self.safe_mode_name = safe_mode_name
         self.config = config or SafingConfig()
         self.started_s: float | None = None
         self.hold_confirmed_s: float | None = None
@@ -93,7 +103,8 @@ class Safing:
     @property
     def summary(self) -> str:
         """One line saying what the vehicle confirmed, or what is not known."""
-        what = "HOLD + disarmed" if self.disarm else "HOLD (armed, as the card asks)"
+        mode = self.safe_mode_name
+        what = f"{mode} + disarmed" if self.disarm else f"{mode} (armed, as the card asks)"
         after = self.confirmed_after_s
         if after is not None:
             return f"vehicle confirmed {what} at +{after:.1f} s"
@@ -107,7 +118,7 @@ class Safing:
             return f"vehicle state unknown: link still down after {waited} s"
         missing = []
         if self.hold_confirmed_s is None:
-            missing.append("HOLD")
+            missing.append(self.safe_mode_name)
         if self.disarm and self.disarm_confirmed_s is None:
             missing.append("disarm")
         refused = "; ".join(f"{c} refused: {why}" for c, why in sorted(self.refusals.items()))

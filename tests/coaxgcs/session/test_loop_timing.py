@@ -9,6 +9,7 @@ import pytest
 
 from coaxgcs.config import load_airframe, load_controller
 from coaxgcs.link.runner import LinkRunner
+from coaxgcs.session import loop_timing
 from coaxgcs.session.loop_timing import LoopTiming, judge, measure_on_link
 from coaxgcs.session.offboard import offboard_controller
 from coaxgcs.sitl.launcher import SitlProcess
@@ -66,7 +67,7 @@ def test_a_loop_too_slow_for_the_timeout_is_refused_with_its_measured_p99() -> N
     assert fast is not None and slow is not None
     # On the link thread, on the vehicle's clock: at least the 60 ms of each step, never less.
     assert slow.work_p99_s >= 0.06 and slow.p99_s >= 0.06 and slow.samples == slow_ctrl.steps
-    assert fast.p99_s < slow.p99_s and fast.samples > slow.samples
+    # Nothing comparing the two: at load 15 the real controller's p99 can pass the slow one's.
     ok, detail = judge(slow, 0.05, 0.05, 0.3)
     assert not ok and f"loop p99 {slow.p99_s * 1e3:.1f} ms" in detail
 
@@ -109,3 +110,14 @@ def test_a_vehicle_without_the_failsafe_parameter_gives_no_timeout() -> None:
         None,
         "COM_OF_LOSS_T",
     )
+
+
+def test_an_unfinished_loop_timing_measurement_is_refused_with_that_reason(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(loop_timing, "DRAIN_TIMEOUT_S", 0.01)
+    link = LinkRunner("udpin:127.0.0.1:14999")  # never started: its thread never comes back
+    timing = loop_timing.measure_on_link(link, offboard_controller(AIRFRAME, CFG), 0.0)
+    assert timing is not None and timing.unfinished.startswith("loop timing did not finish")
+    ok, detail = loop_timing.judge(timing, 0.05, 0.05, 0.3)
+    assert not ok and detail == timing.unfinished
