@@ -60,7 +60,9 @@ def test_json_is_the_only_thing_on_stdout(two_runs: tuple[Path, Path], tmp_path:
     assert list(doc) == ["logs"]
     assert [entry["path"] for entry in doc["logs"]] == [str(a), str(b)]
     for entry in doc["logs"]:
-        assert list(entry) == ["path", "steps"]
+        assert list(entry) == ["path", "time_axis", "steps"]
+        # write_flight logs a session reference, so start_s counts card time.
+        assert entry["time_axis"] == "card time"
         assert len(entry["steps"]) == 2
         for step in entry["steps"]:
             assert list(step) == STEP_KEYS
