@@ -26,9 +26,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from coaxgcs.link.codec import mavlink  # noqa: E402
 from coaxgcs.recorder.topics import raw_frame_record, telemetry_records  # noqa: E402
 from coaxgcs.recorder.writer import Recorder  # noqa: E402
+from coaxgcs.wire.codec import mavlink  # noqa: E402
 from replay.schema import LINK_HEALTH  # noqa: E402
 
 

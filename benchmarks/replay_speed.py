@@ -128,7 +128,7 @@ def write_mcap(path: Path, seconds: float) -> int:
 
 def write_tlog(path: Path, seconds: float) -> int:
     """The equivalent telemetry log; returns the number of frames."""
-    from coaxgcs.link.codec import mavlink
+    from coaxgcs.wire.codec import mavlink
 
     n = int(seconds * RATE_HZ)
     s = _signals(n)

@@ -27,8 +27,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 import psutil
 
-from coaxgcs.link.codec import mavlink, quaternion_from_euler
 from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.wire.codec import mavlink, quaternion_from_euler
 
 STREAMS = (30, 36, 83, 350)  # ATTITUDE, SERVO_OUTPUT_RAW, ATTITUDE_TARGET, DEBUG_FLOAT_ARRAY
 

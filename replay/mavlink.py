@@ -3,7 +3,7 @@
 pymavlink chooses MAVLink 1 or 2 and the dialect from the environment at its first import, and
 receiving a MAVLink 2 frame otherwise flips process-global state. Every module that needs
 pymavlink takes it from here, so whichever is imported first the process gets the same
-pymavlink: the ground station through :mod:`coaxgcs.link.codec` (coaxgcs may import replay,
+pymavlink: the ground station through :mod:`coaxgcs.wire.codec` (coaxgcs may import replay,
 replay may not import coaxgcs), the foreign-log readers through :mod:`replay.foreign`. The
 layering contracts in ``pyproject.toml`` allow no other importer.
 

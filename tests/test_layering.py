@@ -28,6 +28,7 @@ BAD_IMPORTS: dict[str, tuple[str, str]] = {
     "pymavlink": ("coaxgcs/session/_bad_pymavlink.py", "from pymavlink import mavutil\n"),
     "mavlink-setup": ("replay/_bad_setup.py", "from replay.mavlink import mavutil\n"),
     "acyclic": ("controller/_bad_cycle.py", "import controller.metrics\n"),
+    "console-headless": ("coaxgcs/console/_bad_screen.py", "import coaxgcs.ui.app\n"),
 }
 
 
@@ -68,7 +69,6 @@ def test_a_wrong_import_breaks_its_contract(copy: Path, contract: str) -> None:
     assert "BROKEN" in broken.stdout
     assert Path(rel).stem in broken.stdout  # the report names the bad module
 
-    if contract != "acyclic":  # the real tree still has a package cycle (link <-> params)
-        clean = _lint(copy, contract)
-        assert clean.returncode == 0, clean.stdout + clean.stderr
-        assert "KEPT" in clean.stdout
+    clean = _lint(copy, contract)
+    assert clean.returncode == 0, clean.stdout + clean.stderr
+    assert "KEPT" in clean.stdout

@@ -45,8 +45,6 @@ from coaxgcs.console.views import CardViews, enum_name, link_view
 from coaxgcs.contract.profiles import profile_for_autopilot
 from coaxgcs.errors import CoaxgcsError, FlightTestError, LinkError
 from coaxgcs.link import signing
-from coaxgcs.link.codec import mavlink
-from coaxgcs.link.events import LinkLost, LinkRegained, ModeChanged, StatusText, VehicleFound
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner, event_record
 from coaxgcs.recorder.writer import Recorder
@@ -54,6 +52,8 @@ from coaxgcs.session.card import StepCard, load_card
 from coaxgcs.session.events import Mark
 from coaxgcs.session.runner import MODE_IDS
 from coaxgcs.session.safing import Safing, SafingConfig
+from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.events import LinkLost, LinkRegained, ModeChanged, StatusText, VehicleFound
 from controller.params import Airframe, ControllerConfig
 
 log = logging.getLogger("coaxgcs.console")

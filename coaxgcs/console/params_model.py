@@ -14,9 +14,9 @@ from collections.abc import Mapping
 
 from coaxgcs.console.state import ParamResult, ParamRow, ParamsView
 from coaxgcs.contract.params import table
-from coaxgcs.link.codec import mavlink
 from coaxgcs.link.runner import is_sitl
 from coaxgcs.params.client import DownloadDone, ParamValue, SetDone
+from coaxgcs.wire.codec import mavlink
 
 _INT_TYPES = {
     mavlink.MAV_PARAM_TYPE_UINT8,

@@ -17,7 +17,6 @@ from collections.abc import Callable
 from typing import Any
 
 from coaxgcs.errors import CoaxgcsError
-from coaxgcs.link.codec import mavlink
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.session.events import (
     CommandResult,
@@ -30,6 +29,7 @@ from coaxgcs.session.events import (
 )
 from coaxgcs.session.runner import MODE_IDS
 from coaxgcs.session.safing import Safing, SafingConfig
+from coaxgcs.wire.codec import mavlink
 
 _MODE_NAMES = {v: k for k, v in MODE_IDS.items()}
 #: How often the thread looks at the clock while nothing arrives (re-sends are due every 0.25 s).

@@ -2,7 +2,7 @@
 
 :class:`TelemetryStore` is a link listener (called on the link thread for every vehicle message)
 that keeps the latest vehicle state and rolling windows of the plotted signals on the vehicle's
-own time base, from the typed samples of :mod:`coaxgcs.link.samples` (decoded once there). It
+own time base, from the typed samples of :mod:`coaxgcs.wire.samples` (decoded once there). It
 only appends into preallocated arrays under a short lock, so it costs the link thread
 microseconds; :meth:`TelemetryStore.view` copies a consistent snapshot for the UI.
 """
@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coaxgcs.contract.profiles import profile_for_autopilot
-from coaxgcs.link.samples import Attitude, AttitudeTarget, Heartbeat, Sample, ServoOutput, decode
+from coaxgcs.wire.samples import Attitude, AttitudeTarget, Heartbeat, Sample, ServoOutput, decode
 
 FloatArray = NDArray[np.float64]
 
@@ -117,7 +117,7 @@ class TelemetryStore:
 
     def on_message(self, msg: Any, _ground_ns: int) -> None:
         """A :meth:`LinkRunner.add_listener` callback (link thread): the message's typed sample
-        (:func:`coaxgcs.link.samples.decode`) goes to :meth:`on_sample`."""
+        (:func:`coaxgcs.wire.samples.decode`) goes to :meth:`on_sample`."""
         self._messages += 1
         sample = decode(msg)
         if sample is not None:

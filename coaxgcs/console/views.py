@@ -13,10 +13,10 @@ import numpy as np
 
 from coaxgcs.console.card_run import CardRun
 from coaxgcs.console.state import CardView, CheckLine, LinkState, LinkView
-from coaxgcs.link.codec import mavlink
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.session.card import StepCard
 from coaxgcs.session.timeline import StepSequence
+from coaxgcs.wire.codec import mavlink
 
 #: Points of a card's reference drawn on the card screen.
 TIMELINE_POINTS = 400

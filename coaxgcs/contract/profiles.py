@@ -10,7 +10,7 @@ with its neutral PWM.
 
 The profile comes from the vehicle's HEARTBEAT ``autopilot`` field (:func:`profile_for_autopilot`)
 unless the user names one (``--autopilot coaxgcs|ardupilot|px4``, :func:`select_profile`).
-Mode names come from pymavlink's tables, read through :mod:`coaxgcs.link.codec`.
+Mode names come from pymavlink's tables, read through :mod:`coaxgcs.wire.codec`.
 
 Sources: ArduPilot's ``@ReadOnly``/``@Volatile`` parameter tags (AP_Baro, AP_Stats,
 AP_InertialSensor, AP_Compass, AP_Mission, ...) and the ``exclude_load`` list pymavlink's
@@ -29,7 +29,7 @@ from enum import StrEnum
 from typing import Literal
 
 from coaxgcs.contract.modes import MODE_NAMES
-from coaxgcs.link.codec import (
+from coaxgcs.wire.codec import (
     ardupilot_mode_name,
     ardupilot_mode_number,
     mavlink,

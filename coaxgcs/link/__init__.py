@@ -1,1 +1,2 @@
-"""The MAVLink link: codec (the only pymavlink importer), sans-IO protocol, transports."""
+"""The MAVLink link: sans-IO protocol, transports, the runner (codec, samples and events are in
+:mod:`coaxgcs.wire`)."""

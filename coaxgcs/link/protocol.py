@@ -2,7 +2,7 @@
 
 :class:`LinkProtocol` takes decoded messages (``receive``), undecodable frames (``bad_frame``)
 and the passing of time (``poll``), each with the current time ``now`` in seconds from any
-monotonic clock, and answers with events (:mod:`coaxgcs.link.events`). Messages it wants sent
+monotonic clock, and answers with events (:mod:`coaxgcs.wire.events`). Messages it wants sent
 pile up in :meth:`LinkProtocol.take_outgoing`; whoever owns the socket sends them. No sockets,
 threads or clocks here, so every timeout and retry is tested with a fake clock.
 
@@ -21,8 +21,9 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from coaxgcs.link.codec import mavlink, message_header
-from coaxgcs.link.events import (
+from coaxgcs.link.health import LinkHealth, RateMeter, SequenceTracker
+from coaxgcs.wire.codec import mavlink, message_header
+from coaxgcs.wire.events import (
     IntervalRequestResult,
     LinkEvent,
     LinkLost,
@@ -32,7 +33,6 @@ from coaxgcs.link.events import (
     StatusText,
     VehicleFound,
 )
-from coaxgcs.link.health import LinkHealth, RateMeter, SequenceTracker
 from controller.params import InvalidParameter
 
 #: What a session needs unless told otherwise (DESIGN.md): attitude and servo outputs at 100 Hz.

@@ -30,17 +30,6 @@ from typing import Any
 
 from coaxgcs.errors import LinkError, ParameterError
 from coaxgcs.link import signing
-from coaxgcs.link.codec import mavlink
-from coaxgcs.link.events import (
-    IntervalRequestResult,
-    LinkEvent,
-    LinkLost,
-    LinkRegained,
-    ModeChanged,
-    RateShortfall,
-    StatusText,
-    VehicleFound,
-)
 from coaxgcs.link.health import LinkHealth
 from coaxgcs.link.protocol import LinkConfig, LinkProtocol
 from coaxgcs.link.transport import Endpoint, UdpServer, open_connection, parse_connection
@@ -62,6 +51,17 @@ from coaxgcs.recorder.topics import (
     telemetry_records,
 )
 from coaxgcs.recorder.writer import Recorder
+from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.events import (
+    IntervalRequestResult,
+    LinkEvent,
+    LinkLost,
+    LinkRegained,
+    ModeChanged,
+    RateShortfall,
+    StatusText,
+    VehicleFound,
+)
 from controller.params import InvalidParameter
 from replay.schema import EVENTS, LINK_HEALTH, META_PARAMS, META_RECORDING, TOPICS
 

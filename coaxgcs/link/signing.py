@@ -28,7 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from coaxgcs.errors import ConfigError
-from coaxgcs.link.codec import mavlink
+from coaxgcs.wire.codec import mavlink
 
 KEY_LENGTH = 32
 #: MAVLink signing timestamps count 10 µs units since 2015-01-01 00:00 UTC (this, in Unix s).

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from coaxgcs.errors import LinkError
-from coaxgcs.link.codec import mavutil
+from coaxgcs.wire.codec import mavutil
 
 DEFAULT_BAUD = 57600
 NETWORK_SCHEMES = ("udpin", "udpout", "udp", "tcp", "tcpin")

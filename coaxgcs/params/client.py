@@ -19,8 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.params import encoding
+from coaxgcs.wire.codec import mavlink
 from controller.params import InvalidParameter
 
 #: PARAM_VALUE.param_index when the vehicle does not say.

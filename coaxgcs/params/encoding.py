@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import struct
 
-from coaxgcs.link.codec import mavlink
+from coaxgcs.wire.codec import mavlink
 
 _INT_FORMATS = {
     mavlink.MAV_PARAM_TYPE_UINT8: "<B",

@@ -345,7 +345,7 @@ def _write_restore(
 
 
 def _drain_texts(q: queue.SimpleQueue[tuple[int, Any]]) -> list[str]:
-    from coaxgcs.link.events import StatusText
+    from coaxgcs.wire.events import StatusText
 
     out: list[str] = []
     while True:

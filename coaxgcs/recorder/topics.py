@@ -1,6 +1,6 @@
 """Received MAVLink messages into the recorder's topic records (:mod:`replay.schema`).
 
-The numbers come from the typed samples of :mod:`coaxgcs.link.samples`, the one place telemetry
+The numbers come from the typed samples of :mod:`coaxgcs.wire.samples`, the one place telemetry
 is decoded (and the target quaternion turned into Euler angles, normalized, by
 :func:`controller.quaternion.euler_from_quaternion`), so the log holds what the session and the
 console saw. Messages are taken duck-typed (``get_type()`` and the message's fields), so ArduPilot
@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from coaxgcs.link.samples import (
+from coaxgcs.wire.samples import (
     SERVO_CHANNELS,
     Attitude,
     AttitudeTarget,
@@ -187,7 +187,7 @@ def raw_frame_record(direction: str, msg: Any) -> Record:
     Sender and sequence come from the frame's own header (:func:`codec.message_header`), so a
     message outside the dialect (pymavlink's ``UNKNOWN_<id>``, whose own fields read 0) keeps
     them too; the message's fields where the frame has no readable header."""
-    from coaxgcs.link.codec import message_header
+    from coaxgcs.wire.codec import message_header
 
     header = message_header(msg)
     return (

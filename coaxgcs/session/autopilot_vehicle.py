@@ -16,7 +16,7 @@ messages and the vehicle's reports back into the session's events, from the auto
   after touchdown, which the session's safing waits for (a MAVLink disarm in the air is refused
   by ArduCopter, so re-sending it is harmless).
 
-Sans-IO apart from building MAVLink messages (through :mod:`coaxgcs.link.codec`): the runner
+Sans-IO apart from building MAVLink messages (through :mod:`coaxgcs.wire.codec`): the runner
 sends what :meth:`VehicleAdapter.tick` returns and feeds what :meth:`VehicleAdapter.filter`
 returns.
 """
@@ -30,7 +30,6 @@ from typing import Any, ClassVar
 
 from coaxgcs.contract.modes import MODE_HOLD, MODE_NEUTRAL, MODE_OFFBOARD, MODE_ONBOARD_ATTITUDE
 from coaxgcs.contract.profiles import ARDUPILOT, AutopilotProfile
-from coaxgcs.link.codec import mavlink, quaternion_from_euler
 from coaxgcs.session.events import (
     CommandResult,
     SessionEvent,
@@ -38,6 +37,7 @@ from coaxgcs.session.events import (
     VehicleReport,
     VehicleText,
 )
+from coaxgcs.wire.codec import mavlink, quaternion_from_euler
 
 #: The contract's custom_mode values (README, "MAVLink contract") by session mode name.
 MODE_IDS: dict[str, int] = {

@@ -23,7 +23,6 @@ import numpy as np
 
 from coaxgcs.contract.modes import MODE_HOLD, MODE_NEUTRAL, MODE_OFFBOARD, MODE_ONBOARD_ATTITUDE
 from coaxgcs.errors import CoaxgcsError
-from coaxgcs.link.codec import mavlink
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.autopilot_vehicle import VehicleAdapter
@@ -53,6 +52,7 @@ from coaxgcs.session.events import (
 from coaxgcs.session.machine import Phase, Session
 from coaxgcs.session.offboard import CycleRecord, OffboardLoop
 from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
+from coaxgcs.wire.codec import mavlink
 from controller.params import Airframe
 from replay.schema import (
     EVENTS,

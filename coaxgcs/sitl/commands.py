@@ -15,9 +15,9 @@ from coaxgcs.contract.modes import (
     MODE_NAMES,
     MODE_OFFBOARD,
 )
-from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl import telemetry as tm
 from coaxgcs.sitl.core import VehicleCore
+from coaxgcs.wire.codec import mavlink
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED

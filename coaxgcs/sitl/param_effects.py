@@ -9,11 +9,11 @@ except for staged controller parameters, which wait for ``CTRL_REV`` by design.
 from __future__ import annotations
 
 from coaxgcs.contract.modes import CONTROLLED_MODES
-from coaxgcs.link.codec import mavlink
 from coaxgcs.params.encoding import f32
 from coaxgcs.sitl import telemetry as tm
 from coaxgcs.sitl.core import VehicleCore
 from coaxgcs.sitl.onboard import build_onboard
+from coaxgcs.wire.codec import mavlink
 from controller.params import InvalidParameter
 
 

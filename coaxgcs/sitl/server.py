@@ -27,9 +27,9 @@ from collections.abc import Callable
 from typing import Any
 
 from coaxgcs.link import signing
-from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl.links import Link, Received, UdpLink
 from coaxgcs.sitl.vehicle import Vehicle
+from coaxgcs.wire.codec import mavlink
 
 FAST_CHUNK_S = 0.01
 MAX_LAG_S = 0.25

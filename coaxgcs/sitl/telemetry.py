@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from coaxgcs.link.codec import mavlink, quaternion_from_euler
+from coaxgcs.wire.codec import mavlink, quaternion_from_euler
 
 #: Streamed message id -> the parameter holding its rate in Hz.
 STREAM_PARAMS: dict[int, str] = {

@@ -29,7 +29,6 @@ from coaxgcs.contract.modes import (
     MODE_ONBOARD_ATTITUDE,
 )
 from coaxgcs.errors import ConfigError
-from coaxgcs.link.codec import euler_from_quaternion, mavlink
 from coaxgcs.sitl import commands, param_effects
 from coaxgcs.sitl import telemetry as tm
 from coaxgcs.sitl.config import SitlSetup
@@ -38,6 +37,7 @@ from coaxgcs.sitl.disturbance import MODES, DisturbanceModel, DisturbanceSpec
 from coaxgcs.sitl.onboard import OnboardController, build_onboard, default_eso_gain
 from coaxgcs.sitl.params import ParamTable, build_specs
 from coaxgcs.sitl.plant import OutputMapping, Plant, Sensor
+from coaxgcs.wire.codec import euler_from_quaternion, mavlink
 from controller.params import InvalidParameter, PwmMapping
 from controller.types import Measurement
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coaxgcs.link.codec import mavlink
+from coaxgcs.wire.codec import mavlink
 from tests.replay.helpers import roll_flight
 
 BOOT_UNIX_S = 1_765_000_000.0

@@ -10,7 +10,6 @@ import pytest
 
 from coaxgcs.contract.profiles import ARDUPILOT, COAXGCS
 from coaxgcs.errors import ConfigError
-from coaxgcs.link.codec import mavlink
 from coaxgcs.session.autopilot_vehicle import (
     TAKEOFF_CLIMB_THRUST,
     ArduPilotVehicle,
@@ -19,6 +18,7 @@ from coaxgcs.session.autopilot_vehicle import (
 )
 from coaxgcs.session.card import load_card
 from coaxgcs.session.events import CommandResult, VehicleReport
+from coaxgcs.wire.codec import mavlink
 
 GUIDED_NOGPS, LAND, STABILIZE = 20, 9, 0
 

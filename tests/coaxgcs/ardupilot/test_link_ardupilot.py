@@ -15,10 +15,10 @@ from mcap.reader import make_reader
 
 from coaxgcs.cli import main
 from coaxgcs.contract.profiles import ARDUPILOT, profile_for_autopilot
-from coaxgcs.link.codec import mavlink
-from coaxgcs.link.events import ModeChanged
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
+from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.events import ModeChanged
 from replay.schema import LINK_HEALTH, MAVLINK_RAW
 from tests.coaxgcs.ardupilot.sitl import ArduPilotSitl
 

@@ -1,4 +1,4 @@
-"""The console's telemetry store reads typed samples (coaxgcs.link.samples), decoded once."""
+"""The console's telemetry store reads typed samples (coaxgcs.wire.samples), decoded once."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 from coaxgcs.console.telemetry import TelemetryStore
 from coaxgcs.contract.modes import MODE_OFFBOARD
-from coaxgcs.link.codec import mavlink
+from coaxgcs.wire.codec import mavlink
 
 
 def _feed(store: TelemetryStore, *msgs: object) -> None:

@@ -64,7 +64,7 @@ def test_no_ground_station_module_imports_the_sitl_except_its_launcher() -> None
 def test_the_contract_imports_neither_the_sitl_nor_the_ground_station() -> None:
     for path in sorted((PACKAGE / "contract").glob("*.py")):
         bad = [m for m in _imports(path) if m.startswith("coaxgcs.") and not m.startswith(
-            ("coaxgcs.contract", "coaxgcs.link.codec", "coaxgcs.errors"))]  # fmt: skip
+            ("coaxgcs.contract", "coaxgcs.wire.codec", "coaxgcs.errors"))]  # fmt: skip
         assert bad == [], f"{path.name}: {bad}"
 
 

@@ -20,10 +20,10 @@ from coaxgcs.contract.profiles import (
     profile_named,
     select_profile,
 )
-from coaxgcs.link.codec import mavlink
 from coaxgcs.params import encoding
 from coaxgcs.params.client import ParamClient, ParamConfig
 from coaxgcs.sitl.modes import MODE_NAMES
+from coaxgcs.wire.codec import mavlink
 
 
 def _wire(system: int = 1, component: int = 1) -> tuple[Any, Any]:

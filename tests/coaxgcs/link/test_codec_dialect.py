@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from coaxgcs.link.codec import (
+from coaxgcs.link.protocol import LinkProtocol
+from coaxgcs.wire.codec import (
     FrameHeader,
     autopilot_mode_name,
     frame_header,
@@ -16,7 +17,6 @@ from coaxgcs.link.codec import (
     mavutil,
     message_header,
 )
-from coaxgcs.link.protocol import LinkProtocol
 
 
 def _ardupilot_only(m: Any) -> list[Any]:

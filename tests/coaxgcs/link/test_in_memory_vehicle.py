@@ -7,12 +7,12 @@ from typing import Any
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
-from coaxgcs.link.events import IntervalRequestResult, LinkLost, VehicleFound
 from coaxgcs.link.protocol import LinkConfig, LinkProtocol
 from coaxgcs.params.client import DownloadDone, ParamClient, SetDone
 from coaxgcs.sitl.config import load_sitl
 from coaxgcs.sitl.vehicle import Vehicle
+from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.events import IntervalRequestResult, LinkLost, VehicleFound
 from controller.params import InvalidParameter
 
 

@@ -10,12 +10,12 @@ from typing import Any
 import pytest
 
 from coaxgcs.errors import LinkError
-from coaxgcs.link.events import IntervalRequestResult, LinkLost, LinkRegained
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.link.signing import load_key
 from coaxgcs.params.client import ParamConfig
 from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.wire.events import IntervalRequestResult, LinkLost, LinkRegained
 
 pytestmark = pytest.mark.slow
 

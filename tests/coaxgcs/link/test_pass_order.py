@@ -13,10 +13,10 @@ import pytest
 
 from coaxgcs.errors import LinkError
 from coaxgcs.link import runner as link_runner
-from coaxgcs.link.codec import mavlink
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.sitl.launcher import free_udp_port
+from coaxgcs.wire.codec import mavlink
 from tests.coaxgcs.link.vehicle_frames import FrameWire
 
 

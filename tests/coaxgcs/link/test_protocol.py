@@ -6,8 +6,9 @@ from typing import Any
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
-from coaxgcs.link.events import (
+from coaxgcs.link.protocol import LinkConfig, LinkProtocol
+from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.events import (
     IntervalRequestResult,
     LinkLost,
     LinkRegained,
@@ -15,7 +16,6 @@ from coaxgcs.link.events import (
     RateShortfall,
     VehicleFound,
 )
-from coaxgcs.link.protocol import LinkConfig, LinkProtocol
 from controller.params import InvalidParameter
 from tests.coaxgcs.link.vehicle_frames import FrameWire
 

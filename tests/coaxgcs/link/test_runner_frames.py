@@ -11,13 +11,13 @@ from typing import Any
 import pytest
 
 from coaxgcs.errors import LinkError
-from coaxgcs.link.codec import mavlink
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.link.transport import parse_connection
 from coaxgcs.recorder import Recorder
 from coaxgcs.recorder.repair import read_messages
 from coaxgcs.sitl.launcher import free_udp_port
+from coaxgcs.wire.codec import mavlink
 from replay.schema import MAVLINK_RAW
 
 

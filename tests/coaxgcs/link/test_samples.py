@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from coaxgcs.link.codec import mavlink
-from coaxgcs.link.samples import (
+from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.samples import (
     Attitude,
     AttitudeTarget,
     Heartbeat,

@@ -14,9 +14,9 @@ import pytest
 
 from coaxgcs.errors import ConfigError
 from coaxgcs.link import signing
-from coaxgcs.link.codec import mavlink
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.sitl.launcher import SitlProcess, free_udp_port
+from coaxgcs.wire.codec import mavlink
 from tests.coaxgcs.sitl.helpers import GCS_COMP, GCS_SYS, command, connect, wait_for
 
 ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM

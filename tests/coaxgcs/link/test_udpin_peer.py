@@ -7,10 +7,10 @@ import socket
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.link.transport import UdpServer
 from coaxgcs.sitl.launcher import SitlProcess, free_udp_port
+from coaxgcs.wire.codec import mavlink
 
 
 @pytest.mark.e2e

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from coaxgcs.link.codec import mavlink
+from coaxgcs.wire.codec import mavlink
 
 
 class FrameWire:

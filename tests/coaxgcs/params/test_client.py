@@ -7,7 +7,6 @@ from typing import Any
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.params import encoding
 from coaxgcs.params.client import (
     DownloadDone,
@@ -17,6 +16,7 @@ from coaxgcs.params.client import (
     ReadDone,
     SetDone,
 )
+from coaxgcs.wire.codec import mavlink
 from controller.params import InvalidParameter
 from tests.coaxgcs.link.vehicle_frames import FrameWire
 

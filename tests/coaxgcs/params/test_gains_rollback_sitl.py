@@ -22,8 +22,6 @@ import pytest
 
 from coaxgcs.cli import main
 from coaxgcs.config import load_airframe, load_controller
-from coaxgcs.link.codec import mavlink
-from coaxgcs.link.events import ModeChanged, StatusText
 from coaxgcs.link.protocol import LinkConfig
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.params import parmfile
@@ -31,6 +29,8 @@ from coaxgcs.params.client import DownloadDone, ParamConfig, ParamValue, SetDone
 from coaxgcs.params.encoding import same_value
 from coaxgcs.params.gains import APPLY_PARAM, gain_parameters, upload_gains
 from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.events import ModeChanged, StatusText
 from tests.coaxgcs.link.lossy_relay import LossyUdpRelay
 
 pytestmark = [pytest.mark.slow, pytest.mark.e2e]

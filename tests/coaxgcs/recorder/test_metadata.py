@@ -5,8 +5,8 @@ from __future__ import annotations
 import socket
 
 from coaxgcs import __version__
-from coaxgcs.link.events import VehicleFound
 from coaxgcs.recorder.metadata import recording_metadata
+from coaxgcs.wire.events import VehicleFound
 
 
 def test_the_record_names_the_vehicle_link_and_host_as_strings() -> None:

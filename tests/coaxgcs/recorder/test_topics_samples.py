@@ -1,4 +1,4 @@
-"""The recorder's topic records come from the typed samples of :mod:`coaxgcs.link.samples`.
+"""The recorder's topic records come from the typed samples of :mod:`coaxgcs.wire.samples`.
 
 Messages are real pymavlink message objects. For a unit quaternion the recorded target angles
 are those the recorder wrote before it converted through the one normalizing function (the
@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.recorder import Recorder
 from coaxgcs.recorder.repair import read_messages
 from coaxgcs.recorder.topics import telemetry_records
+from coaxgcs.wire.codec import mavlink
 from replay.schema import ATTITUDE_TARGET, HEARTBEAT, RATES, SERVO_OUTPUT, SYS_STATUS, TOPICS
 
 

@@ -132,7 +132,7 @@ class VehicleSideClock:
     """
 
     def __init__(self) -> None:
-        from coaxgcs.link.codec import mavlink
+        from coaxgcs.wire.codec import mavlink
 
         self._parsers = {way: mavlink.MAVLink(None) for way in ("from_vehicle", "from_gcs")}
         for p in self._parsers.values():
@@ -254,7 +254,7 @@ def test_a_stopped_ground_station_never_sends_a_command_from_an_old_sample(
 
 def _other_client_sets_attitude_rate(relay: LossyUdpRelay, hz: float) -> None:
     """Another ground station (254/190) asks the vehicle for ATTITUDE at ``hz``."""
-    from coaxgcs.link.codec import mavlink
+    from coaxgcs.wire.codec import mavlink
 
     msg = mavlink.MAVLink_command_long_message(
         1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
@@ -300,8 +300,8 @@ def test_another_client_cutting_the_attitude_rate_mid_card_is_caught(tmp_path: P
 
 
 def test_the_link_asks_again_for_a_rate_another_client_changed(tmp_path: Path) -> None:
-    from coaxgcs.link.events import IntervalRequestResult, RateShortfall
     from coaxgcs.link.protocol import LinkConfig
+    from coaxgcs.wire.events import IntervalRequestResult, RateShortfall
 
     link = "udpout:127.0.0.1:{}"
     with LossyUdpRelay(loss=0.0) as relay, _sitl(tmp_path, link.format(relay.vehicle_port)):

@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.recorder.topics import telemetry_records
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.events import Mark
 from coaxgcs.session.offboard import CycleRecord
 from coaxgcs.session.runner import mark_record
 from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
+from coaxgcs.wire.codec import mavlink
 from replay import mcap_log, schema
 from replay.mcap_log import load_mcap
 

@@ -18,7 +18,7 @@ import struct
 from collections.abc import Callable
 from typing import Any
 
-from coaxgcs.link.codec import mavlink
+from coaxgcs.wire.codec import mavlink
 
 #: Floats that no command parameter, set-point or parameter value of the vehicle accepts.
 BAD_FLOATS = (

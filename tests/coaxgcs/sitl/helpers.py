@@ -6,8 +6,8 @@ import socket
 import time
 from typing import Any
 
-from coaxgcs.link.codec import mavlink, mavutil, quaternion_from_euler
 from coaxgcs.sitl.launcher import SitlProcess, SitlThread
+from coaxgcs.wire.codec import mavlink, mavutil, quaternion_from_euler
 
 GCS_SYS, GCS_COMP = 255, 190
 

@@ -9,8 +9,8 @@ from typing import Any
 
 import pytest
 
-from coaxgcs.link.codec import euler_from_quaternion, mavlink
 from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.wire.codec import euler_from_quaternion, mavlink
 from tests.coaxgcs.sitl.helpers import (
     apply_controller,
     arm,

@@ -20,8 +20,8 @@ from typing import Any
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.wire.codec import mavlink
 from tests.coaxgcs.sitl.fuzz_frames import hostile_message, malformed_datagram, pick_handled
 from tests.coaxgcs.sitl.helpers import (
     arm,

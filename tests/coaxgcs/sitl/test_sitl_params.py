@@ -9,8 +9,8 @@ from typing import Any
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.wire.codec import mavlink
 from tests.coaxgcs.sitl.helpers import connect, read_param, set_param, wait_for
 
 pytestmark = pytest.mark.slow

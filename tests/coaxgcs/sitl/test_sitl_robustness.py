@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.link.signing import load_key
 from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.wire.codec import mavlink
 from tests.coaxgcs.sitl.helpers import command, connect, wait_for
 
 pytestmark = pytest.mark.slow

@@ -16,9 +16,9 @@ from typing import Any
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl.launcher import SitlProcess, free_tcp_port
 from coaxgcs.sitl.server import MAX_LAG_S
+from coaxgcs.wire.codec import mavlink
 from tests.coaxgcs.sitl.helpers import (
     arm,
     connect,

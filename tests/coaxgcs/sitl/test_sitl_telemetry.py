@@ -7,8 +7,8 @@ from collections.abc import Callable
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl.launcher import SitlProcess, SitlThread
+from coaxgcs.wire.codec import mavlink
 from tests.coaxgcs.sitl.helpers import collect, command, connect, of_type, wait_for
 
 pytestmark = pytest.mark.slow

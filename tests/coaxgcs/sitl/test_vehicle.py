@@ -9,10 +9,10 @@ from typing import Any
 import pytest
 
 from coaxgcs.errors import ConfigError
-from coaxgcs.link.codec import mavlink, quaternion_from_euler
 from coaxgcs.sitl.config import load_sitl
 from coaxgcs.sitl.modes import MODE_HOLD, MODE_OFFBOARD
 from coaxgcs.sitl.vehicle import Vehicle
+from coaxgcs.wire.codec import mavlink, quaternion_from_euler
 
 _FRAMER = mavlink.MAVLink(None, 255, 190)
 

@@ -10,10 +10,10 @@ from typing import Any
 
 import pytest
 
-from coaxgcs.link.codec import mavlink
 from coaxgcs.sitl.config import load_sitl
 from coaxgcs.sitl.modes import MODE_NEUTRAL, MODE_OFFBOARD, MODE_ONBOARD_ATTITUDE
 from coaxgcs.sitl.vehicle import Vehicle
+from coaxgcs.wire.codec import mavlink
 from tests.coaxgcs.sitl.fuzz_frames import HANDLED, hostile_message, malformed_datagram
 
 _FRAMER = mavlink.MAVLink(None, 255, 190)

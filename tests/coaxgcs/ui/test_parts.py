@@ -14,9 +14,9 @@ from coaxgcs.console.params_model import ParamModel, problem
 from coaxgcs.console.remote import thin
 from coaxgcs.console.state import ParamRow
 from coaxgcs.console.telemetry import Ring
-from coaxgcs.link.codec import mavlink
 from coaxgcs.params.client import DownloadDone, ParamValue, SetDone
 from coaxgcs.ui.widgets.plot import Series, _dots, y_range
+from coaxgcs.wire.codec import mavlink
 
 REAL = mavlink.MAV_PARAM_TYPE_REAL32
 INT = mavlink.MAV_PARAM_TYPE_INT32
