@@ -22,6 +22,7 @@ The parameter names are the vehicle's contract (README, "MAVLink contract").
 from __future__ import annotations
 
 import contextlib
+import math
 import queue
 import time
 from collections.abc import Callable, Mapping
@@ -52,6 +53,8 @@ from controller.params import Airframe, ControllerConfig, InvalidParameter, chec
 #: upload; with the client's 5 attempts per set, 40 % loss both ways leaves a value unconfirmed
 #: after all of them with a probability of about 0.64^25 (a reply needs both ways).
 ROLLBACK_ROUNDS = 5
+#: How long the vehicle's STATUSTEXT naming a refusal is waited for after the switch (s).
+TEXT_WAIT_S = 0.05
 
 
 def eso_gain(controller: ControllerConfig, airframe: Airframe) -> np.ndarray:
@@ -238,6 +241,11 @@ def _upload(
         )
     previous = {n: held[n] for n in planned}
     report.snapshot = previous
+    if not math.isfinite(held[APPLY_PARAM]):
+        raise ParameterError(
+            f"{APPLY_PARAM} reads {held[APPLY_PARAM]} on the vehicle: expected a finite "
+            "controller revision"
+        )
     report.previous_revision = int(held[APPLY_PARAM])
     report.results = _set_params(link, planned, timeout_s)
     if report.failed:
@@ -259,11 +267,13 @@ def _upload(
             return report
     report.switched = outcome.ok
     report.revision = new_rev if outcome.ok else report.previous_revision
-    time.sleep(0.05)  # a STATUSTEXT naming a refusal travels right behind the PARAM_VALUE
+    # A STATUSTEXT naming a refusal travels right behind the PARAM_VALUE: collect for a moment.
+    early = _drain_texts(texts, until_s=time.monotonic() + TEXT_WAIT_S)
     if not outcome.ok:
         # The vehicle kept its controller: the staged values must not stay the new ones.
         report.restored, report.staged = _roll_back(link, previous, report.results, timeout_s)
-    report.vehicle_messages = _drain_texts(texts)
+    late = _drain_texts(texts)
+    report.vehicle_messages = early + [t for t in late if t not in early]
     return report
 
 
@@ -344,14 +354,21 @@ def _write_restore(
     report.restore_command = f"coaxgcs params push {path} --connect {where}{key}"
 
 
-def _drain_texts(q: queue.SimpleQueue[tuple[int, Any]]) -> list[str]:
+def _drain_texts(q: queue.SimpleQueue[tuple[int, Any]], until_s: float | None = None) -> list[str]:
+    """The vehicle's texts queued so far; with ``until_s`` (monotonic), also those arriving
+    until then (waits on the queue, not a sleep: a text is taken the moment it arrives)."""
     from coaxgcs.wire.events import StatusText
 
     out: list[str] = []
     while True:
         try:
-            _, event = q.get_nowait()
+            if until_s is None:
+                _, event = q.get_nowait()
+            else:
+                _, event = q.get(timeout=max(0.0, until_s - time.monotonic()))
         except queue.Empty:
+            if until_s is not None and time.monotonic() < until_s:
+                continue
             return out
         if isinstance(event, StatusText) and event.text not in out:
             out.append(event.text)

@@ -64,6 +64,8 @@ class VehicleAdapter:
     """This project's SITL (the contract); subclasses override for other autopilots."""
 
     profile_name = "coaxgcs"
+    #: The vehicle's name of the session's "hold" (the safe state), for summaries.
+    safe_mode_name = "HOLD"
     #: Extra telemetry the adapter needs, asked with the session's streams (name -> Hz).
     extra_streams: ClassVar[Mapping[str, float]] = {}
 
@@ -120,6 +122,7 @@ class ArduPilotVehicle(VehicleAdapter):
         if not (math.isfinite(takeoff_altitude_m) and takeoff_altitude_m > 0):
             raise ValueError(f"takeoff_altitude_m: expected > 0, got {takeoff_altitude_m}")
         self.profile = profile
+        self.safe_mode_name = profile.safe_mode_name
         self.mav_type = mav_type
         self.takeoff_altitude_m = takeoff_altitude_m
         self.reference_period_s = reference_period_s

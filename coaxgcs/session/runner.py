@@ -164,6 +164,7 @@ class FlightRunner:
         self.on_status = on_status
         #: What the session's modes, "armed" and setpoints mean on this autopilot.
         self.vehicle_adapter = vehicle or VehicleAdapter()
+        session.safe_mode_name = self.vehicle_adapter.safe_mode_name
         self._finished = threading.Event()
         self._check_requests: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._pending_commands: dict[int, str] = {}
@@ -452,6 +453,9 @@ class FlightRunner:
 
             if not self.link.send_now(msg, time.monotonic(), fresh) and rec is not None:
                 rec = loop.withdraw(rec, loop.age_s(sample, time.monotonic()))
+        if cmd is not None and vehicle is None and rec is not None:
+            # The loop counted it sent; with no vehicle nothing went out: the log must say so.
+            rec = loop.withdraw(rec, loop.age_s(sample, time.monotonic()), "not sent: no vehicle")
         if rec is not None:
             for obs in self._observers:
                 obs.on_cycle(rec)

@@ -11,6 +11,7 @@ Timing is judged on the vehicle's clock (``time_boot_ms``) and by events, not by
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from pathlib import Path
@@ -140,15 +141,25 @@ class VehicleSideClock:
         self._offset_s = float("inf")
         #: (relay time, age on the vehicle clock, the sample's vehicle time) per command
         self.commands: list[tuple[float, float, float]] = []
+        #: (relay time, ATTITUDE time_boot_ms in s) per ATTITUDE: the relay hop's own delay
+        self.attitudes: list[tuple[float, float]] = []
 
     def __call__(self, way: str, data: bytes, t: float) -> None:
         for msg in self._parsers[way].parse_buffer(data) or []:
             kind = msg.get_type()
             if kind == "ATTITUDE":
                 self._offset_s = min(self._offset_s, t - msg.time_boot_ms / 1000.0)
+                self.attitudes.append((t, msg.time_boot_ms / 1000.0))
             elif kind == "SET_ACTUATOR_CONTROL_TARGET":
                 stamp = msg.time_usec / 1e6
                 self.commands.append((t, (t - self._offset_s) - stamp, stamp))
+
+    def relay_delay_s(self, t: float, window_s: float = 0.005) -> float:
+        """How late the relay thread itself was around relay time ``t``, on the vehicle clock:
+        the largest delay of an ATTITUDE it read within ``window_s`` of ``t`` beyond the
+        fastest hop seen (0 when none): a late relay thread stamps a command late too."""
+        late = [(a - self._offset_s) - boot for a, boot in self.attitudes if abs(a - t) <= window_s]
+        return max(late, default=0.0)
 
 
 def _fly_process(relay: LossyUdpRelay, log: Path, stall_s: float) -> tuple[str, float, float]:
@@ -182,7 +193,7 @@ def _fly_process(relay: LossyUdpRelay, log: Path, stall_s: float) -> tuple[str, 
             os.kill(proc.pid, signal.SIGCONT)
             break
     out, err = proc.communicate(timeout=60)
-    assert resumed == resumed, f"the card never ran: {out} {err}"
+    assert math.isfinite(resumed), f"the card never ran: {out} {err}"
     return out, stopped, resumed
 
 
@@ -222,12 +233,16 @@ def test_a_stopped_ground_station_never_sends_a_command_from_an_old_sample(
         for run in range(3):
             log = tmp_path / f"stall{run}.mcap"
             seen.commands.clear()
+            seen.attitudes.clear()
             out, _stopped, resumed = _fly_process(relay, log, stall_s)
-            ages = [age for _, age, _ in seen.commands]
+            # The SITL does not report a command's age on arrival, so it is judged at the relay
+            # next to it: each age less the relay thread's own delay at that moment, measured
+            # on the vehicle clock from the ATTITUDEs it read then (VehicleSideClock).
+            ages = [age - seen.relay_delay_s(t) for t, age, _ in seen.commands]
             after = [(t, stamp) for t, _, stamp in seen.commands if t > resumed]
             assert ages, out
             # Checked where the vehicle is: no command from an over-age sample arrived
-            # (the limit plus 20 ms for the ground station's send and the relay's hop).
+            # (the limit plus 20 ms for the ground station's send and the loopback hop).
             assert max(ages) <= limit_s + 0.02, (run, max(ages), out)
             if stall_s > 1.0:  # past the card's silence limit and the vehicle's timeout
                 assert "aborted: " in out and ("link lost" in out or "for hold" in out), out
