@@ -155,11 +155,14 @@ class VehicleSideClock:
                 self.commands.append((t, (t - self._offset_s) - stamp, stamp))
 
     def relay_delay_s(self, t: float, window_s: float = 0.005) -> float:
-        """How late the relay thread itself was around relay time ``t``, on the vehicle clock:
-        the largest delay of an ATTITUDE it read within ``window_s`` of ``t`` beyond the
-        fastest hop seen (0 when none): a late relay thread stamps a command late too."""
+        """How late the relay thread itself was around relay time ``t``, on the vehicle clock.
+
+        Each ATTITUDE read within ``window_s`` of ``t`` shows the relay's lateness plus the
+        SITL's own sending lateness (never negative), so the *smallest* of those delays bounds
+        the relay's share from above and is subtracted; taking the largest would also excuse
+        the SITL's lateness and loosen the check. 0 when none was read then."""
         late = [(a - self._offset_s) - boot for a, boot in self.attitudes if abs(a - t) <= window_s]
-        return max(late, default=0.0)
+        return max(0.0, min(late, default=0.0))
 
 
 def _fly_process(relay: LossyUdpRelay, log: Path, stall_s: float) -> tuple[str, float, float]:
