@@ -602,7 +602,10 @@ class LinkRunner:
             time.sleep(timeout_s)
 
     def _on_message(self, msg: Any, now: float) -> None:
-        ground_ns = time.time_ns()
+        # Log time is when the frame was read (``now``, monotonic), not when this pass got to
+        # it: a pass reads every waiting frame first, and the session's silence clock starts
+        # at the read, so stamping later made a 0.3 s silence look shorter in the log.
+        ground_ns = time.time_ns() - max(0, int((time.monotonic() - now) * 1e9))
         rec = self.recorder
         if msg.get_type() == "BAD_DATA":
             self.protocol.bad_frame(str(getattr(msg, "reason", "")))
