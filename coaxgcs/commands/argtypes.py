@@ -75,6 +75,27 @@ def message_rate(text: str) -> str:
     return text
 
 
+def figure_formats(text: str) -> list[str]:
+    """``png,pdf,svg`` (any non-empty subset, any order) for the figure-writing commands."""
+    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
+    if not formats or any(f not in ("png", "pdf", "svg") for f in formats):
+        raise argparse.ArgumentTypeError(f"expected a list of png, pdf, svg, got {text!r}")
+    return formats
+
+
+def servo_channels(text: str) -> tuple[int, int, int]:
+    """``R,P,Y``: the three servo outputs (1..16) that move roll, pitch and yaw."""
+    try:
+        vals = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not all(1 <= v <= 16 for v in vals):
+        raise argparse.ArgumentTypeError(
+            f"expected three servo outputs 1..16 like 1,2,3, got {text!r}"
+        )
+    return vals[0], vals[1], vals[2]
+
+
 def retype(parser: argparse.ArgumentParser, dest: str, kind: Callable[[str], object]) -> None:
     """Give the option ``dest`` that a shared helper already added the checked type ``kind``
     (argparse has no public way to reach an added action)."""

@@ -11,39 +11,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from coaxgcs.commands import argtypes
 from coaxgcs.errors import LogError
 
 HELP = "Figure 9 and per-step metrics from flight logs (.mcap, .tlog, .bin, .ulg); compare runs"
 
-
-def _formats(text: str) -> list[str]:
-    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
-    bad = [f for f in formats if f not in ("png", "pdf", "svg")]
-    if bad or not formats:
-        raise argparse.ArgumentTypeError(f"expected a list of png, pdf, svg, got {text!r}")
-    return formats
-
-
-def _channels(text: str) -> tuple[int, int, int]:
-    try:
-        vals = tuple(int(v) for v in text.split(","))
-    except ValueError:
-        vals = ()
-    if len(vals) != 3 or not all(1 <= v <= 16 for v in vals):
-        raise argparse.ArgumentTypeError(
-            f"expected three servo outputs 1..16 like 1,2,3, got {text!r}"
-        )
-    return vals[0], vals[1], vals[2]
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
+#: Step-detection sizes and times: finite and > 0.
+_positive = argtypes.number(0.0)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -54,7 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--format",
-        type=_formats,
+        type=argtypes.figure_formats,
         default=["png", "pdf", "svg"],
         help="figure formats, e.g. png,pdf,svg",
     )
@@ -76,7 +50,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--pwm-channels",
-        type=_channels,
+        type=argtypes.servo_channels,
         default=(1, 2, 3),
         metavar="R,P,Y",
         help="servo outputs (1-based) of roll, pitch and yaw (default: 1,2,3)",

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from coaxgcs.commands import argtypes
 from coaxgcs.errors import ConfigError, LogError
 
 HELP = "System identification from a flight log: inertia, actuator lag, delay; Bode plots"
@@ -34,25 +35,6 @@ def _window(text: str) -> tuple[float, float]:
             f"expected T0:T1 in seconds with 0 <= T0 < T1, got {text!r}"
         )
     return t0, t1
-
-
-def _formats(text: str) -> list[str]:
-    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
-    if not formats or any(f not in ("png", "pdf", "svg") for f in formats):
-        raise argparse.ArgumentTypeError(f"expected a list of png, pdf, svg, got {text!r}")
-    return formats
-
-
-def _channels(text: str) -> tuple[int, int, int]:
-    try:
-        vals = tuple(int(v) for v in text.split(","))
-    except ValueError:
-        vals = ()
-    if len(vals) != 3 or not all(1 <= v <= 16 for v in vals):
-        raise argparse.ArgumentTypeError(
-            f"expected three servo outputs 1..16 like 1,2,3, got {text!r}"
-        )
-    return vals[0], vals[1], vals[2]
 
 
 def _segment(text: str) -> int:
@@ -91,7 +73,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument(
-        "--format", type=_formats, default=["png", "svg", "pdf"], help="figure formats"
+        "--format",
+        type=argtypes.figure_formats,
+        default=["png", "svg", "pdf"],
+        help="figure formats",
     )
     parser.add_argument("--json", action="store_true", help="print only the estimates as JSON")
     parser.add_argument(
@@ -101,7 +86,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="write a copy of the airframe with the identified inertia and actuator lag",
     )
     parser.add_argument(
-        "--pwm-channels", type=_channels, default=(1, 2, 3), metavar="R,P,Y",
+        "--pwm-channels", type=argtypes.servo_channels, default=(1, 2, 3), metavar="R,P,Y",
         help="servo outputs (1-based) of roll, pitch and yaw (default: 1,2,3)",
     )  # fmt: skip
 
