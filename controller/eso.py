@@ -201,12 +201,21 @@ def _place_gain_cached(
     not unique). Tens to hundreds of milliseconds: call once, on the ground, not in the loop.
     """
     model = CoaxialAttitudeModel(np.array(inertia_kg_m2))
-    Phi = extended_model(model, Ts)
+    return gain_on_extended_model(extended_model(model, Ts), Ts, eso_cfg)
+
+
+def gain_on_extended_model(
+    Phi: FloatArray, Ts: float, eso_cfg: EsoConfig, *, placement: str | None = None
+) -> FloatArray:
+    """``L_c`` for the extended model ``Phi`` (9, 9) of any attitude model at hover, as
+    :func:`_place_gain_cached` describes; ``placement`` overrides ``eso_cfg.placement``
+    (e.g. "yt" where the axis assignment was not chosen for the model)."""
     if eso_cfg.tuning == "bandwidth":
         return _bandwidth_gain(Phi, Ts, eso_cfg)
     z = np.exp(continuous_poles(eso_cfg) * Ts)
     C = output_matrix(eso_cfg.measured)
-    if eso_cfg.placement == "axis_assigned" and eso_cfg.measured == "angles":
+    how = eso_cfg.placement if placement is None else placement
+    if how == "axis_assigned" and eso_cfg.measured == "angles":
         mix = complex(*eso_cfg.shared_mix)
         L_p = axis_assigned_gain(Phi, C, z, eso_cfg.pole_axes, mix)
         got = np.sort_complex(np.linalg.eigvals(Phi - L_p @ C))

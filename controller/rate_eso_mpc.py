@@ -19,16 +19,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 
-from controller import eso as eso_module
-from controller.eso import ExtendedStateObserver, continuous_poles, extended_model, output_matrix
+from controller.eso import ExtendedStateObserver, extended_model, gain_on_extended_model
 from controller.model import DiscreteModel, FloatArray, discretize
 from controller.mpc import MpcSolution, SteadyStateMPC
 from controller.params import ControllerConfig, EsoConfig
@@ -58,22 +54,9 @@ class RateControlOutput:
 
 
 def place_rate_gain(model: RateCommandedModel, Ts: float, eso_cfg: EsoConfig) -> FloatArray:
-    """``L_c`` of the ESO on the rate model at hover, as :mod:`controller.eso` places it
-    (configured poles with scipy's YT method, or the per-axis bandwidth triple pole)."""
-    Phi = extended_model(model, Ts)
-    if eso_cfg.tuning == "bandwidth":
-        gain: FloatArray = eso_module._bandwidth_gain(Phi, Ts, eso_cfg)
-        return gain
-    z = np.exp(continuous_poles(eso_cfg) * Ts)
-    C = output_matrix(eso_cfg.measured)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # YT's early stop; the poles are checked
-        placed = scipy.signal.place_poles(Phi.T, C.T, z, method="YT")
-    got = np.sort_complex(np.asarray(placed.computed_poles))
-    if not np.allclose(got, np.sort_complex(z), atol=1e-6):
-        raise ValueError(f"eso.poles: placement on the rate model failed, got {got}")
-    L_p = np.asarray(placed.gain_matrix, dtype=float).T
-    return np.asarray(scipy.linalg.solve(Phi, L_p), dtype=float)
+    """``L_c`` of the ESO on the rate model at hover, placed as :mod:`controller.eso` places
+    it (configured poles with scipy's YT method, or the per-axis bandwidth triple pole)."""
+    return gain_on_extended_model(extended_model(model, Ts), Ts, eso_cfg, placement="yt")
 
 
 class RateEsoMpcController:
