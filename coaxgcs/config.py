@@ -204,12 +204,12 @@ def load_controller(path: Path | str = CONFIG_DIR / "controller.toml") -> Contro
     return load(ControllerConfig, path)
 
 
-def _merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+def merged_tables(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
     """``base`` with ``override``'s keys replacing it, sub-tables merged key by key."""
     out = dict(base)
     for key, value in override.items():
         if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = _merged(out[key], value)
+            out[key] = merged_tables(out[key], value)
         else:
             out[key] = value
     return out
@@ -240,8 +240,8 @@ def load_scenario(
     if "sample_time_s" in data.get("controller", {}):
         raise ConfigError(p, "controller.sample_time_s", "set the sample period with dt_s instead")
     merged = dict(data)
-    merged["airframe"] = _merged(airframe_base, data.get("airframe", {}))
-    merged["controller"] = _merged(controller_base, data.get("controller", {}))
+    merged["airframe"] = merged_tables(airframe_base, data.get("airframe", {}))
+    merged["controller"] = merged_tables(controller_base, data.get("controller", {}))
     merged["controller"].pop("sample_time_s", None)  # dt_s sets it
     merged.setdefault("name", p.stem)
     return from_mapping(Scenario, merged, path=p)

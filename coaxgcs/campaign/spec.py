@@ -36,7 +36,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from coaxgcs.config import from_mapping, load_scenario, read_toml
+from coaxgcs.config import from_mapping, load_scenario, merged_tables, read_toml
 from coaxgcs.errors import ConfigError
 from controller.campaign import (
     Campaign,
@@ -148,19 +148,9 @@ def _base_scenario(path: Path, data: Mapping[str, Any]) -> Scenario:
     base = load_scenario(scenario_path)
     overrides = _table(path, "base", data.get("base", {}))
     if overrides:
-        merged = _merge(dataclasses.asdict(base), overrides)
+        merged = merged_tables(dataclasses.asdict(base), overrides)
         base = from_mapping(Scenario, merged, path=path, prefix="base")
     return base
-
-
-def _merge(base: dict[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in override.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = v
-    return out
 
 
 def load_campaign(path: Path | str) -> Campaign:
