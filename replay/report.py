@@ -6,23 +6,10 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from replay.metrics import METRIC_NAMES, StepMetrics, summarize
+from replay.metrics import METRIC_NAMES, RESPONSE_METRIC_NAMES, StepMetrics, summarize
 
 #: Keys of one step in the ``--json`` document, in order (the issue's contract).
-JSON_STEP_KEYS: tuple[str, ...] = (
-    "axis",
-    "start_s",
-    "size_rad",
-    "rise_time_s",
-    "delay_s",
-    "overshoot_pct",
-    "settling_2pct_s",
-    "settling_5pct_s",
-    "steady_state_error_rad",
-    "iae_rad_s",
-    "rms_error_rad",
-    "reason",
-)
+JSON_STEP_KEYS: tuple[str, ...] = ("axis", "start_s", "size_rad", *RESPONSE_METRIC_NAMES, "reason")
 
 _HEADERS: dict[str, str] = {
     "rise_time_s": "rise s",
