@@ -57,6 +57,22 @@ def number(
     return parse
 
 
+def whole_number(low: int, rule: str) -> Callable[[str], int]:
+    """A parser of integers ``>= low``; ``rule`` says what is expected in the error."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected {rule}, got {text!r}")
+        return value
+
+    parse.__name__ = "whole_number"
+    return parse
+
+
 #: A duration or timeout in seconds: finite, > 0, at most a day.
 seconds = number(0.0, MAX_WAIT_S, unit="s")
 #: A message rate in Hz: finite, > 0, at most 1000.

@@ -17,27 +17,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from coaxgcs.commands import argtypes
+
 HELP = "run a robustness campaign (configs/campaigns/*.toml) serially or on a Dask cluster"
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
-
-
-def _run_id(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a run id (integer), got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a run id >= 0, got {v}")
-    return v
+_positive_int = argtypes.whole_number(1, "a positive integer")
+_run_id = argtypes.whole_number(0, "a run id (an integer >= 0)")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -37,14 +37,7 @@ def _window(text: str) -> tuple[float, float]:
     return t0, t1
 
 
-def _segment(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        n = -1
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"expected a maneuver index >= 0, got {text!r}")
-    return n
+_segment = argtypes.whole_number(0, "a maneuver index >= 0")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
