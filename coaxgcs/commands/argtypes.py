@@ -110,15 +110,3 @@ def servo_channels(text: str) -> tuple[int, int, int]:
             f"expected three servo outputs 1..16 like 1,2,3, got {text!r}"
         )
     return vals[0], vals[1], vals[2]
-
-
-def retype(parser: argparse.ArgumentParser, dest: str, kind: Callable[[str], object]) -> None:
-    """Give the option ``dest`` that a shared helper already added the checked type ``kind``
-    (argparse has no public way to reach an added action)."""
-    for action in parser._actions:
-        if action.dest == dest:
-            action.type = kind
-            if isinstance(action.default, str):
-                action.default = kind(action.default)
-            return
-    raise KeyError(f"no option {dest!r} on {parser.prog}")  # a bug, not bad input

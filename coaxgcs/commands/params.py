@@ -12,7 +12,7 @@ HELP = "vehicle parameters: pull, push, diff (.parm files) and upload-gains"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Sub-commands of ``params``, each with the link options."""
-    from coaxgcs.link.options import add_link_arguments
+    from coaxgcs.commands.link_options import add_link_arguments
 
     sub = parser.add_subparsers(dest="params_command", metavar="ACTION", required=True)
     pull = sub.add_parser("pull", help="download every parameter into a .parm file")
@@ -43,7 +43,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Open the link (no telemetry streams asked for), then do the action."""
-    from coaxgcs.link.options import open_link
+    from coaxgcs.commands.link_options import open_link
 
     action = args.params_command
     if action in ("push", "diff"):

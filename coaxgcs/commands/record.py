@@ -15,13 +15,10 @@ HELP = "record a vehicle's telemetry (any MAVLink vehicle) to an MCAP log"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``record``."""
-    from coaxgcs.commands.argtypes import message_rate, number, retype, seconds
-    from coaxgcs.link.options import add_link_arguments
+    from coaxgcs.commands.argtypes import message_rate, number
+    from coaxgcs.commands.link_options import add_link_arguments
 
     add_link_arguments(parser)
-    # The shared link options take any float; a recorder must not wait -1 s or NaN.
-    retype(parser, "timeout", seconds)
-    retype(parser, "link_timeout", seconds)
     parser.add_argument("--log", required=True, metavar="FILE", help="MCAP file to write")
     parser.add_argument(
         "--duration",
@@ -52,7 +49,7 @@ def _human_bytes(n: int) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Record until ``--duration`` passes, Ctrl-C or SIGTERM; the file is finished cleanly."""
-    from coaxgcs.link.options import parse_rates
+    from coaxgcs.commands.link_options import parse_rates
 
     rates = parse_rates(args.rate)
     stop = threading.Event()
@@ -68,8 +65,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace, rates: dict[str, float] | None, stop: Any) -> int:
+    from coaxgcs.commands.link_options import open_link
     from coaxgcs.errors import ParameterError
-    from coaxgcs.link.options import open_link
     from coaxgcs.recorder.writer import Recorder
 
     recorder = Recorder(args.log)

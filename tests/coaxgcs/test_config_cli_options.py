@@ -8,12 +8,13 @@ recorded for ever, ``--duration -5`` wrote a file and exited 0, ``--timeout -1``
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from coaxgcs.cli import main
-from coaxgcs.commands.argtypes import message_rate, number, rate_hz, seconds
+from coaxgcs.commands.argtypes import message_rate, number, rate_hz, seconds, whole_number
 
 #: Nothing listens here: an option that got through would end in a link error (exit 1).
 NOWHERE = "udpin:127.0.0.1:9"
@@ -75,3 +76,29 @@ def test_the_shared_types_take_what_is_in_bounds() -> None:
     assert at_least_zero("0") == 0.0
     with pytest.raises(argparse.ArgumentTypeError, match=r">= 0 and <= 10 deg, got '10.5'"):
         at_least_zero("10.5")
+
+
+@pytest.mark.parametrize(
+    "command", [["params", "pull", "--out", "x.parm"], ["params", "diff", "x"]]
+)
+@pytest.mark.parametrize(("option", "value"), [("--timeout", "nan"), ("--link-timeout", "-1")])
+def test_every_command_with_the_link_options_checks_them(
+    command: list[str], option: str, value: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The shared link options are checked where they are defined (commands.link_options), so
+    # `params` refuses them too (it used to wait "nan s" for a heartbeat and exit 1).
+    line = _usage_error(capsys, [*command, "--connect", NOWHERE, option, value])
+    assert f"argument {option}: expected a finite number > 0 and <= 86400 s" in line
+
+
+@pytest.mark.parametrize(
+    ("kind", "good", "bad"),
+    [(whole_number(1, "a positive integer"), "3", ["0", "-2", "two", "1.5"])],
+)
+def test_whole_numbers_below_their_bound_or_not_integers_are_refused(
+    kind: Callable[[str], int], good: str, bad: list[str]
+) -> None:
+    assert kind(good) == int(good)
+    for text in bad:
+        with pytest.raises(argparse.ArgumentTypeError, match=f"a positive integer, got {text!r}"):
+            kind(text)

@@ -1,7 +1,8 @@
 """Command-line options every command that talks to a vehicle shares, and opening the link.
 
 ``--connect URL``, ``--signing-key FILE``, ``--timeout S`` (how long to wait for the vehicle's
-first heartbeat) and ``--link-timeout S`` (silence before the link counts as lost).
+first heartbeat) and ``--link-timeout S`` (silence before the link counts as lost), both
+checked by :data:`coaxgcs.commands.argtypes.seconds` (finite, > 0, at most a day).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
+from coaxgcs.commands.argtypes import seconds
 from coaxgcs.errors import LinkError
 
 if TYPE_CHECKING:
@@ -27,14 +29,14 @@ def add_link_arguments(parser: argparse.ArgumentParser, *, required: bool = True
     parser.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file")
     parser.add_argument(
         "--timeout",
-        type=float,
+        type=seconds,
         default=10.0,
         metavar="S",
         help="seconds to wait for the vehicle's first heartbeat (default 10)",
     )
     parser.add_argument(
         "--link-timeout",
-        type=float,
+        type=seconds,
         default=3.0,
         metavar="S",
         help="heartbeat silence after which the link is lost (default 3)",
