@@ -253,10 +253,18 @@ def test_a_stopped_ground_station_never_sends_a_command_from_an_old_sample(
             else:
                 assert after, out
             # No burst after the stall: one command per control instant (on the fixed grid,
-            # 20 ms or more apart on the vehicle's clock), one in the first 10 ms.
+            # 20 ms or more apart on the vehicle's clock), and at most one computed from the
+            # samples that were already waiting when the process resumed (those that had
+            # passed the relay on their way to the ground station before SIGCONT): the
+            # backlog is drained to its newest sample, never replayed. Judged on the
+            # vehicle's sample times, not on how close together commands arrive: under load
+            # the SITL's next sample can follow the first command within a few ms.
             stamps = np.array([stamp for _, stamp in after])
             assert (np.diff(stamps) >= 0.02).all(), (run, np.diff(stamps)[:6].tolist())
-            assert not after or sum(t - after[0][0] < 0.01 for t, _ in after) == 1
+            waiting = [boot for t, boot in seen.attitudes if t <= resumed]
+            if after and waiting:
+                from_backlog = [s for s in stamps if s <= max(waiting) + 1e-6]
+                assert len(from_backlog) <= 1, (run, from_backlog, max(waiting))
             # The stale counter says what was skipped, and it is what the log shows.
             stale = int(re.search(r"stale (\d+)", out).group(1))  # type: ignore[union-attr]
             cycles = [rec for _, _, rec in read_messages(log, "/offboard/cycle")]
