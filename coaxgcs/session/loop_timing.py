@@ -1,7 +1,8 @@
 """Preflight: can this machine, loaded as it is now, keep the vehicle's off-board timeout?
 
-For about a second, on the link thread where the off-board loop runs, each pass that read an
-ATTITUDE steps a controller of its own (the flight's stays untouched) on the newest sample and
+For about two seconds (at least :data:`MIN_SAMPLES` samples, at most :data:`MAX_DURATION_S`), on
+the link thread where the off-board loop runs, each pass that read an ATTITUDE steps a
+controller of its own (the flight's stays untouched) on the newest sample and
 measures, on the vehicle's clock (:class:`~coaxgcs.session.vehicle_clock.VehicleClock`), how old
 that sample is when the step is done: the wait before the link thread read it (the scheduler,
 the GIL, other processes) plus the work. That is what the vehicle sees of the loop: a command
@@ -35,6 +36,13 @@ from controller.types import AttitudeController, Measurement
 MARGIN = 2.0
 #: How long the measurement waits for the link thread to finish a pass under way (s).
 DRAIN_TIMEOUT_S = 5.0
+#: Samples a measurement goes on for (within ``MAX_DURATION_S``): with 200, the p99 rests on
+#: the three oldest; from a one-second measurement at 100 Hz (70 to 100 samples on a loaded
+#: machine) it is the second oldest, so one scheduler hiccup decided a preflight.
+MIN_SAMPLES = 200
+#: The longest a measurement goes on collecting ``MIN_SAMPLES`` (s): a vehicle whose telemetry
+#: is slower is judged on what came.
+MAX_DURATION_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -69,10 +77,15 @@ class LoopTiming:
 
 
 def measure_on_link(
-    link: Any, controller: AttitudeController, duration_s: float = 1.0
+    link: Any,
+    controller: AttitudeController,
+    duration_s: float = 1.0,
+    min_samples: int = MIN_SAMPLES,
+    max_duration_s: float = MAX_DURATION_S,
 ) -> LoopTiming | None:
-    """Time ``controller`` on ``link``'s thread for ``duration_s`` (blocks the caller that long);
-    None when no ATTITUDE came. ``link`` is a :class:`~coaxgcs.link.runner.LinkRunner`."""
+    """Time ``controller`` on ``link``'s thread for ``duration_s``, and on until ``min_samples``
+    were timed or ``max_duration_s`` passed (blocks the caller that long); None when no
+    ATTITUDE came. ``link`` is a :class:`~coaxgcs.link.runner.LinkRunner`."""
     clock = VehicleClock()
     newest: list[Any] = []
     ages: list[float] = []
@@ -99,7 +112,12 @@ def measure_on_link(
     link.add_listener(on_message)
     link.add_pass_listener(on_pass)
     try:
+        start = time.monotonic()
         threading.Event().wait(duration_s)
+        # len() of a list the link thread appends to is atomic; the lists are read only after
+        # the drain below.
+        while len(ages) < min_samples and time.monotonic() - start < max_duration_s:
+            threading.Event().wait(0.05)
     finally:
         link.remove_listener(on_message)
         link.remove_pass_listener(on_pass)

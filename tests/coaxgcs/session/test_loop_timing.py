@@ -60,11 +60,16 @@ def test_a_loop_too_slow_for_the_timeout_is_refused_with_its_measured_p99() -> N
         LinkRunner(sitl.gcs_link) as link,
     ):
         link.wait_for_vehicle(10.0)
+        started = time.monotonic()
         fast = measure_on_link(link, offboard_controller(AIRFRAME, CFG), duration_s=0.5)
+        elapsed = time.monotonic() - started
         slow_ctrl = SlowController()
         slow = measure_on_link(link, slow_ctrl, duration_s=0.5)
         assert (link.listener_count, link.link_up) == (0, True)  # its listeners are gone
     assert fast is not None and slow is not None
+    # A p99 on enough samples to mean one: past duration_s the measurement goes on until
+    # MIN_SAMPLES were timed (or MAX_DURATION_S passed); 0.5 s at 100 Hz gives only ~50.
+    assert fast.samples >= loop_timing.MIN_SAMPLES or elapsed >= loop_timing.MAX_DURATION_S
     # On the link thread, on the vehicle's clock: at least the 60 ms of each step, never less.
     assert slow.work_p99_s >= 0.06 and slow.p99_s >= 0.06 and slow.samples == slow_ctrl.steps
     # Nothing comparing the two: at load 15 the real controller's p99 can pass the slow one's.
