@@ -52,8 +52,16 @@ class Stream:
     due_us: float = 0.0
 
     def set_rate(self, rate_hz: float, now_us: float) -> None:
-        """Change the rate (0 = off); the next message is due one new interval from now."""
-        self.interval_us = 1e6 / rate_hz if rate_hz > 0 else None
+        """Change the rate (0 = off); the next message is due one new interval from now.
+
+        Asking again for the rate a stream already has leaves its schedule alone: a ground
+        station re-sends SET_MESSAGE_INTERVAL when an ACK is late or another client changed the
+        rates, and restarting the phase then put a 16 ms gap into a 100 Hz ATTITUDE stream.
+        """
+        interval_us = 1e6 / rate_hz if rate_hz > 0 else None
+        if interval_us is not None and interval_us == self.interval_us:
+            return
+        self.interval_us = interval_us
         if self.interval_us is not None:
             self.due_us = now_us + self.interval_us
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 from typing import Any
@@ -204,3 +205,29 @@ def test_controller_internals_follow_the_documented_layout(setup: Any) -> None:
     assert values[offsets["mode"]] == 1.0
     msg = [m for m in v.take_outgoing() if m.get_type() == "DEBUG_FLOAT_ARRAY"][-1]
     assert msg.name == "ESOMPC" and msg.data[offsets["reference_rad"]] == pytest.approx(0.1)
+
+
+def test_asking_again_for_a_streams_rate_keeps_its_schedule(setup: Any) -> None:
+    """A retried SET_MESSAGE_INTERVAL (late ACK, another client) must not shift the phase."""
+    v = Vehicle(setup, seed=1)
+    att = float(mavlink.MAVLINK_MSG_ID_ATTITUDE)
+    assert _cmd(v, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, att, 10_000) == 0
+    times: list[int] = []
+
+    def run(seconds: float) -> None:
+        v.advance_to(v.time_s + seconds)
+        times.extend(m.time_boot_ms for m in v.take_outgoing() if m.get_type() == "ATTITUDE")
+
+    run(0.5)
+    for _ in range(5):  # asked again at instants that are not on the stream's 10 ms grid
+        v.advance_to(v.time_s + 0.006)
+        times.extend(m.time_boot_ms for m in v.take_outgoing() if m.get_type() == "ATTITUDE")
+        assert _cmd(v, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, att, 10_000) == 0
+        run(0.1)
+    steps = {b - a for a, b in itertools.pairwise(times)}
+    assert steps == {10}
+    # A different rate does take effect.
+    assert _cmd(v, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, att, 20_000) == 0
+    times.clear()
+    run(0.5)
+    assert {b - a for a, b in itertools.pairwise(times)} == {20}
