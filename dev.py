@@ -3,6 +3,7 @@
 
     python3 dev.py demo    # the Figure 9 flight test against the built-in SITL
     python3 dev.py test    # ruff, mypy, the import contracts and the whole test suite (CI)
+                           # (-m "not serial" on every core, then the `serial` tests alone)
     python3 dev.py test --fast   # the same without the end-to-end tests (-m "not e2e"), -n auto
     python3 dev.py bench   # every benchmark under benchmarks/
     python3 dev.py run ARGS...   # any coaxgcs command inside the project's environment
@@ -70,18 +71,41 @@ def _run(cmd: list[str]) -> int:
     return subprocess.run(cmd, cwd=ROOT, env=_env()).returncode
 
 
-def _workers(pytest_args: list[str]) -> list[str]:
-    """pytest-xdist options for the fast lane: one worker per core, unless the caller chose.
+def _chose_workers(pytest_args: list[str]) -> bool:
+    return any(a in {"-n", "--numprocesses", "no:xdist"} or a.startswith("-n") for a in pytest_args)
 
-    Only the fast lane runs in parallel: its tests are pure computation on files and memory
-    (no socket, no process), so they cannot disturb each other. The full lane stays serial:
-    its end-to-end tests judge the SITL's rates and the link's timing, and two of them sharing
-    2 cores would test the machine rather than the code.
+
+def _workers(pytest_args: list[str]) -> list[str]:
+    """pytest-xdist options for the fast lane: one worker per core, unless the caller chose."""
+    return [] if _chose_workers(pytest_args) else ["-n", "auto"]
+
+
+def pytest_passes(pytest_args: list[str]) -> list[list[str]]:
+    """The pytest runs of ``dev.py test ARGS``, in order.
+
+    ``--fast``: ``-m "not e2e"`` on every core (pure computation on files and memory).
+    The full lane (CI) is two passes: everything but the ``serial`` tests on every core, the
+    work stolen by idle workers (the end-to-end tests differ 100-fold in length), then the
+    ``serial`` tests one at a time. The end-to-end tests judge time on the vehicle's clock or
+    by events, so two of them sharing the cores is load they must bear; ``serial`` marks the few
+    whose subject is the machine's own lateness in milliseconds (a stopped process's stale
+    commands, the preflight's loop-timing p99), which a neighbouring test would measure too.
+    A caller who picks ``-m`` or the workers gets one run with exactly those options.
     """
-    chosen = any(
-        a in {"-n", "--numprocesses", "no:xdist"} or a.startswith("-n") for a in pytest_args
-    )
-    return [] if chosen else ["-n", "auto"]
+    args = list(pytest_args)
+    if "--fast" in args:
+        args.remove("--fast")
+        return [["-m", "not e2e", *_workers(args), *args]]
+    if _chose_workers(args) or "-m" in args:
+        return [args]
+    return [
+        ["-m", "not serial", "-n", "auto", "--dist", "worksteal", *args],
+        ["-m", "serial", *args],
+    ]
+
+
+#: pytest's exit code when a pass selected no test (a path given holds no ``serial`` test).
+NO_TESTS_COLLECTED = 5
 
 
 def main(argv: list[str]) -> int:
@@ -91,21 +115,20 @@ def main(argv: list[str]) -> int:
     what, rest = argv[0], argv[1:]
     if what == "test":
         ensure_env("test")
-        pytest_args = list(rest)
-        if "--fast" in pytest_args:
-            pytest_args.remove("--fast")
-            pytest_args = ["-m", "not e2e", *_workers(pytest_args), *pytest_args]
         for step in (
             [str(BIN / "ruff"), "check", "."],
             [str(BIN / "ruff"), "format", "--check", "."],
             [str(BIN / "mypy")],
             [str(BIN / "lint-imports"), "--no-cache"],
-            [str(PY), "-m", "pytest", *pytest_args],
         ):
             code = _run(step)
             if code != 0:
                 return code
-        return 0
+        passes = pytest_passes(rest)
+        codes = [_run([str(PY), "-m", "pytest", *args]) for args in passes]
+        if len(passes) > 1 and codes.count(NO_TESTS_COLLECTED) < len(codes):
+            codes = [0 if c == NO_TESTS_COLLECTED else c for c in codes]
+        return next((c for c in codes if c != 0), 0)
     if what == "demo":
         ensure_env("test")
         return _run([str(BIN / "coaxgcs"), "demo", *rest])

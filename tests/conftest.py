@@ -1,6 +1,7 @@
 """Test-suite wide settings: no state leaks into the home directory, one BLAS thread; the two lanes.
 
-Lanes: ``dev.py test`` runs everything; ``dev.py test --fast`` runs ``-m "not e2e"``. A test is
+Lanes: ``dev.py test`` runs everything (``-m "not serial"`` on every core, then the ``serial``
+tests alone); ``dev.py test --fast`` runs ``-m "not e2e"``. A test is
 end-to-end (``e2e``) when it opens a real network socket or starts a process. It gets the marker
 
 - explicitly (``@pytest.mark.e2e``), or

@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import pytest
 
@@ -93,8 +94,8 @@ def _dev() -> ModuleType:
     return module
 
 
-def _pytest_command(monkeypatch: pytest.MonkeyPatch, argv: list[str]) -> list[str]:
-    """The pytest command line ``dev.py ARGV`` would run (nothing is installed or run)."""
+def _pytest_command(monkeypatch: pytest.MonkeyPatch, argv: list[str]) -> list[list[str]]:
+    """The pytest command lines ``dev.py ARGV`` would run (nothing is installed or run)."""
     dev = _dev()
     commands: list[list[str]] = []
     monkeypatch.setattr(dev, "ensure_env", lambda extras="test": None)
@@ -105,21 +106,43 @@ def _pytest_command(monkeypatch: pytest.MonkeyPatch, argv: list[str]) -> list[st
 
     monkeypatch.setattr(dev, "_run", run)
     assert dev.main(argv) == 0
-    runs = [c for c in commands if c[1:3] == ["-m", "pytest"]]
-    assert len(runs) == 1, commands
-    return runs[0][3:]
+    return [c[3:] for c in commands if c[1:3] == ["-m", "pytest"]]
 
 
-def test_fast_lane_runs_on_every_core_and_the_full_lane_stays_serial(
+def test_fast_lane_runs_on_every_core_and_the_full_lane_runs_serial_tests_alone(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    assert _pytest_command(monkeypatch, ["test", "--fast"]) == ["-m", "not e2e", "-n", "auto"]
-    # CI's lane: serial, so timing-judged end-to-end tests never share the cores with each other
-    assert _pytest_command(monkeypatch, ["test", "-ra"]) == ["-ra"]
-    # the caller's own choice of workers wins
+    assert _pytest_command(monkeypatch, ["test", "--fast"]) == [
+        ["-m", "not e2e", "-n", "auto"],
+    ]  # fmt: skip
+    # CI's lane: everything but the serial tests on every core, then the serial tests alone,
+    # so a test judging the machine's own lateness never shares the cores with another test
+    assert _pytest_command(monkeypatch, ["test", "-ra"]) == [
+        ["-m", "not serial", "-n", "auto", "--dist", "worksteal", "-ra"],
+        ["-m", "serial", "-ra"],
+    ]  # fmt: skip
+    # the caller's own choice of workers or markers wins
     assert _pytest_command(monkeypatch, ["test", "--fast", "-n", "1"]) == [
-        "-m", "not e2e", "-n", "1",
+        ["-m", "not e2e", "-n", "1"],
     ]  # fmt: skip
     assert _pytest_command(monkeypatch, ["test", "--fast", "-p", "no:xdist"]) == [
-        "-m", "not e2e", "-p", "no:xdist",
+        ["-m", "not e2e", "-p", "no:xdist"],
     ]  # fmt: skip
+    assert _pytest_command(monkeypatch, ["test", "-m", "e2e"]) == [["-m", "e2e"]]
+
+
+def test_a_full_lane_pass_that_selects_nothing_is_not_a_failure(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``dev.py test tests/x.py`` with no serial test in x.py: the serial pass collects nothing
+    (pytest exit 5), which is not a failure while the other pass ran; both empty is."""
+    dev = _dev()
+    monkeypatch.setattr(dev, "ensure_env", lambda extras="test": None)
+    for codes, want in (((0, 5), 0), ((5, 0), 0), ((1, 5), 1), ((5, 5), 5), ((0, 1), 1)):
+        pytest_codes = iter(codes)
+
+        def run(cmd: list[str], it: Any = pytest_codes) -> int:
+            return next(it) if cmd[1:3] == ["-m", "pytest"] else 0
+
+        monkeypatch.setattr(dev, "_run", run)
+        assert dev.main(["test"]) == want, codes

@@ -29,7 +29,9 @@ from coaxgcs.sitl.launcher import SitlProcess
 from coaxgcs.sitl.modes import MODE_HOLD
 from tests.coaxgcs.link.lossy_relay import LossyUdpRelay
 
-pytestmark = [pytest.mark.slow, pytest.mark.e2e]
+# serial: a stopped process's stale commands and the detection times are the machine's own
+# lateness, which a test running beside it would add to (dev.py runs these alone).
+pytestmark = [pytest.mark.slow, pytest.mark.e2e, pytest.mark.serial]
 
 SHORT = CONFIG_DIR / "cards" / "short-roll-step.toml"
 

@@ -214,6 +214,7 @@ def test_limit_exceedance_aborts_into_the_safe_state(tmp_path: Path) -> None:
     assert summarize(log).complete
 
 
+@pytest.mark.serial  # its subject is the abort's lateness in ms (dev.py runs it alone)
 def test_link_loss_mid_card_aborts_in_time_and_the_vehicle_falls_back_itself(
     tmp_path: Path,
 ) -> None:
