@@ -6,8 +6,12 @@ they mean there), and the session timing a flying autopilot needs.
   read back and named.
 - ``gains_uploaded`` (on-board cards): ArduPilot flies its own attitude controller (ATC_*);
   nothing of this project's controller is uploaded, and the check says so.
-- ``loop_timing`` (off-board cards): the rate-level off-board loop is not built for ArduPilot
-  yet, so an off-board card is refused here, before anything is armed.
+- ``loop_timing`` (off-board cards): the rate-level off-board loop (the rate ESO + MPC of the
+  flight's controller configuration, on the profile's rate response) timed on the link, judged
+  against GUID_TIMEOUT, the vehicle's own setpoint failsafe (on expiry ArduCopter levels the
+  attitude and holds its climb rate at zero), as :mod:`coaxgcs.session.loop_timing` judges it
+  against this SITL's ``FS_OFFB_TO_MS``. Without a controller configuration (or a rate response
+  in the profile) an off-board card is refused here, before anything is armed.
 - ``disturbance_set``: ArduPilot takes no injected disturbance over MAVLink: refused.
 """
 
@@ -25,8 +29,10 @@ from coaxgcs.contract.profiles import (
 from coaxgcs.session.machine import SessionTiming
 
 if TYPE_CHECKING:
+    from coaxgcs.contract.profiles import AutopilotProfile
     from coaxgcs.link.runner import LinkRunner
     from coaxgcs.session.card import StepCard
+    from controller.params import ControllerConfig
 
 #: Arming, then the climb to the take-off altitude, counts as "arming" for the session (s).
 ARDUPILOT_READY_TIMEOUT_S = 60.0
@@ -50,8 +56,10 @@ def _param(link: LinkRunner, name: str) -> float | None:
     return float(link.read_param(name).value)
 
 
-def check_guided_parameters(link: LinkRunner) -> tuple[bool, str]:
-    """GUID_OPTIONS makes thrust a climb rate; GUID_TIMEOUT exists and is positive."""
+def check_guided_parameters(link: LinkRunner, control_period_s: float = 0.02) -> tuple[bool, str]:
+    """GUID_OPTIONS makes thrust a climb rate; GUID_TIMEOUT exists and leaves room for the
+    setpoint period ``control_period_s`` (the card's reference period on-board, the
+    controller's period off-board)."""
     options = _param(link, "GUID_OPTIONS")
     timeout = _param(link, "GUID_TIMEOUT")
     params = {"GUID_OPTIONS": options or 0.0}
@@ -62,7 +70,7 @@ def check_guided_parameters(link: LinkRunner) -> tuple[bool, str]:
         )
     if timeout is None:
         return False, "GUID_TIMEOUT missing"
-    problem = ARDUPILOT.failsafe_problem({"GUID_TIMEOUT": timeout}, 0.02)
+    problem = ARDUPILOT.failsafe_problem({"GUID_TIMEOUT": timeout}, control_period_s)
     if problem is not None:
         return False, problem
     return True, (
@@ -71,20 +79,56 @@ def check_guided_parameters(link: LinkRunner) -> tuple[bool, str]:
     )
 
 
-def ardupilot_checks(link: LinkRunner, card: StepCard) -> dict[str, Callable[[], tuple[bool, str]]]:
-    """The I/O checks of a card on ArduPilot, by RunCheck name (module docstring)."""
+def check_rate_loop_timing(
+    link: LinkRunner, controller: ControllerConfig, profile: AutopilotProfile = ARDUPILOT
+) -> tuple[bool, str]:
+    """``loop_timing`` at rate level: a rate ESO + MPC of its own (the flight's stays
+    untouched) timed on the link thread, judged against the vehicle's setpoint failsafe
+    (``profile.failsafe``: GUID_TIMEOUT) and the loop's stale limit."""
+    from coaxgcs.session import loop_timing
+    from coaxgcs.session.offboard import default_stale_after_s, rate_offboard_controller
+
+    response = profile.rate_response
+    if response is None:
+        return False, f"{profile.autopilot}: its profile has no rate response for the loop"
+    timeout_s, timeout_name = loop_timing.offboard_timeout(profile, lambda n: _param(link, n))
+    if timeout_s is None:
+        return False, f"{timeout_name} unknown: the vehicle's setpoint timeout is needed"
+    ctrl = rate_offboard_controller(response, controller)
+    timing = loop_timing.measure_on_link(link, ctrl)  # type: ignore[arg-type]
+    if timing is None:
+        return False, "no ATTITUDE to time the loop on"
+    period = float(ctrl.sample_time_s)
+    stale_s = default_stale_after_s(period)
+    return loop_timing.judge(timing, period, stale_s, timeout_s, timeout_name)
+
+
+def ardupilot_checks(
+    link: LinkRunner,
+    card: StepCard,
+    controller: ControllerConfig | None = None,
+    profile: AutopilotProfile = ARDUPILOT,
+) -> dict[str, Callable[[], tuple[bool, str]]]:
+    """The I/O checks of a card on ArduPilot, by RunCheck name (module docstring); an
+    off-board card's loop timing needs the flight's ``controller`` configuration."""
+    if card.mode == "offboard" and controller is not None:
+        period = float(controller.sample_time_s)
+    else:
+        period = 1.0 / card.reference_rate_hz
 
     def gains() -> tuple[bool, str]:
         return True, "ArduPilot flies its own attitude controller (ATC_*): nothing uploaded"
 
     def loop_timing() -> tuple[bool, str]:
-        return False, "off-board (rate level) cards are not supported on ArduPilot yet"
+        if controller is None:
+            return False, "off-board (rate level) on ArduPilot: no controller configuration given"
+        return check_rate_loop_timing(link, controller, profile)
 
     def disturbance() -> tuple[bool, str]:
         return False, f"ArduPilot takes no injected disturbance ({card.disturbance.kind!r} asked)"
 
     return {
-        "parameters_verified": lambda: check_guided_parameters(link),
+        "parameters_verified": lambda: check_guided_parameters(link, period),
         "gains_uploaded": gains,
         "loop_timing": loop_timing,
         "disturbance_set": disturbance,

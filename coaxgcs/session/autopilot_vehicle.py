@@ -7,14 +7,16 @@ messages and the vehicle's reports back into the session's events, from the auto
 (:mod:`coaxgcs.contract.profiles`):
 
 - :class:`ContractVehicle`: this project's SITL, exactly as the runner always flew it.
-- :class:`ArduPilotVehicle`: ``onboard`` is GUIDED_NOGPS, ``hold`` (the safe state) is LAND;
-  SET_ATTITUDE_TARGET carries thrust as a climb rate (0.5 holds altitude). "Armed" for the
-  session means *ready*: armed, then climbed to the card's take-off altitude (judged from
-  GLOBAL_POSITION_INT.relative_alt) while this adapter streams a level attitude with a climb
-  thrust; only then does the card's clock start. A refused arm names the vehicle's PreArm
-  texts verbatim; a disarm before ready is a refusal. LAND ends in the vehicle's own disarm
-  after touchdown, which the session's safing waits for (a MAVLink disarm in the air is refused
-  by ArduCopter, so re-sending it is harmless).
+- :class:`ArduPilotVehicle`: ``onboard`` and ``offboard`` are both GUIDED_NOGPS (the vehicle's
+  mode is reported as the card's), ``hold`` (the safe state) is LAND; SET_ATTITUDE_TARGET
+  carries thrust as a climb rate (0.5 holds altitude): the attitude for on-board cards, body
+  rates with the attitude ignored for the off-board loop at rate level (:meth:`rate_target`).
+  "Armed" for the session means *ready*: armed, then climbed to the card's take-off altitude
+  (judged from GLOBAL_POSITION_INT.relative_alt) while this adapter streams a level attitude
+  with a climb thrust; only then does the card's clock start. A refused arm names the vehicle's
+  PreArm texts verbatim; a disarm before ready is a refusal. LAND ends in the vehicle's own
+  disarm after touchdown, which the session's safing waits for (a MAVLink disarm in the air is
+  refused by ArduCopter, so re-sending it is harmless).
 
 Sans-IO apart from building MAVLink messages (through :mod:`coaxgcs.wire.codec`): the runner
 sends what :meth:`VehicleAdapter.tick` returns and feeds what :meth:`VehicleAdapter.filter`
@@ -38,6 +40,10 @@ from coaxgcs.session.events import (
     VehicleText,
 )
 from coaxgcs.wire.codec import mavlink, quaternion_from_euler
+
+#: The identity quaternion (w, x, y, z) sent where the attitude is ignored: ArduCopter zeroes
+#: it then (rate control); a unit quaternion keeps the message valid for any reader.
+IDENTITY_QUATERNION = (1.0, 0.0, 0.0, 0.0)
 
 #: The contract's custom_mode values (README, "MAVLink contract") by session mode name.
 MODE_IDS: dict[str, int] = {
@@ -94,6 +100,17 @@ class VehicleAdapter:
             quaternion_from_euler(*ref), 0.0, 0.0, 0.0, 0.0,
         )  # fmt: skip
 
+    def rate_target(
+        self, boot_ms: int, system: int, component: int, rates_rad_s: Iterable[float]
+    ) -> Any:
+        """The body-rate setpoint for the off-board loop at rate level; this SITL takes torques
+        (SET_ACTUATOR_CONTROL_TARGET), so :class:`ValueError`."""
+        raise ValueError(f"{self.profile_name}: the off-board loop commands torques, not rates")
+
+    def fly_card(self, card_mode: str) -> None:
+        """The card about to fly is ``card_mode`` (``onboard``/``offboard``): the session's
+        words for the vehicle's modes may depend on it."""
+
     def tick(self, now_s: float, boot_ms: int, system: int, component: int) -> list[Any]:
         """Messages the adapter itself sends now (ArduPilot's take-off setpoints)."""
         return []
@@ -142,6 +159,14 @@ class ArduPilotVehicle(VehicleAdapter):
     def mode_name(self, custom_mode: int) -> VehicleMode:
         name = self.profile.mode_name(int(custom_mode), self.mav_type)
         return self._mode_names.get(name, "unknown")
+
+    def fly_card(self, card_mode: str) -> None:
+        # On- and off-board cards both fly in GUIDED_NOGPS: it is the card's mode, so that the
+        # session sees the vehicle stay in it (and leave it, for LAND or a failsafe).
+        if card_mode not in ("onboard", "offboard"):
+            raise ValueError(f"card mode {card_mode!r}: expected onboard or offboard")
+        for name in {self.profile.onboard_mode, self.profile.offboard_mode}:
+            self._mode_names[name] = card_mode  # type: ignore[assignment]
 
     def mode_params(self, mode: str) -> tuple[float, float, float]:
         name = {"onboard": self.profile.onboard_mode, "offboard": self.profile.offboard_mode,
@@ -202,6 +227,33 @@ class ArduPilotVehicle(VehicleAdapter):
         return mavlink.MAVLink_set_attitude_target_message(
             boot_ms, system, component, setpoint.type_mask,
             quaternion_from_euler(*ref), 0.0, 0.0, 0.0, float(thrust),
+        )  # fmt: skip
+
+    def rate_target(
+        self, boot_ms: int, system: int, component: int, rates_rad_s: Iterable[float]
+    ) -> Any:
+        """SET_ATTITUDE_TARGET with the attitude ignored: body rates ``rates_rad_s`` (p, q, r)
+        and the hover thrust (a climb rate of 0 at 0.5), per ArduCopter's
+        ``handle_message_set_attitude_target``: the thrust must not be ignored (bit 6 clear:
+        the message is dropped and the vehicle re-initialised otherwise), the three rates are
+        given together (bits 0-2 clear: one ignored alone is "ill-defined" and dropped), and
+        ATTITUDE_IGNORE (bit 7) zeroes the quaternion, which makes ``ModeGuided`` follow the
+        rates (``input_rate_bf_roll_pitch_yaw_rads``). :class:`ValueError` for rates that are
+        not three finite numbers within the profile's rate limits: never sent."""
+        rates = [float(v) for v in rates_rad_s]
+        response = self.profile.rate_response
+        if response is None:
+            raise ValueError(f"{self.profile.autopilot}: no rate-level setpoint in its profile")
+        if len(rates) != 3 or not all(math.isfinite(r) for r in rates):
+            raise ValueError(f"body rates {rates}: expected 3 finite numbers (rad/s)")
+        for axis, rate, limit in zip("pqr", rates, response.rate_limit_rad_s, strict=True):
+            if abs(rate) > limit:
+                raise ValueError(f"body rate {axis} = {rate:g} rad/s: beyond its limit ±{limit:g}")
+        setpoint = self.profile.offboard_setpoint
+        thrust = setpoint.hover_thrust if setpoint.hover_thrust is not None else 0.5
+        return mavlink.MAVLink_set_attitude_target_message(
+            boot_ms & 0xFFFFFFFF, system, component, setpoint.type_mask,
+            IDENTITY_QUATERNION, rates[0], rates[1], rates[2], float(thrust),
         )  # fmt: skip
 
     def tick(self, now_s: float, boot_ms: int, system: int, component: int) -> list[Any]:

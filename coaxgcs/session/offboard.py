@@ -24,14 +24,21 @@ Rules:
 - a failed solve gives the controller's documented fallback (``ok`` False), logged;
 - :func:`guard` is the last check before encoding: a non-finite or out-of-range command is
   never sent.
+
+At rate level (an autopilot that takes body-rate setpoints, ArduPilot: the loop is built with
+``rate_limit_rad_s``, its controller a :class:`RateController` such as
+:class:`~controller.rate_eso_mpc.RateEsoMpcController`) the same rules hold; the command is a
+:class:`RateCommand`, guarded by :func:`guard_rates` (a non-finite rate is never sent, a finite
+one is clipped to the profile's rate limits) and encoded by the vehicle adapter as
+SET_ATTITUDE_TARGET body rates with the attitude ignored.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -39,6 +46,8 @@ from coaxgcs.contract.bounds import mpc_input_bounds
 from coaxgcs.session.events import AttitudeSample, FloatArray
 from coaxgcs.session.vehicle_clock import VehicleClock
 from controller.params import Airframe, ControllerConfig, PwmMapping
+from controller.rate_eso_mpc import RateControlOutput, RateEsoMpcController
+from controller.rate_model import RateResponse
 from controller.types import AttitudeController, ControlOutput, Measurement
 from replay.schema import (
     BODY_RATES,
@@ -79,6 +88,19 @@ def guard(u_Nm: FloatArray, torque_limit_Nm: FloatArray) -> tuple[FloatArray | N
     return np.clip(c, -1.0, 1.0), ""
 
 
+def guard_rates(
+    rates_rad_s: FloatArray, rate_limit_rad_s: FloatArray
+) -> tuple[FloatArray | None, str]:
+    """The body rates to send for ``rates_rad_s``, clipped to ``±rate_limit_rad_s``, or None and
+    why they must not be sent (not three finite numbers). The controller's plan already keeps
+    within the limits (its input bounds); the clip is the last word whatever it returned."""
+    r = np.asarray(rates_rad_s, dtype=float)
+    if r.shape != (3,) or not np.isfinite(r).all():
+        return None, f"guard: rate command not finite ({r.tolist()})"
+    limit = np.asarray(rate_limit_rad_s, dtype=float)
+    return np.clip(r, -limit, limit), ""
+
+
 def expected_pwm_us(u_Nm: FloatArray, pwm: PwmMapping) -> FloatArray:
     """The airframe's PWM mapping: ``neutral + us_per_Nm * u``, clipped to its range."""
     raw = np.asarray(pwm.neutral_us) + np.asarray(pwm.us_per_Nm) * np.asarray(u_Nm, dtype=float)
@@ -92,6 +114,29 @@ class ActuatorCommand:
     controls: FloatArray  # (3,) normalized torques in [-1, 1]
     u_Nm: FloatArray  # (3,)
     vehicle_time_s: float  # the sample it answers
+
+
+@dataclass(frozen=True)
+class RateCommand:
+    """What goes out as SET_ATTITUDE_TARGET body rates (already through :func:`guard_rates`)."""
+
+    rates_rad_s: FloatArray  # (3,) p, q, r, within the profile's rate limits
+    vehicle_time_s: float  # the sample it answers
+
+
+class RateController(Protocol):
+    """A discrete controller whose input is the commanded body rate (run once per sample)."""
+
+    name: str
+    sample_time_s: float
+
+    def reset(self, x0: FloatArray) -> None:
+        """Start again from the state ``x0`` (6,), with zero disturbance estimate."""
+        ...
+
+    def step(self, measurement: Measurement, reference_rad: FloatArray) -> RateControlOutput:
+        """One sample: the measurement at this instant and the angle reference (3,) in rad."""
+        ...
 
 
 _AX = SESSION_AXES
@@ -123,6 +168,11 @@ class CycleRecord:
     #: The sample's age on the vehicle's clock at ``received_s + latency_s`` (or at the write,
     #: when withdrawn there); NaN before the vehicle's clock is known.
     age_s: float = math.nan
+    #: Rate level only (None for a torque loop): the controller's commanded body rates (as
+    #: computed, before the guard), its steady input (rad/s) and the plan's next body rates.
+    rate_cmd_rad_s: FloatArray | None = None
+    u_s_rad_s: FloatArray | None = None
+    plan_rate_rad_s: FloatArray | None = None
 
     def to_record(self) -> dict[str, Any]:
         """Flat JSON-ready fields with units in their names (NaN where unknown)."""
@@ -148,6 +198,14 @@ class CycleRecord:
             rec[f"u_s_{ax}_Nm"] = float(self.u_s_Nm[i])
             rec[f"y_s_{ax}_rad"] = float(self.y_s_rad[i])
             rec[CYCLE_EXPECTED_RATE_FIELDS[i]] = float(self.expected_rate_rad_s[i])
+        if self.rate_cmd_rad_s is not None:
+            rec["command_level"] = "rate"
+            u_s = _vec(self.u_s_rad_s, 3)
+            plan = _vec(self.plan_rate_rad_s, 3)
+            for i, rate in enumerate(_RATE):
+                rec[f"rate_cmd_{rate}_rad_s"] = float(self.rate_cmd_rad_s[i])
+                rec[f"u_s_{rate}_rad_s"] = float(u_s[i])
+                rec[f"plan_{rate}_rad_s"] = float(plan[i])
         return rec
 
 
@@ -173,14 +231,27 @@ class OffboardLoop:
 
     def __init__(
         self,
-        controller: AttitudeController,
+        controller: AttitudeController | RateController,
         airframe: Airframe,
         *,
         telemetry_period_s: float,
         clock: Callable[[], float],
         stale_after_s: float | None = None,
+        rate_limit_rad_s: Sequence[float] | None = None,
     ) -> None:
         self.controller = controller
+        #: Rate level (module docstring): the commands are body rates within these limits.
+        self.rate_limit_rad_s = (
+            None if rate_limit_rad_s is None else np.asarray(rate_limit_rad_s, dtype=float)
+        )
+        if self.rate_limit_rad_s is not None and not (
+            self.rate_limit_rad_s.shape == (3,)
+            and np.isfinite(self.rate_limit_rad_s).all()
+            and (self.rate_limit_rad_s > 0).all()
+        ):
+            raise ValueError(
+                f"rate_limit_rad_s: expected 3 positive numbers, got {rate_limit_rad_s}"
+            )
         self.airframe = airframe
         self.period_s = float(controller.sample_time_s)
         self.telemetry_period_s = float(telemetry_period_s)
@@ -224,9 +295,14 @@ class OffboardLoop:
             return True
         return sample.vehicle_time_s >= self._next_due_s - self.telemetry_period_s / 2
 
+    @property
+    def rate_level(self) -> bool:
+        """True when the loop commands body rates (module docstring), not torques."""
+        return self.rate_limit_rad_s is not None
+
     def on_attitude(
         self, sample: AttitudeSample, reference_rad: FloatArray, run_time_s: float
-    ) -> tuple[ActuatorCommand | None, CycleRecord | None]:
+    ) -> tuple[ActuatorCommand | RateCommand | None, CycleRecord | None]:
         """One ATTITUDE sample: a command to send (or None) and the cycle's record.
 
         The record is None for samples between control instants (nothing ran).
@@ -266,7 +342,14 @@ class OffboardLoop:
         self.counters.cycles += 1
         if not out.ok:
             self.counters.fallbacks += 1
-        controls, refused = guard(out.u_Nm, self._limit)
+        if self.rate_limit_rad_s is not None:
+            if not isinstance(out, RateControlOutput):
+                raise TypeError(f"a rate-level loop needs a rate controller, got {type(out)}")
+            controls, refused = guard_rates(out.rate_cmd_rad_s, self.rate_limit_rad_s)
+        else:
+            if not isinstance(out, ControlOutput):
+                raise TypeError(f"a torque loop needs a torque controller, got {type(out)}")
+            controls, refused = guard(out.u_Nm, self._limit)
         ready = self._clock()
         if controls is None:
             self.counters.guarded += 1
@@ -277,18 +360,29 @@ class OffboardLoop:
             reason = f"stale: command ready when the sample was {1000 * age:.1f} ms old"
             return None, self._record(sample, ref, run_time_s, out, reason, ready, controls)
         self.counters.sent += 1
-        u = np.asarray(out.u_Nm, dtype=float)
-        cmd = ActuatorCommand(controls, u, sample.vehicle_time_s)
+        cmd: ActuatorCommand | RateCommand
+        if isinstance(out, RateControlOutput):
+            cmd = RateCommand(controls, sample.vehicle_time_s)
+        else:
+            cmd = ActuatorCommand(
+                controls, np.asarray(out.u_Nm, dtype=float), sample.vehicle_time_s
+            )
         return cmd, self._record(sample, ref, run_time_s, out, "", ready, controls)
 
-    def withdraw(self, rec: CycleRecord, age_s: float, reason: str | None = None) -> CycleRecord:
+    def withdraw(
+        self, rec: CycleRecord, age_s: float, reason: str | None = None, *, guarded: bool = False
+    ) -> CycleRecord:
         """The command of ``rec`` was not written after all (too old by the time it could be,
-        or no connection): counted stale instead of sent; the record says so (``reason``, by
-        default the sample's age at the write)."""
+        or no connection): counted stale instead of sent (``guarded``: counted guarded, the
+        message builder refused it); the record says so (``reason``, by default the sample's
+        age at the write)."""
         import dataclasses
 
         self.counters.sent -= 1
-        self.counters.stale += 1
+        if guarded:
+            self.counters.guarded += 1
+        else:
+            self.counters.stale += 1
         if reason is None:
             reason = f"stale: sample {1000 * age_s:.0f} ms old on the vehicle clock at the write"
         return dataclasses.replace(rec, sent=False, reason=reason, age_s=age_s)
@@ -303,11 +397,14 @@ class OffboardLoop:
         s: AttitudeSample,
         ref: FloatArray,
         run_time_s: float,
-        out: ControlOutput | None,
+        out: ControlOutput | RateControlOutput | None,
         reason: str,
         at: float,
         controls: FloatArray | None = None,
     ) -> CycleRecord:
+        if self.rate_limit_rad_s is not None:
+            return self._rate_record(s, ref, run_time_s, out, reason, at, controls)
+        assert out is None or isinstance(out, ControlOutput)
         nan3 = np.full(3, math.nan)
         u = nan3 if out is None else np.asarray(out.u_Nm, dtype=float)
         pwm = expected_pwm_us(u, self.airframe.pwm) if np.isfinite(u).all() else nan3
@@ -333,6 +430,78 @@ class OffboardLoop:
             y_s_rad=_vec(out.y_s if out is not None else None, 3),
             expected_rate_rad_s=x_pred[3:6],
         )
+
+    def _rate_record(
+        self,
+        s: AttitudeSample,
+        ref: FloatArray,
+        run_time_s: float,
+        out: ControlOutput | RateControlOutput | None,
+        reason: str,
+        at: float,
+        rates: FloatArray | None,
+    ) -> CycleRecord:
+        """A rate-level cycle: no torque and no PWM of ours (the autopilot maps its own), the
+        rates sent as ``expected_*`` (Figure 9's expected rate off-board on an autopilot, issue
+        12) and as a share of the limits in ``control_*_norm``; the controller's internals."""
+        assert self.rate_limit_rad_s is not None
+        assert out is None or isinstance(out, RateControlOutput)
+        nan3 = np.full(3, math.nan)
+        sent_rates = nan3 if rates is None else np.asarray(rates, dtype=float)
+        x_pred = _vec(out.x_pred if out is not None else None, 6)
+        return CycleRecord(
+            vehicle_time_s=s.vehicle_time_s,
+            run_time_s=run_time_s,
+            received_s=s.now_s,
+            sent=reason == "",
+            reason=reason,
+            latency_s=at - s.now_s,
+            age_s=self.age_s(s, at),
+            solve_time_s=0.0 if out is None else out.solve_time_s,
+            status="not run" if out is None else out.status,
+            ok=out is not None and out.ok,
+            reference_rad=ref,
+            u_Nm=nan3,
+            controls=sent_rates / self.rate_limit_rad_s,
+            expected_pwm_us=nan3,
+            d_hat_rad_s2=_vec(out.d_hat if out is not None else None, 3),
+            x_s=_vec(out.x_s if out is not None else None, 6),
+            u_s_Nm=nan3,
+            y_s_rad=_vec(out.y_s if out is not None else None, 3),
+            expected_rate_rad_s=sent_rates,
+            rate_cmd_rad_s=_vec(out.rate_cmd_rad_s if out is not None else None, 3),
+            u_s_rad_s=_vec(out.u_s if out is not None else None, 3),
+            plan_rate_rad_s=x_pred[3:6],
+        )
+
+
+def rate_offboard_controller(response: RateResponse, cfg: ControllerConfig) -> RateController:
+    """The ESO + MPC of ``cfg`` at rate level (:class:`~controller.rate_eso_mpc.
+    RateEsoMpcController`) for a vehicle whose rate loop follows ``response`` (the autopilot
+    profile's): the MPC's input bounds are the response's rate limits, the same limits
+    :func:`guard_rates` clips to, so a command the plan makes is never altered by the guard."""
+    return RateEsoMpcController(response, cfg)
+
+
+def offboard_loop(
+    controller: AttitudeController | RateController,
+    airframe: Airframe,
+    *,
+    telemetry_period_s: float,
+    clock: Callable[[], float],
+    rate_response: RateResponse | None = None,
+) -> OffboardLoop:
+    """The off-board loop of ``controller``, reset: at rate level when ``rate_response`` is
+    given (its limits are the guard's), torques otherwise."""
+    loop = OffboardLoop(
+        controller,
+        airframe,
+        telemetry_period_s=telemetry_period_s,
+        clock=clock,
+        rate_limit_rad_s=None if rate_response is None else rate_response.rate_limit_rad_s,
+    )
+    loop.reset()
+    return loop
 
 
 def offboard_controller(airframe: Airframe, cfg: ControllerConfig) -> AttitudeController:

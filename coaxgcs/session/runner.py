@@ -50,7 +50,7 @@ from coaxgcs.session.events import (
     VehicleText,
 )
 from coaxgcs.session.machine import Phase, Session
-from coaxgcs.session.offboard import CycleRecord, OffboardLoop
+from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop, RateCommand
 from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
 from coaxgcs.wire.codec import mavlink
 from controller.params import Airframe
@@ -164,6 +164,7 @@ class FlightRunner:
         self.on_status = on_status
         #: What the session's modes, "armed" and setpoints mean on this autopilot.
         self.vehicle_adapter = vehicle or VehicleAdapter()
+        self.vehicle_adapter.fly_card(self.card.mode)
         session.safe_mode_name = self.vehicle_adapter.safe_mode_name
         self._finished = threading.Event()
         self._check_requests: queue.SimpleQueue[str] = queue.SimpleQueue()
@@ -440,12 +441,24 @@ class FlightRunner:
         loop = self.loop
         sample = action.sample
         cmd, rec = loop.on_attitude(sample, action.reference_rad, action.run_time_s)
-        if cmd is not None and vehicle is not None:
+        msg: Any = None
+        if isinstance(cmd, RateCommand) and vehicle is not None:
+            try:  # SET_ATTITUDE_TARGET body rates (ArduPilot); its builder refuses bad rates too
+                msg = self.vehicle_adapter.rate_target(
+                    int(cmd.vehicle_time_s * 1000), vehicle.system_id, vehicle.component_id,
+                    cmd.rates_rad_s,
+                )  # fmt: skip
+            except ValueError as exc:
+                if rec is not None:
+                    age = loop.age_s(sample, time.monotonic())
+                    rec = loop.withdraw(rec, age, f"guard: {exc}", guarded=True)
+                cmd = None
+        elif isinstance(cmd, ActuatorCommand) and vehicle is not None:
             controls = [float(c) for c in cmd.controls] + [0.0] * 5
             msg = mavlink.MAVLink_set_actuator_control_target_message(
                 int(cmd.vehicle_time_s * 1e6), 0, vehicle.system_id, vehicle.component_id, controls
             )
-
+        if msg is not None:
             # Written at once, the sample's age judged again right before the write: a process
             # stopped after the loop's own check must not send the command when it wakes.
             def fresh() -> bool:

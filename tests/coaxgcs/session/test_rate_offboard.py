@@ -1,0 +1,257 @@
+"""The off-board loop at rate level, in memory (no ArduPilot needed): the body-rate
+SET_ATTITUDE_TARGET as ArduCopter's ``handle_message_set_attitude_target`` reads it, the guard
+(clip to the profile's rate limits, never NaN), the loop's staleness rules and its cycle record,
+and the loop with the real rate ESO + MPC closing a roll step on a simulated rate loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from coaxgcs.config import load_airframe, load_controller
+from coaxgcs.contract.profiles import ARDUPILOT
+from coaxgcs.session.autopilot_vehicle import ArduPilotVehicle, VehicleAdapter
+from coaxgcs.session.events import AttitudeSample
+from coaxgcs.session.offboard import (
+    OffboardLoop,
+    RateCommand,
+    guard_rates,
+    offboard_loop,
+    rate_offboard_controller,
+)
+from coaxgcs.wire.codec import mavlink
+from controller.rate_eso_mpc import RateControlOutput
+from controller.rate_model import RateLoopPlant, RateResponse
+from controller.types import Measurement
+
+AIRFRAME = load_airframe()
+CFG = load_controller()
+_PROFILE_RESPONSE = ARDUPILOT.rate_response
+assert _PROFILE_RESPONSE is not None
+RESPONSE: RateResponse = _PROFILE_RESPONSE
+LIMIT = np.asarray(RESPONSE.rate_limit_rad_s)
+
+# MAVLink ATTITUDE_TARGET_TYPEMASK bits, as the spec numbers them (common.xml).
+BODY_RATE_BITS = 0b0000_0111  # bits 0-2: body roll, pitch, yaw rate ignored
+THROTTLE_IGNORE_BIT = 0b0100_0000  # bit 6
+ATTITUDE_IGNORE_BIT = 0b1000_0000  # bit 7
+GUIDED_NOGPS = 20
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.per_call_s = 0.0
+
+    def __call__(self) -> float:
+        self.t += self.per_call_s
+        return self.t
+
+
+class FixedRates:
+    """A rate controller that commands ``rates`` (after ``good_steps`` zero commands)."""
+
+    name = "fixed_rates"
+    sample_time_s = CFG.sample_time_s
+
+    def __init__(self, rates: np.ndarray, good_steps: int = 0) -> None:
+        self.rates = np.asarray(rates, dtype=float)
+        self.good_steps = good_steps
+        self.steps = 0
+
+    def reset(self, x0: np.ndarray) -> None:
+        self.steps = 0
+
+    def step(self, measurement: Measurement, reference_rad: np.ndarray) -> RateControlOutput:
+        self.steps += 1
+        u = np.zeros(3) if self.steps <= self.good_steps else self.rates
+        return RateControlOutput(u, True, "solved", 1e-4, np.zeros(3))
+
+
+def _sample(now: float, vt: float, roll: float = 0.0, p: float = 0.0) -> AttitudeSample:
+    return AttitudeSample(now, vt, np.array([roll, 0.0, 0.0]), np.array([p, 0.0, 0.0]))
+
+
+def _rate_loop(controller: object | None = None) -> tuple[OffboardLoop, FakeClock]:
+    clock = FakeClock()
+    ctrl = controller or rate_offboard_controller(RESPONSE, CFG)
+    loop = offboard_loop(
+        ctrl,  # type: ignore[arg-type]
+        AIRFRAME,
+        telemetry_period_s=0.01,
+        clock=clock,
+        rate_response=RESPONSE,
+    )
+    return loop, clock
+
+
+# ---------------------------------------------------------------------------- the message
+
+
+def test_rate_setpoint_ignores_the_attitude_only_and_carries_rates_and_hover_thrust() -> None:
+    ap = ArduPilotVehicle()
+    msg = ap.rate_target(12_345, 1, 1, [0.3, -0.2, 0.1])
+    assert msg.get_type() == "SET_ATTITUDE_TARGET"
+    # ArduCopter drops the message (and re-initialises GUIDED) if the thrust is ignored or the
+    # rates are ignored one by one; ATTITUDE_IGNORE makes it follow the body rates.
+    assert msg.type_mask == ATTITUDE_IGNORE_BIT
+    assert not msg.type_mask & THROTTLE_IGNORE_BIT and not msg.type_mask & BODY_RATE_BITS
+    assert msg.type_mask == mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+    assert (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate) == (0.3, -0.2, 0.1)
+    assert msg.thrust == 0.5  # a climb rate of zero (GUID_OPTIONS bit 3 clear)
+    assert list(msg.q) == [1.0, 0.0, 0.0, 0.0]  # unit length, though ignored
+    assert (msg.time_boot_ms, msg.target_system, msg.target_component) == (12_345, 1, 1)
+    # It packs and decodes back as the same setpoint (float32 on the wire).
+    wire = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    back = wire.decode(bytearray(msg.pack(wire)))
+    assert back.type_mask == ATTITUDE_IGNORE_BIT
+    assert back.body_roll_rate == pytest.approx(0.3) and back.thrust == 0.5
+
+
+@pytest.mark.parametrize(
+    "rates",
+    [[math.nan, 0.0, 0.0], [0.0, math.inf, 0.0], [0.0, 0.0, -math.inf], [0.1, 0.2]],
+    ids=["nan", "inf", "-inf", "two"],
+)
+def test_rate_setpoint_refuses_what_is_not_three_finite_rates(rates: list[float]) -> None:
+    with pytest.raises(ValueError, match="expected 3 finite numbers"):
+        ArduPilotVehicle().rate_target(0, 1, 1, rates)
+
+
+def test_rate_setpoint_refuses_a_rate_beyond_the_profiles_limit() -> None:
+    ap = ArduPilotVehicle()
+    ap.rate_target(0, 1, 1, LIMIT)  # at the limit: allowed
+    with pytest.raises(ValueError, match=r"body rate q = -3\.5 rad/s: beyond its limit"):
+        ap.rate_target(0, 1, 1, [0.0, -3.5, 0.0])
+
+
+def test_this_sitls_adapter_has_no_rate_setpoint() -> None:
+    with pytest.raises(ValueError, match="torques, not rates"):
+        VehicleAdapter().rate_target(0, 1, 1, [0.0, 0.0, 0.0])
+
+
+def test_guided_nogps_is_the_cards_mode_for_an_offboard_card() -> None:
+    ap = ArduPilotVehicle()
+    assert ap.mode_name(GUIDED_NOGPS) == "onboard"
+    ap.fly_card("offboard")
+    assert ap.mode_name(GUIDED_NOGPS) == "offboard" and ap.mode_params("offboard")[1] == 20
+    with pytest.raises(ValueError, match="card mode 'hold'"):
+        ap.fly_card("hold")
+
+
+# ---------------------------------------------------------------------------- the guard
+
+
+def test_guard_clips_to_the_limits_and_refuses_non_finite_rates() -> None:
+    out, why = guard_rates(np.array([5.0, -4.0, 0.5]), LIMIT)
+    assert why == "" and out is not None
+    assert out.tolist() == [LIMIT[0], -LIMIT[1], 0.5]
+    for bad in (np.array([math.nan, 0, 0]), np.array([0, 0, math.inf]), np.zeros(2)):
+        out, why = guard_rates(bad, LIMIT)
+        assert out is None and why.startswith("guard: rate command not finite")
+
+
+def test_loop_clips_an_out_of_range_rate_and_never_sends_nan() -> None:
+    loop, clock = _rate_loop(FixedRates(np.array([9.0, 0.0, -9.0])))
+    cmd, rec = loop.on_attitude(_sample(0.0, 1.0), np.zeros(3), 0.0)
+    assert isinstance(cmd, RateCommand) and rec is not None and rec.sent
+    assert cmd.rates_rad_s.tolist() == [LIMIT[0], 0.0, -LIMIT[2]]
+    fields = rec.to_record()
+    assert fields["rate_cmd_p_rad_s"] == 9.0  # what the controller asked, logged
+    assert fields["expected_p_rad_s"] == LIMIT[0]  # what went out
+    assert fields["control_roll_norm"] == 1.0 and fields["control_yaw_norm"] == -1.0
+
+    loop, clock = _rate_loop(FixedRates(np.array([0.0, math.nan, 0.0]), good_steps=2))
+    sent = []
+    for k in range(30):  # 0.3 s of 100 Hz telemetry, a cycle every 50 ms
+        clock.t = 0.01 * k
+        cmd, rec = loop.on_attitude(_sample(clock.t, 1.0 + clock.t), np.zeros(3), clock.t)
+        if cmd is not None:
+            sent.append(cmd)
+            assert isinstance(cmd, RateCommand) and np.isfinite(cmd.rates_rad_s).all()
+        elif rec is not None:
+            assert not rec.sent and rec.reason.startswith("guard")
+    assert len(sent) == 2 and loop.counters.guarded == 4 and loop.counters.cycles == 6
+
+
+def test_a_torque_controller_in_a_rate_loop_is_an_error_not_a_command() -> None:
+    from coaxgcs.session.offboard import offboard_controller
+
+    loop, _clock = _rate_loop(offboard_controller(AIRFRAME, CFG))
+    with pytest.raises(TypeError, match="rate controller"):
+        loop.on_attitude(_sample(0.0, 1.0), np.zeros(3), 0.0)
+
+
+# ---------------------------------------------------------------------------- the loop
+
+
+def test_rate_loop_keeps_the_grid_and_staleness_rules() -> None:
+    loop, clock = _rate_loop()
+    assert loop.rate_level and loop.period_s == CFG.sample_time_s
+    clock.t = 0.1  # taken 100 ms after it was received: older than one period
+    cmd, rec = loop.on_attitude(_sample(0.0, 1.0), np.zeros(3), 0.0)
+    assert cmd is None and rec is not None and rec.reason.startswith("stale")
+    assert math.isnan(rec.to_record()["expected_p_rad_s"])  # nothing ran, nothing expected
+    clock.t = 1.0
+    cmd1, _rec1 = loop.on_attitude(_sample(1.0, 2.0), np.array([0.1, 0.0, 0.0]), 0.0)
+    cmd2, rec2 = loop.on_attitude(_sample(1.0, 2.0), np.zeros(3), 0.0)
+    assert isinstance(cmd1, RateCommand) and cmd2 is None
+    assert rec2 is not None and "not newer" in rec2.reason
+    # Toward a positive roll reference the first command is a positive roll rate.
+    assert cmd1.rates_rad_s[0] > 0
+    assert loop.counters.stale == 2 and loop.counters.sent == 1
+
+
+def test_rate_cycle_record_has_the_controllers_internals_and_no_torque() -> None:
+    loop, clock = _rate_loop()
+    clock.per_call_s = 0.0004
+    cmd, rec = loop.on_attitude(_sample(0.0, 1.0), np.array([0.1, 0.0, 0.0]), 0.0)
+    assert isinstance(cmd, RateCommand) and rec is not None and rec.sent and rec.ok
+    fields = rec.to_record()
+    assert fields["command_level"] == "rate" and fields["status"] == "solved"
+    for rate in ("p", "q", "r"):
+        for key in (f"rate_cmd_{rate}_rad_s", f"u_s_{rate}_rad_s", f"plan_{rate}_rad_s",
+                    f"expected_{rate}_rad_s", f"x_s_{rate}_rad_s"):  # fmt: skip
+            assert math.isfinite(fields[key]), key
+    for ax in ("roll", "pitch", "yaw"):
+        for key in (f"d_hat_{ax}_rad_s2", f"x_s_{ax}_rad", f"y_s_{ax}_rad", f"control_{ax}_norm"):
+            assert math.isfinite(fields[key]), key
+        # ArduPilot maps its own rates to PWM: no torque, no expected PWM of ours
+        assert math.isnan(fields[f"u_{ax}_Nm"]) and math.isnan(fields[f"expected_pwm_{ax}_us"])
+    assert fields["expected_p_rad_s"] == pytest.approx(cmd.rates_rad_s[0])
+    assert fields["control_roll_norm"] == pytest.approx(cmd.rates_rad_s[0] / LIMIT[0])
+
+
+def test_rate_loop_closes_a_roll_step_on_a_simulated_rate_loop() -> None:
+    # The vehicle: a rate loop 30 % slower and more delayed than the profile says, a constant
+    # disturbance on the roll rate; 100 Hz telemetry, the loop at its own 20 Hz grid.
+    plant_response = RateResponse((0.065, 0.065, 0.104), (0.03, 0.03, 0.03))
+    dt = 0.01
+    plant = RateLoopPlant(plant_response, dt)
+    loop, clock = _rate_loop()
+    d = np.array([2.0, 0.0, 0.0])
+    rates = np.zeros(3)
+    t_log, roll_log = [], []
+    for k in range(400):  # 4 s
+        t = k * dt
+        clock.t = t
+        ref = np.array([0.15 if t >= 1.0 else 0.0, 0.0, 0.0])
+        s = AttitudeSample(t, 5.0 + t, plant.x[:3].copy(), plant.x[3:].copy())
+        cmd, _rec = loop.on_attitude(s, ref, t)
+        if cmd is not None:
+            assert isinstance(cmd, RateCommand)
+            assert np.isfinite(cmd.rates_rad_s).all() and np.all(np.abs(cmd.rates_rad_s) <= LIMIT)
+            rates = cmd.rates_rad_s
+        plant.step(rates, d)  # the last command holds until the next (as ArduPilot's does)
+        t_log.append(t)
+        roll_log.append(plant.x[0])
+    t_arr, roll = np.array(t_log), np.array(roll_log)
+    assert loop.counters.sent == 80 and loop.counters.fallbacks == 0  # every 50 ms, 4 s
+    late = t_arr >= 3.0
+    assert np.max(np.abs(roll[late] - 0.15)) < 0.15 * 0.02  # offset-free within 2 % of the step
+    # 90 % of the step 0.78 s after it here (the paper's weights, the plan's rate bound); a
+    # loop that did not close, or fought the delay, takes longer or never gets there.
+    rose = t_arr[(t_arr >= 1.0) & (roll >= 0.9 * 0.15)]
+    assert rose.size and rose[0] - 1.0 < 1.0
