@@ -5,7 +5,8 @@ The flight logic is the session package's (:mod:`coaxgcs.session.runner`), assem
 the console. :class:`CardWatch`, an observer of the runner, copies out on the link thread what
 the console shows (marks, samples for per-step numbers, the last control cycle).
 :class:`CardRun` gives the card its own MCAP log (swapped into the link runner for the duration
-of the card), runs the flight, then has replay draw Figure 9 from that log.
+of the card), runs the flight, then has replay draw Figure 9 from that log: as files
+(PNG/SVG/CSV) and as the panels the card screen draws (:mod:`coaxgcs.console.figure9_view`).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from coaxgcs import __version__
+from coaxgcs.console.figure9_view import Figure9Panels
 from coaxgcs.console.state import CheckLine, ControllerView, StepRow
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
@@ -162,6 +164,9 @@ class CardRun:
         self.error: str | None = None
         self.figure_paths: tuple[str, ...] = ()
         self.figure_error: str = ""
+        #: Figure 9 of the card's log as the card screen draws it (None until the run ended).
+        self.figure9: Figure9Panels | None = None
+        self.figure9_error: str = ""
         self._figures = figures
         self._on_done = on_done
         self._steps_cache: tuple[tuple[int, bool], tuple[StepRow, ...]] = ((0, False), ())
@@ -292,18 +297,36 @@ class CardRun:
                 self.recorder.close()
             except Exception as exc:
                 self.error = self.error or f"log: {exc}"
-        if self._figures and self.result is not None and self.session.armed_at_s is not None:
-            self._draw_figures()
+        if self.result is not None and self.session.armed_at_s is not None:
+            self._analyse_log()
+        elif self.result is not None:
+            self.figure9_error = "no Figure 9: the vehicle never armed (nothing was flown)"
         self.finished.set()
         self._on_done(self)
 
-    def _draw_figures(self) -> None:
+    def _analyse_log(self) -> None:
+        """Read the card's log once with replay: Figure 9's panels for the card screen and,
+        with ``figures``, its PNG/SVG/CSV files."""
+        from replay.mcap_log import load_mcap
+
+        try:
+            log = load_mcap(self.log_path)
+        except Exception as exc:  # replay's own errors name the file; keep the card's result
+            self.figure9_error = f"Figure 9 not drawn: {type(exc).__name__}: {exc}"
+            self.figure_error = self.figure9_error if self._figures else ""
+            return
+        try:
+            from coaxgcs.console.figure9_view import figure9_panels
+
+            self.figure9 = figure9_panels(log)
+        except Exception as exc:
+            self.figure9_error = f"Figure 9 not computed: {type(exc).__name__}: {exc}"
+        if not self._figures:
+            return
         try:
             from replay.figures import write_figure9
-            from replay.mcap_log import load_mcap
 
-            log = load_mcap(self.log_path)
             paths = write_figure9(log, self.log_path.parent, formats=("png", "svg"))
             self.figure_paths = tuple(str(p) for p in paths)
-        except Exception as exc:  # replay's own errors name the file; keep the card's result
+        except Exception as exc:
             self.figure_error = f"Figure 9 not drawn: {type(exc).__name__}: {exc}"

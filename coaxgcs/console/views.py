@@ -12,10 +12,11 @@ import time
 import numpy as np
 
 from coaxgcs.console.card_run import CardRun
+from coaxgcs.console.figure9_view import CardResultView, thin_rows
 from coaxgcs.console.state import CardView, CheckLine, LinkState, LinkView
 from coaxgcs.link.runner import LinkRunner
-from coaxgcs.session.card import StepCard
-from coaxgcs.session.timeline import StepSequence
+from coaxgcs.session.card import Segment, StepCard
+from coaxgcs.session.timeline import Maneuver, StepSequence
 from coaxgcs.wire.codec import mavlink
 
 #: Points of a card's reference drawn on the card screen.
@@ -77,6 +78,21 @@ class CardViews:
 
     def __init__(self) -> None:
         self._timelines: dict[int, np.ndarray] = {}
+        #: Per card run, its roll response converted so far: (samples converted, rows).
+        self._responses: dict[int, tuple[int, np.ndarray]] = {}
+
+    def response(self, run: CardRun) -> np.ndarray:
+        """``(card time, roll in degrees)`` rows of the run's attitude samples so far, thinned
+        for drawing (only the samples added since the last call are converted)."""
+        key = id(run)
+        done, rows = self._responses.get(key, (0, np.zeros((0, 2))))
+        samples = run.watch.samples
+        n = len(samples)
+        if n > done:
+            new = np.array(samples[done:n], dtype=float).reshape(-1, 4)
+            rows = np.vstack([rows, np.column_stack([new[:, 0], np.degrees(new[:, 1])])])
+            self._responses = {key: (n, rows)}  # only the newest run is kept
+        return thin_rows(rows)
 
     def timeline(self, card: StepCard) -> np.ndarray:
         """``(t, roll reference in degrees)`` rows over the card's length."""
@@ -87,7 +103,7 @@ class CardViews:
             self._timelines[key] = np.column_stack([t, np.degrees(seq.sample(t)[:, 0])])
         return self._timelines[key]
 
-    def flying(self, run: CardRun) -> CardView:
+    def flying(self, run: CardRun) -> CardResultView:
         """A card being flown or flown last: phase, checks, marks, per-step rows, files."""
         res = run.result
         session = run.session
@@ -97,7 +113,7 @@ class CardViews:
             run_time = session.sequence.end_s
         else:  # an aborted card's progress stays where it stopped
             run_time = run.flown_s()
-        return CardView(
+        return CardResultView(
             path=run.card_path,
             name=run.card.name,
             description=run.card.description,
@@ -115,6 +131,9 @@ class CardViews:
             log_path=str(run.log_path),
             figure_paths=run.figure_paths,
             limits=run.card.limits.describe(),
+            response_deg=self.response(run),
+            figure9=run.figure9,
+            figure9_error=run.figure9_error,
         )
 
     def chosen(self, card: StepCard, path: str) -> CardView:
@@ -134,11 +153,26 @@ class CardViews:
         )
 
 
+def segment_size(m: Maneuver, seg: Segment) -> str:
+    """What a maneuver does, in degrees: a step or ramp's levels, a doublet's or 3-2-1-1's
+    amplitude (around the level it starts from), a chirp's amplitude and sweep."""
+    base = math.degrees(m.from_rad)
+    about = f" at {base:+.1f}" if abs(base) >= 0.05 else ""
+    amp = math.degrees(abs(seg.amplitude or 0.0))
+    if m.kind in ("step", "ramp"):
+        return f"{base:+.1f}→{math.degrees(m.to_rad):+.1f}°"
+    if m.kind == "chirp":
+        f0, f1 = seg.start_frequency_hz or 0.0, seg.end_frequency_hz or 0.0
+        return f"±{amp:.1f}°{about} {f0:g}-{f1:g}Hz"
+    return f"±{amp:.1f}°{about}"
+
+
 def maneuvers(card: StepCard) -> tuple[str, ...]:
-    """One line per maneuver of the card: its times, label and levels in degrees."""
+    """One line per maneuver of the card: its card times, its size in degrees, then its axis and
+    kind (numbers first, so a narrow column cuts the name, never a number)."""
     seq = StepSequence(card)
     return tuple(
-        f"{m.start_s:6.2f}-{m.end_s:6.2f} s  {m.label}  "
-        f"{math.degrees(m.from_rad):+.1f} -> {math.degrees(m.to_rad):+.1f} deg"
+        f"{m.start_s:4.1f}-{m.end_s:4.1f} {segment_size(m, card.segments(m.axis)[m.index])} "
+        f"{m.axis} {m.kind}"
         for m in seq.maneuvers
     )

@@ -1,7 +1,8 @@
-"""A rolling line plot drawn with braille dots: several series, a y scale, a legend.
+"""A line plot drawn with braille dots: several series, a y scale, a legend, time ticks.
 
 Textual's Sparkline draws one series without a scale; Figure 9 needs roll against its
-reference on one axis, so this widget plots up to a few series on a 2x4 dot grid per cell.
+reference on one axis, so this widget plots up to a few series on a 2x4 dot grid per cell,
+optionally with vertical marks (step starts, an abort) and a row of time ticks under the dots.
 Rendering is numpy plus one pass over the cells: well under a millisecond for 80x8 cells, so
 the console redraws at its snapshot rate whatever the telemetry rate.
 """
@@ -22,6 +23,45 @@ FloatArray = NDArray[np.float64]
 #: Braille dot bits by (row 0..3, column 0..1) inside a cell.
 _BITS = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.int32)
 _LABEL_WIDTH = 7
+
+
+#: Tick spacings tried, in x units (seconds), smallest first.
+_TICK_STEPS = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
+
+
+@dataclass(frozen=True)
+class VLine:
+    """A vertical mark at ``x`` (a step start, an abort), drawn where no series has a dot."""
+
+    x: float
+    color: str
+    char: str = "┆"
+
+
+def tick_row(x0: float, x1: float, width: int, unit: str = "s") -> str:
+    """``width`` characters with tick labels at round values of ``[x0, x1]`` (at least one
+    blank between labels), the unit at the end when it fits; a label's first character is the
+    column of its value (the last one may end at the right edge instead)."""
+    row = [" "] * width
+    if width < 2 or not (math.isfinite(x0) and math.isfinite(x1) and x1 > x0):
+        return "".join(row)
+    span = x1 - x0
+    widest = max(len(f"{x0:g}"), len(f"{x1:g}")) + 1
+    step = next((d for d in _TICK_STEPS if span / d * (widest + 1) <= width), _TICK_STEPS[-1])
+    first = math.ceil(x0 / step - 1e-9) * step
+    v = first
+    taken = -1
+    while v <= x1 + 1e-9:
+        label = f"{round(v / step) * step:.10g}"
+        # The last label may end at the right edge rather than start at its column.
+        col = min(round((v - x0) / span * (width - 1)), width - len(label))
+        if col > taken:
+            row[col : col + len(label)] = label
+            taken = col + len(label)
+        v += step
+    if unit and taken + len(unit) + 1 < width:
+        row[width - len(unit) :] = unit
+    return "".join(row)
 
 
 @dataclass(frozen=True)
@@ -83,27 +123,39 @@ class TracePlot(Widget):
         *,
         min_span: float = 1.0,
         value_format: str = "+.2f",
+        x_ticks: bool = False,
         id: str | None = None,
     ) -> None:
         super().__init__(id=id)
         self.title = title
         self.value_format = value_format
         self.min_span = min_span
+        #: A row of time ticks under the dots (it takes one row of the widget's height).
+        self.x_ticks = x_ticks
         self._series: tuple[Series, ...] = ()
+        self._vlines: tuple[VLine, ...] = ()
         self._x: tuple[float, float] = (0.0, 1.0)
         self._note = ""
 
-    def show(self, series: Sequence[Series], x0: float, x1: float, note: str = "") -> None:
-        """Plot ``series`` between ``x0`` and ``x1`` (the vehicle's seconds)."""
+    def show(
+        self,
+        series: Sequence[Series],
+        x0: float,
+        x1: float,
+        note: str = "",
+        vlines: Sequence[VLine] = (),
+    ) -> None:
+        """Plot ``series`` between ``x0`` and ``x1`` (seconds), with ``vlines`` marked."""
         self._series = tuple(series)
+        self._vlines = tuple(vlines)
         self._x = (x0, x1) if math.isfinite(x0) and math.isfinite(x1) and x1 > x0 else (0.0, 1.0)
         self._note = note
         self.refresh()
 
     def render(self) -> Text:
-        """The legend line, then the dot rows with the y scale on the left."""
+        """The legend line, the dot rows with the y scale on the left, the time ticks."""
         width = max(self.size.width - _LABEL_WIDTH, 4)
-        rows = max(self.size.height - 1, 1)
+        rows = max(self.size.height - 1 - (1 if self.x_ticks else 0), 1)
         out = Text(no_wrap=True, overflow="crop")
         out.append(f"{self.title:<{_LABEL_WIDTH + 1}}", style="bold")
         for s in self._series:
@@ -112,7 +164,11 @@ class TracePlot(Widget):
             value = format(last, self.value_format) if math.isfinite(last) else "-"
             out.append(f"{s.name} {value}  ")
         if self._note:
-            out.append(self._note, style="dim")
+            # The note gives way to the values: cut with an ellipsis, never a number before it.
+            room = self.size.width - out.cell_len
+            if room >= 2:
+                note = self._note if len(self._note) <= room else self._note[: room - 1] + "…"
+                out.append(note, style="dim")
         out.append("\n")
         y0, y1 = y_range(self._series, self.min_span)
         x0, x1 = self._x
@@ -126,6 +182,16 @@ class TracePlot(Widget):
             np.bitwise_or.at(codes, (cr, cc), _BITS[d[:, 1] % 4, d[:, 0] % 2])
             owner[cr, cc] = k
         colors = [s.color for s in self._series]
+        marks: dict[int, str] = {}  # owner index of a vertical mark -> its character
+        for m in self._vlines:
+            if not (x0 <= m.x <= x1):
+                continue
+            c = round((m.x - x0) / (x1 - x0) * (2 * width - 1)) // 2
+            free = codes[:, c] == 0
+            marks[len(colors)] = m.char
+            owner[free, c] = len(colors)
+            codes[free, c] = -1  # drawn as the mark's character below
+            colors.append(m.color)
         for r in range(rows):
             if r == 0:
                 label = f"{y1:>{_LABEL_WIDTH - 1}.1f}┤"
@@ -136,8 +202,9 @@ class TracePlot(Widget):
             out.append(label, style="dim")
             run_owner, run = -2, list[str]()
             for c in range(width):
-                ch = chr(0x2800 + int(codes[r, c])) if codes[r, c] else " "
                 o = int(owner[r, c])
+                code = int(codes[r, c])
+                ch = marks.get(o, " ") if code < 0 else chr(0x2800 + code) if code else " "
                 if o != run_owner and run:
                     out.append("".join(run), style=colors[run_owner] if run_owner >= 0 else "")
                     run = []
@@ -147,4 +214,6 @@ class TracePlot(Widget):
                 out.append("".join(run), style=colors[run_owner] if run_owner >= 0 else "")
             if r < rows - 1:
                 out.append("\n")
+        if self.x_ticks:
+            out.append("\n" + " " * _LABEL_WIDTH + tick_row(x0, x1, width), style="dim")
         return out

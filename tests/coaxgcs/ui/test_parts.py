@@ -120,3 +120,105 @@ def test_the_card_view_shows_the_limits_and_says_which_are_defaults(tmp_path: Pa
     assert "link silence < 0.5 s" in view.limits
     shown = checks_text(view).plain
     assert f"abort limits {view.limits}" in shown
+
+
+# ---------------------------------------------------------------- issue 14 items 3 and 6
+
+
+def test_tick_row_labels_round_times_at_their_columns() -> None:
+    from coaxgcs.ui.widgets.plot import tick_row
+
+    row = tick_row(0.0, 12.0, 61)
+    assert len(row) == 61
+    labels = row.split()
+    assert labels[0] == "0" and "12" in labels
+    steps = [float(x) for x in labels if x != "s"]
+    assert steps == sorted(set(steps))
+    # A label starts at the column of its value (6 s in the middle of 0..12 over 61).
+    assert row.index("6") == 30
+    assert tick_row(0.0, 0.0, 20).strip() == ""  # no span: no ticks, no crash
+
+
+def test_plot_draws_vertical_marks_and_time_ticks() -> None:
+    import asyncio
+
+    from textual.app import App, ComposeResult
+
+    from coaxgcs.ui.widgets.plot import TracePlot, VLine
+
+    class One(App[None]):
+        def compose(self) -> ComposeResult:
+            yield TracePlot("roll °", x_ticks=True, id="p")
+
+    async def run() -> tuple[str, int]:
+        app = One()
+        async with app.run_test(size=(60, 8)) as pilot:
+            plot = app.query_one(TracePlot)
+            xy = np.column_stack([np.linspace(0, 10, 50), np.linspace(0, 5, 50)])
+            plot.show([Series("roll", xy, "green")], 0.0, 10.0, vlines=[VLine(5.0, "red", "┃")])
+            await pilot.pause()
+            return str(plot.render()), plot.size.height
+
+    text, height = asyncio.run(run())
+    lines = text.split("\n")
+    assert len(lines) == height  # legend, dot rows, ticks
+    assert "┃" in text  # the abort mark
+    assert lines[-1].split()[:3] == ["0", "1", "2"]  # the time ticks row
+
+
+def test_maneuver_rows_show_each_segments_size(tmp_path: Path) -> None:
+    """Doublet, 3-2-1-1 and chirp rows give their amplitude (issue 14 item 3), numbers first."""
+    from coaxgcs.console.views import maneuvers
+    from coaxgcs.session.card import load_card
+
+    rows = maneuvers(load_card(Path(__file__).parents[3] / "configs/cards/maneuvers.toml"))
+    by_kind = {r.split()[-1]: r for r in rows}
+    assert "+0.0→+5.0°" in by_kind["ramp"]
+    assert "±5.0°" in by_kind["doublet"] and "±4.0°" in by_kind["3-2-1-1"]
+    assert "±3.0° 0.2-2Hz" in by_kind["chirp"]
+    assert not any("+0.0 -> +0.0" in r for r in rows)
+    assert max(len(r) for r in rows) <= 34  # the card screen's left column
+
+
+def test_figure9_panels_and_flights_come_from_replay(tmp_path: Path) -> None:
+    """The panels are replay's Figure 9 columns in degrees; the flights list reads card logs
+    (never the console's own), their steps with replay.metrics.analyze, compared as replay
+    --compare does."""
+    from coaxgcs.console.flights import compare_flights, flight_files, read_flight
+    from replay.figures import figure9_columns
+    from replay.mcap_log import load_mcap
+    from replay.metrics import analyze
+    from tests.replay.mcap_fixtures import write_flight
+
+    write_flight(tmp_path / "a-20261220-100000.mcap", params={"MPC_N": 20.0})
+    write_flight(tmp_path / "b-20261220-110000.mcap", (0.15, -0.1), params={"MPC_N": 25.0})
+    (tmp_path / "console-20261220-100000.mcap").write_bytes(b"not a flight")
+    (tmp_path / "broken-20261220-120000.mcap").write_bytes(b"not mcap at all")
+    files = flight_files(tmp_path)
+    assert sorted(f.path.name for f in files) == [
+        "a-20261220-100000.mcap",
+        "b-20261220-110000.mcap",
+        "broken-20261220-120000.mcap",
+    ]
+    flights = {f.path.name: read_flight(f) for f in files}
+    broken = flights["broken-20261220-120000.mcap"]
+    assert broken.outcome == "unreadable" and "broken-20261220-120000.mcap" in broken.reason
+    a = flights["a-20261220-100000.mcap"]
+    log = load_mcap(a.path)
+    cols = figure9_columns(log)
+    assert a.panels is not None
+    # Thinned rows of replay's own columns, in degrees.
+    row = a.panels.angle_deg[10]
+    k = int(np.flatnonzero(cols["t_s"] == row[0])[0])
+    assert row[1] == pytest.approx(math.degrees(cols["roll_rad"][k]))
+    assert len(a.panels.pwm_us) and len(a.panels.expected_rate_deg_s)
+    want = analyze(log)
+    assert [r.size_deg for r in a.steps] == pytest.approx(
+        [math.degrees(m.step.size_rad) for m in want]
+    )
+    assert a.steps[0].settling_5pct_s == pytest.approx(want[0].values["settling_5pct_s"])
+    assert a.outcome == "unfinished"  # the fixture writes no end of session
+    c = compare_flights(a, flights["b-20261220-110000.mcap"])
+    assert c.differences == {"params.MPC_N": ("20.0", "25.0")}
+    assert c.step_counts == (4, 2) and len(c.aligned[0]) == 4
+    assert "parameters that differ" in c.table
