@@ -209,6 +209,10 @@ class CycleRecord:
         return rec
 
 
+def _finite(sample: AttitudeSample) -> bool:
+    return bool(np.isfinite(sample.angles_rad).all() and np.isfinite(sample.rates_rad_s).all())
+
+
 def _vec(v: FloatArray | None, n: int) -> FloatArray:
     return np.full(n, math.nan) if v is None else np.asarray(v, dtype=float)
 
@@ -265,6 +269,7 @@ class OffboardLoop:
         self._next_due_s: float | None = None
         self._last_vehicle_time_s = -math.inf
         self._rephase = False
+        self._started = False
         self.vehicle_clock = VehicleClock()
         self.counters = LoopCounters()
 
@@ -274,6 +279,7 @@ class OffboardLoop:
         self._next_due_s = None
         self._last_vehicle_time_s = -math.inf
         self._rephase = False
+        self._started = False
         self.vehicle_clock.reset()
         self.counters = LoopCounters()
 
@@ -338,6 +344,12 @@ class OffboardLoop:
             self._rephase = False
             self._next_due_s = None
         self._advance_grid(sample.vehicle_time_s)
+        if self.rate_limit_rad_s is not None and not self._started and _finite(sample):
+            # At rate level the vehicle is already flying (an autopilot's take-off) when the
+            # loop starts: the observer starts from the first measured state, not from level
+            # at yaw 0, so its first estimates are not a transient it made up.
+            self.controller.reset(np.concatenate([sample.angles_rad, sample.rates_rad_s]))
+        self._started = True
         out = self.controller.step(Measurement(sample.angles_rad, sample.rates_rad_s), ref)
         self.counters.cycles += 1
         if not out.ok:

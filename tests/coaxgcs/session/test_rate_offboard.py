@@ -255,3 +255,15 @@ def test_rate_loop_closes_a_roll_step_on_a_simulated_rate_loop() -> None:
     # loop that did not close, or fought the delay, takes longer or never gets there.
     rose = t_arr[(t_arr >= 1.0) & (roll >= 0.9 * 0.15)]
     assert rose.size and rose[0] - 1.0 < 1.0
+
+
+def test_rate_loop_starts_its_observer_from_the_first_measured_state() -> None:
+    # After an autopilot's take-off the vehicle is flying, turned, when the loop starts.
+    loop, _clock = _rate_loop()
+    yaw = math.radians(-7.0)
+    s = AttitudeSample(0.0, 1.0, np.array([0.02, -0.01, yaw]), np.array([0.1, 0.0, 0.0]))
+    cmd, rec = loop.on_attitude(s, np.array([0.02, -0.01, yaw]), 0.0)
+    assert isinstance(cmd, RateCommand) and rec is not None
+    # Started at the measured state with the reference there: nothing to correct, no kick.
+    assert np.all(np.abs(cmd.rates_rad_s[1:]) < 0.05), cmd.rates_rad_s
+    assert np.all(np.abs(rec.d_hat_rad_s2) < 1.0), rec.d_hat_rad_s2
