@@ -301,7 +301,8 @@ def build(
         markers=tuple(sorted(markers, key=lambda m: m.t_s)),
         gaps=gaps,
         dropped_samples=inferred if dropped_samples is None else dropped_samples,
-        streams=dict(streams or {}),
+        # A reader's own mapping (one that decodes when looked up) is kept as it is.
+        streams=dict(streams) if isinstance(streams, dict) else (streams or {}),
         metadata=dict(metadata or {}),
         warnings=warnings,
         pwm_neutral_us=pwm_neutral_us,

@@ -35,6 +35,11 @@ class Topic:
     log_time_s: FloatArray
     columns: dict[str, FloatArray]
     records: list[dict[str, Any]] = field(default_factory=list)
+    #: False when only some fields were asked for (``read_mcap``'s ``fields``): ``columns``
+    #: then hold only those the messages have.
+    complete: bool = True
+    #: True when the topic's first message holds a number (it has a numeric stream).
+    numeric: bool = False
 
     def __len__(self) -> int:
         return int(self.log_time_s.size)
@@ -139,8 +144,12 @@ class ChannelDecoder:
         keep_text: bool,
         pool: BoundedPool | None = None,
         expected: int = 0,
+        fields: frozenset[str] | None = None,
     ) -> None:
         self.topic_name = topic
+        #: Only these numeric fields are decoded (None: every field).
+        self.fields = fields
+        self.numeric = False
         self.schema_name = schema_name
         self.keep_text = keep_text
         self.pool = pool
@@ -161,6 +170,11 @@ class ChannelDecoder:
         self.times.append(len(messages), ["t"], [log_time_ns.astype(np.float64) * 1e-9])
         if not self.learned:
             self.types = field_types(messages[0])
+            self.numeric = self.types is None or "number" in self.types.values()
+            if self.types is not None and self.fields is not None:
+                # Only the wanted fields, all as numbers (a wanted field missing from the first
+                # message may come later; one that is never there is dropped after the parse).
+                self.types = dict.fromkeys(sorted(self.fields), "number")
             self.learned = True
         self.pending.extend(messages)
         self.pending_bytes += sum(map(len, messages))
@@ -192,7 +206,7 @@ class ChannelDecoder:
 
     def _decode(self, messages: list[bytes]) -> Block:
         if self.types is not None:
-            fast = decode_arrow(messages, self.types, self.keep_text)
+            fast = decode_arrow(messages, self.types, self.keep_text, self.fields is not None)
             if fast is not None:
                 return fast
         return self._slow(messages)
@@ -215,7 +229,8 @@ class ChannelDecoder:
         numeric = [
             key
             for key in keys
-            if all(
+            if (self.fields is None or key in self.fields)
+            and all(
                 not isinstance(o, dict) or o.get(key) is None or _is_number(o.get(key))
                 for o in objs
             )
@@ -225,7 +240,9 @@ class ChannelDecoder:
             for key in numeric
         ]
         records: list[dict[str, Any]] = []
-        if self.keep_text:
+        if self.keep_text and self.fields is not None:
+            records = [{} for _ in objs]
+        elif self.keep_text:
             other = [key for key in keys if key not in numeric]
             records = [
                 {key: o.get(key) for key in other} if isinstance(o, dict) else {} for o in objs
@@ -237,7 +254,15 @@ class ChannelDecoder:
         self.flush()
         self._collect(wait=True)
         t = self.times.result().get("t", np.zeros(0))
-        return Topic(self.topic_name, self.schema_name, t, self.columns.result(), self.records)
+        return Topic(
+            self.topic_name,
+            self.schema_name,
+            t,
+            self.columns.result(),
+            self.records,
+            complete=self.fields is None,
+            numeric=self.numeric,
+        )
 
 
 def field_types(first: bytes) -> dict[str, str] | None:
@@ -259,9 +284,13 @@ def field_types(first: bytes) -> dict[str, str] | None:
     return types
 
 
-def decode_arrow(messages: list[bytes], types: dict[str, str], keep_text: bool) -> Block | None:
+def decode_arrow(
+    messages: list[bytes], types: dict[str, str], keep_text: bool, only: bool = False
+) -> Block | None:
     """Decode a batch of flat JSON objects with pyarrow's JSON reader (C++, columnar).
 
+    With ``only``, ``types`` are the only fields wanted: the others are skipped by the parser
+    (no column built for them) and a wanted field no message of the batch holds is left out.
     Returns the numeric field names, their ``(n, k)`` values and (with ``keep_text``) the
     string fields per row; None when the batch does not fit (a nested value, a field of another
     type, a non-standard ``NaN`` token), for the slow path.
@@ -278,7 +307,8 @@ def decode_arrow(messages: list[bytes], types: dict[str, str], keep_text: bool) 
             pa.BufferReader(b"\n".join(messages)),
             read_options=pj.ReadOptions(use_threads=False, block_size=8 << 20),
             parse_options=pj.ParseOptions(
-                explicit_schema=schema, unexpected_field_behavior="infer"
+                explicit_schema=schema,
+                unexpected_field_behavior="ignore" if only else "infer",
             ),
         )
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError):
@@ -288,6 +318,8 @@ def decode_arrow(messages: list[bytes], types: dict[str, str], keep_text: bool) 
     numeric: list[str] = []
     text: list[str] = []
     for name in table.column_names:
+        if only and table.column(name).null_count == table.num_rows:
+            continue  # no message of the batch holds it (a full decode has no column either)
         t = table.column(name).type
         if pa.types.is_floating(t) or pa.types.is_integer(t) or pa.types.is_null(t):
             numeric.append(name)

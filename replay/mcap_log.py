@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +38,8 @@ from replay.flightlog import (
     fit_clock,
     hold,
 )
-from replay.mcap_reader import McapContent, Topic, read_mcap
+from replay.mcap_reader import FieldSelector, McapContent, Topic, read_mcap
+from replay.mcap_streams import Clock, McapStreams, stream_of, vehicle_times
 
 # The session's names, from the one definition its writer uses (replay.schema).
 REFERENCE_TOPIC = schema.SESSION_REFERENCE.topic
@@ -54,13 +56,49 @@ SKIPPED_TOPICS = (schema.MAVLINK_RAW.topic,)
 MAX_AGE_S = 0.5
 
 
-def _clock(att: Topic, path: Path) -> Callable[[FloatArray], FloatArray]:
+def _clock(att: Topic, path: Path) -> Clock:
     """Receive time (Unix s) -> vehicle time (s since boot), from the attitude topic."""
     vt = att.columns.get("vehicle_time_s")
     if vt is None or not np.isfinite(vt).any():
         raise LogReadError(path, f"{att.name} has no vehicle_time_s field")
-    t0, slope, intercept = fit_clock(att.log_time_s, vt)
-    return lambda x: (x - t0) * slope + intercept
+    return Clock(*fit_clock(att.log_time_s, vt))
+
+
+def analysis_fields(pwm_channels: tuple[int, int, int] = (1, 2, 3)) -> FieldSelector:
+    """The fields :func:`flightlog_from_content` uses, per topic (None: the whole topic).
+
+    A topic whose schema holds nothing else is decoded in full; of any other (the off-board
+    cycle's forty fields, the sixteen servo outputs) only these fields are parsed, and its
+    stream is read in full only when it is looked up (:class:`replay.mcap_streams.McapStreams`).
+    """
+    common = {
+        "vehicle_time_s",
+        "run_time_s",
+        *REFERENCE_FIELDS,
+        *EXPECTED_RATE_FIELDS,
+        *EXPECTED_PWM_FIELDS,
+    }
+    rates = ("p_rad_s", "q_rad_s", "r_rad_s")
+    angles = tuple(f"{a}_rad" for a in AXES)
+    own = {
+        schema.ATTITUDE.topic: angles,
+        schema.RATES.topic: rates,
+        schema.ATTITUDE_TARGET.topic: angles + rates,
+        schema.SERVO_OUTPUT.topic: tuple(f"servo{c}_us" for c in pwm_channels),
+        schema.LINK_HEALTH.topic: ("seq_lost_total",),
+    }
+
+    def select(topic: str, properties: dict[str, Any] | None) -> frozenset[str] | None:
+        if topic == schema.EVENTS.topic:
+            return None  # step markers and aborts: their texts too
+        wanted = common.union(own.get(topic, ()))
+        if topic == REFERENCE_TOPIC or topic.endswith("/reference"):
+            wanted.update(schema.REFERENCE_ANGLE_FIELDS)
+        if properties is not None and wanted.issuperset(properties):
+            return None
+        return frozenset(wanted)
+
+    return select
 
 
 def _last_boot(vt: FloatArray) -> tuple[slice, str | None]:
@@ -70,21 +108,6 @@ def _last_boot(vt: FloatArray) -> tuple[slice, str | None]:
         return slice(None), None
     k = int(back[-1]) + 1
     return slice(k, None), f"vehicle clock restarted {back.size} time(s); using the last boot"
-
-
-def _vehicle_times(topic: Topic, clock: Callable[[FloatArray], FloatArray]) -> FloatArray:
-    """The topic's own ``vehicle_time_s`` where it has one, else its receive time mapped."""
-    vt = topic.columns.get("vehicle_time_s")
-    if vt is not None and bool(np.isfinite(vt).all()):
-        return vt
-    mapped = clock(topic.log_time_s)
-    return mapped if vt is None else np.where(np.isfinite(vt), vt, mapped)
-
-
-def _shift(t: FloatArray, origin: float) -> FloatArray:
-    """``t - origin`` in place: the topic's vehicle-time column becomes its stream's time."""
-    t -= origin
-    return t
 
 
 def _reference_topic(topics: dict[str, Topic]) -> Topic | None:
@@ -102,10 +125,10 @@ def _find_fields(
     return None
 
 
-def _markers(ev: Topic | None, clock: Callable[[FloatArray], FloatArray]) -> list[StepMarker]:
+def _markers(ev: Topic | None, clock: Clock) -> list[StepMarker]:
     if ev is None or not ev.records:
         return []
-    times = _vehicle_times(ev, clock)
+    times = vehicle_times(ev, clock)
     targets = ev.columns.get(schema.STEP_TARGET_FIELD_OLD, ev.columns.get(schema.STEP_TARGET_FIELD))
     out: list[StepMarker] = []
     for k, rec in enumerate(ev.records):
@@ -127,11 +150,11 @@ def _markers(ev: Topic | None, clock: Callable[[FloatArray], FloatArray]) -> lis
     return out
 
 
-def _aborts(ev: Topic | None, clock: Callable[[FloatArray], FloatArray]) -> list[tuple[float, str]]:
+def _aborts(ev: Topic | None, clock: Clock) -> list[tuple[float, str]]:
     """``(vehicle time, reason)`` of every card abort event."""
     if ev is None or not ev.records:
         return []
-    times = _vehicle_times(ev, clock)
+    times = vehicle_times(ev, clock)
     return [
         (float(times[k]), str(rec.get("text", "")))
         for k, rec in enumerate(ev.records)
@@ -179,7 +202,7 @@ def flightlog_from_content(
     def on_base(topic: Topic | None, fields: Sequence[FloatArray | None]) -> FloatArray | None:
         if topic is None or all(f is None for f in fields):
             return None
-        t = _vehicle_times(topic, clock)
+        t = vehicle_times(topic, clock)
         cols = np.column_stack([np.full(len(topic), np.nan) if f is None else f for f in fields])
         if same_base(t):
             return cols  # already sampled at the attitude's instants: hold would copy it as is
@@ -225,19 +248,13 @@ def flightlog_from_content(
         StepMarker(m.t_s - origin, m.kind, m.axis, m.target_rad, m.text)
         for m in _markers(topics.get(schema.EVENTS.topic), clock)
     ]
-    streams: dict[str, Stream] = {}
-    for name, topic in topics.items():
-        if not topic.columns or len(topic) == 0:
-            continue
-        t = _vehicle_times(topic, clock)
-        t = t - origin if t is not topic.columns.get("vehicle_time_s") else _shift(t, origin)
-        cols = {k: v for k, v in topic.columns.items() if k != "vehicle_time_s"}
-        streams[name] = Stream(name, t, cols)
     health = topics.get(schema.LINK_HEALTH.topic)
     if health is not None and "seq_lost_total" in health.columns:
         lost = health.columns["seq_lost_total"]
         if np.isfinite(lost).any() and np.nanmax(lost) > 0:
             warnings.append(f"{p}: the link lost {int(np.nanmax(lost))} frames (sequence numbers)")
+    aborts = tuple((t - origin, why) for t, why in _aborts(topics.get(schema.EVENTS.topic), clock))
+    streams = _streams(p, topics, clock, origin)
 
     return build(
         path=p,
@@ -256,12 +273,27 @@ def flightlog_from_content(
         metadata=content.metadata,
         warnings=tuple(warnings),
         pwm_neutral_source="coaxgcs airframe",
-        aborts=tuple(
-            (t - origin, why) for t, why in _aborts(topics.get(schema.EVENTS.topic), clock)
-        ),
+        aborts=aborts,
         time_origin_s=origin,
         time_axis=time_axis,
     )
+
+
+def _streams(
+    path: Path, topics: dict[str, Topic], clock: Clock, origin: float
+) -> McapStreams | dict[str, Stream]:
+    """Every numeric stream (the topics' own time columns become the streams' times, shifted
+    in place: call this last). Topics decoded in part are read in full when looked up."""
+    names = [
+        name
+        for name, t in topics.items()
+        if len(t) > 0 and (bool(t.columns) if t.complete else t.numeric)
+    ]
+    held = {n: stream_of(topics[n], clock, origin) for n in names if topics[n].complete}
+    deferred = [n for n in names if not topics[n].complete]
+    if not deferred:
+        return held
+    return McapStreams(path, names, held, deferred, clock, origin)
 
 
 def load_mcap(
@@ -272,6 +304,10 @@ def load_mcap(
 ) -> FlightLog:
     """Read a coaxgcs MCAP log into a :class:`FlightLog` (truncated files with a warning)."""
     content = read_mcap(
-        path, skip_topics=SKIPPED_TOPICS, text_topics=[schema.EVENTS.topic], progress=progress
+        path,
+        skip_topics=SKIPPED_TOPICS,
+        text_topics=[schema.EVENTS.topic],
+        fields=analysis_fields(pwm_channels),
+        progress=progress,
     )
     return flightlog_from_content(content, path, pwm_channels)

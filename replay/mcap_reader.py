@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ctypes
 import io
+import json
 import struct
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
@@ -42,7 +43,11 @@ BATCH_CHUNKS = 64
 
 Progress = Callable[[float], None]
 
-__all__ = ["McapContent", "Topic", "read_mcap"]
+#: Which numeric fields of a topic to decode, from its name and its JSON Schema's
+#: ``properties`` (None when the file has none): a set, or None for every field.
+FieldSelector = Callable[[str, dict[str, Any] | None], frozenset[str] | None]
+
+__all__ = ["FieldSelector", "McapContent", "Topic", "read_mcap"]
 
 
 @dataclass
@@ -126,8 +131,11 @@ class _Reader:
         text_topics: set[str] | None,
         pool: BoundedPool,
         expected: dict[int, int],
+        select: FieldSelector | None = None,
     ) -> None:
         self.path = path
+        self.select = select
+        self.properties: dict[int, dict[str, Any] | None] = {}
         self.expected = expected
         self.topics = topics
         self.skip = skip
@@ -153,6 +161,8 @@ class _Reader:
         if op == _OP_SCHEMA:
             s = Schema.read(ReadDataStream(io.BytesIO(body)))
             self.schemas[s.id] = s.name
+            if self.select is not None:
+                self.properties[s.id] = _properties(s.encoding, s.data)
         elif op == _OP_CHANNEL:
             c = Channel.read(ReadDataStream(io.BytesIO(body)))
             self.channel(c.id, c.topic, c.schema_id, c.message_encoding)
@@ -170,8 +180,11 @@ class _Reader:
         )
         keep_text = self.text_topics is None or topic in self.text_topics
         schema = self.schemas.get(schema_id, "")
+        fields = None if self.select is None else self.select(topic, self.properties.get(schema_id))
         self.decoders[cid] = (
-            ChannelDecoder(topic, schema, keep_text, self.pool, self.expected.get(cid, 0))
+            ChannelDecoder(
+                topic, schema, keep_text, self.pool, self.expected.get(cid, 0), fields=fields
+            )
             if wanted
             else None
         )
@@ -298,6 +311,18 @@ class _Reader:
             self.warn_bad_chunk(c, problem)
         topics = {d.topic_name: d.topic() for d in self.decoders.values() if d is not None}
         return McapContent(topics, self.metadata, self.warnings, truncated, dict(self.counts))
+
+
+def _properties(encoding: str, data: bytes) -> dict[str, Any] | None:
+    """The ``properties`` of a JSON Schema record (None for another encoding or bad JSON)."""
+    if encoding != "jsonschema":
+        return None
+    try:
+        doc = json.loads(data)
+    except ValueError:
+        return None
+    props = doc.get("properties") if isinstance(doc, dict) else None
+    return props if isinstance(props, dict) else None
 
 
 def _split_messages(
@@ -478,14 +503,17 @@ def read_mcap(
     *,
     skip_topics: Iterable[str] = (),
     text_topics: Iterable[str] | None = None,
+    fields: FieldSelector | None = None,
     progress: Progress | None = None,
 ) -> McapContent:
     """Decode the JSON channels of an MCAP file (only ``topics`` if given, never
     ``skip_topics``, whose messages are only counted) into columns.
 
     ``text_topics`` limits which topics keep their non-numeric fields (e.g. event texts);
-    None keeps them for all. A truncated file is read up to its last complete record and
-    says so in ``warnings``; a file that is not MCAP at all raises :class:`LogReadError`.
+    None keeps them for all. ``fields`` chooses, per topic, the only numeric fields decoded
+    (the parser skips the others; such a topic's ``complete`` is False). A truncated file is
+    read up to its last complete record and says so in ``warnings``; a file that is not MCAP
+    at all raises :class:`LogReadError`.
     """
     p = Path(path)
     try:
@@ -503,6 +531,7 @@ def read_mcap(
             set(text_topics) if text_topics is not None else None,
             BoundedPool(pool),
             _expected_counts(f, size),
+            fields,
         )
         _summary_definitions(f, size, r)
         truncated = _walk_file(f, r, size, progress)
