@@ -398,7 +398,7 @@ def _walk_file(f: BinaryIO, r: _Reader, size: int, progress: Progress | None) ->
             r.chunk(current, indexed=True)
             current = None
         if op == _OP_CHUNK:
-            head = mcap_scan.chunk_head(body)
+            head = scanner.last_chunk
             assert head is not None  # the scanner yields only chunks whose header holds
             current = _Chunk(body, [], [], offset, head)
             if progress is not None and not r.pending:

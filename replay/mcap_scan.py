@@ -31,6 +31,8 @@ _DATA_END_HEAD = REC_HEAD.pack(0x0F, 4)
 #: A chunk's uncompressed size above this is taken as a corrupt length (the recorder's are KB).
 MAX_CHUNK_BYTES = 1 << 31
 _RUNS_PAST = "runs past the end"
+#: Records up to this length are read whole before their head is judged (one window look-up).
+PROBE_WHOLE = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -181,6 +183,8 @@ class RecordScanner:
         self.size = size
         self.start = start
         self.buf = b""
+        self.view = memoryview(self.buf)
+        self.buf_len = 0
         self.base = start
         self.damage: list[Damage] = []
         self.cut_at: int | None = None
@@ -190,41 +194,51 @@ class RecordScanner:
         self._crc = zlib.crc32(MAGIC) if start == len(MAGIC) else None
         #: Offsets checked as a possible resynchronisation point (linear in the file size).
         self.candidates_examined = 0
+        #: The header of the last Chunk record yielded (valid while the caller holds it).
+        self.last_chunk: ChunkHead | None = None
 
     def _get(self, off: int, n: int) -> memoryview | None:
         """Bytes ``[off, off + n)`` of the file, or None past its end."""
+        rel = off - self.base
+        if rel >= 0 and rel + n <= self.buf_len:
+            return self.view[rel : rel + n]
         if off + n > self.size:
             return None
-        rel = off - self.base
-        if rel < 0 or rel + n > len(self.buf):
-            keep = self.buf[rel:] if 0 <= rel < len(self.buf) else b""
-            self.f.seek(off + len(keep))
-            self.buf = keep + self.f.read(max(BLOCK_BYTES, n - len(keep)))
-            self.base = off
-            rel = 0
-        return memoryview(self.buf)[rel : rel + n]
+        keep = self.buf[rel:] if 0 <= rel < self.buf_len else b""
+        self.f.seek(off + len(keep))
+        self.buf = keep + self.f.read(max(BLOCK_BYTES, n - len(keep)))
+        self.view = memoryview(self.buf)
+        self.buf_len = len(self.buf)
+        self.base = off
+        return self.view[0:n]
 
-    def _record_at(self, off: int) -> tuple[int, int] | str:
-        """``(opcode, length)`` of a plausible record at ``off``, or why there is none
-        (``"cut"`` when the file ends inside it)."""
+    def _record_at(self, off: int) -> tuple[int, memoryview] | str:
+        """``(opcode, record)`` of a plausible record at ``off`` (``record`` its bytes, head
+        included), or why there is none (``"cut"`` when the file ends inside it)."""
         head = self._get(off, 9)
         if head is None:
             return "cut"
         op, length = REC_HEAD.unpack_from(head, 0)
         if op not in KNOWN_OPS:
             return f"unknown opcode 0x{op:02x}"
-        if off + 9 + length > self.size:
+        end = off + 9 + length
+        if end > self.size:
             # A cut file, or a corrupt length field: only the caller, which scans on once,
             # can tell (judging it here by scanning on would rescan for every such byte).
             return f"length {length} {_RUNS_PAST}"
-        probe = self._get(off + 9, min(length, 64)) or memoryview(b"")
-        if not _plausible_head(op, length, probe):
+        # A plausible length is read whole at once; a huge one is judged on its first bytes.
+        probe = self._get(off, 9 + length if length <= PROBE_WHOLE else 73)
+        assert probe is not None  # it fits: checked above
+        if not _plausible_head(op, length, probe[9:73]):
             return f"opcode 0x{op:02x} with implausible length {length}"
+        record = probe if length <= PROBE_WHOLE else self._get(off, 9 + length)
+        assert record is not None
         if op == OP_CHUNK:
-            body = self._get(off + 9, length)
-            if body is None or chunk_head(body) is None:
+            chunk = chunk_head(record[9:])
+            if chunk is None:
                 return "chunk whose header fields disagree with its length"
-        return op, length
+            self.last_chunk = chunk
+        return op, record
 
     def _resync(self, off: int) -> int | None:
         """The offset of the next plausible Chunk or Data End record at or after ``off``."""
@@ -281,16 +295,14 @@ class RecordScanner:
                     return
                 off = nxt
                 continue
-            op, length = got
-            record = self._get(off, 9 + length)
-            assert record is not None  # _record_at checked that it fits
+            op, record = got
             body = record[9:]
             if op == OP_DATA_END:
                 self._check_data_crc(body)
             elif self._crc is not None:
                 self._crc = zlib.crc32(record, self._crc)
             yield op, body, off
-            off += 9 + length
+            off += len(record)
             if op == OP_FOOTER:
                 self.footer = True
                 return
