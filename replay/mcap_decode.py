@@ -49,6 +49,9 @@ class Topic:
 # Decoding one channel's batch of JSON messages
 
 
+#: One message's JSON (the reader's batches hand out bytearrays, cut from one buffer).
+Message = bytes | bytearray
+
 #: A decoded batch: its row count, numeric field names, one float64 column per name, and the
 #: text fields per row (empty unless kept).
 Block = tuple[int, list[str], list[FloatArray], list[dict[str, Any]]]
@@ -63,7 +66,9 @@ class BoundedPool:
         self.depth = depth
         self.inflight: deque[Future[Block]] = deque()
 
-    def submit(self, fn: Callable[[list[bytes]], Block], messages: list[bytes]) -> Future[Block]:
+    def submit(
+        self, fn: Callable[[list[Message]], Block], messages: list[Message]
+    ) -> Future[Block]:
         while len(self.inflight) >= self.depth:
             self.inflight.popleft().result()
         fut = self.pool.submit(fn, messages)
@@ -159,11 +164,11 @@ class ChannelDecoder:
         self.columns = GrowingColumns(expected)
         self.records: list[dict[str, Any]] = []
         self.blocks: deque[Future[Block] | Block] = deque()
-        self.pending: list[bytes] = []
+        self.pending: list[Message] = []
         self.pending_bytes = 0
         self.count = 0
 
-    def add(self, log_time_ns: np.ndarray, messages: list[bytes]) -> None:
+    def add(self, log_time_ns: np.ndarray, messages: list[Message]) -> None:
         if not messages:
             return
         self.count += len(messages)
@@ -204,14 +209,14 @@ class ChannelDecoder:
             self.columns.append(n, names, arrays)
             self.records.extend(records)
 
-    def _decode(self, messages: list[bytes]) -> Block:
+    def _decode(self, messages: list[Message]) -> Block:
         if self.types is not None:
             fast = decode_arrow(messages, self.types, self.keep_text, self.fields is not None)
             if fast is not None:
                 return fast
         return self._slow(messages)
 
-    def _slow(self, messages: list[bytes]) -> Block:
+    def _slow(self, messages: list[Message]) -> Block:
         objs: list[Any]
         try:
             objs = json.loads(b"[" + b",".join(messages) + b"]")
@@ -265,7 +270,7 @@ class ChannelDecoder:
         )
 
 
-def field_types(first: bytes) -> dict[str, str] | None:
+def field_types(first: Message) -> dict[str, str] | None:
     """``{field: "number" | "string"}`` of a flat message, or None for anything nested."""
     try:
         obj = json.loads(first)
@@ -285,7 +290,7 @@ def field_types(first: bytes) -> dict[str, str] | None:
 
 
 def decode_arrow(
-    messages: list[bytes], types: dict[str, str], keep_text: bool, only: bool = False
+    messages: list[Message], types: dict[str, str], keep_text: bool, only: bool = False
 ) -> Block | None:
     """Decode a batch of flat JSON objects with pyarrow's JSON reader (C++, columnar).
 

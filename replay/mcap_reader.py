@@ -18,7 +18,7 @@ import ctypes
 import io
 import json
 import struct
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from operator import itemgetter
@@ -29,7 +29,7 @@ import numpy as np
 
 from replay import mcap_scan
 from replay.errors import LogReadError
-from replay.mcap_decode import BoundedPool, ChannelDecoder, Topic
+from replay.mcap_decode import BoundedPool, ChannelDecoder, Message, Topic
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 2, 3, 4, 5, 6
@@ -191,7 +191,7 @@ class _Reader:
         self.topic_of[cid] = topic
         self.counts.setdefault(topic, 0)
 
-    def messages(self, cid: int, times: np.ndarray, data: list[bytes]) -> None:
+    def messages(self, cid: int, times: np.ndarray, data: list[Message]) -> None:
         decoder = self.decoders.get(cid)
         topic = self.topic_of.get(cid)
         if topic is None:
@@ -264,7 +264,8 @@ class _Reader:
         )
         offs = entries[:, 1].astype(np.int64) + bases[chunk_of]
         order = np.argsort(offs, kind="stable")
-        parts = _split_messages(b"".join(bufs), offs[order], ids[order], entries[order, 0])
+        # One writable buffer: the message headers are blanked in it in place (no copy).
+        parts = _split_messages(bytearray().join(bufs), offs[order], ids[order], entries[order, 0])
         if parts is not None:
             self.assign(parts, ids[order], entries[order, 0])
             return
@@ -282,14 +283,14 @@ class _Reader:
             else:
                 self.assign(parts_c, ids_c[order_c], ent[order_c, 0])
 
-    def assign(self, parts: list[bytes], ids: np.ndarray, times: np.ndarray) -> None:
+    def assign(self, parts: Sequence[Message], ids: np.ndarray, times: np.ndarray) -> None:
         for cid in np.unique(ids).tolist():
             sel = np.nonzero(ids == cid)[0]
             picked = itemgetter(*sel.tolist())(parts)
             self.messages(cid, times[sel], [picked] if sel.size == 1 else list(picked))
 
     def walk_chunk(self, buf: bytes) -> None:
-        per: dict[int, tuple[list[int], list[bytes]]] = {}
+        per: dict[int, tuple[list[int], list[Message]]] = {}
         order: list[int] = []
         for op, start, end in mcap_scan.walk_records(buf):
             if op == _OP_MESSAGE:
@@ -326,12 +327,13 @@ def _properties(encoding: str, data: bytes) -> dict[str, Any] | None:
 
 
 def _split_messages(
-    buf: bytes, offs: np.ndarray, ids: np.ndarray, times: np.ndarray
-) -> list[bytes] | None:
+    buf: bytes | bytearray, offs: np.ndarray, ids: np.ndarray, times: np.ndarray
+) -> Sequence[Message] | None:
     """The data of every message record in ``buf`` (records at ``offs``, sorted, with the
     channel ``ids`` and log ``times`` their indexes give), or None when ``buf`` holds other
     records too or the records disagree with their indexes (indexes are outside the chunk's
-    CRC: the records' own headers are then read instead)."""
+    CRC: the records' own headers are then read instead). A ``bytearray`` is overwritten
+    (its message headers blanked) and the parts are bytearrays."""
     u8 = np.frombuffer(buf, dtype=np.uint8)
     if offs.size == 0 or offs[0] < 0 or offs[-1] + 31 > u8.size:
         return None
@@ -345,10 +347,14 @@ def _split_messages(
     head_times = u8[offs[:, None] + 15 + np.arange(8)].copy().view("<u8").ravel()
     if not (np.array_equal(head_ids, ids) and np.array_equal(head_times, times)):
         return None
-    work = u8.copy()
     n = offs.size * 31
     blanks = _BLANKS[:n] if n <= _BLANKS.size else np.tile(_HEADER_BLANK, offs.size)
-    work[(offs[:, None] + np.arange(31)).ravel()] = blanks
+    at = (offs[:, None] + np.arange(31)).ravel()
+    if isinstance(buf, bytearray):
+        u8[at] = blanks  # u8 is a writable view of buf
+        return buf.split(b"\n")[1:]
+    work = u8.copy()
+    work[at] = blanks
     return work.tobytes().split(b"\n")[1:]
 
 
