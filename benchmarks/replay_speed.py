@@ -17,6 +17,12 @@
    (``mavutil.mavlogfile`` + ``recv_match`` into per-field lists), for ``--tlog-minutes`` of
    flight, scaled linearly to one hour (its cost is per message).
 
+``--mcap FILE`` keeps the hour's log (written there when missing, reused otherwise: writing it
+takes about a minute). ``--baseline DIR`` (a tree of another revision, e.g. ``git archive``
+of the previous commit) times that tree's ``replay`` on the same file, its runs alternating
+with this tree's, so that before and after see the same load. The 1-minute load average
+(``os.getloadavg``, as ``uptime`` shows it) is printed at the start and at the end.
+
 The last line is one JSON object.
 """
 
@@ -216,15 +222,42 @@ def child_pymavlink(path: str) -> None:
     print(json.dumps({"read_s": time.perf_counter() - t0, "messages": n}))
 
 
-def _child(kind: str, path: Path) -> dict[str, float]:
+def _child(kind: str, path: Path, tree: Path | None = None) -> dict[str, float]:
+    env = dict(os.environ)
+    if tree is not None:  # that tree's packages shadow this one's (an editable install)
+        env["PYTHONPATH"] = str(tree)
     out = subprocess.run(
         [sys.executable, __file__, f"--child-{kind}", str(path)],
         check=True,
         capture_output=True,
         text=True,
+        env=env,
     )
     result: dict[str, float] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
+
+
+def _summary(runs: list[dict[str, float]], size: int, hours: float) -> dict[str, float]:
+    """Medians over ``runs``, per hour of flight; the RSS growth over the file size."""
+    wall = statistics.median(r["load_s"] + r["analyze_s"] for r in runs)
+    cpu = statistics.median(r["cpu_s"] for r in runs)
+    rss = statistics.median(r["peak_rss_growth_bytes"] for r in runs)
+    return {
+        "load_analyze_s_1h": round(wall / hours, 3),
+        "load_analyze_cpu_s_1h": round(cpu / hours, 3),
+        "peak_rss_over_file_size": round(rss / size, 3),
+    }
+
+
+def _message_count(path: Path) -> int:
+    """Messages in a finished MCAP file, from its summary's statistics."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    if summary is None or summary.statistics is None:
+        raise SystemExit(f"{path}: no statistics in its summary; delete it to write it again")
+    return int(summary.statistics.message_count)
 
 
 def main() -> int:
@@ -232,6 +265,8 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=3600.0, help="flight length (1 h)")
     parser.add_argument("--repeat", type=int, default=3, help="load+analyze repetitions")
     parser.add_argument("--tlog-minutes", type=float, default=10.0, help="pymavlink sample")
+    parser.add_argument("--mcap", type=Path, help="the hour's log: reused if present, else kept")
+    parser.add_argument("--baseline", type=Path, help="another revision's tree, timed alongside")
     parser.add_argument("--child-load", help=argparse.SUPPRESS)
     parser.add_argument("--child-pymavlink", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -243,27 +278,45 @@ def main() -> int:
         return 0
 
     hours = args.seconds / 3600.0
+    load_start = os.getloadavg()
+    print(f"load average at start: {load_start[0]:.2f} {load_start[1]:.2f} {load_start[2]:.2f}")
     with tempfile.TemporaryDirectory(prefix="replay-bench-") as tmp:
-        mcap = Path(tmp) / "hour.mcap"
-        t0 = time.perf_counter()
-        messages = write_mcap(mcap, args.seconds)
-        write_s = time.perf_counter() - t0
-        size = mcap.stat().st_size
-        print(
-            f"wrote {messages} messages ({args.seconds:.0f} s at {RATE_HZ} Hz) through the "
-            f"recorder in {write_s:.1f} s: {size / 1e6:.1f} MB"
-        )
-        runs = [_child("load", mcap) for _ in range(args.repeat)]
-        for r in runs:
+        mcap = args.mcap or Path(tmp) / "hour.mcap"
+        if mcap.exists():
+            messages = _message_count(mcap)
+            print(f"reusing {mcap}: {messages} messages")
+        else:
+            t0 = time.perf_counter()
+            messages = write_mcap(mcap, args.seconds)
             print(
-                f"  load {r['load_s']:.2f} s + analyze {r['analyze_s']:.2f} s "
-                f"({r['steps']:.0f} steps, {r['samples']:.0f} samples; CPU {r['cpu_s']:.2f} s "
-                f"on all threads), "
-                f"peak RSS growth {r['peak_rss_growth_bytes'] / 1e6:.0f} MB"
+                f"wrote {messages} messages ({args.seconds:.0f} s at {RATE_HZ} Hz) through the "
+                f"recorder in {time.perf_counter() - t0:.1f} s"
             )
-        total = statistics.median(r["load_s"] + r["analyze_s"] for r in runs)
-        cpu = statistics.median(r["cpu_s"] for r in runs)
-        rss = statistics.median(r["peak_rss_growth_bytes"] for r in runs)
+        size = mcap.stat().st_size
+        print(f"{mcap}: {size / 1e6:.1f} MB")
+        trees: dict[str, Path | None] = {"current": None}
+        if args.baseline is not None:
+            trees = {"baseline": args.baseline, "current": None}
+        runs: dict[str, list[dict[str, float]]] = {name: [] for name in trees}
+        for _ in range(args.repeat):
+            for name, tree in trees.items():
+                r = _child("load", mcap, tree)
+                runs[name].append(r)
+                print(
+                    f"  {name}: load {r['load_s']:.2f} s + analyze {r['analyze_s']:.2f} s "
+                    f"({r['steps']:.0f} steps, {r['samples']:.0f} samples; CPU {r['cpu_s']:.2f} s "
+                    f"on all threads), peak RSS growth {r['peak_rss_growth_bytes'] / 1e6:.0f} MB "
+                    f"({r['peak_rss_growth_bytes'] / size:.2f}x the file); "
+                    f"load average {os.getloadavg()[0]:.2f}"
+                )
+        figures = {name: _summary(rs, size, hours) for name, rs in runs.items()}
+        for name, fig in figures.items():
+            print(
+                f"{name}: median wall {fig['load_analyze_s_1h']:.2f} s, CPU "
+                f"{fig['load_analyze_cpu_s_1h']:.2f} s, peak RSS "
+                f"{fig['peak_rss_over_file_size']:.2f}x the file ({args.repeat} runs)"
+            )
+        per_hour = figures["current"]["load_analyze_s_1h"]
 
         tlog = Path(tmp) / "sample.tlog"
         tlog_seconds = min(args.seconds, args.tlog_minutes * 60.0)
@@ -275,12 +328,12 @@ def main() -> int:
             f"flight, {tlog.stat().st_size / 1e6:.1f} MB) in {pm['read_s']:.2f} s: "
             f"{pm_hour:.1f} s per hour of flight"
         )
-    per_hour = total / hours
-    result = {
-        "load_analyze_s_1h": round(per_hour, 3),
-        "load_analyze_cpu_s_1h": round(cpu / hours, 3),
-        "load_average_1min": round(os.getloadavg()[0], 2),
-        "peak_rss_over_file_size": round(rss / size, 3),
+    load_end = os.getloadavg()
+    print(f"load average at end: {load_end[0]:.2f} {load_end[1]:.2f} {load_end[2]:.2f}")
+    result: dict[str, object] = {
+        **figures["current"],
+        "load_average_1min_start": round(load_start[0], 2),
+        "load_average_1min": round(load_end[0], 2),
         "speedup_vs_pymavlink_tlog": round(pm_hour / per_hour, 2),
         "mcap_bytes": size,
         "messages": messages,
@@ -288,8 +341,10 @@ def main() -> int:
         "pymavlink_sample_s": tlog_seconds,
         "repeats": args.repeat,
         "machine": f"{platform.machine()} {os.cpu_count()} cpu, {platform.python_version()}",
-        "date": time.strftime("%Y-%m-%d", time.gmtime()),
+        "date": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
     }
+    if "baseline" in figures:
+        result["baseline"] = figures["baseline"]
     print(json.dumps(result))
     return 0
 
