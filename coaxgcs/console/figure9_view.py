@@ -97,6 +97,9 @@ def figure9_panels(log: FlightLog, axis: str = "roll") -> Figure9Panels:
     _, ref_name = log.step_reference(axis)
     _, rate_name = log.expected_rate(axis)
     finite_t = t[np.isfinite(t)]
+    aborts = tuple((float(at), why) for at, why in log.aborts)
+    # The time axis covers the abort even when the telemetry stopped just before it.
+    ends = [*finite_t[-1:].tolist(), *(at for at, _ in aborts)]
     return Figure9Panels(
         axis=axis,
         time_axis=log.time_axis,
@@ -109,9 +112,9 @@ def figure9_panels(log: FlightLog, axis: str = "roll") -> Figure9Panels:
         pwm_us=rows(f"{axis}_pwm_us"),
         expected_pwm_us=rows(f"{axis}_expected_pwm_us"),
         step_starts_s=tuple(float(s.start_s) for s in find_steps(log, axis)),
-        aborts=tuple((float(at), why) for at, why in log.aborts),
+        aborts=aborts,
         t0_s=float(finite_t.min()) if finite_t.size else 0.0,
-        t1_s=float(finite_t.max()) if finite_t.size > 1 else 1.0,
+        t1_s=float(max(ends)) if finite_t.size > 1 else 1.0,
     )
 
 

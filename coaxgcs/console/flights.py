@@ -12,10 +12,10 @@ its steps measured with :func:`replay.metrics.analyze` and its Figure 9 panels t
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -46,7 +46,7 @@ class Flight:
     """One flight as the flights screen lists and opens it."""
 
     path: Path
-    card: str  # the card's name from the log's metadata ("-": none recorded)
+    card: str  # the card's name from the log's metadata (else the file's stem)
     started_unix_s: float  # when the recording started (the file's time when not recorded)
     outcome: str  # "completed", "aborted", "preflight_failed", ... ("unreadable: ...")
     reason: str
@@ -79,7 +79,7 @@ def flight_files(log_dir: Path) -> list[FlightFile]:
     return sorted(out, key=lambda f: (f.mtime_s, f.path.name), reverse=True)
 
 
-def _outcome(events: Sequence[dict[str, object]], log: FlightLog) -> tuple[str, str]:
+def _outcome(events: Sequence[Mapping[str, Any]], log: FlightLog) -> tuple[str, str]:
     """How the card ended, from its ``session_end`` event (the session's own verdict)."""
     for rec in reversed(events):
         if rec.get("kind") == "session_end":
@@ -106,7 +106,7 @@ def read_flight(f: FlightFile | Path, axis: str = "roll") -> Flight:
         log = flightlog_from_content(content, path)
     except (LogReadError, OSError, ValueError) as exc:
         return Flight(path, path.stem, mtime, "unreadable", str(exc))
-    card = log.metadata.get(schema.META_CARD, {}).get("name", "-")
+    card = log.metadata.get(schema.META_CARD, {}).get("name") or path.stem
     started = log.metadata.get(schema.META_RECORDING, {}).get("started_unix_ns", "")
     try:
         started_s = int(started) / 1e9

@@ -7,7 +7,7 @@ from typing import ClassVar
 
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
-from textual.containers import Horizontal, Vertical
+from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import ModalScreen
 from textual.widgets import Button, Input, Label, Static
 
@@ -85,19 +85,39 @@ class PromptScreen(ModalScreen[str | None]):
         self.dismiss(None)
 
 
+#: The help (lines of at most 70 visible characters: the dialog's width at 80 columns).
 HELP = """\
-[b]Ctrl+X  ABORT[/b] on every screen, in every state: stops the card and off-board
-commands, vehicle to its safe state (level HOLD; disarm on the SITL or per card).
+[b]Ctrl+X  ABORT[/b] on every screen, in every state: stops the card and
+off-board commands, vehicle to its safe state (level HOLD; disarm on
+the SITL or per card).
 
-[b]1[/b] flight  [b]2[/b] card  [b]3[/b] parameters  [b]4[/b] log  [b]?[/b] help  [b]Q[/b] quit
+[b]1[/b] flight [b]2[/b] card [b]3[/b] parameters [b]4[/b] log [b]5  flights[/b]  \
+[b]?[/b] help  [b]Q[/b] quit
 [b]A[/b]/[b]D[/b] arm/disarm (asks)  [b]H[/b] hold  [b]Ctrl+P[/b] palette  [b]Ctrl+T[/b] light/dark
-Card: [b]Enter[/b] choose, [b]S[/b] start (asks; a failed preflight blocks it and says why)
-Params: [b]/[/b] search  [b]E[/b] edit (range-checked)  [b]U[/b] upload with read-back
-        [b]R[/b] refresh  [b]G[/b] gains  [b]W[/b] save  [b]L[/b] load  [b]F[/b] diff (.parm files)
+Card: [b]Enter[/b] choose, [b]S[/b] start (asks; a failed preflight blocks it
+  and says why), [b]F [/b] Figure 9 (after a card) / the list and table
+Params: [b]/[/b] search  [b]E[/b] edit (range-checked)  [b]U[/b] upload, read back
+  [b]R[/b] refresh  [b]G[/b] gains  [b]W[/b] save  [b]L[/b] load  [b]F[/b] diff (.parm files)
+Flights (the logs in --log-dir): [b]Enter[/b] open (Figure 9, steps),
+  [b]M[/b] mark A, [b]C[/b] compare A with the highlighted one, [b]Esc[/b] back
 
-Letter keys work in either case. [b]Esc[/b] leaves the search box and closes dialogs.
-Errors become notifications and go to the log file; times are UTC;
-plots use the vehicle's own clock.
+[b]Legend[/b] (step table): [b]#[/b] step, [b]*[/b] a note below says why a number
+is missing; [b]t0[/b] start (card s); [b]size°[/b] reference change; [b]rise[/b]
+10-90 % rise time; [b]OS%[/b] overshoot; [b]ts5[/b] (settle5) settling time
+to within 5 %; [b]ess°[/b] steady-state error; [b]rms°[/b] RMS tracking
+error; [b]-  [/b] no number (not computable, or not known yet).
+Off-board: [b]guarded[/b] cycles whose command the last check refused
+(not finite or out of range: nothing sent); [b]stale[/b] cycles with no
+command, the sample too old on the vehicle's clock; [b]fallbacks[/b]
+failed MPC solves (the controller's fallback used); [b]d_hat[/b] the
+ESO's disturbance estimate; [b]x_s[/b] the artificial steady state.
+Plots: (a) angle and reference, (b) rate and expected rate, (c) PWM
+and expected PWM; ┆ step start, ┃ abort, │ card time now.
+
+Letter keys work in either case. [b]Esc[/b] leaves the search box and
+closes dialogs. Errors become notifications and go to the log file;
+times are UTC; plots use the vehicle's clock (card screen: card time,
+from arming). Up/Down/PageDown scroll this help.
 """
 
 
@@ -107,8 +127,8 @@ class HelpScreen(ModalScreen[None]):
     BINDINGS: ClassVar[list[BindingType]] = [Binding("escape,q,question_mark,f1", "close", "Close")]
 
     def compose(self) -> ComposeResult:
-        """The help text."""
-        with Vertical(id="dialog"):
+        """The help text (it scrolls: at 80x24 it is taller than the screen)."""
+        with VerticalScroll(id="dialog"):
             yield Static(HELP, id="help-text")
             yield Button("Close (Esc)", id="close")
 

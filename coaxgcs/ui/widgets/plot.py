@@ -134,6 +134,7 @@ class TracePlot(Widget):
         self.x_ticks = x_ticks
         self._series: tuple[Series, ...] = ()
         self._vlines: tuple[VLine, ...] = ()
+        self._legend: tuple[tuple[str, str], ...] | None = None
         self._x: tuple[float, float] = (0.0, 1.0)
         self._note = ""
 
@@ -144,10 +145,13 @@ class TracePlot(Widget):
         x1: float,
         note: str = "",
         vlines: Sequence[VLine] = (),
+        legend: Sequence[tuple[str, str]] | None = None,
     ) -> None:
-        """Plot ``series`` between ``x0`` and ``x1`` (seconds), with ``vlines`` marked."""
+        """Plot ``series`` between ``x0`` and ``x1`` (seconds), with ``vlines`` marked;
+        ``legend`` (name, colour) pairs replace the series' names and last values."""
         self._series = tuple(series)
         self._vlines = tuple(vlines)
+        self._legend = tuple(legend) if legend is not None else None
         self._x = (x0, x1) if math.isfinite(x0) and math.isfinite(x1) and x1 > x0 else (0.0, 1.0)
         self._note = note
         self.refresh()
@@ -157,8 +161,11 @@ class TracePlot(Widget):
         width = max(self.size.width - _LABEL_WIDTH, 4)
         rows = max(self.size.height - 1 - (1 if self.x_ticks else 0), 1)
         out = Text(no_wrap=True, overflow="crop")
-        out.append(f"{self.title:<{_LABEL_WIDTH + 1}}", style="bold")
-        for s in self._series:
+        out.append(self.title.ljust(max(_LABEL_WIDTH, len(self.title)) + 1), style="bold")
+        for name, color in self._legend or ():
+            out.append("━ ", style=color)
+            out.append(f"{name}  ")
+        for s in self._series if self._legend is None else ():
             last = s.xy[-1, 1] if len(s.xy) else math.nan
             out.append("━ ", style=s.color)
             value = format(last, self.value_format) if math.isfinite(last) else "-"

@@ -83,7 +83,8 @@ async def test_a_failed_preflight_shows_no_step_rows(
         card = app.snapshot.card
         assert card.outcome == "preflight_failed"
         assert card.steps == ()
-        assert app.screen.steps.row_count == 0  # type: ignore[attr-defined]
+        assert app.screen.step_rows == ()  # type: ignore[attr-defined]
+        assert "(no step results yet)" in str(app.screen.steps.render())  # type: ignore[attr-defined]
         await wait_for(
             pilot, lambda: "preflight failed" in text_of(app, "#status-text"), 3.0, "the header"
         )
