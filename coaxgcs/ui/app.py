@@ -29,6 +29,7 @@ from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.screens.card import CardScreen
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen
 from coaxgcs.ui.screens.flight import FlightScreen
+from coaxgcs.ui.screens.flights import FlightsScreen
 from coaxgcs.ui.screens.log import LogScreen
 from coaxgcs.ui.screens.params import ParamsScreen
 from coaxgcs.ui.source import Source
@@ -70,6 +71,7 @@ class ConsoleApp(App[int]):
         "card": CardScreen,
         "params": ParamsScreen,
         "log": LogScreen,
+        "flights": FlightsScreen,
     }
     DEFAULT_MODE = "flight"
     #: Letter keys work in both cases (the footer and the help show them as capitals).
@@ -79,6 +81,7 @@ class ConsoleApp(App[int]):
         Binding("2", "switch_mode('card')", "Card", group=SCREENS),
         Binding("3", "switch_mode('params')", "Params", group=SCREENS),
         Binding("4", "switch_mode('log')", "Log", group=SCREENS),
+        Binding("5", "switch_mode('flights')", "Flights", group=SCREENS),
         Binding("A,a", "arm", "Arm"),
         Binding("D,d", "disarm", "Disarm"),
         Binding("H,h", "hold", "Hold"),
