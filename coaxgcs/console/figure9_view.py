@@ -22,8 +22,8 @@ if TYPE_CHECKING:  # replay's analysis is imported where it runs (the UI draws w
     from replay.flightlog import FlightLog
     from replay.metrics import StepMetrics
 
-#: Rows kept per series (a 200-column terminal draws about 400 dot columns).
-MAX_POINTS = 600
+#: Rows kept per series (a 200-column terminal draws about 390 dot columns).
+MAX_POINTS = 400
 
 _DEG = 180.0 / math.pi
 

@@ -248,6 +248,7 @@ class CardScreen(ConsoleScreen):
     CardScreen #card-steps { height: 1fr; min-height: 3; }
     CardScreen #card-timeline { height: 7; }
     CardScreen #card-checks { text-wrap: wrap; }
+    CardScreen #card-left { width: 30%; min-width: 34; max-width: 64; }
     CardScreen #card-maneuvers { height: auto; }
     """
 
