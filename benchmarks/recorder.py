@@ -77,6 +77,7 @@ def live(seconds: float, tmp: Path) -> dict[str, float]:
     from coaxgcs.link.protocol import LinkConfig
     from coaxgcs.link.runner import LinkRunner
     from coaxgcs.recorder.repair import summarize
+    from coaxgcs.recorder.tap import record_link
     from coaxgcs.sitl.launcher import SitlProcess
     from replay.schema import ATTITUDE, ATTITUDE_TARGET, SERVO_OUTPUT
 
@@ -84,8 +85,8 @@ def live(seconds: float, tmp: Path) -> dict[str, float]:
     path = tmp / "live-250hz.mcap"
     rec = Recorder(path)
     with SitlProcess("udpin:127.0.0.1:0", speedup=1.0) as sitl:
-        runner = LinkRunner(sitl.gcs_link, link_config=LinkConfig(intervals_hz=rates),
-                            recorder=rec)  # fmt: skip
+        runner = LinkRunner(sitl.gcs_link, link_config=LinkConfig(intervals_hz=rates))
+        record_link(runner, rec)
         with runner:
             runner.wait_for_vehicle(15.0)
             time.sleep(1.0)  # intervals granted

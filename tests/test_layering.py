@@ -29,6 +29,7 @@ BAD_IMPORTS: dict[str, tuple[str, str]] = {
     "mavlink-setup": ("replay/_bad_setup.py", "from replay.mavlink import mavutil\n"),
     "acyclic": ("controller/_bad_cycle.py", "import controller.metrics\n"),
     "console-headless": ("coaxgcs/console/_bad_screen.py", "import coaxgcs.ui.app\n"),
+    "link-records-nothing": ("coaxgcs/link/_bad_recorder.py", "import coaxgcs.recorder.writer\n"),
 }
 
 

@@ -73,6 +73,7 @@ def open_link(
     from coaxgcs.link.protocol import DEFAULT_INTERVALS_HZ, LinkConfig
     from coaxgcs.link.runner import LinkRunner
     from coaxgcs.link.signing import load_key
+    from coaxgcs.recorder.tap import record_link
     from controller.params import InvalidParameter
 
     key = load_key(args.signing_key) if getattr(args, "signing_key", None) else None
@@ -83,7 +84,9 @@ def open_link(
         )
     except InvalidParameter as exc:
         raise LinkError(f"{exc.field}: {exc.problem}") from None
-    runner = LinkRunner(args.connect, link_config=config, signing_key=key, recorder=recorder)
+    runner = LinkRunner(args.connect, link_config=config, signing_key=key)
+    if recorder is not None:
+        record_link(runner, recorder)
     runner.start()
     try:
         runner.wait_for_vehicle(args.timeout)

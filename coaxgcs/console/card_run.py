@@ -12,7 +12,6 @@ of the card), runs the flight, then has replay draw Figure 9 from that log: as f
 from __future__ import annotations
 
 import math
-import socket
 import threading
 import time
 from collections.abc import Callable
@@ -21,10 +20,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coaxgcs import __version__
 from coaxgcs.console.figure9_view import Figure9Panels
 from coaxgcs.console.state import CheckLine, ControllerView, StepRow
 from coaxgcs.link.runner import LinkRunner
+from coaxgcs.recorder.tap import LinkRecording
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.card import StepCard
 from coaxgcs.session.events import AttitudeSample, Mark, SessionAction
@@ -35,7 +34,6 @@ from controller.params import Airframe, ControllerConfig
 
 if TYPE_CHECKING:
     from coaxgcs.session.timeline import Maneuver, StepSequence
-from replay.schema import META_RECORDING
 
 MarkSink = Callable[[Mark], None]
 
@@ -152,6 +150,7 @@ class CardRun:
         self.controller_config = controller_config
         self.watch = CardWatch(card, on_mark, on_reference)
         self.recorder = Recorder(log_path)
+        self._tap = LinkRecording(self.recorder)
         self._write_metadata()
         self.runner = assemble_runner(
             link, card, airframe, controller_config, recorder=self.recorder,
@@ -170,26 +169,12 @@ class CardRun:
         self._figures = figures
         self._on_done = on_done
         self._steps_cache: tuple[tuple[int, bool], tuple[StepRow, ...]] = ((0, False), ())
-        self._previous_recorder: Recorder | None = None
+        self._paused: list[LinkRecording] = []
         self.finished = threading.Event()
         self._thread = threading.Thread(target=self._run, name="card-run", daemon=True)
 
     def _write_metadata(self) -> None:
-        v = self.link.vehicle
-        self.recorder.add_metadata(
-            META_RECORDING,
-            {
-                "software_version": __version__,
-                "connection": str(self.link.endpoint),
-                "vehicle_system_id": v.system_id if v else "",
-                "vehicle_component_id": v.component_id if v else "",
-                "vehicle_type": v.mav_type if v else "",
-                "vehicle_autopilot": v.autopilot if v else "",
-                "sitl": "unknown",
-                "started_unix_ns": time.time_ns(),
-                "host": socket.gethostname(),
-            },
-        )
+        self._tap.describe(self.link)
         write_card_metadata(
             self.recorder, self.card, self.card_path, self.airframe, self.controller_config
         )
@@ -201,8 +186,11 @@ class CardRun:
         swapped = threading.Event()
 
         def swap(_now: float) -> None:
-            self._previous_recorder = self.link.recorder
-            self.link.recorder = self.recorder
+            # The console's own log pauses while the card has its log (one writer per frame).
+            self._paused = [t for t in self.link.taps if isinstance(t, LinkRecording)]
+            for tap in self._paused:
+                tap.detach()
+            self._tap.attach(self.link)
             swapped.set()
 
         self.link.call_soon(swap)
@@ -288,7 +276,9 @@ class CardRun:
             restored = threading.Event()
 
             def restore(_now: float) -> None:
-                self.link.recorder = self._previous_recorder
+                self._tap.detach()
+                for tap in self._paused:
+                    tap.attach(self.link)
                 restored.set()
 
             self.link.call_soon(restore)

@@ -46,7 +46,8 @@ from coaxgcs.contract.profiles import profile_for_autopilot
 from coaxgcs.errors import CoaxgcsError, FlightTestError, LinkError
 from coaxgcs.link import signing
 from coaxgcs.link.protocol import LinkConfig
-from coaxgcs.link.runner import LinkRunner, event_record
+from coaxgcs.link.runner import LinkRunner
+from coaxgcs.recorder.tap import event_record, record_link
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.card import StepCard, load_card
 from coaxgcs.session.events import Mark
@@ -169,11 +170,9 @@ class Engine:
             "ATTITUDE_TARGET": min(opts.telemetry_hz, 50.0),
         }
         cfg = LinkConfig(link_timeout_s=opts.link_timeout_s, intervals_hz=intervals)
-        sitl_meta = {"sitl": "true"} if self.sitl is not None else {}
-        self.link = LinkRunner(
-            connect, link_config=cfg, signing_key=key, recorder=self.recorder, metadata=sitl_meta
-        )
-        self.link.add_listener(self.telemetry.on_message)
+        self.link = LinkRunner(connect, link_config=cfg, signing_key=key)
+        record_link(self.link, self.recorder, sitl="true" if self.sitl is not None else "unknown")
+        self.telemetry.listen_to(self.link)
         self.link.add_listener(self._on_ack)
         self._link_events = self.link.subscribe()
         self.link.start()

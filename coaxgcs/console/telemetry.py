@@ -12,13 +12,16 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from coaxgcs.contract.profiles import profile_for_autopilot
 from coaxgcs.wire.samples import Attitude, AttitudeTarget, Heartbeat, Sample, ServoOutput, decode
+
+if TYPE_CHECKING:
+    from coaxgcs.link.runner import LinkRunner, Listener
 
 FloatArray = NDArray[np.float64]
 
@@ -114,6 +117,19 @@ class TelemetryStore:
         self._messages = 0
 
     # ------------------------------------------------------------------ link thread
+
+    def listen_to(self, link: LinkRunner) -> Listener:
+        """Take ``link``'s vehicle messages from now on (its listener, returned for removal),
+        each as the sample the link decoded for every consumer (:attr:`message_sample`)."""
+
+        def on_message(_msg: Any, _ground_ns: int) -> None:
+            self._messages += 1
+            sample = link.message_sample
+            if sample is not None:
+                self.on_sample(sample)
+
+        link.add_listener(on_message)
+        return on_message
 
     def on_message(self, msg: Any, _ground_ns: int) -> None:
         """A :meth:`LinkRunner.add_listener` callback (link thread): the message's typed sample

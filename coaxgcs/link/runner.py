@@ -2,7 +2,8 @@
 
 :class:`LinkRunner` reads frames, feeds the sans-IO :class:`~coaxgcs.link.protocol.LinkProtocol`
 and :class:`~coaxgcs.params.client.ParamClient`, sends what they ask for, and hands everything to
-the recorder (which queues, never blocks). When the vehicle goes silent it keeps trying: a UDP
+its taps (:class:`LinkTap`: the recorder is one, :class:`coaxgcs.recorder.tap.LinkRecording`,
+attached by whoever records). When the vehicle goes silent it keeps trying: a UDP
 socket simply hears the vehicle again; TCP and serial connections are reopened every
 ``reopen_interval_s`` until the peer (a restarted SITL, a re-plugged radio) answers.
 
@@ -43,27 +44,15 @@ from coaxgcs.params.client import (
     ReadDone,
     SetDone,
 )
-from coaxgcs.recorder.metadata import recording_metadata
-from coaxgcs.recorder.topics import (
-    bad_frame_record,
-    param_change_record,
-    raw_frame_record,
-    telemetry_records,
-)
-from coaxgcs.recorder.writer import Recorder
 from coaxgcs.wire.codec import mavlink
 from coaxgcs.wire.events import (
-    IntervalRequestResult,
     LinkEvent,
     LinkLost,
     LinkRegained,
-    ModeChanged,
-    RateShortfall,
-    StatusText,
     VehicleFound,
 )
+from coaxgcs.wire.samples import Sample, decode
 from controller.params import InvalidParameter
-from replay.schema import EVENTS, LINK_HEALTH, META_PARAMS, META_RECORDING, TOPICS
 
 Listener = Callable[[Any, int], None]
 AnyEvent = LinkEvent | ParamEvent
@@ -84,37 +73,30 @@ class RunnerConfig:
     reopen_interval_s: float = 1.0
     health_interval_s: float = 0.5
     idle_wait_s: float = 0.005
-    record_raw: bool = True
 
 
-def event_record(event: AnyEvent) -> dict[str, Any] | None:
-    """The ``/events`` record for an event worth keeping (None for progress ticks)."""
-    match event:
-        case VehicleFound(sysid, compid, mav_type, autopilot):
-            text = f"vehicle {sysid}/{compid} type {mav_type} autopilot {autopilot}"
-            return {"kind": "vehicle_found", "text": text, "severity": 6}
-        case LinkLost(silence):
-            return {"kind": "link_lost", "text": f"no heartbeat for {silence:.1f} s", "severity": 4}
-        case LinkRegained(outage):
-            return {"kind": "link_regained", "text": f"after {outage:.1f} s", "severity": 5}
-        case IntervalRequestResult(msg, hz, accepted, result):
-            state = "accepted" if accepted else f"not accepted (result {result})"
-            return {"kind": "interval_request", "text": f"{msg} at {hz:g} Hz {state}",
-                    "severity": 6 if accepted else 4}  # fmt: skip
-        case RateShortfall(msg, got, want):
-            text = f"{msg} at {got:.1f} Hz, asked {want:g} Hz"
-            return {"kind": "rate_shortfall", "text": text, "severity": 4}
-        case StatusText(severity, text):
-            return {"kind": "statustext", "text": text, "severity": severity}
-        case ModeChanged(armed, custom_mode, _):
-            text = f"{'armed' if armed else 'disarmed'}, custom_mode {custom_mode}"
-            return {"kind": "mode", "text": text, "severity": 5}
-        case SetDone() as done:
-            return {"kind": "param_set", "text": done.describe(), "severity": 6 if done.ok else 4}
-        case DownloadDone(_, total, missing):
-            text = f"{total - len(missing)}/{total} parameters"
-            return {"kind": "param_download", "text": text, "severity": 6 if not missing else 4}
-    return None
+class LinkTap:
+    """Sees everything the link does, on the link thread, in order; must be quick, never block.
+
+    A tap is attached with :meth:`LinkRunner.add_tap` before :meth:`LinkRunner.start` so it
+    misses nothing; the recorder is one (:class:`coaxgcs.recorder.tap.LinkRecording`). The
+    methods here do nothing: a tap overrides what it needs.
+    """
+
+    def on_frame(self, direction: str, msg: Any, ground_ns: int) -> None:
+        """Every frame: ``"rx"`` read (from anyone, before it is handled), ``"bad"`` a frame
+        that failed its CRC or signature (pymavlink's BAD_DATA), ``"tx"`` written."""
+
+    def on_message(self, msg: Any, sample: Sample | None, ground_ns: int) -> None:
+        """A message from the vehicle with its typed sample (None: a message type without one),
+        after the link and the parameter client handled it and before the listeners
+        (:meth:`LinkRunner.add_listener`) see it."""
+
+    def on_event(self, event: AnyEvent, ground_ns: int) -> None:
+        """A link or parameter event, before the subscribers' queues get it."""
+
+    def on_health(self, health: LinkHealth, ground_ns: int) -> None:
+        """The periodic health snapshot (every ``RunnerConfig.health_interval_s``)."""
 
 
 class LinkRunner:
@@ -128,19 +110,12 @@ class LinkRunner:
         param_config: ParamConfig | None = None,
         runner_config: RunnerConfig | None = None,
         signing_key: bytes | None = None,
-        recorder: Recorder | None = None,
-        metadata: Mapping[str, str] | None = None,
     ) -> None:
         self.endpoint = connect if isinstance(connect, Endpoint) else parse_connection(connect)
         self.protocol = LinkProtocol(link_config)
         self.param_config = param_config or ParamConfig()
         self.config = runner_config or RunnerConfig()
         self.signing_key = signing_key
-        self.recorder = recorder
-        if recorder is not None:
-            for spec in TOPICS.values():  # idempotent; the link thread must never hit a refusal
-                recorder.register_topic(spec)
-        self.extra_metadata = dict(metadata or {})
         self.params: ParamClient | None = None
         self.vehicle: VehicleFound | None = None
         self.last_error: str | None = None
@@ -152,10 +127,14 @@ class LinkRunner:
         self._next_open = 0.0
         self._inbox: queue.SimpleQueue[Callable[[float], None]] = queue.SimpleQueue()
         self._listeners: list[Listener] = []
+        self._taps: list[LinkTap] = []
         self._pass_listeners: list[Callable[[float], None]] = []
         #: Link thread only: when (monotonic) the message now handed to the listeners was
         #: read off the connection (a pass reads everything waiting before handling any).
         self.message_read_s = time.monotonic()
+        #: Link thread only: the typed sample of the vehicle message now handed to the taps and
+        #: listeners (None for a message with none), decoded once here for all of them.
+        self.message_sample: Sample | None = None
         #: Each returns True once its operation is over (and is then dropped).
         self._param_handlers: list[Callable[[ParamEvent], bool]] = []
         self._subscribers: list[queue.SimpleQueue[tuple[int, AnyEvent]]] = []
@@ -166,8 +145,6 @@ class LinkRunner:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="mavlink-link", daemon=True)
         self._next_health = 0.0
-        self._metadata_written = False
-        self._recording_metadata: dict[str, str] = {}
         self._listener_failed = False
 
     # ------------------------------------------------------------------ lifecycle
@@ -242,6 +219,22 @@ class LinkRunner:
             with contextlib.suppress(ValueError):
                 kept.remove(listener)
             self._listeners = kept
+
+    def add_tap(self, tap: LinkTap) -> None:
+        """Show ``tap`` every frame, vehicle message, event and health snapshot (see
+        :class:`LinkTap`); attach it before :meth:`start` to miss nothing."""
+        with self._attach_lock:
+            self._taps = [*self._taps, tap]
+
+    @property
+    def taps(self) -> tuple[LinkTap, ...]:
+        """The taps attached now."""
+        return tuple(self._taps)
+
+    def remove_tap(self, tap: LinkTap) -> None:
+        """Stop showing ``tap`` anything (unknown: no-op)."""
+        with self._attach_lock:
+            self._taps = [t for t in self._taps if t is not tap]
 
     def add_pass_listener(self, listener: Callable[[float], None]) -> None:
         """Call ``listener(now)`` on the link thread once in each pass that read messages,
@@ -333,8 +326,7 @@ class LinkRunner:
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(buf)
         self.protocol.count_sent(msg, now)
-        if self.recorder is not None and self.config.record_raw:
-            self.recorder.write(*_with_time(raw_frame_record("tx", msg), time.time_ns()))
+        self._tap_frame("tx", msg, time.time_ns())
         return True
 
     def command_long(self, command: int, *params: float) -> None:
@@ -529,7 +521,7 @@ class LinkRunner:
                 return
         # Drain what is waiting (a backlog after a stall, too) before acting on any of it:
         # pass listeners then see the newest sample. Reading is only parsing; the handling
-        # (protocol, recorder, listeners) comes after, and the pass listeners run right after
+        # (protocol, taps, listeners) comes after, and the pass listeners run right after
         # the pass's newest ATTITUDE was handled: the messages that came with it in the same
         # burst (SERVO_OUTPUT_RAW, ATTITUDE_TARGET) are handled after the command went out,
         # not before (they held each command back by their handling: 0.44 ms median, 2.7 ms
@@ -580,11 +572,9 @@ class LinkRunner:
         if now >= self._next_health:
             self._next_health = now + self.config.health_interval_s
             self._health = self.protocol.health(now)
-            if self.recorder is not None:
-                self.recorder.write(
-                    LINK_HEALTH.topic, time.time_ns(),
-                    self._health.to_record(self.recorder.dropped),
-                )  # fmt: skip
+            ground_ns = time.time_ns()
+            for tap in self._taps:
+                tap.on_health(self._health, ground_ns)
         if received == 0:
             self._wait_readable(self.config.idle_wait_s)
 
@@ -606,18 +596,11 @@ class LinkRunner:
         # it: a pass reads every waiting frame first, and the session's silence clock starts
         # at the read, so stamping later made a 0.3 s silence look shorter in the log.
         ground_ns = time.time_ns() - max(0, int((time.monotonic() - now) * 1e9))
-        rec = self.recorder
         if msg.get_type() == "BAD_DATA":
             self.protocol.bad_frame(str(getattr(msg, "reason", "")))
-            if rec is not None and self.config.record_raw:
-                rec.write(*_with_time(bad_frame_record(msg), ground_ns))
+            self._tap_frame("bad", msg, ground_ns)
             return
-        if rec is not None and self.config.record_raw:
-            rec.write(*_with_time(raw_frame_record("rx", msg), ground_ns))
-        previous = None
-        if msg.get_type() == "PARAM_VALUE" and self.params is not None:
-            known = self.params.values.get(msg.param_id)
-            previous = known.value if known else None
+        self._tap_frame("rx", msg, ground_ns)
         self._dispatch(self.protocol.receive(msg, now))
         vehicle = self.protocol.vehicle
         if vehicle is None or (msg.get_srcSystem(), msg.get_srcComponent()) != vehicle:
@@ -630,11 +613,9 @@ class LinkRunner:
         self.vehicle_signs = len(buf) > 2 and buf[0] == 0xFD and bool(buf[2] & 0x01)
         if self.params is not None:
             self._dispatch(self.params.receive(msg, now))
-        if rec is not None:
-            for topic, record in telemetry_records(msg):
-                rec.write(topic, ground_ns, record)
-            if msg.get_type() == "PARAM_VALUE":
-                rec.write(*_with_time(param_change_record(msg, previous), ground_ns))
+        sample = self.message_sample = decode(msg)
+        for tap in self._taps:
+            tap.on_message(msg, sample, ground_ns)
         for listener in self._listeners:
             try:
                 listener(msg, ground_ns)
@@ -657,8 +638,11 @@ class LinkRunner:
             except OSError as exc:
                 self._drop_connection(str(exc))
                 return
-            if self.recorder is not None and self.config.record_raw:
-                self.recorder.write(*_with_time(raw_frame_record("tx", msg), time.time_ns()))
+            self._tap_frame("tx", msg, time.time_ns())
+
+    def _tap_frame(self, direction: str, msg: Any, ground_ns: int) -> None:
+        for tap in self._taps:
+            tap.on_frame(direction, msg, ground_ns)
 
     def _dispatch(self, events: list[Any]) -> None:
         for event in events:
@@ -673,42 +657,18 @@ class LinkRunner:
                 pc = dataclasses.replace(pc, bytewise=True)
             self.params = ParamClient((event.system_id, event.component_id), pc)
             self._vehicle_found.set()
-            self._write_recording_metadata(event, ground_ns)
         if isinstance(event, VehicleFound | LinkRegained):
             self._health = self.protocol.health(time.monotonic())
             self._link_up.set()
         elif isinstance(event, LinkLost):
             self._link_up.clear()
             self._health = self.protocol.health(time.monotonic())
-        if isinstance(event, DownloadDone) and self.recorder is not None:
-            snapshot = {name: repr(v.value) for name, v in sorted(event.values.items())}
-            self.recorder.add_metadata(META_PARAMS, snapshot)
-            if self._recording_metadata.get("sitl") == "unknown" and event.complete:
-                # Now known: write the record again (readers keep the last one of a name).
-                self._recording_metadata["sitl"] = "true" if is_sitl(event.values) else "false"
-                self.recorder.add_metadata(META_RECORDING, self._recording_metadata)
         if isinstance(event, DownloadProgress | DownloadDone | ReadDone | SetDone):
             self._param_handlers = [h for h in self._param_handlers if not h(event)]
-        if self.recorder is not None:
-            record = event_record(event)
-            if record is not None:
-                self.recorder.write(EVENTS.topic, ground_ns, record)
+        for tap in self._taps:
+            tap.on_event(event, ground_ns)
         for q in self._subscribers:
             q.put((ground_ns, event))
-
-    def _write_recording_metadata(self, event: VehicleFound, ground_ns: int) -> None:
-        if self.recorder is None or self._metadata_written:
-            return
-        self._metadata_written = True
-        self._recording_metadata = recording_metadata(
-            connection=str(self.endpoint),
-            vehicle=event,
-            started_unix_ns=ground_ns,
-            sitl=self.extra_metadata.pop("sitl", "unknown"),
-            signed=self.signing_key is not None,
-            extra=self.extra_metadata,
-        )
-        self.recorder.add_metadata(META_RECORDING, self._recording_metadata)
 
 
 def _check_names(names: Iterable[str]) -> None:
@@ -717,10 +677,6 @@ def _check_names(names: Iterable[str]) -> None:
             ParamClient.check_name(name)
         except InvalidParameter as exc:
             raise ParameterError(exc.problem) from None
-
-
-def _with_time(record: tuple[str, dict[str, Any]], ground_ns: int) -> tuple[str, int, Any]:
-    return record[0], ground_ns, record[1]
 
 
 def is_sitl(values: Mapping[str, Any]) -> bool:

@@ -83,6 +83,7 @@ def fly(
 ) -> FlightResult:
     """Connect, run the card, return its result (the log is closed when this returns)."""
     from coaxgcs.link.protocol import DEFAULT_INTERVALS_HZ, LinkConfig
+    from coaxgcs.recorder.tap import record_link
     from coaxgcs.recorder.writer import Recorder
 
     card = setup.card
@@ -95,14 +96,10 @@ def fly(
             write_card_metadata(
                 recorder, setup.card, setup.card_path, setup.airframe, setup.controller
             )
-        meta = {"sitl": "true" if setup.sitl else "unknown"}
-        with LinkRunner(
-            connect,
-            link_config=link_cfg,
-            signing_key=setup.signing_key,
-            recorder=recorder,
-            metadata=meta,
-        ) as link:
+        link = LinkRunner(connect, link_config=link_cfg, signing_key=setup.signing_key)
+        if recorder is not None:
+            record_link(link, recorder, sitl="true" if setup.sitl else "unknown")
+        with link:
             link.wait_for_vehicle(vehicle_timeout_s)
             runner = assemble_runner(
                 link, card, setup.airframe, setup.controller, recorder=recorder,

@@ -16,6 +16,7 @@ from coaxgcs.link.runner import LinkRunner
 from coaxgcs.link.transport import parse_connection
 from coaxgcs.recorder import Recorder
 from coaxgcs.recorder.repair import read_messages
+from coaxgcs.recorder.tap import record_link
 from coaxgcs.sitl.launcher import free_udp_port
 from coaxgcs.wire.codec import mavlink
 from replay.schema import MAVLINK_RAW
@@ -34,12 +35,9 @@ def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent(tmp_pa
     recorder = Recorder(tmp_path / "frames.mcap")
     vehicle = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
     other_gcs = mavlink.MAVLink(None, srcSystem=200, srcComponent=190)
-    with (
-        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
-        LinkRunner(
-            f"udpin:127.0.0.1:{port}", link_config=LinkConfig(intervals_hz={}), recorder=recorder
-        ) as runner,
-    ):
+    runner = LinkRunner(f"udpin:127.0.0.1:{port}", link_config=LinkConfig(intervals_hz={}))
+    record_link(runner, recorder)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock, runner:
         sock.settimeout(3.0)
         deadline = time.monotonic() + 5.0
         while runner.opened == 0 and time.monotonic() < deadline:
