@@ -128,19 +128,6 @@ def read_flight(f: FlightFile | Path, axis: str = "roll") -> Flight:
     )
 
 
-def summary(flight: Flight) -> str:
-    """Per-step results in one line: each step's size and settling time, or why not."""
-    if not flight.readable:
-        return flight.reason
-    if not flight.steps:
-        return "no steps found"
-    parts = []
-    for r in flight.steps:
-        ts = "-" if r.settling_5pct_s is None else f"{r.settling_5pct_s:.2f}"
-        parts.append(f"{r.size_deg:+.0f}°/{ts}s")
-    return " ".join(parts)
-
-
 @dataclass(frozen=True)
 class FlightComparison:
     """Two flights: their normalized step responses, metric summaries, differing parameters."""
