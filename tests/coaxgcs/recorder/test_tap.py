@@ -53,7 +53,12 @@ def test_a_log_handed_over_mid_session_has_no_gap_and_no_overlap(tmp_path: Path)
             for _ in range(50):  # one second of ATTITUDE into the first log
                 assert seen.acquire(timeout=5.0)
             handover = LinkRecording(second)
-            _on_link_thread(link, lambda: (tap.detach(), handover.attach(link)))
+
+            def hand_over() -> None:
+                tap.detach()
+                handover.attach(link)
+
+            _on_link_thread(link, hand_over)
             assert link.taps == (handover,)
             for _ in range(50):
                 assert seen.acquire(timeout=5.0)
@@ -62,7 +67,8 @@ def test_a_log_handed_over_mid_session_has_no_gap_and_no_overlap(tmp_path: Path)
             link.remove_listener(count)
     first.close()
     second.close()
-    a, b = _attitude_boot_times(tmp_path / "first.mcap"), _attitude_boot_times(tmp_path / "second.mcap")
+    a = _attitude_boot_times(tmp_path / "first.mcap")
+    b = _attitude_boot_times(tmp_path / "second.mcap")
     assert len(a) >= 45 and len(b) >= 45
     # The hand-over happened on the link thread between two messages: the second log starts
     # with the very next ATTITUDE (one 20 ms period on the vehicle clock), none is in both.

@@ -11,7 +11,13 @@ import pytest
 
 from coaxgcs.config import load_airframe, load_controller
 from coaxgcs.session.events import AttitudeSample
-from coaxgcs.session.offboard import OffboardLoop, expected_pwm_us, guard, offboard_controller
+from coaxgcs.session.offboard import (
+    ActuatorCommand,
+    OffboardLoop,
+    expected_pwm_us,
+    guard,
+    offboard_controller,
+)
 from tests.coaxgcs.session.broken_controller import BrokenController
 
 AIRFRAME = load_airframe()
@@ -66,7 +72,7 @@ def test_record_holds_latency_solve_time_internals_and_expected_pwm() -> None:
     loop, clock = _loop()
     clock.per_call_s = 0.0004  # 0.4 ms per clock read: taken at +0.4, ready at +0.8 ms
     cmd, rec = loop.on_attitude(_sample(0.0, 1.0), np.array([0.1, 0.0, 0.0]), 0.0)
-    assert cmd is not None and rec is not None and rec.sent
+    assert isinstance(cmd, ActuatorCommand) and rec is not None and rec.sent
     assert rec.latency_s == pytest.approx(0.0008)
     assert rec.solve_time_s > 0 and rec.status == "solved" and rec.ok
     fields = rec.to_record()
@@ -148,6 +154,7 @@ def test_nan_telemetry_falls_back_and_sends_only_a_finite_command() -> None:
     cmd, rec = loop.on_attitude(bad, np.zeros(3), 0.0)
     assert rec is not None and not rec.ok
     if cmd is not None:
+        assert isinstance(cmd, ActuatorCommand)  # a torque loop
         assert np.isfinite(cmd.controls).all() and np.all(np.abs(cmd.controls) <= 1.0)
 
 
