@@ -9,19 +9,44 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-
-if TYPE_CHECKING:  # card imports this module; types only, so no import cycle
-    from coaxgcs.session.card import Segment, StepCard
 
 FloatArray = NDArray[np.float64]
 SegmentKind = Literal["hold", "step", "ramp", "doublet", "3-2-1-1", "chirp"]
 Axis = Literal["roll", "pitch", "yaw"]
 AXES: tuple[Axis, Axis, Axis] = ("roll", "pitch", "yaw")
+
+
+class Segment(Protocol):
+    """What the timeline reads of a card's segment (:class:`coaxgcs.session.card.Segment`)."""
+
+    @property
+    def kind(self) -> SegmentKind | None: ...
+    @property
+    def duration_s(self) -> float: ...
+    @property
+    def angle(self) -> float | None: ...
+    @property
+    def amplitude(self) -> float | None: ...
+    @property
+    def start_frequency_hz(self) -> float | None: ...
+    @property
+    def end_frequency_hz(self) -> float | None: ...
+
+
+class StepCard(Protocol):
+    """What the timeline reads of a card (:class:`coaxgcs.session.card.StepCard`): the card
+    module builds on this one, so the timeline names the fields it needs instead of importing
+    it."""
+
+    @property
+    def settle_s(self) -> float: ...
+    def segments(self, axis: Axis) -> Sequence[Segment]: ...
 
 
 @dataclass(frozen=True)
