@@ -287,12 +287,16 @@ class CardRun:
                 self.recorder.close()
             except Exception as exc:
                 self.error = self.error or f"log: {exc}"
-        if self.result is not None and self.session.armed_at_s is not None:
-            self._analyse_log()
-        elif self.result is not None:
+        flown = self.result is not None and self.session.armed_at_s is not None
+        if self.result is not None and not flown:
             self.figure9_error = "no Figure 9: the vehicle never armed (nothing was flown)"
+        if flown and self._figures:  # the files are part of the run (the engine reports them)
+            self._analyse_log()
         self.finished.set()
         self._on_done(self)
+        if flown and not self._figures:
+            # Only the screen's panels: the next card need not wait for them.
+            self._analyse_log()
 
     def _analyse_log(self) -> None:
         """Read the card's log once with replay: Figure 9's panels for the card screen and,

@@ -8,6 +8,7 @@ import asyncio
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from coaxgcs.sitl.launcher import SitlProcess
@@ -89,3 +90,95 @@ async def test_a_failed_preflight_shows_no_step_rows(
             pilot, lambda: "preflight failed" in text_of(app, "#status-text"), 3.0, "the header"
         )
         await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 4.0}).result, 20.0)
+
+
+# ---------------------------------------------------------------- results inside the console
+
+
+@sync
+async def test_a_card_flown_shows_its_response_then_replays_figure9_and_is_in_the_flights(
+    sitl: SitlProcess,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    """Issue 14 item 6 and the flights screen, against the real SITL: the measured roll drawn
+    over the reference while the card runs, Figure 9's three panels as replay computes them
+    from the card's log when it ends, and the log listed on the flights screen."""
+    from coaxgcs.console.figure9_view import CardResultView
+    from coaxgcs.ui.screens.card import CardScreen
+    from coaxgcs.ui.screens.flights import FlightsScreen
+    from replay.figures import figure9_columns
+    from replay.mcap_log import load_mcap
+    from tests.coaxgcs.ui.screen_text import screen_text
+
+    async with console(sitl, tmp_path) as (_engine, app, pilot):
+        await _start_card(pilot, app)
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "running", 20.0, "running")
+        await wait_for(pilot, lambda: app.snapshot.card.progress > 0.3, 10.0, "a third flown")
+        card = app.snapshot.card
+        assert isinstance(card, CardResultView) and len(card.response_deg) > 10
+        # The response is in card time, beside the reference (not the last 10 s of the vehicle).
+        assert 0.0 <= card.response_deg[0, 0] < card.response_deg[-1, 0] <= card.end_s
+        screen = app.screen
+        assert isinstance(screen, CardScreen)
+        names = [s.name for s in screen.timeline._series]
+        assert names == ["roll", "ref"]
+        await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 15.0, "the end")
+        await wait_for(
+            pilot,
+            lambda: getattr(app.snapshot.card, "figure9", None) is not None,
+            30.0,
+            "Figure 9 from the log",
+        )
+        card = app.snapshot.card
+        assert isinstance(card, CardResultView) and card.figure9 is not None
+        assert card.outcome == "completed" and not card.figure9.aborted
+        cols = figure9_columns(load_mcap(card.log_path))  # what replay draws, in degrees
+        k = len(cols["t_s"]) // 2
+        row = card.figure9.angle_deg[np.searchsorted(card.figure9.angle_deg[:, 0], cols["t_s"][k])]
+        assert row[0] == pytest.approx(cols["t_s"][k])
+        assert row[1] == pytest.approx(np.degrees(cols["roll_rad"][k]))
+        await wait_for(pilot, lambda: screen.figure_view, 3.0, "the figure view")
+        await pilot.pause(0.3)
+        text = screen_text(app)
+        for title in ("(a) roll °", "(b) °/s", "(c) PWM µs", "COMPLETED"):
+            assert title in text
+
+        await pilot.press("5")
+        await wait_for(pilot, lambda: isinstance(app.screen, FlightsScreen), 3.0, "flights")
+        flights = app.screen
+        assert isinstance(flights, FlightsScreen)
+        log = Path(card.log_path)
+        await wait_for(pilot, lambda: log in flights.flights, 20.0, "the card's log read")
+        flight = flights.flights[log][1]
+        assert flight.card == CARD.stem and flight.outcome == "completed"
+        assert [round(r.size_deg) for r in flight.steps] == [8, -8]
+
+
+@sync
+async def test_an_aborted_card_is_marked_in_its_figure_and_in_the_flights(
+    sitl: SitlProcess,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    from coaxgcs.console.figure9_view import CardResultView
+    from coaxgcs.console.flights import read_flight
+    from tests.coaxgcs.ui.screen_text import screen_text
+
+    async with console(sitl, tmp_path) as (_engine, app, pilot):
+        await _start_card(pilot, app)
+        await wait_for(pilot, lambda: app.snapshot.card.progress > 0.4, 20.0, "part flown")
+        await pilot.press("ctrl+x")
+        await wait_for(
+            pilot,
+            lambda: getattr(app.snapshot.card, "figure9", None) is not None,
+            30.0,
+            "Figure 9 of the aborted card",
+        )
+        card = app.snapshot.card
+        assert isinstance(card, CardResultView) and card.figure9 is not None
+        assert card.outcome == "aborted" and card.figure9.aborted
+        await pilot.pause(0.3)
+        text = screen_text(app)
+        assert "ABORTED at" in text and "┃" in text
+        assert "COMPLETED" not in text
+        flight = read_flight(Path(card.log_path))
+        assert flight.outcome == "aborted" and "operator abort" in flight.reason
