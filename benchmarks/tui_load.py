@@ -17,7 +17,8 @@ Two latencies per cycle, both from the card's MCAP log (``/offboard/cycle``):
   estimated as the smallest (receive time - vehicle time) over 2 s windows; this one also
   counts time the sample waited in the socket while the link thread could not run.
 
-Targets (issue 7): redraw >= 10 Hz, p99 with the UI within 1.5x of without, zero drops.
+Targets (issue 7): redraw >= 10 Hz, p99 with the UI within 1.5x of without, zero drops;
+with the UI runs showing the card screen's live response plot half the time (issue 14).
 
 Usage: ``python benchmarks/tui_load.py [--seconds 30] [--rate 250]``
 """
@@ -136,10 +137,14 @@ def run_phase(link: str, card: Path, log_dir: Path, rate_hz: float, mode: str) -
                     engine.start_card()
                     await pilot.pause(0.5)
                     r0, t0 = app.redraws, time.monotonic()
-                    keys = ["1", "2", "3", "4"]
+                    # Half the time on the card screen, whose plot draws the measured roll
+                    # over the reference while the card runs; the flight screen's three plots;
+                    # the flights screen (it reads the logs of the folder, the card's own
+                    # growing log included, on a thread of this process).
+                    keys = ["2", "1", "2", "5"]
                     i = 0
                     while app.snapshot.card.phase != "done":
-                        await pilot.press(keys[i % 4])  # a new screen now and then
+                        await pilot.press(keys[i % len(keys)])  # a new screen now and then
                         i += 1
                         await pilot.pause(1.0)
                     out["redraw_hz"] = (app.redraws - r0) / (time.monotonic() - t0)
