@@ -353,6 +353,17 @@ COAXGCS = AutopilotProfile(
     bytewise_params=False,
 )
 
+#: ArduCopter's coax frame (4.7.0-dev SITL, copter-single + copter-coax defaults) under body-rate
+#: setpoints, fitted from the commanded against the measured rates of an off-board flight
+#: (2026-12-20): roll and pitch follow within 0.06-0.08 s and ~15 ms; yaw is slow and
+#: saturates (differential rotor speed: 0.48 rad/s reached 0.6 s after 1.45 rad/s was asked,
+#: fitted lag 0.5 s, delay 0.1 s), so its commands are bounded to what it follows, 0.5 rad/s.
+#: With the placeholder (0.05, 0.05, 0.08 s) an EKF yaw re-alignment (-2.9 deg) after take-off
+#: made the loop's disturbance estimate run away and pitch to 18 deg.
+ARDUPILOT_COAX_RATE_RESPONSE = RateResponse(
+    time_constant_s=(0.07, 0.08, 0.5), delay_s=(0.02, 0.02, 0.1), rate_limit_rad_s=(3.0, 3.0, 0.5)
+)
+
 ARDUPILOT = AutopilotProfile(
     autopilot=Autopilot.ARDUPILOT,
     onboard_mode="GUIDED_NOGPS",
@@ -369,7 +380,7 @@ ARDUPILOT = AutopilotProfile(
         "GUID_TIMEOUT", 1.0, "guided-mode setpoint timeout (attitude held level on expiry)"
     ),
     bytewise_params=False,
-    rate_response=RateResponse(),  # placeholder defaults until fitted from a rate step
+    rate_response=ARDUPILOT_COAX_RATE_RESPONSE,
 )
 
 PX4 = AutopilotProfile(

@@ -27,6 +27,11 @@ from coaxgcs.contract.profiles import (
     ardupilot_thrust_is_climb_rate,
 )
 from coaxgcs.session.machine import SessionTiming
+from coaxgcs.session.offboard import RateController
+from controller.model import FloatArray
+from controller.rate_eso_mpc import RateControlOutput
+from controller.rate_model import RateLoopPlant, RateResponse
+from controller.types import Measurement
 
 if TYPE_CHECKING:
     from coaxgcs.contract.profiles import AutopilotProfile
@@ -38,6 +43,12 @@ if TYPE_CHECKING:
 ARDUPILOT_READY_TIMEOUT_S = 60.0
 #: LAND from the take-off altitude, touchdown and the vehicle's own disarm (s).
 ARDUPILOT_SAFING_GIVE_UP_S = 120.0
+#: The longest GUID_TIMEOUT an off-board card at rate level flies with (s). ArduCopter keeps
+#: acting on the last body rate until the timeout, then levels: with its default 3 s a held
+#: 0.37 rad/s pitch rate (the loop's commands held back as stale on a loaded machine) turned
+#: the SITL's coax 15 deg in 0.5 s. 0.5 s bounds a held 0.3 rad/s (what the loop commands in
+#: a 10 deg step) to under 10 deg before the vehicle levels itself.
+RATE_LEVEL_MAX_TIMEOUT_S = 0.5
 
 
 def ardupilot_timing(timing: SessionTiming) -> SessionTiming:
@@ -79,6 +90,37 @@ def check_guided_parameters(link: LinkRunner, control_period_s: float = 0.02) ->
     )
 
 
+class ClosedOnItsModel:
+    """A rate controller stepped on a simulated vehicle of its own rate response, for timing.
+
+    :func:`~coaxgcs.session.loop_timing.measure_on_link` feeds a controller a still, level
+    measurement and a small roll reference: a loop that never sees its commands act. The rate
+    ESO then takes the missing motion for a growing disturbance until Problem (10) is
+    infeasible and the solver runs to its iteration limit (p99 40 ms, max 257 ms per step
+    measured, against 4 ms median when solved): the measure would time a failure the flight
+    does not have. Closed on its model (the plant's RK4 adds about 0.2 ms), the controller does
+    the work it does in flight."""
+
+    def __init__(self, controller: RateController, response: RateResponse) -> None:
+        self.controller = controller
+        self.response = response
+        self.name = controller.name
+        self.sample_time_s = controller.sample_time_s
+        self._plant = RateLoopPlant(response, self.sample_time_s)
+
+    def reset(self, x0: FloatArray) -> None:
+        """Start the controller and the simulated vehicle at ``x0``."""
+        self.controller.reset(x0)
+        self._plant = RateLoopPlant(self.response, self.sample_time_s, x0)
+
+    def step(self, measurement: Measurement, reference_rad: FloatArray) -> RateControlOutput:
+        """One step on the simulated vehicle's state (``measurement`` is the timer's, unused)."""
+        x = self._plant.x
+        out = self.controller.step(Measurement(x[:3].copy(), x[3:].copy()), reference_rad)
+        self._plant.step(out.rate_cmd_rad_s)
+        return out
+
+
 def check_rate_loop_timing(
     link: LinkRunner, controller: ControllerConfig, profile: AutopilotProfile = ARDUPILOT
 ) -> tuple[bool, str]:
@@ -94,8 +136,13 @@ def check_rate_loop_timing(
     timeout_s, timeout_name = loop_timing.offboard_timeout(profile, lambda n: _param(link, n))
     if timeout_s is None:
         return False, f"{timeout_name} unknown: the vehicle's setpoint timeout is needed"
+    if timeout_s > RATE_LEVEL_MAX_TIMEOUT_S:
+        return False, (
+            f"{timeout_name} = {timeout_s:g} s: at rate level the vehicle holds the last body "
+            f"rate that long when commands stop; expected at most {RATE_LEVEL_MAX_TIMEOUT_S:g} s"
+        )
     ctrl = rate_offboard_controller(response, controller)
-    timing = loop_timing.measure_on_link(link, ctrl)  # type: ignore[arg-type]
+    timing = loop_timing.measure_on_link(link, ClosedOnItsModel(ctrl, response))  # type: ignore[arg-type]
     if timing is None:
         return False, "no ATTITUDE to time the loop on"
     period = float(ctrl.sample_time_s)

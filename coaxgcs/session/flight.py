@@ -135,29 +135,41 @@ def assemble_runner(
     session's modes, checks and setpoints mean (:mod:`coaxgcs.session.autopilot_vehicle`)."""
     from coaxgcs.contract.profiles import Autopilot, select_profile
     from coaxgcs.session.autopilot_vehicle import vehicle_adapter
-    from coaxgcs.session.offboard import OffboardLoop, offboard_controller
+    from coaxgcs.session.offboard import (
+        offboard_controller,
+        offboard_loop,
+        rate_offboard_controller,
+    )
 
+    found = link.vehicle
+    profile = select_profile(found.autopilot if found is not None else None, autopilot)
     loop = None
     period = controller.sample_time_s
     if card.mode == "offboard":
-        factory = controller_factory or offboard_controller
-        loop = OffboardLoop(
-            factory(airframe, controller),  # type: ignore[arg-type]
+        # ArduPilot takes body rates, not torques: the rate ESO + MPC on the profile's rate
+        # response, its commands guarded to the response's rate limits (issue 12 item 3).
+        rates = profile.rate_response if profile.autopilot is Autopilot.ARDUPILOT else None
+        if controller_factory is not None:
+            ctrl = controller_factory(airframe, controller)
+        elif rates is not None:
+            ctrl = rate_offboard_controller(rates, controller)
+        else:
+            ctrl = offboard_controller(airframe, controller)
+        loop = offboard_loop(
+            ctrl,  # type: ignore[arg-type]
             airframe,
             telemetry_period_s=1.0 / card.telemetry_rate_hz,
             clock=time.monotonic,
+            rate_response=rates,
         )
-        loop.reset()
         period = loop.period_s
-    found = link.vehicle
-    profile = select_profile(found.autopilot if found is not None else None, autopilot)
     timing = timing or SessionTiming()
     if profile.autopilot is not Autopilot.ARDUPILOT:  # PX4 is refused by these, as before
         check_fns = io_checks(link, card, airframe, controller, period, profile)
     else:
         from coaxgcs.session.autopilot_checks import ardupilot_checks, ardupilot_timing
 
-        check_fns = ardupilot_checks(link, card)
+        check_fns = ardupilot_checks(link, card, controller, profile)
         timing = ardupilot_timing(timing)
     adapter = vehicle_adapter(
         profile,

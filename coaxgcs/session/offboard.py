@@ -491,8 +491,19 @@ def rate_offboard_controller(response: RateResponse, cfg: ControllerConfig) -> R
     """The ESO + MPC of ``cfg`` at rate level (:class:`~controller.rate_eso_mpc.
     RateEsoMpcController`) for a vehicle whose rate loop follows ``response`` (the autopilot
     profile's): the MPC's input bounds are the response's rate limits, the same limits
-    :func:`guard_rates` clips to, so a command the plan makes is never altered by the guard."""
-    return RateEsoMpcController(response, cfg)
+    :func:`guard_rates` clips to, so a command the plan makes is never altered by the guard.
+
+    The observer measures angles *and* body rates here, whatever ``cfg.eso.measured`` says for
+    the torque loop (the paper's C, angles only): at rate level the body rates are the states
+    the command drives, and the autopilot's ATTITUDE carries its gyros' rates. From angles
+    alone a rate-loop lag the model misjudges shows up as a disturbance on the rates, and on
+    ArduPilot's coax SITL the estimate ran away (in simulation of the fitted vehicle: 40
+    fallbacks and 16 deg of pitch after a 3 deg yaw jump with the placeholder response; none
+    with the rates measured)."""
+    import dataclasses
+
+    eso = dataclasses.replace(cfg.eso, measured="angles_and_rates")
+    return RateEsoMpcController(response, dataclasses.replace(cfg, eso=eso))
 
 
 def offboard_loop(

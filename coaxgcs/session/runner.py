@@ -176,6 +176,8 @@ class FlightRunner:
         #: The link's message rates a :class:`RequestStreams` replaced (put back at the end).
         self._restore_intervals: dict[str, float] = {}
         self._samples: list[tuple[float, float, float, float]] = []  # run time, angles
+        #: Rate level: the vehicle time of the last command sent (or of the first cycle).
+        self._commanded_vt: float | None = None
         self._observers: list[RunObserver] = []
         self.result: FlightResult | None = None
         if recorder is not None:
@@ -469,12 +471,33 @@ class FlightRunner:
         if cmd is not None and vehicle is None and rec is not None:
             # The loop counted it sent; with no vehicle nothing went out: the log must say so.
             rec = loop.withdraw(rec, loop.age_s(sample, time.monotonic()), "not sent: no vehicle")
+        if rec is not None and loop.rate_level:
+            self._watch_command_silence(rec, now)
         if rec is not None:
             for obs in self._observers:
                 obs.on_cycle(rec)
         if rec is not None and self.recorder is not None:
             self.recorder.write(OFFBOARD_CYCLE.topic, self._unix_ns(now), rec.to_record())
         self._record_reference(action.reference_rad, action.run_time_s, now)
+
+    def _watch_command_silence(self, rec: CycleRecord, now: float) -> None:
+        """At rate level, no command for longer than the card's link-silence limit (vehicle
+        time) aborts the card. This SITL's off-board timeout changes its mode, which the
+        session sees; ArduPilot's GUID_TIMEOUT only levels the vehicle in the same mode, so a
+        card whose commands were all held back as stale would otherwise "complete" flown by
+        nobody (seen on the SITL at load 12: 240 stale cycles, 0 sent, outcome completed)."""
+        if rec.sent or self._commanded_vt is None:
+            self._commanded_vt = rec.vehicle_time_s
+            return
+        silent_s = rec.vehicle_time_s - self._commanded_vt
+        limit = self.card.limits.max_link_silence_s
+        if silent_s > limit and self.session.phase in (Phase.SETTLING, Phase.RUNNING):
+            why = (
+                f"off-board commands: none sent for {silent_s:.2f} s of vehicle time (limit "
+                f"{limit:g} s; last: {rec.reason or 'not sent'})"
+            )
+            self._commanded_vt = math.inf  # once
+            self._feed(OperatorAbort(now, why))  # the session's abort path, with this reason
 
     def _record_reference(self, ref: Any, run_time_s: float, now: float) -> None:
         if self.recorder is None:

@@ -227,7 +227,9 @@ def test_rate_cycle_record_has_the_controllers_internals_and_no_torque() -> None
 def test_rate_loop_closes_a_roll_step_on_a_simulated_rate_loop() -> None:
     # The vehicle: a rate loop 30 % slower and more delayed than the profile says, a constant
     # disturbance on the roll rate; 100 Hz telemetry, the loop at its own 20 Hz grid.
-    plant_response = RateResponse((0.065, 0.065, 0.104), (0.03, 0.03, 0.03))
+    tau = tuple(1.3 * v for v in RESPONSE.time_constant_s)
+    delay = tuple(v + 0.01 for v in RESPONSE.delay_s)
+    plant_response = RateResponse(tau, delay)  # type: ignore[arg-type]
     dt = 0.01
     plant = RateLoopPlant(plant_response, dt)
     loop, clock = _rate_loop()
