@@ -288,6 +288,7 @@ class CardScreen(ConsoleScreen):
         for p in self._paths:
             self.card_list.add_option(Option(p.stem, id=str(p)))
         self._last: tuple[object, ...] = ()
+        self._last_texts: tuple[object, ...] = ()
         #: The result Figure 9 was last switched to by itself (once per result).
         self._shown_result = ""
         self.step_rows: tuple[StepRow, ...] = ()
@@ -329,33 +330,25 @@ class CardScreen(ConsoleScreen):
         elif figure9 is None and self.figure_view:
             self.set_class(False, "figure")
         response = result.response_deg if result is not None else np.zeros((0, 2))
-        key = (
-            c.path,
-            c.phase,
-            c.checks,
-            c.marks,
-            c.steps,
-            c.outcome,
-            c.figure_paths,
-            round(c.progress, 3),
-            c.reason,
-            len(response),
-            figure9 is not None,
-            self.figure_view,
-            self.size,
-            self.info.size.width,
-        )
-        if key == self._last:
+        layout = (figure9 is not None, self.figure_view, self.size, self.info.size.width)
+        # The texts change with the run's events (and its whole percent); the plot and the
+        # progress bar with every sample: each is redrawn only when what it shows changed.
+        texts = (c.path, c.phase, c.checks, c.marks, c.steps, c.outcome, c.figure_paths,
+                 round(100 * c.progress), c.reason, layout)  # fmt: skip
+        plots = (texts, len(response), c.run_time_s, round(c.progress, 3))
+        if plots == self._last:
             return
-        self._last = key
-        # Before the first layout the info has no width yet: the right column's, then.
-        width = self.info.size.width or max(self.size.width - 34, 40)
-        self.info.update(card_text(c, width))
-        self.checks.update(checks_text(c))
-        self.maneuvers.update(maneuvers_text(c))
+        if texts != self._last_texts:
+            self._last_texts = texts
+            # Before the first layout the info has no width yet: the right column's, then.
+            width = self.info.size.width or max(self.size.width - 34, 40)
+            self.info.update(card_text(c, width))
+            self.checks.update(checks_text(c))
+            self.maneuvers.update(maneuvers_text(c))
+            self.step_rows = c.steps
+            self.steps.update(steps_text(c.steps))
+        self._last = plots
         self.progress.update(progress=100 * c.progress)
-        self.step_rows = c.steps
-        self.steps.update(steps_text(c.steps))
         if figure9 is not None and self.figure_view:
             caption = Text(no_wrap=True, overflow="ellipsis")
             caption.append(f"{c.name} ", style="bold")
