@@ -185,7 +185,11 @@ def _card_origin(topics: dict[str, Topic]) -> float | None:
 def flightlog_from_content(
     content: McapContent, path: Path | str, pwm_channels: tuple[int, int, int] = (1, 2, 3)
 ) -> FlightLog:
-    """Map decoded topics onto the :class:`FlightLog` columns (see the module docstring)."""
+    """Map decoded topics onto the :class:`FlightLog` columns (see the module docstring).
+
+    ``content`` is used up: the topics' time columns become the streams' (shifted in place)
+    and the columns of a topic decoded in part are let go once used.
+    """
     p = Path(path)
     topics = content.topics
     warnings = list(content.warnings)
@@ -213,33 +217,44 @@ def flightlog_from_content(
     def same_base(t: FloatArray) -> bool:
         return increasing and t.size == vt.size and bool(np.array_equal(t, vt))
 
-    angle = np.column_stack([att.columns.get(f"{a}_rad", np.full(len(att), np.nan)) for a in AXES])
-    rates = topics.get(schema.RATES.topic)
-    rate_cols = on_base(
-        rates, [rates.columns.get(f) for f in ("p_rad_s", "q_rad_s", "r_rad_s")] if rates else []
+    # The topics decoded in part (the off-board cycle, the servo outputs) first: their columns
+    # are let go once used, before the attitude's own are stacked (the peak of the load).
+    found_ref = _find_fields(topics, REFERENCE_FIELDS)
+    found_rate = _find_fields(topics, EXPECTED_RATE_FIELDS)
+    found_pwm = _find_fields(topics, EXPECTED_PWM_FIELDS)
+    card_origin = _card_origin(topics)
+    health = topics.get(schema.LINK_HEALTH.topic)
+    if health is not None and "seq_lost_total" in health.columns:
+        lost = health.columns["seq_lost_total"]
+        if np.isfinite(lost).any() and np.nanmax(lost) > 0:
+            warnings.append(f"{p}: the link lost {int(np.nanmax(lost))} frames (sequence numbers)")
+    servo = topics.get(schema.SERVO_OUTPUT.topic)
+    pwm = on_base(servo, [servo.columns.get(f"servo{c}_us") for c in pwm_channels] if servo else [])
+    if pwm is not None:
+        pwm[pwm <= 0] = np.nan  # 0 µs means "output unused" in SERVO_OUTPUT_RAW
+    predicted = on_base(*found_rate) if found_rate else None
+    expected_pwm = on_base(*found_pwm) if found_pwm else None
+    ref = _reference_topic(topics)
+    ref_cols = on_base(
+        ref, [ref.columns.get(f) for f in schema.REFERENCE_ANGLE_FIELDS] if ref else []
     )
+    if ref_cols is None and found_ref is not None:
+        ref_cols = on_base(*found_ref)
     target = topics.get(schema.ATTITUDE_TARGET.topic)
     target_cols = on_base(target, [target.columns.get(f"{a}_rad") for a in AXES] if target else [])
     target_rates = on_base(
         target, [target.columns.get(f) for f in ("p_rad_s", "q_rad_s", "r_rad_s")] if target else []
     )
-    ref = _reference_topic(topics)
-    ref_cols = on_base(
-        ref, [ref.columns.get(f) for f in schema.REFERENCE_ANGLE_FIELDS] if ref else []
+    rates = topics.get(schema.RATES.topic)
+    rate_cols = on_base(
+        rates, [rates.columns.get(f) for f in ("p_rad_s", "q_rad_s", "r_rad_s")] if rates else []
     )
-    found_ref = _find_fields(topics, REFERENCE_FIELDS)
-    if ref_cols is None and found_ref is not None:
-        ref_cols = on_base(*found_ref)
-    servo = topics.get(schema.SERVO_OUTPUT.topic)
-    pwm = on_base(servo, [servo.columns.get(f"servo{c}_us") for c in pwm_channels] if servo else [])
-    if pwm is not None:
-        pwm[pwm <= 0] = np.nan  # 0 µs means "output unused" in SERVO_OUTPUT_RAW
-    found_rate = _find_fields(topics, EXPECTED_RATE_FIELDS)
-    predicted = on_base(*found_rate) if found_rate else None
-    found_pwm = _find_fields(topics, EXPECTED_PWM_FIELDS)
-    expected_pwm = on_base(*found_pwm) if found_pwm else None
+    del found_ref, found_rate, found_pwm
+    for topic in topics.values():
+        if not topic.complete and topic is not att:
+            topic.columns = {}  # no stream holds them (a stream of it reads the file again)
+    angle = np.column_stack([att.columns.get(f"{a}_rad", np.full(len(att), np.nan)) for a in AXES])
 
-    card_origin = _card_origin(topics)
     if card_origin is not None:
         origin, time_axis = card_origin, "card time"
     else:
@@ -248,11 +263,6 @@ def flightlog_from_content(
         StepMarker(m.t_s - origin, m.kind, m.axis, m.target_rad, m.text)
         for m in _markers(topics.get(schema.EVENTS.topic), clock)
     ]
-    health = topics.get(schema.LINK_HEALTH.topic)
-    if health is not None and "seq_lost_total" in health.columns:
-        lost = health.columns["seq_lost_total"]
-        if np.isfinite(lost).any() and np.nanmax(lost) > 0:
-            warnings.append(f"{p}: the link lost {int(np.nanmax(lost))} frames (sequence numbers)")
     aborts = tuple((t - origin, why) for t, why in _aborts(topics.get(schema.EVENTS.topic), clock))
     streams = _streams(p, topics, clock, origin)
 
