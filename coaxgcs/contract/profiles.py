@@ -122,6 +122,9 @@ class AutopilotProfile:
     #: How its rate loop follows body-rate setpoints, for the off-board ESO+MPC at rate level
     #: (None: the off-board loop commands torques, as on this SITL).
     rate_response: RateResponse | None = None
+    #: How fast the vehicle's clock may fall behind the ground's (s/s) before the off-board
+    #: loop counts its samples as delayed (:class:`~coaxgcs.session.vehicle_clock.VehicleClock`).
+    vehicle_clock_drift: float = 1e-3
 
     # ------------------------------------------------------------------ modes
 
@@ -381,6 +384,12 @@ ARDUPILOT = AutopilotProfile(
     ),
     bytewise_params=False,
     rate_response=ARDUPILOT_COAX_RATE_RESPONSE,
+    # ArduPilot's SITL loses time when the machine is loaded and never makes it up (its
+    # Aircraft::sync_frame_time caps the sleep debt at 100 ms): its clock fell 55 to 273 ms
+    # behind ours within seconds at load 12, and with 1e-3 every sample after that looked
+    # 55-273 ms old, so the loop sent nothing. Up to 10 % slow is allowed; a stall of ours
+    # (samples arriving late at once) still shows its whole length.
+    vehicle_clock_drift=0.1,
 )
 
 PX4 = AutopilotProfile(

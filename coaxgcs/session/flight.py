@@ -161,6 +161,7 @@ def assemble_runner(
             telemetry_period_s=1.0 / card.telemetry_rate_hz,
             clock=time.monotonic,
             rate_response=rates,
+            clock_drift=profile.vehicle_clock_drift,
         )
         period = loop.period_s
     timing = timing or SessionTiming()

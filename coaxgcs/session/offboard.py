@@ -242,6 +242,7 @@ class OffboardLoop:
         clock: Callable[[], float],
         stale_after_s: float | None = None,
         rate_limit_rad_s: Sequence[float] | None = None,
+        clock_drift: float | None = None,
     ) -> None:
         self.controller = controller
         #: Rate level (module docstring): the commands are body rates within these limits.
@@ -270,7 +271,9 @@ class OffboardLoop:
         self._last_vehicle_time_s = -math.inf
         self._rephase = False
         self._started = False
-        self.vehicle_clock = VehicleClock()
+        #: How fast the vehicle's clock may fall behind ours (s/s) before its samples count as
+        #: delayed (:class:`VehicleClock`'s ``drift``; None: its default).
+        self.vehicle_clock = VehicleClock() if clock_drift is None else VehicleClock(clock_drift)
         self.counters = LoopCounters()
 
     def reset(self, x0: FloatArray | None = None) -> None:
@@ -493,17 +496,20 @@ def rate_offboard_controller(response: RateResponse, cfg: ControllerConfig) -> R
     profile's): the MPC's input bounds are the response's rate limits, the same limits
     :func:`guard_rates` clips to, so a command the plan makes is never altered by the guard.
 
-    The observer measures angles *and* body rates here, whatever ``cfg.eso.measured`` says for
-    the torque loop (the paper's C, angles only): at rate level the body rates are the states
-    the command drives, and the autopilot's ATTITUDE carries its gyros' rates. From angles
-    alone a rate-loop lag the model misjudges shows up as a disturbance on the rates, and on
-    ArduPilot's coax SITL the estimate ran away (in simulation of the fitted vehicle: 40
-    fallbacks and 16 deg of pitch after a 3 deg yaw jump with the placeholder response; none
-    with the rates measured)."""
+    The observer measures what ``cfg.eso.measured`` says (the paper's C, angles only). Tried
+    with the body rates measured too on ArduPilot's coax SITL: after one cycle skipped as
+    stale the rate innovation threw the disturbance estimate to 40 rad/s² and the loop hit
+    the tracking limit; with angles only the same card completed (README, "Flying ArduPilot
+    and PX4").
+    """
     import dataclasses
 
-    eso = dataclasses.replace(cfg.eso, measured="angles_and_rates")
-    return RateEsoMpcController(response, dataclasses.replace(cfg, eso=eso))
+    # The input weight of every axis is the largest of cfg's (roll and pitch's 0.2): the
+    # paper's cheap yaw torque (0.02) made a bang-bang yaw rate of +-0.5 rad/s here, a 1 deg
+    # limit cycle on ArduPilot's slow coax yaw (SITL flight, 2026-12-20).
+    r_diag = (max(cfg.mpc.r_diag),) * 3
+    mpc = dataclasses.replace(cfg.mpc, r_diag=r_diag)
+    return RateEsoMpcController(response, dataclasses.replace(cfg, mpc=mpc))
 
 
 def offboard_loop(
@@ -513,15 +519,18 @@ def offboard_loop(
     telemetry_period_s: float,
     clock: Callable[[], float],
     rate_response: RateResponse | None = None,
+    clock_drift: float | None = None,
 ) -> OffboardLoop:
     """The off-board loop of ``controller``, reset: at rate level when ``rate_response`` is
-    given (its limits are the guard's), torques otherwise."""
+    given (its limits are the guard's), torques otherwise; ``clock_drift`` as for
+    :class:`OffboardLoop` (the autopilot profile's ``vehicle_clock_drift``)."""
     loop = OffboardLoop(
         controller,
         airframe,
         telemetry_period_s=telemetry_period_s,
         clock=clock,
         rate_limit_rad_s=None if rate_response is None else rate_response.rate_limit_rad_s,
+        clock_drift=clock_drift,
     )
     loop.reset()
     return loop
