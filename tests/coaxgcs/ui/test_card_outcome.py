@@ -133,9 +133,8 @@ async def test_a_card_flown_shows_its_response_then_replays_figure9_and_is_in_th
         assert isinstance(card, CardResultView) and card.figure9 is not None
         assert card.outcome == "completed" and not card.figure9.aborted
         cols = figure9_columns(load_mcap(card.log_path))  # what replay draws, in degrees
-        k = len(cols["t_s"]) // 2
-        row = card.figure9.angle_deg[np.searchsorted(card.figure9.angle_deg[:, 0], cols["t_s"][k])]
-        assert row[0] == pytest.approx(cols["t_s"][k])
+        row = card.figure9.angle_deg[len(card.figure9.angle_deg) // 2]  # a thinned row ...
+        k = int(np.flatnonzero(cols["t_s"] == row[0])[0])  # ... is one of replay's samples
         assert row[1] == pytest.approx(np.degrees(cols["roll_rad"][k]))
         await wait_for(pilot, lambda: screen.figure_view, 3.0, "the figure view")
         await pilot.pause(0.3)
