@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import queue
+import signal
 import threading
 import time
 from collections import deque
@@ -30,6 +31,7 @@ from coaxgcs.console.card_run import CardRun
 from coaxgcs.console.param_jobs import ParamJobs
 from coaxgcs.console.params_model import ParamModel
 from coaxgcs.console.safing_run import ConsoleSafing
+from coaxgcs.console.startup import engine_steps
 from coaxgcs.console.state import (
     CardView,
     ControllerView,
@@ -38,7 +40,9 @@ from coaxgcs.console.state import (
     LinkView,
     RecordingView,
     SafingView,
+    SimulatorView,
     Snapshot,
+    StartupView,
 )
 from coaxgcs.console.telemetry import TelemetryStore
 from coaxgcs.console.views import CardViews, enum_name, link_view
@@ -61,6 +65,8 @@ log = logging.getLogger("coaxgcs.console")
 
 CARD_DIR = CONFIG_DIR / "cards"
 MAX_EVENTS = 500
+#: Lines of a dead simulator's stderr kept for the banner and the log.
+STDERR_TAIL_LINES = 4
 
 
 @dataclass(frozen=True)
@@ -132,13 +138,58 @@ class Engine:
         self._pending_notices: list[tuple[str, str]] = []
         self._card_drops = 0
         self._card_views = CardViews()
+        #: Startup (see :meth:`startup_steps`): the step under way, why it failed, when done.
+        self._startup_step = 0
+        self._startup_error = ""
+        self._started = threading.Event()
+        self._starter: threading.Thread | None = None
+        #: The built-in SITL: how it ended (when it exited unasked), restarts so far.
+        self._sim_lock = threading.Lock()
+        self._sim_state = "none" if options.connect else "starting"
+        self._sim_exit = ""
+        self._sim_stderr: tuple[str, ...] = ()
+        self._sim_restarts = 0
+        #: Download the parameter table when the vehicle is (next) heard: at connect, and
+        #: after the simulator was restarted (its table starts afresh).
+        self._download_when_heard = True
         if options.card_path is not None:
             self.choose_card(options.card_path)
 
     # ------------------------------------------------------------------ lifecycle
 
-    def start(self) -> Engine:
-        """Start the SITL (without ``connect``), the recorder and the link (non-blocking)."""
+    def startup_steps(self) -> list[str]:
+        """What :meth:`start` starts, in order (the splash lists them; no I/O)."""
+        return engine_steps(self.options.connect, self.options.log_dir)
+
+    def start(self, wait: bool = True) -> Engine:
+        """Start the SITL (without ``connect``), the recorder and the link. With ``wait`` it
+        returns once they run (errors raised); without, at once: the start goes on in a
+        thread and :meth:`snapshot` says how far it is (``startup``) or why it failed."""
+        if not wait:
+            self._starter = threading.Thread(
+                target=self._start_reporting, name="console-start", daemon=True
+            )
+            self._starter.start()
+            return self
+        try:
+            self._start()
+        finally:
+            self._started.set()
+        return self
+
+    def _start_reporting(self) -> None:
+        try:
+            self._start()
+        except Exception as exc:
+            if not isinstance(exc, CoaxgcsError):
+                log.exception("console start failed")
+            self._startup_error = str(exc) or type(exc).__name__
+            self.event("console", f"start failed: {self._startup_error}", 2)
+            self.notify(f"start failed: {self._startup_error}", "error")
+        finally:
+            self._started.set()
+
+    def _start(self) -> None:
         opts = self.options
         key = None
         if opts.signing_key_path is not None:
@@ -149,13 +200,22 @@ class Engine:
             from coaxgcs.sitl.launcher import SitlProcess
 
             self.event("console", "starting the built-in SITL on a free loopback port")
-            self.sitl = SitlProcess(
+            sitl = SitlProcess(
                 "udpin:127.0.0.1:0",
                 speedup=opts.sitl_speedup,
                 signing_key=opts.signing_key_path,
-            ).start()
-            connect = self.sitl.gcs_link
+            )
+            self.sitl = sitl  # before it runs: close() stops a SITL still starting
+            if self._closed:
+                raise LinkError("the console closed while starting")
+            sitl.start()
+            with self._sim_lock:
+                self._sim_state = "running"
+            connect = sitl.gcs_link
             self._connection = f"{connect} (built-in SITL)"
+            self._startup_step += 1
+        if self._closed:
+            raise LinkError("the console closed while starting")
         try:
             opts.log_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -164,6 +224,7 @@ class Engine:
             ) from None
         stamp = time.strftime("%Y%m%d-%H%M%S")
         self.recorder = Recorder(opts.log_dir / f"console-{stamp}.mcap")
+        self._startup_step += 1
         intervals = {
             "ATTITUDE": opts.telemetry_hz,
             "SERVO_OUTPUT_RAW": opts.telemetry_hz,
@@ -177,14 +238,29 @@ class Engine:
         self._link_events = self.link.subscribe()
         self.link.start()
         self._link_state = "connecting"
+        self._startup_step += 1
         self.event("console", f"connecting to {connect}; recording to {self.recorder.path}")
-        return self
+
+    def starting(self) -> bool:
+        """True until :meth:`start` has succeeded (a failed start stays starting: the splash
+        says why)."""
+        return not self._started.is_set() or bool(self._startup_error)
+
+    def startup_view(self) -> StartupView:
+        """How far the start has come."""
+        done = self._started.is_set() and not self._startup_error
+        return StartupView(done=done, step=self._startup_step, error=self._startup_error)
 
     def close(self) -> None:
         """Abort any card, stop the link, finish the log, stop the SITL."""
         if self._closed:
             return
         self._closed = True
+        starter = self._starter
+        if starter is not None and starter.is_alive():
+            if self.sitl is not None:
+                self.sitl.stop()  # a SITL still starting ends its wait for READY
+            starter.join(35.0)
         if self.run is not None and not self.run.finished.is_set():
             self.run.abort("console closed")
             self.run.join(10.0)
@@ -201,6 +277,88 @@ class Engine:
                 self.recorder.close()
         if self.sitl is not None:
             self.sitl.stop()
+
+    # ------------------------------------------------------------------ the built-in SITL
+
+    def _watch_simulator(self) -> None:
+        """Notice the built-in SITL's end (kill -9, a crash): reap it, say how it ended and
+        what it last wrote on stderr, in the log and a notification (R restarts it)."""
+        sitl = self.sitl
+        if sitl is None or self._closed:
+            return
+        with self._sim_lock:
+            if self._sim_state != "running":
+                return
+            code = sitl.returncode  # poll(): reaps the process once it has ended
+            if code is None:
+                return
+            status = exit_status(code)
+            self._sim_exit, self._sim_stderr = status, stderr_tail(sitl)
+            self._sim_state = "exited"
+        sitl.kill()  # nothing left to kill: joins its stdout reader and closes the pipe
+        self.event("sitl", f"the built-in SITL (pid {sitl.pid}) exited: {status}; R restarts it", 2)
+        for line in self._sim_stderr:
+            self.event("sitl", f"SITL stderr: {line}", 3)
+        self.notify(f"SIMULATOR EXITED: {status} (R restarts it)", "error")
+
+    def restart_simulator(self) -> None:
+        """Start the built-in SITL again on the same port (returns at once; the link comes
+        back by itself). Refused with ``--connect`` and while a card flies."""
+        sitl = self.sitl
+        if sitl is None:
+            raise FlightTestError(
+                f"no built-in simulator to restart: the console is connected to {self._connection}"
+            )
+        if self._card_flying():
+            raise FlightTestError("a card is flying: not restarting the simulator (Ctrl+X aborts)")
+        with self._sim_lock:
+            if self._sim_state in ("starting", "restarting"):
+                raise FlightTestError("the simulator is already starting")
+            self._sim_state = "restarting"
+        self.event("sitl", "restarting the built-in SITL", 5)
+        threading.Thread(target=self._restart_simulator, args=(sitl,), daemon=True).start()
+
+    def _restart_simulator(self, sitl: Any) -> None:
+        try:
+            sitl.restart()  # stops it first if it still runs; the same (resolved) port
+        except CoaxgcsError as exc:
+            with self._sim_lock:
+                self._sim_state = "exited"
+                self._sim_exit = f"restart failed: {exc}"
+                self._sim_stderr = stderr_tail(sitl)
+            self.event("sitl", f"the built-in SITL did not restart: {exc}", 2)
+            self.notify(f"simulator restart failed: {exc}", "error")
+            return
+        with self._sim_lock:
+            self._sim_state = "running"
+            self._sim_exit, self._sim_stderr = "", ()
+            self._sim_restarts += 1
+        self._download_when_heard = True  # a new vehicle: its table starts afresh
+        self.event("sitl", f"the built-in SITL runs again (pid {sitl.pid}) on {sitl.link}")
+        self.notify("simulator restarted; the link comes back by itself")
+
+    def simulator_view(self) -> SimulatorView:
+        """The built-in SITL's state (``none`` with ``--connect``)."""
+        sitl = self.sitl
+        with self._sim_lock:
+            return SimulatorView(
+                state=self._sim_state,  # type: ignore[arg-type]
+                pid=sitl.pid if sitl is not None else None,
+                exit_status=self._sim_exit,
+                stderr_tail=self._sim_stderr,
+                restarts=self._sim_restarts,
+            )
+
+    def _download_if_due(self) -> None:
+        """The parameter table, downloaded in the background once the vehicle is heard (at
+        connect, and after a simulator restart), as QGroundControl does."""
+        if not self._download_when_heard or self._link_state != "up":
+            return
+        if self.link is None or self.link.vehicle is None or self._sim_state == "restarting":
+            return
+        self._download_when_heard = False
+        self.event("params", "downloading the parameter table (at connect)")
+        self.jobs.refresh()
 
     # ------------------------------------------------------------------ events and notices
 
@@ -418,6 +576,14 @@ class Engine:
             raise FlightTestError(
                 "vehicle already armed: not starting (nothing was sent; disarm it first, D)"
             )
+        table = self.params.view()
+        if table.downloading:
+            # The preflight times the control loop on the link; a table streaming in at once
+            # would make it refuse the card, or time a loop busier than the flight's.
+            raise FlightTestError(
+                f"the parameter table is still downloading ({table.received}/"
+                f"{table.total or '?'}): start the card once it is done"
+            )
         card = self.card
         stamp = time.strftime("%Y%m%d-%H%M%S")
         log_path = self.options.log_dir / f"{card.name}-{stamp}.mcap"
@@ -499,6 +665,8 @@ class Engine:
     def snapshot(self) -> Snapshot:
         """Everything the console shows now (cheap: copies, no I/O)."""
         self._drain_link_events()
+        self._watch_simulator()
+        self._download_if_due()
         while True:
             try:
                 sev, text = self.notices.get_nowait()
@@ -531,6 +699,8 @@ class Engine:
             events=events,
             busy=self.jobs.busy,
             safing=self.safing_view(),
+            startup=self.startup_view(),
+            simulator=self.simulator_view(),
         )
 
     def take_notices(self) -> list[tuple[str, str]]:
@@ -570,3 +740,19 @@ class Engine:
         if self._last_card_view is None:
             self._last_card_view = self._card_views.chosen(card, self.card_path)
         return self._last_card_view
+
+
+def exit_status(code: int) -> str:
+    """A process's return code in words: ``killed by signal 9 (SIGKILL)``, ``exit status 1``."""
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = "unknown signal"
+        return f"killed by signal {-code} ({name})"
+    return f"exit status {code}"
+
+
+def stderr_tail(sitl: Any) -> tuple[str, ...]:
+    """The last lines a SITL process wrote on stderr."""
+    return tuple(sitl.stderr_text().strip().splitlines()[-STDERR_TAIL_LINES:])

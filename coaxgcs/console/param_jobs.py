@@ -122,8 +122,10 @@ class ParamJobs:
                 self._airframe,
                 restore_dir=self._restore_dir,
             )
-            self.params.record_results([], report.results)
+            rows = self.params.record_results([], report.results)
             self._event("gains", report.summary(), 6 if report.ok else 4)
+            for r in rows:  # what each gain is now, as the vehicle read it back
+                self._event("param_set", f"gain {r.name}: {r.reason}", 6 if r.ok else 4)
             self._notify(report.summary(), "information" if report.ok else "warning")
 
         return self._job("gain upload", run)
@@ -139,10 +141,37 @@ class ParamJobs:
         self._event("params", f"{len(values)} parameters saved to {path}", 6)
 
     def diff(self, path: Path | str) -> list[str]:
-        """The differences from the vehicle's table to a ``.parm`` file, one per line."""
+        """The differences from the vehicle's table to a ``.parm`` file, one per line; a file
+        value outside the parameter's range (or not a value it can take) is flagged. The
+        summary and every line also go to the event log."""
         from coaxgcs.params import parmfile
 
-        return parmfile.diff(self.params.values(), parmfile.load(path)).lines()
+        table = self.params.values()
+        if not table:
+            raise FlightTestError(
+                "no parameters downloaded yet: nothing to compare the file with (R downloads)"
+            )
+        d = parmfile.diff(table, parmfile.load(path))
+        wanted = {**d.added, **{k: new for k, (_old, new) in d.changed.items()}}
+        notes = self.params.range_notes(wanted)
+        lines = d.lines(notes=notes)
+        outside = f"; {len(notes)} outside their range" if notes else ""
+        self._event(
+            "params",
+            f"diff {path}: {len(d.changed)} changed, {len(d.added)} only in the file, "
+            f"{len(d.removed)} only on the vehicle{outside}",
+            4 if notes else 6,
+        )
+        # The file's values that differ; the vehicle's others (a file may hold a few) only
+        # counted in the summary.
+        for name in sorted(d.changed):
+            old, new = d.changed[name]
+            line = f"~ {name} {parmfile.format_value(old)} -> {parmfile.format_value(new)}"
+            self._event("param_diff", _noted(line, notes.get(name)), 4 if name in notes else 6)
+        for name in sorted(d.added):
+            line = f"+ {name} {parmfile.format_value(d.added[name])} (not on the vehicle)"
+            self._event("param_diff", line, 4)
+        return lines
 
     def load(self, path: Path | str) -> Future[Any]:
         """Upload every value of a ``.parm`` file that differs from the vehicle (job)."""
@@ -153,3 +182,7 @@ class ParamJobs:
         wanted.update(d.added)
         self._event("params", f"{path}: {len(wanted)} values differ from the vehicle", 6)
         return self.upload(wanted)
+
+
+def _noted(line: str, note: str | None) -> str:
+    return f"{line} ({note})" if note else line

@@ -92,6 +92,23 @@ class ParamModel:
         """The row of ``name`` (None if the vehicle has no such parameter)."""
         return self._rows.get(name)
 
+    def range_notes(self, values: Mapping[str, float]) -> dict[str, str]:
+        """name -> a flag for each value the vehicle's parameter may not take (out of its
+        range, not an integer, not finite); names the vehicle does not have are left out."""
+        notes: dict[str, str] = {}
+        with self._lock:
+            rows = dict(self._rows)
+        for name, value in values.items():
+            row = rows.get(name)
+            why = None if row is None else problem(row, value)
+            if row is None or why is None:
+                continue
+            if math.isfinite(value) and not row.lo <= value <= row.hi:
+                notes[name] = f"OUT OF RANGE [{row.lo:g}, {row.hi:g}]"
+            else:
+                notes[name] = f"INVALID: {why}"
+        return notes
+
     def values(self) -> dict[str, float]:
         """name -> value of the downloaded table."""
         with self._lock:

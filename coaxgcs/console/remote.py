@@ -20,13 +20,14 @@ from concurrent.futures import Future
 from dataclasses import replace
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from coaxgcs.console.state import Snapshot
-from coaxgcs.console.telemetry import PlotWindow
+from coaxgcs.console.startup import ENGINE_PROCESS_STEP, engine_steps
 from coaxgcs.errors import CoaxgcsError, LinkError
+
+if TYPE_CHECKING:
+    from coaxgcs.console.state import Snapshot
+    from coaxgcs.console.telemetry import PlotWindow
 
 #: Points per plotted series sent to the UI (a wide terminal draws about 300 dot columns).
 MAX_PLOT_POINTS = 600
@@ -40,12 +41,13 @@ class RemoteError(CoaxgcsError):
     """An expected failure raised in the engine process (the message is the original's)."""
 
 
-def thin(rows: np.ndarray, max_points: int = MAX_PLOT_POINTS) -> np.ndarray:
-    """Every k-th row so that at most about ``max_points`` remain (the newest always kept)."""
+def thin(rows: Any, max_points: int = MAX_PLOT_POINTS) -> Any:
+    """Every k-th row of an array so that at most about ``max_points`` remain (the newest
+    always kept)."""
     n = len(rows)
     if n <= max_points:
         return rows
-    step = int(np.ceil(n / max_points))
+    step = -(-n // max_points)  # ceil
     return rows[(n - 1) % step :: step]
 
 
@@ -68,17 +70,26 @@ def serve(options: Any, conn: Connection) -> None:
         level=logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
-    engine = Engine(options)
+    try:
+        engine = Engine(options)
+    except CoaxgcsError as exc:  # a bad card file: every request gets the one-line reason
+        _refuse_all(conn, str(exc))
+        return
     while True:
         try:
             name, args = conn.recv()
         except EOFError:  # the UI went away: stop flying, close the log
             engine.close()
             return
+        value: Any = None
         try:
-            if name == "snapshot":
+            if name == "start":
+                # The SITL, recorder and link start on the engine's thread: snapshots answer
+                # meanwhile and say how far it is (and why it failed).
+                engine.start(wait=False)
+            elif name == "snapshot":
                 snap = engine.snapshot()
-                value: Any = (replace(snap, plots=thin_window(snap.plots)), engine.take_notices())
+                value = (replace(snap, plots=thin_window(snap.plots)), engine.take_notices())
             else:
                 value = getattr(engine, name)(*args)
                 # Jobs run here (their outcome comes back in snapshots); objects stay here.
@@ -90,6 +101,19 @@ def serve(options: Any, conn: Connection) -> None:
                 logging.getLogger("coaxgcs.console").exception("%s failed", name)
             conn.send((False, f"{type(exc).__name__}: {exc}" if not isinstance(exc, CoaxgcsError)
                        else str(exc)))  # fmt: skip
+        if name == "close":
+            conn.close()
+            return
+
+
+def _refuse_all(conn: Connection, reason: str) -> None:
+    """Answer every request with ``reason`` until ``close`` (or the UI goes away)."""
+    while True:
+        try:
+            name, _args = conn.recv()
+        except EOFError:
+            return
+        conn.send((True, None) if name == "close" else (False, reason))
         if name == "close":
             conn.close()
             return
@@ -114,6 +138,10 @@ class RemoteEngine:
         self._lock = threading.Lock()
         self._notices: list[tuple[str, str]] = []
         self._closed = False
+        #: Why the engine process did not start ("" : it did, or it is still starting).
+        self._start_error = ""
+        self._answered_start = threading.Event()
+        self._engine_started = False  # a snapshot said the engine's own start was done
 
     def _call(self, name: str, *args: Any, timeout_s: float = CALL_TIMEOUT_S) -> Any:
         with self._lock:
@@ -132,11 +160,38 @@ class RemoteEngine:
             raise RemoteError(value)
         return value
 
-    def start(self) -> RemoteEngine:
-        """Start the process and, in it, the engine (the SITL, the link, the recorder)."""
+    def start(self, wait: bool = False) -> RemoteEngine:
+        """Start the process and, in it, the engine (the SITL, the recorder, the link).
+
+        Returns at once: the process imports its modules and starts them in the background,
+        while the console draws its splash; :meth:`snapshot` says how far it is (``startup``)
+        or why it failed. ``wait`` waits until the engine process answers (its own start
+        still goes on in its thread).
+        """
         self._proc.start()
-        self._call("start", timeout_s=START_TIMEOUT_S)
+        starter = threading.Thread(target=self._start_engine, name="engine-start", daemon=True)
+        starter.start()
+        if wait:
+            self._answered_start.wait(START_TIMEOUT_S)
+            if self._start_error:
+                raise LinkError(self._start_error)
         return self
+
+    def _start_engine(self) -> None:
+        try:
+            self._call("start", timeout_s=START_TIMEOUT_S)
+        except CoaxgcsError as exc:
+            self._start_error = f"the console engine did not start: {exc}"
+        finally:
+            self._answered_start.set()
+
+    def starting(self) -> bool:
+        """True until the engine's start has succeeded (a failed one stays starting)."""
+        return not self._engine_started
+
+    def startup_steps(self) -> list[str]:
+        """The engine process, then what the engine starts."""
+        return [ENGINE_PROCESS_STEP, *engine_steps(self.options.connect, self.options.log_dir)]
 
     @property
     def pid(self) -> int | None:
@@ -144,11 +199,19 @@ class RemoteEngine:
         return self._proc.pid
 
     def snapshot(self) -> Snapshot:
-        """The engine's latest snapshot."""
+        """The engine's latest snapshot (while the process starts: one that says so)."""
+        from coaxgcs.console.state import Snapshot, StartupView
+
+        if not self._answered_start.is_set() or self._start_error:
+            # Step 0 (the process) is under way, or it failed.
+            self._answered_start.wait(0.05)
+            return Snapshot(startup=StartupView(done=False, step=0, error=self._start_error))
         snap, notices = self._call("snapshot")
         self._notices.extend(notices)
         assert isinstance(snap, Snapshot)
-        return snap
+        self._engine_started = self._engine_started or snap.startup.done
+        # The process is step 0 here; the engine counts its own steps from 0.
+        return replace(snap, startup=replace(snap.startup, step=snap.startup.step + 1))
 
     def take_notices(self) -> list[tuple[str, str]]:
         """Notifications received with the snapshots since the last call."""
@@ -213,6 +276,10 @@ class RemoteEngine:
         """Upload a file's differing values."""
         self._call("load_params", str(path))
         return _done()
+
+    def restart_simulator(self) -> None:
+        """Start the built-in SITL again (in the engine process)."""
+        self._call("restart_simulator")
 
     def recorder_drops(self) -> int:
         """Records the recorders dropped so far (console log and card logs)."""

@@ -188,6 +188,36 @@ class SafingView:
 
 
 @dataclass(frozen=True)
+class StartupView:
+    """How far the engine's start has come: ``step`` indexes the source's
+    ``startup_steps()``; ``done`` once the link is open (the vehicle may not be heard yet)."""
+
+    done: bool = True
+    step: int = 0
+    error: str = ""  # why the start failed ("" : it did not)
+
+
+SimulatorState = Literal["none", "starting", "running", "exited", "restarting"]
+
+
+@dataclass(frozen=True)
+class SimulatorView:
+    """The built-in SITL the console started ("none" with ``--connect``)."""
+
+    state: SimulatorState = "none"
+    pid: int | None = None
+    #: How it ended, e.g. "killed by signal 9 (SIGKILL)" or "exit status 1" ("" : running).
+    exit_status: str = ""
+    stderr_tail: tuple[str, ...] = ()  # its last stderr lines when it ended
+    restarts: int = 0
+
+    @property
+    def exited(self) -> bool:
+        """The simulator ended without the console asking it to."""
+        return self.state == "exited"
+
+
+@dataclass(frozen=True)
 class Snapshot:
     """Everything the console shows, at one instant."""
 
@@ -202,3 +232,12 @@ class Snapshot:
     events: tuple[EventLine, ...] = ()
     busy: str = ""  # what a long operation is doing now ("" when idle)
     safing: SafingView = field(default_factory=SafingView)
+    startup: StartupView = field(default_factory=StartupView)
+    simulator: SimulatorView = field(default_factory=SimulatorView)
+
+    @property
+    def vehicle_stale(self) -> bool:
+        """The vehicle values are the last ones heard, not current: the link is down (lost,
+        or never up, or the simulator behind it has exited)."""
+        heard = self.vehicle.messages > 0 or self.vehicle.attitude_deg is not None
+        return heard and (self.link.state != "up" or self.simulator.exited)

@@ -4,35 +4,40 @@ The app holds no flight logic. A thread worker asks the source (the engine) for 
 ``redraw_hz`` and posts it (a newer one replaces an unhandled older one); commands go to the
 source, which never blocks. Every command error becomes a notification and a line in the log
 file, never a traceback on screen.
+
+The first paint is the splash (:mod:`coaxgcs.ui.screens.splash`), within a second of start:
+this module imports only Textual at first; the screens, which need numpy and the console's
+state, load in a worker thread while the engine starts, and the flight screen follows.
 """
 
 from __future__ import annotations
 
 import gc
+import importlib
 import logging
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from textual import on, work
+from textual.actions import SkipAction
 from textual.app import App, SystemCommand
 from textual.binding import Binding, BindingType
 from textual.screen import ModalScreen, Screen
+from textual.widgets import Static
 from textual.worker import get_current_worker
 
-from coaxgcs.console.state import Snapshot
 from coaxgcs.errors import CoaxgcsError
 from coaxgcs.ui.messages import Notice, SnapshotReady
-from coaxgcs.ui.screens.base import ConsoleScreen
-from coaxgcs.ui.screens.card import CardScreen
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen
-from coaxgcs.ui.screens.flight import FlightScreen
-from coaxgcs.ui.screens.flights import FlightsScreen
-from coaxgcs.ui.screens.log import LogScreen
-from coaxgcs.ui.screens.params import ParamsScreen
+from coaxgcs.ui.screens.splash import SplashScreen
 from coaxgcs.ui.source import Source
+
+if TYPE_CHECKING:
+    from coaxgcs.console.state import Snapshot
 
 log = logging.getLogger("coaxgcs.ui")
 
@@ -60,6 +65,50 @@ def tune_interpreter() -> None:
 #: The four screen keys, one footer entry ("1234 screens") so the footer fits 80 columns.
 SCREENS = Binding.Group("screens", compact=True)
 
+#: The screens' modules and classes, imported when first needed (see the module docstring).
+SCREEN_CLASSES = {
+    "flight": ("coaxgcs.ui.screens.flight", "FlightScreen"),
+    "card": ("coaxgcs.ui.screens.card", "CardScreen"),
+    "params": ("coaxgcs.ui.screens.params", "ParamsScreen"),
+    "log": ("coaxgcs.ui.screens.log", "LogScreen"),
+    "flights": ("coaxgcs.ui.screens.flights", "FlightsScreen"),
+}
+
+#: Keys the help lists next to its own text (the help screen's module is shared).
+MORE_HELP = "[b]R[/b] restart the exited simulator   Log: [b]K[/b] kind filter, [b]/[/b] search"
+
+
+def _screen_factory(mode: str) -> Callable[[], Screen[Any]]:
+    module, name = SCREEN_CLASSES[mode]
+
+    def make() -> Screen[Any]:
+        cls: type[Screen[Any]] = getattr(importlib.import_module(module), name)
+        return cls()
+
+    return make
+
+
+def _import_screens() -> None:
+    """Load every screen's module (numpy, the console's state): done in a worker thread while
+    the splash shows, so that switching to a screen later costs no import."""
+    for module, _name in SCREEN_CLASSES.values():
+        importlib.import_module(module)
+    importlib.import_module("coaxgcs.ui.screens.base")
+
+
+class ConsoleHelpScreen(HelpScreen):
+    """The help, with the keys of this module's actions and the log screen's added."""
+
+    def on_mount(self) -> None:
+        """Add :data:`MORE_HELP` above the close button."""
+        dialog = self.query_one("#dialog")
+        more = Static(MORE_HELP, id="help-more")
+        closes = self.query("#close")
+        if closes:
+            dialog.mount(more, before=closes.first())
+        else:
+            dialog.mount(more)
+
 
 class ConsoleApp(App[int]):
     """The flight-test console; see the module docstring."""
@@ -67,13 +116,11 @@ class ConsoleApp(App[int]):
     CSS_PATH = "app.tcss"
     TITLE = "coaxgcs"
     MODES: ClassVar[dict[str, str | Callable[[], Screen[Any]]]] = {
-        "flight": FlightScreen,
-        "card": CardScreen,
-        "params": ParamsScreen,
-        "log": LogScreen,
-        "flights": FlightsScreen,
+        "splash": SplashScreen,
+        **{mode: _screen_factory(mode) for mode in SCREEN_CLASSES},
     }
-    DEFAULT_MODE = "flight"
+    #: The splash first (it imports nothing heavy); the flight screen once the engine runs.
+    DEFAULT_MODE = "splash"
     #: Letter keys work in both cases (the footer and the help show them as capitals).
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("ctrl+x", "abort", "ABORT", priority=True, show=True),
@@ -85,6 +132,8 @@ class ConsoleApp(App[int]):
         Binding("A,a", "arm", "Arm"),
         Binding("D,d", "disarm", "Disarm"),
         Binding("H,h", "hold", "Hold"),
+        # Shown (and live) only once the built-in SITL has exited: then it is the next step.
+        Binding("R,r", "restart_simulator", "Restart sim"),
         Binding("question_mark,f1", "help", "Help"),
         Binding("ctrl+t", "toggle_dark", "Light/dark", show=False),
         Binding("Q,q", "quit_console", "Quit"),
@@ -94,17 +143,61 @@ class ConsoleApp(App[int]):
         super().__init__()
         self.source = source
         self.redraw_hz = redraw_hz
-        self.snapshot = Snapshot()
+        self._snapshot: Snapshot | None = None
         self.redraws = 0
+        #: The screens' modules are loaded (a worker does it while the splash shows).
+        self._screens_ready = threading.Event()
+        #: When the splash was first drawn, and when it gave way to the flight screen
+        #: (monotonic s; None: not (yet)); the first-paint test reads them.
+        self.splash_painted_at: float | None = None
+        self.flight_shown_at: float | None = None
+        #: What the source's start had reached when the splash was first drawn.
+        self.starting_at_first_paint: bool | None = None
         #: Bumped by every abort: a confirmation asked before it is void (its "y" does nothing).
         self.abort_generation = 0
         #: Quitting once the vehicle is safe (confirmed, or the safing gave up).
         self.quitting = False
 
-    def on_mount(self) -> None:
-        """Start feeding snapshots; keep the garbage collector from pausing the link thread."""
-        tune_interpreter()
+    @property
+    def snapshot(self) -> Snapshot:
+        """The latest snapshot drawn (an empty one before the first)."""
+        if self._snapshot is None:
+            from coaxgcs.console.state import Snapshot
+
+            self._snapshot = Snapshot()
+        return self._snapshot
+
+    async def on_mount(self) -> None:
+        """A started source: straight to the flight screen. One still starting: the splash
+        (already the screen) until it runs, while the screens load in a worker thread."""
+        if not self.source.starting():
+            _import_screens()
+            self._screens_ready.set()
+            await self._show_flight()
+        else:
+            splash = self.screen
+            if isinstance(splash, SplashScreen):
+                splash.steps = list(self.source.startup_steps())
+                splash.show_steps()
+            self.call_after_refresh(self._splash_painted)
+            self.load_screens()
         self.pump()
+
+    def _splash_painted(self) -> None:
+        self.splash_painted_at = time.monotonic()
+        self.starting_at_first_paint = self.source.starting()
+
+    @work(thread=True, exclusive=True, group="load")
+    def load_screens(self) -> None:
+        """Thread worker: import the screens' modules (see :func:`_import_screens`)."""
+        _import_screens()
+        self._screens_ready.set()
+
+    async def _show_flight(self) -> None:
+        await self.switch_mode("flight")
+        self.flight_shown_at = time.monotonic()
+        # Freeze what exists now (the screens, the engine's modules) for the collector.
+        tune_interpreter()
 
     @work(thread=True, exclusive=True, group="pump")
     def pump(self) -> None:
@@ -126,15 +219,26 @@ class ConsoleApp(App[int]):
             time.sleep(max(0.0, period - (time.monotonic() - started)))
 
     @on(SnapshotReady)
-    def _draw(self, message: SnapshotReady) -> None:
-        self.snapshot = message.snapshot
+    async def _draw(self, message: SnapshotReady) -> None:
+        from coaxgcs.ui.screens.base import ConsoleScreen
+
+        if (
+            self.current_mode == "splash"
+            and message.snapshot.startup.done
+            and self._screens_ready.is_set()
+        ):
+            await self._show_flight()  # before the snapshot is kept: it is drawn there
+        exited = self._snapshot is not None and self._snapshot.simulator.exited
+        self._snapshot = message.snapshot
         self.redraws += 1
+        if message.snapshot.simulator.exited != exited:
+            self.refresh_bindings()  # R (restart the simulator) comes or goes in the footer
         if self.quitting and not (self.snapshot.safing.active or self.snapshot.card.running):
             safing = self.snapshot.safing
             self.exit(0 if safing.confirmed or not safing.summary else 3)
             return
         for screen in reversed(self.screen_stack):
-            if isinstance(screen, ConsoleScreen):
+            if isinstance(screen, ConsoleScreen | SplashScreen):
                 try:
                     screen.show(message.snapshot)
                 except Exception as exc:
@@ -212,6 +316,35 @@ class ConsoleApp(App[int]):
         """Level hold mode."""
         self._safely("hold", lambda: self.source.set_mode("hold"))
 
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        """``R`` (restart the simulator) is live, and in the footer, once the built-in SITL
+        has exited (the palette's Restart simulator asks first otherwise)."""
+        if action == "restart_simulator":
+            return self._snapshot is not None and self._snapshot.simulator.exited
+        return True
+
+    def action_restart_simulator(self) -> None:
+        """Start the built-in SITL again (it has exited: nothing to ask)."""
+        if not self.snapshot.simulator.exited:
+            raise SkipAction()
+        self._safely("restart", self.source.restart_simulator)
+
+    def restart_simulator_asking(self) -> None:
+        """The palette's Restart simulator: asks first while it still runs."""
+        sim = self.snapshot.simulator
+        if sim.state == "none":
+            self.notify("no built-in simulator: the console was started with --connect",
+                        severity="warning")  # fmt: skip
+        elif sim.exited:
+            self._safely("restart", self.source.restart_simulator)
+        else:
+            self._confirm(
+                "Restart the built-in simulator?",
+                "It stops and starts afresh on the same port: the vehicle disappears for a "
+                "moment and comes back disarmed, with its default parameters.",
+                self.source.restart_simulator,
+            )
+
     def action_start_card(self) -> None:
         """Start the chosen card, after confirmation; preflight runs before anything arms."""
         card = self.snapshot.card
@@ -257,18 +390,26 @@ class ConsoleApp(App[int]):
         self._safely("load", lambda: self.source.load_params(path))
 
     def diff_params(self, path: str) -> None:
-        """Notify the differences against a file."""
+        """The differences against a file: in the log (4, kind params), flagged values outside
+        their range, and a notification with the first lines."""
         lines = self._safely("diff", lambda: self.source.diff_params(path))
         if lines is not None:
             text = "\n".join(lines[:15]) + (
                 f"\n… {len(lines) - 15} more" if len(lines) > 15 else ""
             )
-            self.notify(text or "no differences", title=f"diff {path}", timeout=15)
+            flagged = sum("OUT OF RANGE" in line or "INVALID" in line for line in lines)
+            warn = f"; {flagged} OUTSIDE THEIR RANGE" if flagged else ""
+            self.notify(
+                text or "no differences",
+                title=f"diff {path}: {len(lines)} lines{warn} (all in the log, 4)",
+                severity="warning" if flagged else "information",
+                timeout=15,
+            )
 
     def action_help(self) -> None:
         """The help screen."""
         if not isinstance(self.screen, HelpScreen):
-            self.push_screen(HelpScreen())
+            self.push_screen(ConsoleHelpScreen())
 
     def action_toggle_dark(self) -> None:
         """Light or dark."""
@@ -286,7 +427,7 @@ class ConsoleApp(App[int]):
                 self._quit_safely,
             )
         else:
-            self.exit(0)
+            self.exit(1 if s.startup.error else 0)
 
     def _quit_safely(self) -> None:
         text = self._safely("quit", lambda: self.source.abort("operator quit while armed"))
@@ -313,6 +454,10 @@ class ConsoleApp(App[int]):
             "Start card", "Fly the chosen card (asks first)", self.action_start_card
         )
         yield SystemCommand("Refresh parameters", "Download the table", self.action_refresh_params)
+        yield SystemCommand(
+            "Restart simulator", "Start the built-in SITL again (asks while it runs)",
+            self.restart_simulator_asking,
+        )  # fmt: skip
         yield SystemCommand(
             "Upload gains", "Controller gains to the vehicle", self.action_upload_gains
         )

@@ -8,10 +8,12 @@ rate instead of building a backlog.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from textual.message import Message
 
-from coaxgcs.console.state import Snapshot
+if TYPE_CHECKING:
+    from coaxgcs.console.state import Snapshot
 
 
 @dataclass

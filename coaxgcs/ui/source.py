@@ -10,14 +10,17 @@ from __future__ import annotations
 from collections.abc import Mapping
 from concurrent.futures import Future
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-from coaxgcs.console.state import Snapshot
+if TYPE_CHECKING:
+    from coaxgcs.console.state import Snapshot
 
 
 class Source(Protocol):
     """The engine's interface as the UI uses it (every method returns at once)."""
 
+    def starting(self) -> bool: ...  # until the start has succeeded
+    def startup_steps(self) -> list[str]: ...
     def snapshot(self) -> Snapshot: ...
     def take_notices(self) -> list[tuple[str, str]]: ...
     def card_files(self) -> list[Path]: ...
@@ -33,6 +36,7 @@ class Source(Protocol):
     def save_params(self, path: Path | str) -> None: ...
     def diff_params(self, path: Path | str) -> list[str]: ...
     def load_params(self, path: Path | str) -> Future[Any]: ...
+    def restart_simulator(self) -> None: ...
     def close(self) -> None: ...
 
 
@@ -49,6 +53,14 @@ class FixedSource:
         self.fixed = snapshot
         self.cards = cards if cards is not None else []
         self.commands: list[tuple[str, Any]] = []
+
+    def starting(self) -> bool:
+        """Never: there is nothing to start."""
+        return False
+
+    def startup_steps(self) -> list[str]:
+        """None."""
+        return []
 
     def snapshot(self) -> Snapshot:
         """The fixed snapshot."""
@@ -115,6 +127,10 @@ class FixedSource:
     def load_params(self, path: Path | str) -> Future[Any]:
         """Recorded."""
         return self._record("load_params", str(path))
+
+    def restart_simulator(self) -> None:
+        """Recorded."""
+        self._record("restart_simulator")
 
     def close(self) -> None:
         """Recorded."""

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 
 from coaxgcs.console.state import Snapshot
+from coaxgcs.console.telemetry import VehicleView
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.widgets.panels import (
     EventLog,
@@ -23,6 +25,31 @@ REF = "dark_orange"
 PWM_COLORS = ("dodger_blue1", "dark_orange", "green3")
 
 
+def stale_vehicle_text(view: tuple[VehicleView, str]) -> Text:
+    """The vehicle panel; with a reason (the link down, the simulator gone) its values are
+    marked STALE and dimmed: they are the last ones heard, not the vehicle's state now."""
+    vehicle, stale = view
+    t = vehicle_text(vehicle)
+    if not stale:
+        return t
+    t.stylize("dim")
+    marked = Text(no_wrap=True, overflow="ellipsis")
+    marked.append(" STALE ", style="bold reverse yellow")
+    marked.append(f" {stale}\n", style="yellow")
+    return marked + t
+
+
+def stale_reason(s: Snapshot) -> str:
+    """Why the vehicle values are not current ("" : they are)."""
+    if not s.vehicle_stale:
+        return ""
+    if s.simulator.exited:
+        return "last values before the simulator exited"
+    age = s.link.heartbeat_age_s
+    since = f", last heartbeat {age:.1f} s ago" if age is not None else ""
+    return f"link {s.link.state}{since}"
+
+
 class FlightScreen(ConsoleScreen):
     """Everything needed while flying, readable in 80x24."""
 
@@ -33,7 +60,7 @@ class FlightScreen(ConsoleScreen):
         with Horizontal(id="flight-main"):
             with Vertical(id="flight-left"):
                 self.link_panel = Panel(link_text, id="link-panel")
-                self.vehicle_panel = Panel(vehicle_text, id="vehicle-panel")
+                self.vehicle_panel = Panel(stale_vehicle_text, id="vehicle-panel")
                 self.controller_panel = Panel(controller_text, id="controller-panel")
                 self.recording_panel = Panel(recording_text, id="recording-panel")
                 yield self.link_panel
@@ -57,7 +84,7 @@ class FlightScreen(ConsoleScreen):
     def show_body(self, s: Snapshot) -> None:
         """Draw the panels and plots."""
         self.link_panel.show(s.link)
-        self.vehicle_panel.show(s.vehicle)
+        self.vehicle_panel.show((s.vehicle, stale_reason(s)))
         self.controller_panel.show(s.controller)
         self.recording_panel.show(s.recording)
         self.events.show(s.events)

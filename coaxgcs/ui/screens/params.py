@@ -6,6 +6,7 @@ import math
 from typing import ClassVar
 
 from rich.text import Text
+from textual.actions import SkipAction
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.widgets import DataTable, Input, Static
@@ -29,7 +30,8 @@ def results_text(v: ParamsView, staged: dict[str, float]) -> Text:
     if v.downloading:
         t.append(f"downloading {v.received}/{v.total or '?'}\n", style="yellow")
     elif not v.rows:
-        t.append("no parameters yet: R downloads the table\n", style="dim")
+        t.append("no parameters yet: they download once the vehicle is heard (R: now)\n",
+                 style="dim")  # fmt: skip
     else:
         t.append(f"{len(v.rows)} parameters  ")
     if staged:
@@ -71,7 +73,7 @@ class ParamsScreen(ConsoleScreen):
         Binding("escape", "leave_search", "Leave search", show=False),
         Binding("E,e", "edit", "Edit"),
         Binding("U,u", "upload", "Upload"),
-        Binding("R,r", "app.refresh_params", "Refresh"),
+        Binding("R,r", "refresh", "Refresh"),
         Binding("G,g", "app.upload_gains", "Gains"),
         Binding("W,w", "save", "Save", group=PARM_FILES),
         Binding("L,l", "load", "Load", group=PARM_FILES),
@@ -136,6 +138,13 @@ class ParamsScreen(ConsoleScreen):
             return None
         name = self.table.coordinate_to_cell_key(self.table.cursor_coordinate).row_key.value
         return next((r for r in self._view.rows if r.name == name), None)
+
+    def action_refresh(self) -> None:
+        """Download the table again; once the built-in simulator has exited, R is the app's
+        restart instead (there is no vehicle to download from)."""
+        if self.app.snapshot.simulator.exited:  # type: ignore[attr-defined]
+            raise SkipAction()
+        self.app.action_refresh_params()  # type: ignore[attr-defined]
 
     def action_search(self) -> None:
         """Focus the search box."""

@@ -1,4 +1,5 @@
-"""The top lines of every screen: a status bar with the abort key, and the link banner."""
+"""The top lines of every screen: a status bar with the abort key, the banner (link lost or
+back, the simulator gone) and the hint of the next step."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from textual.containers import Horizontal
 from textual.widgets import Static
 
 from coaxgcs.console.state import Snapshot
+from coaxgcs.ui.hints import hint_text
 
 ABORT_KEY_LABEL = "Ctrl+X ABORT"
 BACK_BANNER_S = 5.0
@@ -22,6 +24,8 @@ def status_text(s: Snapshot, screen: str) -> Text:
     link = s.link.state
     t.append(f" link {link.upper()} ", style="green" if link == "up" else "bold red")
     v = s.vehicle
+    if s.vehicle_stale:  # the last values heard, not the vehicle's state now
+        t.append(" STALE ", style="bold reverse yellow")
     t.append(" ARMED " if v.armed else " disarmed ", style="bold red" if v.armed else "")
     t.append(f"{v.mode} ")
     c = s.card
@@ -38,7 +42,10 @@ def status_text(s: Snapshot, screen: str) -> Text:
             if c.running:
                 t.append(f" {100 * c.progress:.0f}%")
         t.append(" ")
-    if s.busy:
+    p = s.params
+    if p.downloading:
+        t.append(f"| params {p.received}/{p.total or '?'} ", style="italic")
+    elif s.busy:
         t.append(f"| {s.busy}… ", style="italic")
     return t
 
@@ -71,11 +78,25 @@ class StatusBar(Horizontal):
             self._text.update(text)
 
 
+def simulator_text(s: Snapshot) -> Text:
+    """The built-in SITL's end: how (exit status, signal), its last stderr lines, what to do."""
+    sim = s.simulator
+    t = Text(no_wrap=True, overflow="ellipsis")
+    t.append(f" SIMULATOR EXITED: {sim.exit_status or 'ended'}", style="bold")
+    if sim.pid is not None:
+        t.append(f" (pid {sim.pid})")
+    t.append(" · R restarts it ")
+    for line in sim.stderr_tail or ("(nothing on its stderr)",):
+        t.append(f"\n   {line}")
+    return t
+
+
 class LinkBanner(Static):
-    """Hidden while the link is fine; a red banner while lost, a green one for a while after."""
+    """Hidden while the link is fine; a red banner while lost (or while the built-in SITL is
+    gone: how it ended and its last stderr lines), a green one for a while after."""
 
     DEFAULT_CSS = """
-    LinkBanner { height: 1; display: none; }
+    LinkBanner { height: auto; max-height: 6; display: none; }
     LinkBanner.lost { display: block; background: $error; color: $text; text-style: bold; }
     LinkBanner.back { display: block; background: $success; color: $text; text-style: bold; }
     """
@@ -89,6 +110,12 @@ class LinkBanner(Static):
         """Update from the link state of ``s``."""
         lost = s.link.state == "lost"
         now = time.monotonic()
+        if s.simulator.exited:
+            self.update(simulator_text(s))
+            self.set_class(True, "lost")
+            self.set_class(False, "back")
+            self._was_lost = True
+            return
         if lost:
             age = s.link.heartbeat_age_s
             why = f" {age:.1f} s" if age is not None else ""
@@ -104,3 +131,24 @@ class LinkBanner(Static):
             self._back_at = now
             self.update(f" LINK BACK (outages so far: {s.link.outages}) ")
         self.set_class(self._back_at is not None and now - self._back_at < BACK_BANNER_S, "back")
+
+
+class HintLine(Static):
+    """One line: the next step on this screen (see :mod:`coaxgcs.ui.hints`)."""
+
+    DEFAULT_CSS = """
+    HintLine { height: 1; color: $text-muted; text-style: italic;
+               text-wrap: nowrap; text-overflow: ellipsis; }
+    """
+
+    def __init__(self, screen_name: str) -> None:
+        super().__init__("", id="hint")
+        self.screen_name = screen_name
+        self._last = ""
+
+    def show(self, s: Snapshot) -> None:
+        """Draw the hint for ``s``."""
+        text = f"› {hint_text(s, self.screen_name)}"
+        if text != self._last:
+            self._last = text
+            self.update(Text(text, no_wrap=True, overflow="ellipsis"))

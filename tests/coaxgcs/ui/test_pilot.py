@@ -91,8 +91,16 @@ async def wait_for(pilot: Any, cond: Callable[[], bool], timeout_s: float, what:
 
 
 async def connected(pilot: Any, app: ConsoleApp) -> None:
+    """The link up, ATTITUDE drawn, and the table the console downloads at connect in (a card
+    is refused while it downloads)."""
     await wait_for(pilot, lambda: app.snapshot.link.state == "up", 15.0, "the link")
     await wait_for(pilot, lambda: app.snapshot.vehicle.attitude_deg is not None, 5.0, "ATTITUDE")
+
+    def table() -> bool:
+        p = app.snapshot.params
+        return bool(p.rows) and not p.downloading
+
+    await wait_for(pilot, table, 30.0, "the parameter table downloaded at connect")
 
 
 @contextlib.asynccontextmanager
@@ -118,13 +126,17 @@ def text_of(app: ConsoleApp, selector: str) -> str:
 @pytest.mark.e2e  # starts the SITL / binds a UDP socket
 @sync
 async def test_console_as_the_cli_runs_it(tmp_path: Path) -> None:
-    """Engine in its own process starting the built-in SITL: connect, show, fly, abort."""
+    """Engine in its own process starting the built-in SITL: the splash while it starts, then
+    connect, show, fly, abort."""
     engine = RemoteEngine(EngineOptions(card_path=CARD, log_dir=tmp_path, figures=False))
-    engine.start()
+    engine.start()  # returns at once: the process and the SITL start meanwhile
     try:
         app = ConsoleApp(engine)
         async with app.run_test(size=(80, 24)) as pilot:
+            await wait_for(pilot, lambda: app.splash_painted_at is not None, 10.0, "a paint")
+            assert app.starting_at_first_paint is True  # drawn before the engine was up
             await connected(pilot, app)
+            assert app.flight_shown_at is not None
             await wait_for(pilot, lambda: "COAXIAL" in text_of(app, "#link-panel"), 3.0, "draw")
             link = text_of(app, "#link-panel")
             assert "UP" in link and "built-in SITL" in link
