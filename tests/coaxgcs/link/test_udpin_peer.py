@@ -39,9 +39,21 @@ def test_a_stray_sender_does_not_redirect_the_ground_stations_commands() -> None
             mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
         )
         assert runner.read_param("MPC_Q1").value == 100.0
-        # loopback delivers at sendto: whatever the ground station sent the stray is here now
-        with pytest.raises(BlockingIOError):
-            stray.recv(4096)
+        # Loopback delivers at sendto: whatever the ground station sent the stray is here now.
+        # Judged by sender, not by silence: with tests running side by side, another test's
+        # SITL may still be sending to the port this stray socket was given.
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        from_us: list[str] = []
+        while True:
+            try:
+                data = stray.recv(65536)
+            except BlockingIOError:
+                break
+            for msg in parser.parse_buffer(data) or []:
+                if msg.get_srcSystem() == runner.protocol.config.source_system:
+                    from_us.append(msg.get_type())
+        assert from_us == []
         conn = runner._conn  # the open transport (the counter is the transport's own)
         assert isinstance(conn, UdpServer)
         assert conn.foreign_datagrams == 1
