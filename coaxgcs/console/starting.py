@@ -39,15 +39,16 @@ class StartingEngine:
         self.failure: BaseException | None = None
         self._built = threading.Event()
         self._thread = threading.Thread(target=self._run, name="console-build", daemon=True)
+        # The engine's process is spawned from the build thread, perhaps while Textual has
+        # replaced sys.stderr by an object without a file descriptor; multiprocessing's resource
+        # tracker, started with the first spawned process, passes that descriptor on ("bad
+        # value(s) in fds_to_keep"). Started here, while stderr is still the terminal's.
+        resource_tracker.ensure_running()
 
     def start(self) -> StartingEngine:
-        """Begin building (returns at once). Call it before the console runs: the engine's
-        process is spawned from the build thread while Textual has replaced ``sys.stderr`` by
-        an object without a file descriptor, and multiprocessing's resource tracker, started
-        with the first spawned process, passes that descriptor on ("bad value(s) in
-        fds_to_keep"); it is started here, while stderr is still the terminal's."""
-        resource_tracker.ensure_running()
-        self._thread.start()
+        """Begin building (returns at once; a second call does nothing)."""
+        if self._thread.ident is None:  # not started yet
+            self._thread.start()
         return self
 
     def _run(self) -> None:
@@ -169,6 +170,8 @@ class StartingEngine:
 
     def close(self) -> None:
         """Wait for the build (it cannot be interrupted), then close the engine."""
+        if self._thread.ident is None:  # never begun (the console ended before its paint)
+            return
         self._built.wait(120.0)
         if self._engine is not None:
             self._engine.close()  # it keeps its own errors to itself

@@ -139,10 +139,20 @@ class ConsoleApp(App[int]):
         Binding("Q,q", "quit_console", "Quit"),
     ]
 
-    def __init__(self, source: Source, *, redraw_hz: float = 20.0) -> None:
+    def __init__(
+        self,
+        source: Source,
+        *,
+        redraw_hz: float = 20.0,
+        on_first_paint: Callable[[], object] | None = None,
+    ) -> None:
+        """``on_first_paint`` runs once the splash is on the terminal (``coaxgcs tui`` starts
+        loading the engine then: its imports would compete with the first paint for the
+        interpreter)."""
         super().__init__()
         self.source = source
         self.redraw_hz = redraw_hz
+        self._on_first_paint = on_first_paint
         self._snapshot: Snapshot | None = None
         self.redraws = 0
         #: The screens' modules are loaded (a worker does it while the splash shows).
@@ -179,13 +189,19 @@ class ConsoleApp(App[int]):
             if isinstance(splash, SplashScreen):
                 splash.steps = list(self.source.startup_steps())
                 splash.show_steps()
+            # Everything else once the splash is drawn: the workers' imports (numpy, the
+            # console's state) would hold the interpreter the first paint needs.
             self.call_after_refresh(self._splash_painted)
-            self.load_screens()
+            return
         self.pump()
 
     def _splash_painted(self) -> None:
         self.splash_painted_at = time.monotonic()
         self.starting_at_first_paint = self.source.starting()
+        if self._on_first_paint is not None:
+            self._on_first_paint()
+        self.load_screens()
+        self.pump()
 
     @work(thread=True, exclusive=True, group="load")
     def load_screens(self) -> None:

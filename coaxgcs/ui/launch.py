@@ -55,9 +55,10 @@ def run_console(args: argparse.Namespace) -> int:
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
     steps = [ENGINE_PROCESS_STEP, *engine_steps(args.connect, log_dir)]
-    source = StartingEngine(lambda: build_engine(args), steps).start()
+    source = StartingEngine(lambda: build_engine(args), steps)
     try:
-        code = ConsoleApp(source).run()
+        # The build (configuration, engine process) begins once the splash is drawn.
+        code = ConsoleApp(source, on_first_paint=source.start).run()
     finally:
         source.close()
     source.raise_failure()

@@ -152,9 +152,8 @@ async def test_the_command_line_s_way_loads_the_configuration_after_the_splash(
         connect=None, card=None, signing_key=None, log_dir=tmp_path, rate=100.0
     )
     source = StartingEngine(lambda: build_engine(args), ["engine", "sitl", "rec", "link"])
-    source.start()
     try:
-        app = ConsoleApp(source)
+        app = ConsoleApp(source, on_first_paint=source.start)  # as run_console wires it
         async with app.run_test(size=SIZE) as pilot:
             await wait_for(pilot, lambda: app.splash_painted_at is not None, 10.0, "a paint")
             assert app.starting_at_first_paint is True
