@@ -99,10 +99,17 @@ def quick_idle() -> None:
 
 
 def _wait_rate(snapshot: Any, rate_hz: float) -> None:
+    """ATTITUDE at 90 % of ``rate_hz``, and the table the console downloads at connect in (a
+    card is refused while it downloads)."""
     deadline = time.monotonic() + 30.0
     while True:
         snap = snapshot()
-        if snap.link.state == "up" and snap.link.rates_hz.get("ATTITUDE", 0.0) >= 0.9 * rate_hz:
+        table = bool(snap.params.rows) and not snap.params.downloading
+        if (
+            snap.link.state == "up"
+            and snap.link.rates_hz.get("ATTITUDE", 0.0) >= 0.9 * rate_hz
+            and table
+        ):
             return
         if time.monotonic() > deadline:
             raise SystemExit(f"ATTITUDE never reached {0.9 * rate_hz:.0f} Hz")
