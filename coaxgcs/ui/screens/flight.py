@@ -44,7 +44,7 @@ def stale_reason(s: Snapshot) -> str:
     if not s.vehicle_stale:
         return ""
     if s.simulator.exited:
-        return "last values before the simulator exited"
+        return "simulator exited: its last values"
     age = s.link.heartbeat_age_s
     since = f", last heartbeat {age:.1f} s ago" if age is not None else ""
     return f"link {s.link.state}{since}"

@@ -547,10 +547,15 @@ async def test_link_lost_and_restored(sitl: SitlProcess, tmp_path: Path) -> None
         banner = app.screen.query_one("#link-banner")
         await wait_for(pilot, lambda: banner.has_class("lost"), 2.0, "the lost banner")
         assert "LINK LOST" in str(banner.render())
+        # The values on screen are the last ones heard: marked so (issue 14 item 7).
+        await wait_for(pilot, lambda: "STALE" in text_of(app, "#vehicle-panel"), 2.0, "stale")
+        assert "STALE" in text_of(app, "#status-text")
         sitl.start()
         await wait_for(pilot, lambda: app.snapshot.link.state == "up", 20.0, "link back")
         await wait_for(pilot, lambda: banner.has_class("back"), 2.0, "the back banner")
         assert "LINK BACK" in str(banner.render())
+        await wait_for(pilot, lambda: "STALE" not in text_of(app, "#vehicle-panel"), 2.0, "fresh")
+        assert "STALE" not in text_of(app, "#status-text")
         assert app.snapshot.link.outages == 1
         kinds = [e.kind for e in app.snapshot.events]
         assert "link_lost" in kinds and "link_regained" in kinds
