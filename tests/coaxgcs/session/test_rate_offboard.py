@@ -269,3 +269,85 @@ def test_rate_loop_starts_its_observer_from_the_first_measured_state() -> None:
     # Started at the measured state with the reference there: nothing to correct, no kick.
     assert np.all(np.abs(cmd.rates_rad_s[1:]) < 0.05), cmd.rates_rad_s
     assert np.all(np.abs(rec.d_hat_rad_s2) < 1.0), rec.d_hat_rad_s2
+
+
+# ---------------------------------------------------------------------------- preflight, runner
+
+
+class _KnownParams:
+    """A link whose parameter table is already downloaded (what check_rate_loop_timing reads
+    before it times anything)."""
+
+    class _Value:
+        def __init__(self, value: float) -> None:
+            self.value = value
+
+    def __init__(self, values: dict[str, float]) -> None:
+        self.params = type("Table", (), {"values": {k: self._Value(v) for k, v in values.items()}})
+
+    def read_param(self, name: str) -> object:
+        raise AssertionError(f"{name} should come from the downloaded table")
+
+
+def test_rate_level_refuses_ardupilots_default_guided_timeout() -> None:
+    from coaxgcs.session.autopilot_checks import RATE_LEVEL_MAX_TIMEOUT_S, check_rate_loop_timing
+
+    ok, detail = check_rate_loop_timing(_KnownParams({"GUID_TIMEOUT": 3.0}), CFG)  # type: ignore[arg-type]
+    assert not ok
+    assert detail.startswith("GUID_TIMEOUT = 3 s: at rate level the vehicle holds the last body")
+    assert f"at most {RATE_LEVEL_MAX_TIMEOUT_S:g} s" in detail
+
+
+def test_timing_controller_is_closed_on_its_model_and_stays_solved() -> None:
+    from coaxgcs.session.autopilot_checks import ClosedOnItsModel
+
+    # As loop_timing steps it: a still, level measurement and a small roll reference.
+    timed = ClosedOnItsModel(rate_offboard_controller(RESPONSE, CFG), RESPONSE)
+    timed.reset(np.zeros(6))
+    statuses = {
+        timed.step(Measurement(np.zeros(3), np.zeros(3)), np.array([0.05, 0.0, 0.0])).status
+        for _ in range(100)
+    }
+    assert statuses == {"solved"}
+    # Open on that measurement the same controller runs into infeasible plans.
+    open_loop = rate_offboard_controller(RESPONSE, CFG)
+    open_loop.reset(np.zeros(6))
+    open_statuses = {
+        open_loop.step(Measurement(np.zeros(3), np.zeros(3)), np.array([0.05, 0.0, 0.0])).status
+        for _ in range(100)
+    }
+    assert open_statuses != {"solved"}
+
+
+def test_no_command_for_the_link_silence_limit_aborts_the_card() -> None:
+    import dataclasses
+    import time
+
+    from coaxgcs.config import CONFIG_DIR
+    from coaxgcs.link.runner import LinkRunner
+    from coaxgcs.session.card import load_card
+    from coaxgcs.session.events import ControlCycle
+    from coaxgcs.session.machine import Phase, Session
+    from coaxgcs.session.runner import FlightRunner
+
+    card = load_card(CONFIG_DIR / "cards" / "short-roll-step-ardupilot.toml")
+    session = Session(dataclasses.replace(card, mode="offboard"))
+    loop = offboard_loop(
+        rate_offboard_controller(RESPONSE, CFG), AIRFRAME, telemetry_period_s=0.01,
+        clock=time.monotonic, rate_response=RESPONSE,
+    )  # fmt: skip
+    link = LinkRunner("udpin:127.0.0.1:14998")  # never started: nothing is sent anywhere
+    runner = FlightRunner(link, session, AIRFRAME, loop=loop, vehicle=ArduPilotVehicle())
+    now = time.monotonic()
+    session.phase, session.armed_at_s = Phase.RUNNING, now - 1.0  # flying the card
+    limit = card.limits.max_link_silence_s
+    # Every sample already 0.2 s old when it is read: each cycle is held back as stale.
+    for k in range(int(limit / 0.05) + 2):
+        sample = AttitudeSample(now - 0.2, 10.0 + 0.05 * k, np.zeros(3), np.zeros(3))
+        loop.vehicle_clock.observe(10.0 + 0.05 * k + 0.2, now)  # the vehicle's clock is ahead
+        runner._control(ControlCycle(sample, np.zeros(3), 0.5), now)
+        if session.phase is not Phase.RUNNING:
+            break
+    assert loop.counters.sent == 0 and loop.counters.stale > 0
+    assert session.phase is Phase.SAFING
+    assert session.reason.startswith("off-board commands: none sent for")
