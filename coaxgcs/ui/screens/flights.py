@@ -28,7 +28,7 @@ from coaxgcs.console.flights import (
     flight_files,
     read_flight,
 )
-from coaxgcs.console.state import StepRow
+from coaxgcs.console.state import Snapshot, StepRow
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.screens.card import ABORT, ACTUAL, EXPECTED, fit, show_figure9, steps_text
 from coaxgcs.ui.widgets.plot import Series, TracePlot
@@ -188,6 +188,7 @@ class FlightsScreen(ConsoleScreen):
         self.opened: Flight | None = None
         self.comparison: FlightComparison | None = None
         self.log_dir = log_dir_of(self.app.source)  # type: ignore[attr-defined]
+        self.recording: Path | None = None
         self.scan()
 
     def on_screen_resume(self) -> None:
@@ -198,14 +199,22 @@ class FlightsScreen(ConsoleScreen):
 
     # ------------------------------------------------------------------ reading
 
-    @work(thread=True, exclusive=True, group="flights")
     def scan(self) -> None:
-        """Worker thread: list the folder, read each new or changed log, redraw as they come."""
+        """List the folder and read each new or changed log (on a worker thread), except the
+        log of a card still flying: it is incomplete, and reading it would take the CPU the
+        off-board loop needs; it is read when the screen is shown after the card."""
+        snap = getattr(self.app, "snapshot", None)
+        card = snap.card if isinstance(snap, Snapshot) else None
+        self.recording = Path(card.log_path) if card is not None and card.running else None
+        self._scan(self.recording)
+
+    @work(thread=True, exclusive=True, group="flights")
+    def _scan(self, recording: Path | None) -> None:
         files = flight_files(self.log_dir)
         self.app.call_from_thread(self._listed, files)
         for f in files:
             known = self.flights.get(f.path)
-            if known is not None and known[0] == f:
+            if (known is not None and known[0] == f) or f.path == recording:
                 continue
             flight = read_flight(f)
             self.app.call_from_thread(self._read, f, flight)
@@ -213,7 +222,13 @@ class FlightsScreen(ConsoleScreen):
 
     def _listed(self, files: list[FlightFile]) -> None:
         self.order = [f.path for f in files]
-        self.reading = len([f for f in files if self.flights.get(f.path, (None,))[0] != f])
+        self.reading = len(
+            [
+                f
+                for f in files
+                if self.flights.get(f.path, (None,))[0] != f and f.path != self.recording
+            ]
+        )
         self._redraw()
 
     def _read(self, f: FlightFile, flight: Flight) -> None:
@@ -240,7 +255,8 @@ class FlightsScreen(ConsoleScreen):
             entry = self.flights.get(p)
             mark = Text("A", style=f"bold {ACTUAL}") if p == self.marked else Text(" ")
             if entry is None:
-                reading = Text("reading…", style="dim")
+                what = "flying…" if p == self.recording else "reading…"
+                reading = Text(what, style="dim")
                 self.table.add_row(mark, "", fit(p.stem, 16), reading, "", key=str(p))
                 continue
             fl = entry[1]

@@ -155,3 +155,35 @@ def test_the_outcome_is_the_sessions_own_verdict(tmp_path: Path) -> None:
     bad.write_bytes(b"\x89MCAP0\r\n garbage")
     flight = read_flight(bad)
     assert flight.outcome == "unreadable" and str(bad) in flight.reason
+
+
+def test_the_log_of_a_card_still_flying_is_listed_not_read(tmp_path: Path) -> None:
+    """Reading it would take the CPU the off-board loop needs, and it is incomplete."""
+    import dataclasses
+
+    a, b = write_logs(tmp_path / "logs")
+    snap = flying_snapshot()
+    assert snap.card.running
+    snap = dataclasses.replace(snap, card=dataclasses.replace(snap.card, log_path=str(b)))
+    source = FixedSource(snap, card_files())
+    source.options = SimpleNamespace(log_dir=tmp_path / "logs")  # type: ignore[attr-defined]
+
+    async def go() -> None:
+        app = ConsoleApp(source)
+        async with app.run_test(size=SIZE) as pilot:
+            for _ in range(200):
+                await pilot.pause(0.05)
+                if app.current_mode == "flight" and app.snapshot.card.running:
+                    break
+            await pilot.press("5")
+            for _ in range(200):
+                screen = app.screen
+                if isinstance(screen, FlightsScreen) and a in getattr(screen, "flights", {}):
+                    break
+                await pilot.pause(0.05)
+            await pilot.pause(0.3)
+            assert isinstance(screen, FlightsScreen)
+            assert screen.order == [b, a] and b not in screen.flights
+            assert "flying…" in screen_text(app)
+
+    asyncio.run(go())
