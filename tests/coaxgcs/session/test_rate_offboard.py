@@ -253,7 +253,7 @@ def test_rate_loop_closes_a_roll_step_on_a_simulated_rate_loop() -> None:
     assert loop.counters.sent == 80 and loop.counters.fallbacks == 0  # every 50 ms, 4 s
     late = t_arr >= 3.0
     assert np.max(np.abs(roll[late] - 0.15)) < 0.15 * 0.02  # offset-free within 2 % of the step
-    # 90 % of the step 0.78 s after it here (the paper's weights, the plan's rate bound); a
+    # 90 % of the step 0.77 s after it here (the plan's weights and rate bounds); a
     # loop that did not close, or fought the delay, takes longer or never gets there.
     rose = t_arr[(t_arr >= 1.0) & (roll >= 0.9 * 0.15)]
     assert rose.size and rose[0] - 1.0 < 1.0
