@@ -10,6 +10,7 @@ its scenario files), which is how a single run is reproduced.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import signal
@@ -101,7 +102,12 @@ def run(args: argparse.Namespace) -> int:
         batch_runs=args.batch_runs,
         chunk_runs=args.chunk,
     )
-    summary = run_campaign(campaign, args.out, options)
+    from coaxgcs.commands.pipes import native_stdout_to_stderr
+
+    # With --json the summary must be alone on stdout: OSQP's C library prints its errors there
+    # (a 1,000-run campaign printed dozens ahead of the JSON, which then did not parse).
+    with native_stdout_to_stderr() if args.json else contextlib.nullcontext():
+        summary = run_campaign(campaign, args.out, options)
     if args.json:
         json.dump(summary, sys.stdout, allow_nan=False)
         sys.stdout.write("\n")
@@ -140,8 +146,11 @@ def _run_only(campaign: Any, args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    from coaxgcs.commands.pipes import native_stdout_to_stderr
+
     spec = run_spec(campaign, args.only)
-    rows = run_rows(campaign, spec)
+    with native_stdout_to_stderr() if args.json else contextlib.nullcontext():
+        rows = run_rows(campaign, spec)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         for controller in campaign.controllers:

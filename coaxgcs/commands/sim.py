@@ -8,6 +8,7 @@ JSON object instead (and nothing else on stdout); ``--plot DIR`` writes Figure 3
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -80,10 +81,12 @@ def format_table(scenario: Scenario, metrics: dict[str, RunMetrics]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, print the table (or JSON), write the figures if asked."""
+    from coaxgcs.commands.pipes import native_stdout_to_stderr
     from coaxgcs.config import load_scenario
 
     scenario = load_scenario(args.scenario)
-    results, metrics = simulate_and_measure(scenario)
+    with native_stdout_to_stderr() if args.json else contextlib.nullcontext():
+        results, metrics = simulate_and_measure(scenario)  # OSQP's errors are printed on fd 1
     if args.plot is not None:
         from coaxgcs.sim_figures import write_figures
 
