@@ -478,7 +478,8 @@ class Engine:
         if self.safing is not None and not self.safing.finished.is_set():
             return self.safing
         disarm = self._abort_disarms()
-        self.event("safing", f"{reason}: HOLD{' + DISARM' if disarm else ''} until confirmed", 4)
+        hold = self._safe_mode_name()
+        self.event("safing", f"{reason}: {hold}{' + DISARM' if disarm else ''} until confirmed", 4)
         self.safing = ConsoleSafing(
             link,
             disarm=disarm,
@@ -486,6 +487,11 @@ class Engine:
             on_done=self._safing_done,
         ).start()
         return self.safing
+
+    def _safe_mode_name(self) -> str:
+        """The vehicle's own name of the safe state: HOLD on this SITL, LAND on ArduPilot."""
+        v = self.link.vehicle if self.link is not None else None
+        return profile_for_autopilot(-1 if v is None else v.autopilot).safe_mode_name
 
     def _safing_done(self, safing: Safing) -> None:
         self.event("safing", safing.summary, 6 if safing.confirmed else 2)
@@ -518,8 +524,9 @@ class Engine:
         who = f"vehicle {vehicle.system_id}/{vehicle.component_id} on {self._connection}"
         into = "" if link is not None and link.link_up else " (into a LOST link)"
         give_up = f"{self.options.safing_give_up_s:g} s"
+        hold = self._safe_mode_name()
         if flying:
-            what = "HOLD + DISARM" if run is not None and run.card.on_abort == "disarm" else "HOLD"
+            what = f"{hold} + DISARM" if run is not None and run.card.on_abort == "disarm" else hold
             text = (f"ABORT: {stopped}the card's safing sends {what} to {who}{into}, again until "
                     "the vehicle confirms it")  # fmt: skip
         else:
@@ -527,7 +534,7 @@ class Engine:
             if safing is None:
                 text = f"ABORT: {stopped}nothing sent: no link"
             else:
-                what = "HOLD + DISARM" if safing.safing.disarm else "HOLD"
+                what = f"{hold} + DISARM" if safing.safing.disarm else hold
                 text = (f"ABORT: {stopped}{what} sent to {who}{into}, re-sent until the vehicle "
                         f"confirms it (up to {give_up})")  # fmt: skip
         self.event("abort", text, 2)

@@ -5,7 +5,9 @@ armed, or a link lost while armed between cards are the console's to safe: HOLD 
 per the abort action) go out at once and again every ``resend_s`` until the vehicle's own
 heartbeat or COMMAND_ACK confirms them, or ``give_up_s`` passes. A command sent into an outage
 is lost; sending it once is not safing. The outcome is reported as the vehicle confirmed it
-(``Safing.summary``), never as what was sent.
+(``Safing.summary``), never as what was sent. "HOLD" is the autopilot's own safe mode, through
+its adapter (:func:`coaxgcs.session.autopilot_vehicle.vehicle_adapter`): LAND on ArduPilot,
+whose custom mode 3, this SITL's HOLD, is AUTO.
 """
 
 from __future__ import annotations
@@ -16,8 +18,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from coaxgcs.contract.profiles import profile_for_autopilot
 from coaxgcs.errors import CoaxgcsError
 from coaxgcs.link.runner import LinkRunner
+from coaxgcs.session.autopilot_vehicle import VehicleAdapter, vehicle_adapter
 from coaxgcs.session.events import (
     CommandResult,
     Disarm,
@@ -27,11 +31,9 @@ from coaxgcs.session.events import (
     Tick,
     VehicleReport,
 )
-from coaxgcs.session.runner import MODE_IDS
 from coaxgcs.session.safing import Safing, SafingConfig
 from coaxgcs.wire.codec import mavlink
 
-_MODE_NAMES = {v: k for k, v in MODE_IDS.items()}
 #: How often the thread looks at the clock while nothing arrives (re-sends are due every 0.25 s).
 _POLL_S = 0.05
 
@@ -50,7 +52,10 @@ class ConsoleSafing:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.link = link
-        self.safing = Safing(disarm=disarm, config=config)
+        self.adapter = adapter_for(link)
+        self.safing = Safing(
+            disarm=disarm, config=config, safe_mode_name=self.adapter.safe_mode_name
+        )
         self._on_done = on_done
         self._clock = clock
         self._events: queue.SimpleQueue[SessionEvent] = queue.SimpleQueue()
@@ -86,8 +91,8 @@ class ConsoleSafing:
         now = self._clock()
         if kind == "HEARTBEAT":
             armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            mode = _MODE_NAMES.get(int(msg.custom_mode), "unknown")
-            self._events.put(VehicleReport(now, armed, mode))  # type: ignore[arg-type]
+            mode = self.adapter.mode_name(int(msg.custom_mode))
+            self._events.put(VehicleReport(now, armed, mode))
         elif kind == "COMMAND_ACK":
             if msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                 name = "disarm"
@@ -121,11 +126,17 @@ class ConsoleSafing:
             try:
                 if isinstance(action, SetMode):
                     self.link.command_long(
-                        mavlink.MAV_CMD_DO_SET_MODE,
-                        float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                        float(MODE_IDS[action.mode]),
+                        mavlink.MAV_CMD_DO_SET_MODE, *self.adapter.mode_params(action.mode)
                     )
                 elif isinstance(action, Disarm):
                     self.link.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
             except CoaxgcsError:
                 pass  # no vehicle or a closed link: the next re-send tries again
+
+
+def adapter_for(link: LinkRunner) -> VehicleAdapter:
+    """The autopilot adapter of the vehicle ``link`` found (this SITL's contract before one)."""
+    v = link.vehicle
+    if v is None:
+        return vehicle_adapter(profile_for_autopilot(-1))
+    return vehicle_adapter(profile_for_autopilot(v.autopilot), mav_type=v.mav_type)
