@@ -44,41 +44,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Start the engine, run the console, close everything."""
-    import logging
+    """Run the console: its splash first, within a second, then the engine, link and SITL
+    (:func:`coaxgcs.ui.launch.run_console`: the configuration is loaded and validated behind
+    the splash, before anything flies; a bad ``--connect`` is refused before anything starts).
+    """
+    from coaxgcs.ui.launch import run_console
 
-    from coaxgcs.config import load_airframe, load_controller
-    from coaxgcs.console.engine import EngineOptions
-    from coaxgcs.console.remote import RemoteEngine
-    from coaxgcs.link.transport import parse_connection
-    from coaxgcs.ui.app import ConsoleApp
-
-    if args.connect is not None:
-        parse_connection(args.connect)  # a bad string is refused before anything starts
-    # The console is handed its configuration, validated here before anything starts.
-    airframe, controller = load_airframe(), load_controller()
-    args.log_dir.mkdir(parents=True, exist_ok=True)
-    logging.basicConfig(
-        filename=args.log_dir / "console.log",
-        level=logging.INFO,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
-    # The engine (link, recorder, SITL, card runs) in its own process: the UI never holds the
-    # GIL the off-board loop needs (see coaxgcs.console.remote).
-    engine = RemoteEngine(
-        EngineOptions(
-            connect=args.connect,
-            card_path=args.card,
-            signing_key_path=args.signing_key,
-            log_dir=args.log_dir,
-            telemetry_hz=args.rate,
-            airframe=airframe,
-            controller=controller,
-        )
-    )
-    try:
-        engine.start()
-        code = ConsoleApp(engine).run()
-    finally:
-        engine.close()
-    return int(code or 0)
+    return run_console(args)
