@@ -53,6 +53,7 @@ from coaxgcs.session.machine import Phase, Session
 from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop, RateCommand
 from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
 from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.samples import Attitude, Heartbeat
 from controller.params import Airframe
 from replay.schema import (
     EVENTS,
@@ -324,14 +325,15 @@ class FlightRunner:
     def _on_message(self, msg: Any, _ground_ns: int) -> None:
         now = self.link.message_read_s  # when it was read: latency counts from there
         kind = msg.get_type()
+        sample = self.link.message_sample  # decoded once by the link, for every consumer
         event: SessionEvent
         self.vehicle_adapter.observe(msg, now)
-        if kind == "ATTITUDE":
+        if isinstance(sample, Attitude):
             event = AttitudeSample(
                 now,
-                msg.time_boot_ms / 1000.0,
-                np.array([msg.roll, msg.pitch, msg.yaw], dtype=float),
-                np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float),
+                sample.vehicle_time_s,
+                np.array(sample.angles_rad, dtype=float),
+                np.array(sample.rates_rad_s, dtype=float),
             )
             self._last_sample = event
             t = self.session.run_time_s(now)
@@ -346,9 +348,9 @@ class FlightRunner:
             # read: after a stall the loop then knows the newest sample and controls that one.
             self._batch.append(event)
             return
-        elif kind == "HEARTBEAT":
-            armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            event = VehicleReport(now, armed, self.vehicle_adapter.mode_name(msg.custom_mode))
+        elif isinstance(sample, Heartbeat):
+            mode = self.vehicle_adapter.mode_name(sample.custom_mode)
+            event = VehicleReport(now, sample.armed, mode)
         elif kind == "COMMAND_ACK":
             name = self._pending_commands.pop(int(msg.command), None)
             if name is None:
