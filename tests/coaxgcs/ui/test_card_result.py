@@ -77,8 +77,10 @@ def test_the_table_view_keeps_every_number_and_file_whole_at_80x24() -> None:
         assert "short-roll-step-20261212-120000.mcap" in text
         fig_line = next(ln for ln in text.split("\n") if "fig9" in ln)
         assert ".png .svg .csv" in fig_line
-        # Maneuver rows: each segment's size whole.
-        assert not missing_whole(text, ["+0.0→+8.0°", "+8.0→+0.0°"])
+        # Maneuver rows: each segment's size whole (the left column scrolls at 80x24).
+        screen.query_one("#card-left").scroll_end(animate=False)
+        await pilot.pause(0.2)
+        assert not missing_whole(screen_text(app), ["+0.0→+8.0°", "+8.0→+0.0°"])
         await pilot.press("F")  # and back to Figure 9 (either case)
         await pilot.pause(0.2)
         assert screen.figure_view
