@@ -57,6 +57,7 @@ HIDDEN_APP_KEYS = (
     ("2", "app.switch_mode('card')", "Card"),
     ("3", "app.switch_mode('params')", "Params"),
     ("4", "app.switch_mode('log')", "Log"),
+    ("5", "app.switch_mode('flights')", "Flights"),
     ("A,a", "app.arm", "Arm"),
     ("D,d", "app.disarm", "Disarm"),
     ("H,h", "app.hold", "Hold"),
