@@ -108,6 +108,10 @@ def test_window_without_excitation_is_refused(
 
 
 @pytest.mark.e2e
+# serial: in the parallel lane, beside another end-to-end test, the identified roll inertia came
+# out 5.7 % off (bound 5 %) once, against 2.3 % at most alone; the flight is real time, and a
+# loaded machine changes what it excites (see the closing note of 2026-12-20). Alone, it holds.
+@pytest.mark.serial
 def test_mismatched_sitl_plant_is_identified(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
