@@ -88,8 +88,9 @@ def pytest_passes(pytest_args: list[str]) -> list[list[str]]:
     work stolen by idle workers (the end-to-end tests differ 100-fold in length), then the
     ``serial`` tests one at a time. The end-to-end tests judge time on the vehicle's clock or
     by events, so two of them sharing the cores is load they must bear; ``serial`` marks the few
-    whose subject is the machine's own lateness in milliseconds (a stopped process's stale
-    commands, the preflight's loop-timing p99), which a neighbouring test would measure too.
+    whose result is the machine's own timing (a stopped process's stale commands, the link-loss
+    abort's lateness, a real-time identification flight), which a neighbouring test would
+    change.
     A caller who picks ``-m`` or the workers gets one run with exactly those options.
     """
     args = list(pytest_args)
