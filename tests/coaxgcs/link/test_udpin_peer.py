@@ -40,19 +40,19 @@ def test_a_stray_sender_does_not_redirect_the_ground_stations_commands() -> None
         )
         assert runner.read_param("MPC_Q1").value == 100.0
         # Loopback delivers at sendto: whatever the ground station sent the stray is here now.
-        # Judged by sender, not by silence: with tests running side by side, another test's
-        # SITL may still be sending to the port this stray socket was given.
+        # Judged by the sending socket, not by silence or system id: with tests running side by
+        # side, another test's SITL or ground station (also 255) may still be sending to the
+        # port this stray socket was given; this ground station sends from its udpin port.
         parser = mavlink.MAVLink(None)
         parser.robust_parsing = True
         from_us: list[str] = []
         while True:
             try:
-                data = stray.recv(65536)
+                data, sender = stray.recvfrom(65536)
             except BlockingIOError:
                 break
-            for msg in parser.parse_buffer(data) or []:
-                if msg.get_srcSystem() == runner.protocol.config.source_system:
-                    from_us.append(msg.get_type())
+            if sender[1] == port:
+                from_us += [m.get_type() for m in parser.parse_buffer(data) or []]
         assert from_us == []
         conn = runner._conn  # the open transport (the counter is the transport's own)
         assert isinstance(conn, UdpServer)

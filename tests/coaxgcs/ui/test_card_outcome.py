@@ -61,6 +61,10 @@ async def test_an_abort_reads_aborted_keeps_its_progress_then_an_onboard_card_cl
         assert app.snapshot.controller.cycles > 0  # the off-board card's numbers, kept
 
         engine.choose_card(_onboard_copy(tmp_path))
+        # The aborted run still closes its log after its outcome is shown; until then the
+        # engine refuses a new card ("a card is already running"), so wait for that, by event.
+        run = engine.run
+        assert run is not None and await asyncio.to_thread(run.finished.wait, 10.0)
         await asyncio.to_thread(engine.start_card)
         await wait_for(pilot, lambda: app.snapshot.card.phase != "idle", 10.0, "the start")
         await wait_for(pilot, lambda: app.snapshot.card.mode == "onboard", 3.0, "the new card")
