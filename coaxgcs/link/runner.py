@@ -135,6 +135,7 @@ class LinkRunner:
         #: Link thread only: the typed sample of the vehicle message now handed to the taps and
         #: listeners (None for a message with none), decoded once here for all of them.
         self.message_sample: Sample | None = None
+        self._message_sender: Any = None  # udpin: the datagram address of that message
         #: Each returns True once its operation is over (and is then dropped).
         self._param_handlers: list[Callable[[ParamEvent], bool]] = []
         self._subscribers: list[queue.SimpleQueue[tuple[int, AnyEvent]]] = []
@@ -530,7 +531,9 @@ class LinkRunner:
         # loaded machine, from holding back the listeners, the inbox and the sends: samples'
         # ages are judged on the vehicle clock anyway, a pass only saves commands from
         # samples already superseded.
-        frames: list[tuple[Any, float]] = []
+        # Each frame with its read time and, for udpin, its datagram's address (the vehicle is
+        # locked onto the sender of *its* message, not of the last datagram read).
+        frames: list[tuple[Any, float, Any]] = []
         failure: OSError | None = None
         try:
             pass_ends = time.monotonic() + MAX_PASS_S
@@ -538,16 +541,17 @@ class LinkRunner:
                 msg = self._conn.recv_msg()
                 if msg is None:
                     break
-                frames.append((msg, time.monotonic()))
+                frames.append((msg, time.monotonic(), getattr(self._conn, "sender", None)))
         except OSError as exc:
             failure = exc
         received = len(frames)
         act_after = max(
-            (i for i, (msg, _) in enumerate(frames) if msg.get_type() == "ATTITUDE"),
+            (i for i, (msg, _, _) in enumerate(frames) if msg.get_type() == "ATTITUDE"),
             default=received - 1,
         )
-        for i, (msg, read_s) in enumerate(frames):
+        for i, (msg, read_s, sender) in enumerate(frames):
             self.message_read_s = read_s
+            self._message_sender = sender
             self._on_message(msg, read_s)
             if i == act_after:
                 self._end_of_pass(time.monotonic())
@@ -606,7 +610,8 @@ class LinkRunner:
         if vehicle is None or (msg.get_srcSystem(), msg.get_srcComponent()) != vehicle:
             return
         if isinstance(self._conn, UdpServer):
-            self._conn.heard_vehicle()  # udpin replies to the vehicle, not to whoever sent last
+            # udpin replies to the vehicle, not to whoever sent last
+            self._conn.heard_vehicle(self._message_sender)
         buf = msg.get_msgbuf()
         # incompat_flags bit 0 marks a signed MAVLink 2 frame (get_signed() is only True when
         # we checked the signature, i.e. when we have a key)

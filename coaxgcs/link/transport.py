@@ -127,10 +127,17 @@ class UdpServer(mavutil.mavudp):
         self.post_message(msg)
         return msg
 
-    def heard_vehicle(self) -> None:
-        """The message :meth:`recv_msg` returned last came from the vehicle: reply there only."""
-        if self._from is not None:
-            self.peer = self._from
+    @property
+    def sender(self) -> tuple[str, int] | None:
+        """The address of the datagram that held the message :meth:`recv_msg` returned last."""
+        return self._from
+
+    def heard_vehicle(self, sender: tuple[str, int] | None) -> None:
+        """A message from ``sender`` (its :attr:`sender` when it was read) came from the
+        vehicle: reply there only. The address is the caller's: a link that reads several
+        messages before handling them would otherwise lock onto the last one read."""
+        if sender is not None:
+            self.peer = sender
 
     def write(self, buf: bytes) -> None:
         if self.peer is None:

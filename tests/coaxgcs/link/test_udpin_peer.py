@@ -58,3 +58,38 @@ def test_a_stray_sender_does_not_redirect_the_ground_stations_commands() -> None
         assert isinstance(conn, UdpServer)
         assert conn.foreign_datagrams == 1
         assert conn.peer is not None and conn.peer != stray.getsockname()
+
+
+@pytest.mark.e2e  # real UDP sockets on loopback
+def test_the_vehicle_is_locked_by_its_own_datagram_when_a_stray_one_is_read_in_the_same_pass() -> (
+    None
+):
+    """A pass reads every waiting datagram before handling any: the vehicle's address must be
+    the one its own message came in, not the last datagram read (a stray's, read right after).
+    The link thread's pass is run here by hand, so both datagrams are surely in one pass; in
+    the parallel lane this race sent a PARAM_REQUEST_READ to the stray."""
+    port = free_udp_port()
+    runner = LinkRunner(f"udpin:127.0.0.1:{port}")
+    hb = mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_COAXIAL, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, 0, 3
+    )
+    gcs_hb = mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
+    )
+    with (
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stray,
+    ):
+        vehicle.bind(("127.0.0.1", 0))
+        stray.bind(("127.0.0.1", 0))
+        try:
+            runner._step()  # opens the udpin socket
+            conn = runner._conn
+            assert isinstance(conn, UdpServer)
+            vehicle.sendto(hb.pack(mavlink.MAVLink(None, 1, 1)), ("127.0.0.1", port))
+            stray.sendto(gcs_hb.pack(mavlink.MAVLink(None, 42, 190)), ("127.0.0.1", port))
+            runner._step()  # one pass: both read, then both handled
+            assert runner.vehicle is not None and runner.vehicle.system_id == 1
+            assert conn.peer == vehicle.getsockname()
+        finally:
+            runner._drop_connection("test over")
