@@ -157,6 +157,11 @@ class Engine:
 
     # ------------------------------------------------------------------ lifecycle
 
+    @property
+    def log_dir(self) -> Path:
+        """Where the card and console logs are written (``--log-dir``)."""
+        return Path(self.options.log_dir)
+
     def startup_steps(self) -> list[str]:
         """What :meth:`start` starts, in order (the splash lists them; no I/O)."""
         return engine_steps(self.options.connect, self.options.log_dir)

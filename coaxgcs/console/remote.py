@@ -189,6 +189,11 @@ class RemoteEngine:
         """True until the engine's start has succeeded (a failed one stays starting)."""
         return not self._engine_started
 
+    @property
+    def log_dir(self) -> Path:
+        """Where the engine writes the card and console logs (``--log-dir``)."""
+        return Path(self.options.log_dir)
+
     def startup_steps(self) -> list[str]:
         """The engine process, then what the engine starts."""
         return [ENGINE_PROCESS_STEP, *engine_steps(self.options.connect, self.options.log_dir)]

@@ -31,8 +31,12 @@ CONFIG_STEP = "the airframe and controller configuration"
 class StartingEngine:
     """The engine ``build`` returns, once it has; see the module docstring."""
 
-    def __init__(self, build: Callable[[], RemoteEngine], steps: list[str]) -> None:
+    def __init__(
+        self, build: Callable[[], RemoteEngine], steps: list[str], log_dir: Path | str
+    ) -> None:
         self._build = build
+        #: Where the engine will write its logs (known before it is built: ``--log-dir``).
+        self.log_dir = Path(log_dir)
         self._steps = [CONFIG_STEP, *steps]
         self._engine: RemoteEngine | None = None
         #: Why the build failed (it is raised again by :meth:`raise_failure`).

@@ -55,7 +55,7 @@ def run_console(args: argparse.Namespace) -> int:
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
     steps = [ENGINE_PROCESS_STEP, *engine_steps(args.connect, log_dir)]
-    source = StartingEngine(lambda: build_engine(args), steps)
+    source = StartingEngine(lambda: build_engine(args), steps, log_dir)
     try:
         # The build (configuration, engine process) begins once the splash is drawn.
         code = ConsoleApp(source, on_first_paint=source.start).run()

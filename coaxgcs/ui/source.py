@@ -19,6 +19,8 @@ if TYPE_CHECKING:
 class Source(Protocol):
     """The engine's interface as the UI uses it (every method returns at once)."""
 
+    @property
+    def log_dir(self) -> Path: ...  # where the card logs are written (the flights screen)
     def starting(self) -> bool: ...  # until the start has succeeded
     def startup_steps(self) -> list[str]: ...
     def snapshot(self) -> Snapshot: ...
@@ -49,9 +51,12 @@ def _done() -> Future[Any]:
 class FixedSource:
     """Always the same snapshot; commands are appended to :attr:`commands`."""
 
-    def __init__(self, snapshot: Snapshot, cards: list[Path] | None = None) -> None:
+    def __init__(
+        self, snapshot: Snapshot, cards: list[Path] | None = None, log_dir: Path | str = "logs"
+    ) -> None:
         self.fixed = snapshot
         self.cards = cards if cards is not None else []
+        self.log_dir = Path(log_dir)
         self.commands: list[tuple[str, Any]] = []
 
     def starting(self) -> bool:

@@ -49,12 +49,6 @@ COMPARED = (
 )
 
 
-def log_dir_of(source: Any) -> Path:
-    """The source's log folder (``--log-dir``): its options' ``log_dir``, else ``logs``."""
-    options = getattr(source, "options", None)
-    return Path(getattr(options, "log_dir", None) or "logs")
-
-
 def steps_summary(steps: tuple[StepRow, ...], width: int = STEPS_WIDTH) -> str:
     """Each step's size and 5 % settling time, as many as fit ``width`` whole, then ``+N``."""
     if not steps:
@@ -187,7 +181,7 @@ class FlightsScreen(ConsoleScreen):
         self.marked: Path | None = None
         self.opened: Flight | None = None
         self.comparison: FlightComparison | None = None
-        self.log_dir = log_dir_of(self.app.source)  # type: ignore[attr-defined]
+        self.log_dir: Path = self.app.source.log_dir  # type: ignore[attr-defined]
         self.recording: Path | None = None
         self.scan()
 

@@ -9,7 +9,6 @@ import asyncio
 import math
 import os
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 from coaxgcs.console.flights import _outcome, read_flight
@@ -42,8 +41,7 @@ def write_logs(log_dir: Path) -> tuple[Path, Path]:
 
 
 def flights_app(log_dir: Path) -> ConsoleApp:
-    source = FixedSource(flying_snapshot(), card_files())
-    source.options = SimpleNamespace(log_dir=log_dir)  # type: ignore[attr-defined]
+    source = FixedSource(flying_snapshot(), card_files(), log_dir)
     return ConsoleApp(source)
 
 
@@ -165,8 +163,7 @@ def test_the_log_of_a_card_still_flying_is_listed_not_read(tmp_path: Path) -> No
     snap = flying_snapshot()
     assert snap.card.running
     snap = dataclasses.replace(snap, card=dataclasses.replace(snap.card, log_path=str(b)))
-    source = FixedSource(snap, card_files())
-    source.options = SimpleNamespace(log_dir=tmp_path / "logs")  # type: ignore[attr-defined]
+    source = FixedSource(snap, card_files(), tmp_path / "logs")
 
     async def go() -> None:
         app = ConsoleApp(source)

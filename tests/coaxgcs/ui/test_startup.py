@@ -27,6 +27,7 @@ from coaxgcs.ui.app import ConsoleApp
 from coaxgcs.ui.launch import build_engine
 from coaxgcs.ui.screens.card import CardScreen
 from coaxgcs.ui.screens.flight import FlightScreen
+from coaxgcs.ui.screens.flights import FlightsScreen
 from coaxgcs.ui.screens.log import LogScreen
 from coaxgcs.ui.screens.params import ParamsScreen
 from coaxgcs.ui.screens.splash import SplashScreen
@@ -125,7 +126,7 @@ async def test_a_configuration_error_is_shown_on_the_splash_and_raised_after_it(
     def build() -> RemoteEngine:
         raise ConfigError(tmp_path / "airframe.toml", "inertia.Ixx_kg_m2", "expected > 0")
 
-    source = StartingEngine(build, ["the console engine in its own process"]).start()
+    source = StartingEngine(build, ["the console engine in its own process"], tmp_path).start()
     app = ConsoleApp(source)
     async with app.run_test(size=SIZE) as pilot:
         splash = app.screen
@@ -151,7 +152,8 @@ async def test_the_command_line_s_way_loads_the_configuration_after_the_splash(
     args = argparse.Namespace(
         connect=None, card=None, signing_key=None, log_dir=tmp_path, rate=100.0
     )
-    source = StartingEngine(lambda: build_engine(args), ["engine", "sitl", "rec", "link"])
+    steps = ["engine", "sitl", "rec", "link"]
+    source = StartingEngine(lambda: build_engine(args), steps, args.log_dir)
     try:
         app = ConsoleApp(source, on_first_paint=source.start)  # as run_console wires it
         async with app.run_test(size=SIZE) as pilot:
@@ -160,6 +162,8 @@ async def test_the_command_line_s_way_loads_the_configuration_after_the_splash(
             await wait_for(pilot, lambda: isinstance(app.screen, FlightScreen), 60.0, "flight")
             await wait_for(pilot, lambda: app.snapshot.link.state == "up", 20.0, "the link")
             assert "built-in SITL" in app.snapshot.link.connection
+            await press_for(pilot, app, "5", FlightsScreen)  # lists --log-dir, not ./logs
+            assert app.screen.log_dir == tmp_path  # type: ignore[attr-defined]
     finally:
         source.close()
     source.raise_failure()  # nothing failed
