@@ -417,13 +417,29 @@ class OffboardLoop:
         at: float,
         controls: FloatArray | None = None,
     ) -> CycleRecord:
-        if self.rate_limit_rad_s is not None:
-            return self._rate_record(s, ref, run_time_s, out, reason, at, controls)
-        assert out is None or isinstance(out, ControlOutput)
         nan3 = np.full(3, math.nan)
-        u = nan3 if out is None else np.asarray(out.u_Nm, dtype=float)
-        pwm = expected_pwm_us(u, self.airframe.pwm) if np.isfinite(u).all() else nan3
         x_pred = _vec(out.x_pred if out is not None else None, 6)
+        rate_cmd: FloatArray | None = None
+        u_s_rate: FloatArray | None = None
+        plan_rate: FloatArray | None = None
+        if self.rate_limit_rad_s is not None:
+            # A rate-level cycle: no torque and no PWM of ours (the autopilot maps its own), the
+            # rates sent as ``expected_*`` (Figure 9's expected rate off-board on an autopilot,
+            # issue 12) and as a share of the limits in ``control_*_norm``; the controller's
+            # internals in the rate fields.
+            assert out is None or isinstance(out, RateControlOutput)
+            u = u_s = pwm = nan3
+            sent_rates = nan3 if controls is None else np.asarray(controls, dtype=float)
+            norm, expected_rate = sent_rates / self.rate_limit_rad_s, sent_rates
+            rate_cmd = _vec(out.rate_cmd_rad_s if out is not None else None, 3)
+            u_s_rate = _vec(out.u_s if out is not None else None, 3)
+            plan_rate = x_pred[3:6]
+        else:
+            assert out is None or isinstance(out, ControlOutput)
+            u = nan3 if out is None else np.asarray(out.u_Nm, dtype=float)
+            u_s = _vec(out.u_s if out is not None else None, 3)
+            pwm = expected_pwm_us(u, self.airframe.pwm) if np.isfinite(u).all() else nan3
+            norm, expected_rate = (nan3 if controls is None else controls), x_pred[3:6]
         return CycleRecord(
             vehicle_time_s=s.vehicle_time_s,
             run_time_s=run_time_s,
@@ -437,56 +453,16 @@ class OffboardLoop:
             ok=out is not None and out.ok,
             reference_rad=ref,
             u_Nm=u,
-            controls=nan3 if controls is None else controls,
+            controls=norm,
             expected_pwm_us=pwm,
             d_hat_rad_s2=_vec(out.d_hat if out is not None else None, 3),
             x_s=_vec(out.x_s if out is not None else None, 6),
-            u_s_Nm=_vec(out.u_s if out is not None else None, 3),
+            u_s_Nm=u_s,
             y_s_rad=_vec(out.y_s if out is not None else None, 3),
-            expected_rate_rad_s=x_pred[3:6],
-        )
-
-    def _rate_record(
-        self,
-        s: AttitudeSample,
-        ref: FloatArray,
-        run_time_s: float,
-        out: ControlOutput | RateControlOutput | None,
-        reason: str,
-        at: float,
-        rates: FloatArray | None,
-    ) -> CycleRecord:
-        """A rate-level cycle: no torque and no PWM of ours (the autopilot maps its own), the
-        rates sent as ``expected_*`` (Figure 9's expected rate off-board on an autopilot, issue
-        12) and as a share of the limits in ``control_*_norm``; the controller's internals."""
-        assert self.rate_limit_rad_s is not None
-        assert out is None or isinstance(out, RateControlOutput)
-        nan3 = np.full(3, math.nan)
-        sent_rates = nan3 if rates is None else np.asarray(rates, dtype=float)
-        x_pred = _vec(out.x_pred if out is not None else None, 6)
-        return CycleRecord(
-            vehicle_time_s=s.vehicle_time_s,
-            run_time_s=run_time_s,
-            received_s=s.now_s,
-            sent=reason == "",
-            reason=reason,
-            latency_s=at - s.now_s,
-            age_s=self.age_s(s, at),
-            solve_time_s=0.0 if out is None else out.solve_time_s,
-            status="not run" if out is None else out.status,
-            ok=out is not None and out.ok,
-            reference_rad=ref,
-            u_Nm=nan3,
-            controls=sent_rates / self.rate_limit_rad_s,
-            expected_pwm_us=nan3,
-            d_hat_rad_s2=_vec(out.d_hat if out is not None else None, 3),
-            x_s=_vec(out.x_s if out is not None else None, 6),
-            u_s_Nm=nan3,
-            y_s_rad=_vec(out.y_s if out is not None else None, 3),
-            expected_rate_rad_s=sent_rates,
-            rate_cmd_rad_s=_vec(out.rate_cmd_rad_s if out is not None else None, 3),
-            u_s_rad_s=_vec(out.u_s if out is not None else None, 3),
-            plan_rate_rad_s=x_pred[3:6],
+            expected_rate_rad_s=expected_rate,
+            rate_cmd_rad_s=rate_cmd,
+            u_s_rad_s=u_s_rate,
+            plan_rate_rad_s=plan_rate,
         )
 
 
