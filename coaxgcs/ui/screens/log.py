@@ -92,11 +92,7 @@ class LogScreen(ConsoleScreen):
     def _redraw(self, filter_changed: bool = False) -> None:
         kinds = KIND_FILTERS[self.kind_index][1]
         shown = filtered(self._events, kinds, self.search.value)
-        if filter_changed:
-            # The log skips a redraw when its length and newest line are the same; another
-            # filter can give both with other lines.
-            self.events._key = (-1, None)
-        self.events.show(shown)
+        self.events.show(shown, force=filter_changed)
         t = Text(no_wrap=True, overflow="ellipsis")
         t.append("kind ", style="dim")
         t.append(self.kind_name, style="bold")

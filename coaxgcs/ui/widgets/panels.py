@@ -182,10 +182,13 @@ class ScrollingEventLog(VerticalScroll):
         self.lines = Static("", classes="event-lines")
         yield self.lines
 
-    def show(self, events: Sequence[EventLine]) -> None:
-        """Draw ``events`` (only when they changed); stay at the end if it was there."""
+    def show(self, events: Sequence[EventLine], *, force: bool = False) -> None:
+        """Draw ``events`` (only when they changed, or ``force``); stay at the end if it was
+        there. The change is judged by the length and the newest line: a caller that filters
+        the events differently passes ``force``, since another filter can give both with other
+        lines."""
         key = (len(events), events[-1] if events else None)
-        if key == getattr(self, "_key", None):
+        if not force and key == getattr(self, "_key", None):
             return
         self._key = key
         following = self.scroll_y >= self.max_scroll_y
