@@ -54,6 +54,15 @@ ABORT_KIND = "abort"
 SKIPPED_TOPICS = (schema.MAVLINK_RAW.topic,)
 #: How long a held value stays valid on the attitude time base (longer means a link gap).
 MAX_AGE_S = 0.5
+#: The attitude and attitude-target angle fields, and the rate fields of the rates and the
+#: attitude target (one list for the columns and for :func:`analysis_fields`).
+ANGLE_FIELDS = tuple(f"{a}_rad" for a in AXES)
+RATE_FIELDS = tuple(f"{r}_rad_s" for r in schema.BODY_RATES)
+
+
+def _servo_fields(pwm_channels: tuple[int, int, int]) -> tuple[str, ...]:
+    """The servo-output fields of the roll, pitch and yaw channels (1-based)."""
+    return tuple(f"servo{c}_us" for c in pwm_channels)
 
 
 def _clock(att: Topic, path: Path) -> Clock:
@@ -78,13 +87,11 @@ def analysis_fields(pwm_channels: tuple[int, int, int] = (1, 2, 3)) -> FieldSele
         *EXPECTED_RATE_FIELDS,
         *EXPECTED_PWM_FIELDS,
     }
-    rates = ("p_rad_s", "q_rad_s", "r_rad_s")
-    angles = tuple(f"{a}_rad" for a in AXES)
     own = {
-        schema.ATTITUDE.topic: angles,
-        schema.RATES.topic: rates,
-        schema.ATTITUDE_TARGET.topic: angles + rates,
-        schema.SERVO_OUTPUT.topic: tuple(f"servo{c}_us" for c in pwm_channels),
+        schema.ATTITUDE.topic: ANGLE_FIELDS,
+        schema.RATES.topic: RATE_FIELDS,
+        schema.ATTITUDE_TARGET.topic: ANGLE_FIELDS + RATE_FIELDS,
+        schema.SERVO_OUTPUT.topic: _servo_fields(pwm_channels),
         schema.LINK_HEALTH.topic: ("seq_lost_total",),
     }
 
@@ -229,7 +236,8 @@ def flightlog_from_content(
         if np.isfinite(lost).any() and np.nanmax(lost) > 0:
             warnings.append(f"{p}: the link lost {int(np.nanmax(lost))} frames (sequence numbers)")
     servo = topics.get(schema.SERVO_OUTPUT.topic)
-    pwm = on_base(servo, [servo.columns.get(f"servo{c}_us") for c in pwm_channels] if servo else [])
+    servo_cols = [servo.columns.get(f) for f in _servo_fields(pwm_channels)] if servo else []
+    pwm = on_base(servo, servo_cols)
     if pwm is not None:
         pwm[pwm <= 0] = np.nan  # 0 µs means "output unused" in SERVO_OUTPUT_RAW
     predicted = on_base(*found_rate) if found_rate else None
@@ -241,19 +249,15 @@ def flightlog_from_content(
     if ref_cols is None and found_ref is not None:
         ref_cols = on_base(*found_ref)
     target = topics.get(schema.ATTITUDE_TARGET.topic)
-    target_cols = on_base(target, [target.columns.get(f"{a}_rad") for a in AXES] if target else [])
-    target_rates = on_base(
-        target, [target.columns.get(f) for f in ("p_rad_s", "q_rad_s", "r_rad_s")] if target else []
-    )
+    target_cols = on_base(target, [target.columns.get(f) for f in ANGLE_FIELDS] if target else [])
+    target_rates = on_base(target, [target.columns.get(f) for f in RATE_FIELDS] if target else [])
     rates = topics.get(schema.RATES.topic)
-    rate_cols = on_base(
-        rates, [rates.columns.get(f) for f in ("p_rad_s", "q_rad_s", "r_rad_s")] if rates else []
-    )
+    rate_cols = on_base(rates, [rates.columns.get(f) for f in RATE_FIELDS] if rates else [])
     del found_ref, found_rate, found_pwm
     for topic in topics.values():
         if not topic.complete and topic is not att:
             topic.columns = {}  # no stream holds them (a stream of it reads the file again)
-    angle = np.column_stack([att.columns.get(f"{a}_rad", np.full(len(att), np.nan)) for a in AXES])
+    angle = np.column_stack([att.columns.get(f, np.full(len(att), np.nan)) for f in ANGLE_FIELDS])
 
     if card_origin is not None:
         origin, time_axis = card_origin, "card time"
