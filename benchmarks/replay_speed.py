@@ -40,9 +40,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 RATE_HZ = 100
 STEP_EVERY_S = 5.0
+#: Messages written per 100 Hz sample (attitude, rates, servos, reference, off-board cycle).
+MESSAGES_PER_SAMPLE = 5
 
 
 def _signals(n: int) -> dict[str, list[float]]:
@@ -122,7 +125,7 @@ def write_mcap(path: Path, seconds: float) -> int:
                 expected_pwm_roll_us=pwm,
             )
             rec.write(OFFBOARD_CYCLE.topic, ns, cycle)
-            count += 5
+            count += MESSAGES_PER_SAMPLE
             if k % 2000 == 0:
                 while rec.stats().queued > 50_000:  # never let the recorder drop
                     time.sleep(0.01)
@@ -196,6 +199,7 @@ def child_load(path: str) -> None:
                 "samples": len(log),
                 "peak_rss_growth_bytes": peak - base,
                 "rss_after_imports_bytes": base,
+                "replay_from": str(Path(replay.__file__).resolve().parent),
             }
         )
     )
@@ -233,7 +237,14 @@ def _child(kind: str, path: Path, tree: Path | None = None) -> dict[str, float]:
         text=True,
         env=env,
     )
-    result: dict[str, float] = json.loads(out.stdout.strip().splitlines()[-1])
+    raw: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    if kind == "load":
+        # A tree without its own replay package (or a path typo) would time this tree's.
+        want = (tree if tree is not None else Path(__file__).resolve().parents[1]).resolve()
+        got = Path(raw.pop("replay_from"))
+        if not got.is_relative_to(want):
+            raise SystemExit(f"the child for {want} imported replay from {got}")
+    result: dict[str, float] = raw
     return result
 
 
@@ -284,6 +295,12 @@ def main() -> int:
         mcap = args.mcap or Path(tmp) / "hour.mcap"
         if mcap.exists():
             messages = _message_count(mcap)
+            expected = MESSAGES_PER_SAMPLE * int(args.seconds * RATE_HZ)
+            if messages != expected:  # its per-hour figures would be scaled by the wrong length
+                raise SystemExit(
+                    f"{mcap}: {messages} messages, {expected} expected for --seconds "
+                    f"{args.seconds:g}; delete it to write it again"
+                )
             print(f"reusing {mcap}: {messages} messages")
         else:
             t0 = time.perf_counter()
