@@ -102,6 +102,9 @@ class LinkRecording(LinkTap):
         from the link thread), when the recording metadata is written at once for the vehicle
         the link already found. Attached again after :meth:`detach`, it goes on where it was."""
         self._link = link
+        # The values the link knows now are the previous ones of the first changes this log
+        # sees (a log joined mid-session, or taken back after a card's own).
+        self._values = _known_values(link)
         link.add_tap(self)
         if link.vehicle is not None:
             self.describe(link)
@@ -133,7 +136,11 @@ class LinkRecording(LinkTap):
         if msg.get_type() == "PARAM_VALUE":
             name = str(msg.param_id)
             topic, record = param_change_record(msg, self._values.get(name))
-            self._values[name] = float(msg.param_value)
+            # The link's parameter client has handled it: its value is the decoded one (a
+            # bytewise autopilot's integer, not the float its bits make on the wire).
+            params = self._link.params if self._link is not None else None
+            known = params.values.get(name) if params is not None else None
+            self._values[name] = float(known.value) if known is not None else float(msg.param_value)
             rec.write(topic, ground_ns, record)
 
     def on_event(self, event: AnyEvent, ground_ns: int) -> None:
@@ -166,6 +173,12 @@ class LinkRecording(LinkTap):
             extra=self._extra,
         )
         self.recorder.add_metadata(META_RECORDING, self._metadata)
+
+
+def _known_values(link: LinkRunner) -> dict[str, float]:
+    """The parameter values ``link``'s parameter client knows (empty before the vehicle)."""
+    params = link.params
+    return {} if params is None else {n: float(v.value) for n, v in params.values.items()}
 
 
 def record_link(

@@ -14,7 +14,7 @@ from coaxgcs.recorder.repair import read_messages, summarize
 from coaxgcs.recorder.tap import LinkRecording, record_link
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.sitl.launcher import SitlProcess
-from replay.schema import ATTITUDE, MAVLINK_RAW, META_RECORDING
+from replay.schema import ATTITUDE, MAVLINK_RAW, META_RECORDING, PARAM_CHANGES
 
 pytestmark = pytest.mark.e2e
 
@@ -82,3 +82,33 @@ def test_a_log_handed_over_mid_session_has_no_gap_and_no_overlap(tmp_path: Path)
     raw_b = [t for _, t, _ in read_messages(tmp_path / "second.mcap", MAVLINK_RAW.topic)]
     raw_a = [t for _, t, _ in read_messages(tmp_path / "first.mcap", MAVLINK_RAW.topic)]
     assert raw_a and raw_b and max(raw_a) <= min(raw_b)
+
+
+def test_a_log_joined_mid_session_names_the_previous_value_the_link_knew(tmp_path: Path) -> None:
+    # A console card's log is attached after the link read the parameter: its first change
+    # still says what the value was before (the link's knowledge, as when the link recorded).
+    first, second = Recorder(tmp_path / "first.mcap"), Recorder(tmp_path / "second.mcap")
+    name = "SIM_NOISE_ANG"
+    with SitlProcess("udpin:127.0.0.1:0", speedup=1.0) as sitl:
+        link = LinkRunner(sitl.gcs_link)
+        tap = record_link(link, first, sitl="true")
+        with link:
+            link.wait_for_vehicle(15.0)
+            old = link.read_param(name).value
+            new = old + 0.001
+            handover = LinkRecording(second)
+
+            def hand_over() -> None:
+                tap.detach()
+                handover.attach(link)
+
+            _on_link_thread(link, hand_over)
+            assert link.set_params({name: new})[name].ok
+            _on_link_thread(link, handover.detach)
+    first.close()
+    second.close()
+    changes = [rec for _, _, rec in read_messages(tmp_path / "second.mcap", PARAM_CHANGES.topic)]
+    mine = [rec for rec in changes if rec["name"] == name]
+    assert mine, changes
+    assert mine[0]["value"] == pytest.approx(new, abs=1e-6)
+    assert mine[0]["previous_value"] == pytest.approx(old, abs=1e-6)
