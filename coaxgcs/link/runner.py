@@ -135,7 +135,6 @@ class LinkRunner:
         #: Link thread only: the typed sample of the vehicle message now handed to the taps and
         #: listeners (None for a message with none), decoded once here for all of them.
         self.message_sample: Sample | None = None
-        self._message_sender: Any = None  # udpin: the datagram address of that message
         #: Each returns True once its operation is over (and is then dropped).
         self._param_handlers: list[Callable[[ParamEvent], bool]] = []
         self._subscribers: list[queue.SimpleQueue[tuple[int, AnyEvent]]] = []
@@ -551,8 +550,7 @@ class LinkRunner:
         )
         for i, (msg, read_s, sender) in enumerate(frames):
             self.message_read_s = read_s
-            self._message_sender = sender
-            self._on_message(msg, read_s)
+            self._on_message(msg, read_s, sender)
             if i == act_after:
                 self._end_of_pass(time.monotonic())
         if failure is not None:
@@ -595,7 +593,8 @@ class LinkRunner:
         except (OSError, ValueError):
             time.sleep(timeout_s)
 
-    def _on_message(self, msg: Any, now: float) -> None:
+    def _on_message(self, msg: Any, now: float, sender: Any = None) -> None:
+        """One frame read at ``now`` (monotonic); ``sender``: udpin, its datagram's address."""
         # Log time is when the frame was read (``now``, monotonic), not when this pass got to
         # it: a pass reads every waiting frame first, and the session's silence clock starts
         # at the read, so stamping later made a 0.3 s silence look shorter in the log.
@@ -611,7 +610,7 @@ class LinkRunner:
             return
         if isinstance(self._conn, UdpServer):
             # udpin replies to the vehicle, not to whoever sent last
-            self._conn.heard_vehicle(self._message_sender)
+            self._conn.heard_vehicle(sender)
         buf = msg.get_msgbuf()
         # incompat_flags bit 0 marks a signed MAVLink 2 frame (get_signed() is only True when
         # we checked the signature, i.e. when we have a key)
