@@ -274,12 +274,11 @@ class _Reader:
             ids_c = np.repeat(np.array(c.channels), [e.shape[0] for e in c.entries])
             ent = np.concatenate(c.entries)
             order_c = np.argsort(ent[:, 1], kind="stable")
-            data = bytes(buf)
             parts_c = _split_messages(
-                data, ent[order_c, 1].astype(np.int64), ids_c[order_c], ent[order_c, 0]
+                bytearray(buf), ent[order_c, 1].astype(np.int64), ids_c[order_c], ent[order_c, 0]
             )
             if parts_c is None:
-                self.walk_chunk(data)
+                self.walk_chunk(bytes(buf))
             else:
                 self.assign(parts_c, ids_c[order_c], ent[order_c, 0])
 
@@ -327,13 +326,14 @@ def _properties(encoding: str, data: bytes) -> dict[str, Any] | None:
 
 
 def _split_messages(
-    buf: bytes | bytearray, offs: np.ndarray, ids: np.ndarray, times: np.ndarray
+    buf: bytearray, offs: np.ndarray, ids: np.ndarray, times: np.ndarray
 ) -> Sequence[Message] | None:
     """The data of every message record in ``buf`` (records at ``offs``, sorted, with the
     channel ``ids`` and log ``times`` their indexes give), or None when ``buf`` holds other
     records too or the records disagree with their indexes (indexes are outside the chunk's
-    CRC: the records' own headers are then read instead). A ``bytearray`` is overwritten
-    (its message headers blanked) and the parts are bytearrays."""
+    CRC: the records' own headers are then read instead). When it returns the parts
+    (bytearrays), ``buf`` has been overwritten (its message headers blanked); when it returns
+    None, ``buf`` is untouched."""
     u8 = np.frombuffer(buf, dtype=np.uint8)
     if offs.size == 0 or offs[0] < 0 or offs[-1] + 31 > u8.size:
         return None
@@ -349,13 +349,8 @@ def _split_messages(
         return None
     n = offs.size * 31
     blanks = _BLANKS[:n] if n <= _BLANKS.size else np.tile(_HEADER_BLANK, offs.size)
-    at = (offs[:, None] + np.arange(31)).ravel()
-    if isinstance(buf, bytearray):
-        u8[at] = blanks  # u8 is a writable view of buf
-        return buf.split(b"\n")[1:]
-    work = u8.copy()
-    work[at] = blanks
-    return work.tobytes().split(b"\n")[1:]
+    u8[(offs[:, None] + np.arange(31)).ravel()] = blanks  # u8 is a writable view of buf
+    return buf.split(b"\n")[1:]
 
 
 #: Freed heap pages go back to the system every this many batches (see :func:`_trim_heap`).
