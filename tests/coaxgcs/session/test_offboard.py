@@ -19,20 +19,11 @@ from coaxgcs.session.offboard import (
     offboard_controller,
 )
 from tests.coaxgcs.session.broken_controller import BrokenController
+from tests.coaxgcs.session.fake_clock import FakeClock
 
 AIRFRAME = load_airframe()
 CFG = load_controller()
 LIMIT = np.asarray(AIRFRAME.actuator.torque_limit_Nm)
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.t = 0.0
-        self.per_call_s = 0.0  # how far time moves each time the loop reads it
-
-    def __call__(self) -> float:
-        self.t += self.per_call_s
-        return self.t
 
 
 def _sample(now: float, vt: float, roll: float = 0.0) -> AttitudeSample:

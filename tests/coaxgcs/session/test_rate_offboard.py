@@ -25,6 +25,7 @@ from coaxgcs.wire.codec import mavlink
 from controller.rate_eso_mpc import RateControlOutput
 from controller.rate_model import RateLoopPlant, RateResponse
 from controller.types import Measurement
+from tests.coaxgcs.session.fake_clock import FakeClock
 
 AIRFRAME = load_airframe()
 CFG = load_controller()
@@ -38,16 +39,6 @@ BODY_RATE_BITS = 0b0000_0111  # bits 0-2: body roll, pitch, yaw rate ignored
 THROTTLE_IGNORE_BIT = 0b0100_0000  # bit 6
 ATTITUDE_IGNORE_BIT = 0b1000_0000  # bit 7
 GUIDED_NOGPS = 20
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.t = 0.0
-        self.per_call_s = 0.0
-
-    def __call__(self) -> float:
-        self.t += self.per_call_s
-        return self.t
 
 
 class FixedRates:
