@@ -142,7 +142,7 @@ def check_rate_loop_timing(
             f"rate that long when commands stop; expected at most {RATE_LEVEL_MAX_TIMEOUT_S:g} s"
         )
     ctrl = rate_offboard_controller(response, controller)
-    timing = loop_timing.measure_on_link(link, ClosedOnItsModel(ctrl, response))  # type: ignore[arg-type]
+    timing = loop_timing.measure_on_link(link, ClosedOnItsModel(ctrl, response))
     if timing is None:
         return False, "no ATTITUDE to time the loop on"
     period = float(ctrl.sample_time_s)

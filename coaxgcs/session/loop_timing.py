@@ -24,13 +24,16 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from coaxgcs.contract.profiles import AutopilotProfile
 from coaxgcs.session.vehicle_clock import VehicleClock
 from controller.types import AttitudeController, Measurement
+
+if TYPE_CHECKING:
+    from coaxgcs.session.offboard import RateController
 
 #: How much longer than the measured p99 the budget must be.
 MARGIN = 2.0
@@ -78,7 +81,7 @@ class LoopTiming:
 
 def measure_on_link(
     link: Any,
-    controller: AttitudeController,
+    controller: AttitudeController | RateController,
     duration_s: float = 1.0,
     min_samples: int = MIN_SAMPLES,
     max_duration_s: float = MAX_DURATION_S,
