@@ -178,6 +178,21 @@ def hold(
     return out
 
 
+@dataclass(frozen=True)
+class Clock:
+    """Receive time (Unix s) -> vehicle time (s since boot): ``(x - t0) * slope + intercept``,
+    the line :func:`fit_clock` fits."""
+
+    t0: float
+    slope: float
+    intercept: float
+
+    def __call__(self, receive_s: FloatArray) -> FloatArray:
+        """The vehicle times of ``receive_s``."""
+        out: FloatArray = (receive_s - self.t0) * self.slope + self.intercept
+        return out
+
+
 def fit_clock(receive_s: FloatArray, vehicle_s: FloatArray) -> tuple[float, float, float]:
     """``(t0, slope, intercept)`` with ``vehicle = (receive - t0) * slope + intercept``.
 

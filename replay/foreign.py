@@ -42,7 +42,7 @@ import numpy as np
 
 from controller.quaternion import euler_from_quaternion
 from replay.errors import LogReadError
-from replay.flightlog import FlightLog, FloatArray, Stream, build, fit_clock, hold
+from replay.flightlog import Clock, FlightLog, FloatArray, Stream, build, fit_clock, hold
 
 Progress = Callable[[float], None]
 MAX_AGE_S = 0.5
@@ -284,7 +284,7 @@ def load_tlog(
     a = _rows(att, ["time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed"])
     t = a["time_boot_ms"] / 1000.0
     receive = np.array([r["_receive_s"] for r in att])
-    t0, slope, icpt = fit_clock(receive, t)
+    clock = Clock(*fit_clock(receive, t))
     angle = np.column_stack([a["roll"], a["pitch"], a["yaw"]])
     rates = np.column_stack([a["rollspeed"], a["pitchspeed"], a["yawspeed"]])
     series: dict[str, tuple[FloatArray, FloatArray] | None] = {"rate_rad_s": (t, rates)}
@@ -311,7 +311,7 @@ def load_tlog(
     if sent:
         # The ground's own clock stamps these: put them on the vehicle's through the fit.
         rs = np.array([r["_receive_s"] for r in sent])
-        series["reference_rad"] = ((rs - t0) * slope + icpt, quats(sent))
+        series["reference_rad"] = (clock(rs), quats(sent))
     params = {
         str(r.get("param_id", "")): float(r.get("param_value", math.nan))
         for r in got["PARAM_VALUE"]

@@ -30,6 +30,7 @@ from replay import schema
 from replay.errors import LogReadError
 from replay.flightlog import (
     AXES,
+    Clock,
     FlightLog,
     FloatArray,
     StepMarker,
@@ -39,7 +40,7 @@ from replay.flightlog import (
     hold,
 )
 from replay.mcap_reader import FieldSelector, McapContent, Topic, read_mcap
-from replay.mcap_streams import Clock, McapStreams, stream_of, vehicle_times
+from replay.mcap_streams import McapStreams, stream_of, vehicle_times
 
 # The session's names, from the one definition its writer uses (replay.schema).
 REFERENCE_TOPIC = schema.SESSION_REFERENCE.topic

@@ -11,27 +11,12 @@ is the one ``load`` read; it is read again only at that first look-up.
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from replay.flightlog import FloatArray, Stream
+from replay.flightlog import Clock, FloatArray, Stream
 from replay.mcap_decode import Topic
-
-
-@dataclass(frozen=True)
-class Clock:
-    """Receive time (Unix s) -> vehicle time (s since boot): ``(x - t0) * slope + intercept``."""
-
-    t0: float
-    slope: float
-    intercept: float
-
-    def __call__(self, receive_s: FloatArray) -> FloatArray:
-        """The vehicle times of ``receive_s``."""
-        out: FloatArray = (receive_s - self.t0) * self.slope + self.intercept
-        return out
 
 
 def vehicle_times(topic: Topic, clock: Clock) -> FloatArray:
