@@ -20,8 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coaxgcs.console.figure9_view import Figure9Panels
-from coaxgcs.console.state import CheckLine, ControllerView, StepRow
+from coaxgcs.console.state import CheckLine, ControllerView, Figure9Panels, StepRow
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.tap import LinkRecording
 from coaxgcs.recorder.writer import Recorder

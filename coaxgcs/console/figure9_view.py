@@ -10,12 +10,11 @@ converts radians to degrees, thins the rows and names the run's outcome.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coaxgcs.console.state import CardView, StepRow
+from coaxgcs.console.state import Figure9Panels, StepRow
 from coaxgcs.console.telemetry import FloatArray
 
 if TYPE_CHECKING:  # replay's analysis is imported where it runs (the UI draws without it)
@@ -39,45 +38,6 @@ def thin_rows(rows: FloatArray, max_points: int = MAX_POINTS) -> FloatArray:
         return rows
     idx = np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
     return rows[idx]
-
-
-@dataclass(frozen=True)
-class Figure9Panels:
-    """Figure 9 of one log: (a) angle and reference, (b) rate and expected rate, (c) PWM and
-    expected PWM; each array is rows ``(t_s, value)`` on the log's time axis, angles in deg."""
-
-    axis: str = "roll"
-    time_axis: str = "card time"
-    angle_deg: FloatArray = field(default_factory=_empty)
-    reference_deg: FloatArray = field(default_factory=_empty)
-    reference_name: str = "reference"
-    rate_deg_s: FloatArray = field(default_factory=_empty)
-    expected_rate_deg_s: FloatArray = field(default_factory=_empty)
-    expected_rate_name: str = "expected rate"
-    pwm_us: FloatArray = field(default_factory=_empty)
-    expected_pwm_us: FloatArray = field(default_factory=_empty)
-    step_starts_s: tuple[float, ...] = ()
-    #: Card aborts the log records: (time, reason).
-    aborts: tuple[tuple[float, str], ...] = ()
-    t0_s: float = 0.0
-    t1_s: float = 1.0
-
-    @property
-    def aborted(self) -> bool:
-        """The log records an abort."""
-        return bool(self.aborts)
-
-
-@dataclass(frozen=True)
-class CardResultView(CardView):
-    """The card screen's view with what the console measured: the roll response in card time
-    while the card runs and, once it has ended, its Figure 9 as replay computes it."""
-
-    #: Rows (card time s, roll deg) of the attitude samples so far (thinned).
-    response_deg: FloatArray = field(default_factory=_empty)
-    figure9: Figure9Panels | None = None
-    #: Why there is no Figure 9 after the end ("" : there is one, or the card is not over).
-    figure9_error: str = ""
 
 
 def figure9_panels(log: FlightLog, axis: str = "roll") -> Figure9Panels:

@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from coaxgcs.console.figure9_view import Figure9Panels, figure9_panels, metric_rows, thin_rows
-from coaxgcs.console.state import StepRow
+from coaxgcs.console.figure9_view import figure9_panels, metric_rows, thin_rows
+from coaxgcs.console.state import Figure9Panels, StepRow
 from coaxgcs.console.telemetry import FloatArray
 
 if TYPE_CHECKING:

@@ -85,6 +85,37 @@ class StepRow:
     note: str = ""
 
 
+def _no_rows() -> FloatArray:
+    return np.zeros((0, 2))
+
+
+@dataclass(frozen=True)
+class Figure9Panels:
+    """Figure 9 of one log: (a) angle and reference, (b) rate and expected rate, (c) PWM and
+    expected PWM; each array is rows ``(t_s, value)`` on the log's time axis, angles in deg."""
+
+    axis: str = "roll"
+    time_axis: str = "card time"
+    angle_deg: FloatArray = field(default_factory=_no_rows)
+    reference_deg: FloatArray = field(default_factory=_no_rows)
+    reference_name: str = "reference"
+    rate_deg_s: FloatArray = field(default_factory=_no_rows)
+    expected_rate_deg_s: FloatArray = field(default_factory=_no_rows)
+    expected_rate_name: str = "expected rate"
+    pwm_us: FloatArray = field(default_factory=_no_rows)
+    expected_pwm_us: FloatArray = field(default_factory=_no_rows)
+    step_starts_s: tuple[float, ...] = ()
+    #: Card aborts the log records: (time, reason).
+    aborts: tuple[tuple[float, str], ...] = ()
+    t0_s: float = 0.0
+    t1_s: float = 1.0
+
+    @property
+    def aborted(self) -> bool:
+        """The log records an abort."""
+        return bool(self.aborts)
+
+
 @dataclass(frozen=True)
 class CardView:
     """The chosen card, its timeline and the state of its run."""
@@ -108,6 +139,13 @@ class CardView:
     step_table: str = ""
     #: The card's abort limits in one line, saying which are the defaults ("" : not known).
     limits: str = ""
+    #: Rows (card time s, roll deg) of the attitude samples so far (thinned), while the card
+    #: runs and after.
+    response_deg: FloatArray = field(default_factory=_no_rows)
+    #: The flown card's Figure 9 as replay computes it, once the card has ended.
+    figure9: Figure9Panels | None = None
+    #: Why there is no Figure 9 after the end ("" : there is one, or the card is not over).
+    figure9_error: str = ""
 
     @property
     def running(self) -> bool:

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from coaxgcs.console.card_run import CardRun
-from coaxgcs.console.figure9_view import CardResultView, thin_rows
+from coaxgcs.console.figure9_view import thin_rows
 from coaxgcs.console.state import CardView, CheckLine, LinkState, LinkView
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.session.card import Segment, StepCard
@@ -103,7 +103,7 @@ class CardViews:
             self._timelines[key] = np.column_stack([t, np.degrees(seq.sample(t)[:, 0])])
         return self._timelines[key]
 
-    def flying(self, run: CardRun) -> CardResultView:
+    def flying(self, run: CardRun) -> CardView:
         """A card being flown or flown last: phase, checks, marks, per-step rows, files."""
         res = run.result
         session = run.session
@@ -113,7 +113,7 @@ class CardViews:
             run_time = session.sequence.end_s
         else:  # an aborted card's progress stays where it stopped
             run_time = run.flown_s()
-        return CardResultView(
+        return CardView(
             path=run.card_path,
             name=run.card.name,
             description=run.card.description,

@@ -15,7 +15,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import ClassVar
 
-import numpy as np
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
@@ -23,8 +22,7 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import OptionList, ProgressBar, Static
 from textual.widgets.option_list import Option
 
-from coaxgcs.console.figure9_view import CardResultView, Figure9Panels
-from coaxgcs.console.state import CardView, Snapshot, StepRow
+from coaxgcs.console.state import CardView, Figure9Panels, Snapshot, StepRow
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.widgets.plot import Series, TracePlot, VLine
 
@@ -151,9 +149,8 @@ def card_text(c: CardView, width: int = 46) -> Text:
     if c.log_path:
         t.append("\n")
         t.append_text(files_text(c.log_path, c.figure_paths, width))
-    error = getattr(c, "figure9_error", "")
-    if error:
-        t.append(f"\n{error}", style="yellow")
+    if c.figure9_error:
+        t.append(f"\n{c.figure9_error}", style="yellow")
     return t
 
 
@@ -312,7 +309,7 @@ class CardScreen(ConsoleScreen):
     def _figure9(self) -> Figure9Panels | None:
         snap = getattr(self.app, "snapshot", None)
         card = snap.card if isinstance(snap, Snapshot) else None
-        return card.figure9 if isinstance(card, CardResultView) else None
+        return card.figure9 if card is not None else None
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         """Choose the card."""
@@ -322,14 +319,13 @@ class CardScreen(ConsoleScreen):
     def show_body(self, s: Snapshot) -> None:
         """Draw the chosen card and its run."""
         c = s.card
-        result = c if isinstance(c, CardResultView) else None
-        figure9 = result.figure9 if result is not None else None
+        figure9 = c.figure9
         if figure9 is not None and c.log_path != self._shown_result:
             self._shown_result = c.log_path  # a new result: show its Figure 9 once
             self.set_class(True, "figure")
         elif figure9 is None and self.figure_view:
             self.set_class(False, "figure")
-        response = result.response_deg if result is not None else np.zeros((0, 2))
+        response = c.response_deg
         layout = (figure9 is not None, self.figure_view, self.size, self.info.size.width)
         # The texts change with the run's events (and its whole percent); the plot and the
         # progress bar with every sample: each is redrawn only when what it shows changed.

@@ -8,8 +8,7 @@ import dataclasses
 
 import numpy as np
 
-from coaxgcs.console.figure9_view import CardResultView, Figure9Panels
-from coaxgcs.console.state import Snapshot, StepRow
+from coaxgcs.console.state import Figure9Panels, Snapshot, StepRow
 from tests.coaxgcs.ui.fixtures import flying_snapshot
 
 LOG = "logs/short-roll-step-20261212-120000.mcap"
@@ -55,8 +54,8 @@ def result_snapshot(aborted: bool = False) -> Snapshot:
     """The short roll-step card after its end (or its abort at 2.4 s), disarmed."""
     snap = flying_snapshot()
     card = snap.card
-    fields = {f.name: getattr(card, f.name) for f in dataclasses.fields(card)}
-    ended = dict(
+    view = dataclasses.replace(
+        card,
         phase="done",
         run_time_s=2.4 if aborted else card.end_s,
         outcome="aborted" if aborted else "completed",
@@ -65,8 +64,7 @@ def result_snapshot(aborted: bool = False) -> Snapshot:
         marks=("start roll[1] step", "end roll[1] step"),
         figure_paths=tuple(f"{STEM}.{ext}" for ext in ("png", "svg", "csv")),
         maneuvers=(" 0.5- 2.0 +0.0→+8.0° roll step", " 2.0- 3.5 +8.0→+0.0° roll step"),
+        figure9=_panels(2.4 if aborted else None),
     )
-    fields.update(ended)
-    view = CardResultView(**fields, figure9=_panels(2.4 if aborted else None))
     vehicle = dataclasses.replace(snap.vehicle, armed=False, mode="HOLD")
     return dataclasses.replace(snap, card=view, vehicle=vehicle)

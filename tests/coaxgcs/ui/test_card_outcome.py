@@ -107,7 +107,6 @@ async def test_a_card_flown_shows_its_response_then_replays_figure9_and_is_in_th
     """Issue 14 item 6 and the flights screen, against the real SITL: the measured roll drawn
     over the reference while the card runs, Figure 9's three panels as replay computes them
     from the card's log when it ends, and the log listed on the flights screen."""
-    from coaxgcs.console.figure9_view import CardResultView
     from coaxgcs.ui.screens.card import CardScreen
     from coaxgcs.ui.screens.flights import FlightsScreen
     from replay.figures import figure9_columns
@@ -119,7 +118,7 @@ async def test_a_card_flown_shows_its_response_then_replays_figure9_and_is_in_th
         await wait_for(pilot, lambda: app.snapshot.card.phase == "running", 20.0, "running")
         await wait_for(pilot, lambda: app.snapshot.card.progress > 0.3, 10.0, "a third flown")
         card = app.snapshot.card
-        assert isinstance(card, CardResultView) and len(card.response_deg) > 10
+        assert len(card.response_deg) > 10
         # The response is in card time, beside the reference (not the last 10 s of the vehicle).
         assert 0.0 <= card.response_deg[0, 0] < card.response_deg[-1, 0] <= card.end_s
         screen = app.screen
@@ -129,12 +128,12 @@ async def test_a_card_flown_shows_its_response_then_replays_figure9_and_is_in_th
         await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 15.0, "the end")
         await wait_for(
             pilot,
-            lambda: getattr(app.snapshot.card, "figure9", None) is not None,
+            lambda: app.snapshot.card.figure9 is not None,
             30.0,
             "Figure 9 from the log",
         )
         card = app.snapshot.card
-        assert isinstance(card, CardResultView) and card.figure9 is not None
+        assert card.figure9 is not None
         assert card.outcome == "completed" and not card.figure9.aborted
         cols = figure9_columns(load_mcap(card.log_path))  # what replay draws, in degrees
         row = card.figure9.angle_deg[len(card.figure9.angle_deg) // 2]  # a thinned row ...
@@ -162,7 +161,6 @@ async def test_an_aborted_card_is_marked_in_its_figure_and_in_the_flights(
     sitl: SitlProcess,  # noqa: F811
     tmp_path: Path,
 ) -> None:
-    from coaxgcs.console.figure9_view import CardResultView
     from coaxgcs.console.flights import read_flight
     from tests.coaxgcs.ui.screen_text import screen_text
 
@@ -172,12 +170,12 @@ async def test_an_aborted_card_is_marked_in_its_figure_and_in_the_flights(
         await pilot.press("ctrl+x")
         await wait_for(
             pilot,
-            lambda: getattr(app.snapshot.card, "figure9", None) is not None,
+            lambda: app.snapshot.card.figure9 is not None,
             30.0,
             "Figure 9 of the aborted card",
         )
         card = app.snapshot.card
-        assert isinstance(card, CardResultView) and card.figure9 is not None
+        assert card.figure9 is not None
         assert card.outcome == "aborted" and card.figure9.aborted
         await pilot.pause(0.3)
         text = screen_text(app)

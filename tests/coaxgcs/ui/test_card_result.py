@@ -8,7 +8,6 @@ from __future__ import annotations
 import asyncio
 from typing import Any
 
-from coaxgcs.console.figure9_view import CardResultView
 from coaxgcs.ui.app import ConsoleApp
 from coaxgcs.ui.screens.card import CardScreen, step_cells
 from coaxgcs.ui.screens.dialogs import HelpScreen
@@ -91,7 +90,7 @@ def test_the_table_view_keeps_every_number_and_file_whole_at_80x24() -> None:
 def test_an_aborted_card_is_marked_aborted_in_its_figure() -> None:
     async def body(pilot: Any, app: ConsoleApp, screen: CardScreen) -> None:
         card = app.snapshot.card
-        assert isinstance(card, CardResultView) and card.figure9 is not None
+        assert card.figure9 is not None
         text = screen_text(app)
         assert "ABORTED at 69%" in text  # the caption: how far it came
         assert "ABORTED" in text.split("\n")[3]  # the angle panel's legend line says it too
