@@ -94,17 +94,15 @@ class LinkRecording(LinkTap):
         self._extra = dict(metadata or {})
         self._link: LinkRunner | None = None
         self._metadata: dict[str, str] | None = None
-        #: The last value of each parameter the vehicle reported (``previous_value``).
-        self._values: dict[str, float] = {}
+        #: ``previous_value`` of the PARAM_VALUE being handled: the link's parameter client's
+        #: value, taken when the frame was read (before the client handled it).
+        self._previous: float | None = None
 
     def attach(self, link: LinkRunner) -> LinkRecording:
         """Tap ``link``: before it starts, to miss nothing; or later (a console card's own log,
         from the link thread), when the recording metadata is written at once for the vehicle
         the link already found. Attached again after :meth:`detach`, it goes on where it was."""
         self._link = link
-        # The values the link knows now are the previous ones of the first changes this log
-        # sees (a log joined mid-session, or taken back after a card's own).
-        self._values = _known_values(link)
         link.add_tap(self)
         if link.vehicle is not None:
             self.describe(link)
@@ -122,6 +120,12 @@ class LinkRecording(LinkTap):
             self._link.remove_tap(self)
 
     def on_frame(self, direction: str, msg: Any, ground_ns: int) -> None:
+        if direction == "rx" and msg.get_type() == "PARAM_VALUE":
+            # What the link knew before this frame (decoded: a bytewise autopilot's integer),
+            # whenever this log joined: the previous value of the change it reports.
+            params = self._link.params if self._link is not None else None
+            known = params.values.get(msg.param_id) if params is not None else None
+            self._previous = None if known is None else float(known.value)
         if not self.record_raw:
             return
         topic, record = (
@@ -134,13 +138,7 @@ class LinkRecording(LinkTap):
         for topic, record in telemetry_records(msg, sample):
             rec.write(topic, ground_ns, record)
         if msg.get_type() == "PARAM_VALUE":
-            name = str(msg.param_id)
-            topic, record = param_change_record(msg, self._values.get(name))
-            # The link's parameter client has handled it: its value is the decoded one (a
-            # bytewise autopilot's integer, not the float its bits make on the wire).
-            params = self._link.params if self._link is not None else None
-            known = params.values.get(name) if params is not None else None
-            self._values[name] = float(known.value) if known is not None else float(msg.param_value)
+            topic, record = param_change_record(msg, self._previous)
             rec.write(topic, ground_ns, record)
 
     def on_event(self, event: AnyEvent, ground_ns: int) -> None:
@@ -173,12 +171,6 @@ class LinkRecording(LinkTap):
             extra=self._extra,
         )
         self.recorder.add_metadata(META_RECORDING, self._metadata)
-
-
-def _known_values(link: LinkRunner) -> dict[str, float]:
-    """The parameter values ``link``'s parameter client knows (empty before the vehicle)."""
-    params = link.params
-    return {} if params is None else {n: float(v.value) for n, v in params.values.items()}
 
 
 def record_link(
