@@ -13,6 +13,12 @@ events (dropped with :meth:`LinkRunner.unsubscribe`), :meth:`LinkRunner.add_list
 every decoded message (called on the link thread: listeners must be quick and must not block;
 dropped with :meth:`LinkRunner.remove_listener`), and :meth:`LinkRunner.add_pass_listener` for
 the end of each pass that read messages (everything waiting was read, nothing sent yet).
+
+While a pass listener is attached (a card flying), the taps' share of a pass's frames up to
+its control action (:meth:`LinkRunner.add_pass_listener`) is held back until that action was
+taken and its command written, then done in the order it would have been, with the same
+times: recording an ATTITUDE (its raw frame and its topic record) no longer delays the command
+it causes, and every frame is still recorded, in the same order on each topic.
 """
 
 from __future__ import annotations
@@ -62,6 +68,10 @@ MAX_PASS_MESSAGES = 5000
 #: ... and the longest a pass reads before acting on what it read (s).
 MAX_PASS_S = 0.002
 
+#: Messages the taps see at once even while their share of a pass is held back (module
+#: docstring): the recording tap reads the parameter client's value a PARAM_VALUE replaces.
+TAPPED_AT_ONCE = frozenset({"PARAM_VALUE"})
+
 #: Parameters only the coaxgcs SITL has: their presence marks a simulated vehicle.
 SITL_MARKER_PARAMS = ("SIM_NOISE_ANG", "DIST_MODE")
 
@@ -84,13 +94,20 @@ class LinkTap:
     """
 
     def on_frame(self, direction: str, msg: Any, ground_ns: int) -> None:
-        """Every frame: ``"rx"`` read (from anyone, before it is handled), ``"bad"`` a frame
-        that failed its CRC or signature (pymavlink's BAD_DATA), ``"tx"`` written."""
+        """Every frame: ``"rx"`` read (from anyone), ``"bad"`` a frame that failed its CRC or
+        signature (pymavlink's BAD_DATA), ``"tx"`` written; in the order they were read and
+        written, ``ground_ns`` the read's (the write's) time.
+
+        A frame is shown before the link handles it, except while a card flies (a pass
+        listener is attached): then the frames of a pass up to its control action are shown
+        right after that action (module docstring). A PARAM_VALUE is always shown before the
+        parameter client handles it (the recorder reads the value it replaces)."""
 
     def on_message(self, msg: Any, sample: Sample | None, ground_ns: int) -> None:
         """A message from the vehicle with its typed sample (None: a message type without one),
-        after the link and the parameter client handled it and before the listeners
-        (:meth:`LinkRunner.add_listener`) see it."""
+        after the link and the parameter client handled it, and after its :meth:`on_frame`;
+        while a card flies the message listeners (:meth:`LinkRunner.add_listener`) may have
+        seen it first (see :meth:`on_frame`)."""
 
     def on_event(self, event: AnyEvent, ground_ns: int) -> None:
         """A link or parameter event, before the subscribers' queues get it."""
@@ -146,6 +163,10 @@ class LinkRunner:
         self._thread = threading.Thread(target=self._run, name="mavlink-link", daemon=True)
         self._next_health = 0.0
         self._listener_failed = False
+        #: Link thread only: the taps' calls held back until the pass's control action (module
+        #: docstring): (taps then attached, on_frame's direction or None for on_message,
+        #: message, sample, ground ns). None when not holding back.
+        self._held: list[tuple[list[LinkTap], str | None, Any, Sample | None, int]] | None = None
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -548,11 +569,18 @@ class LinkRunner:
             (i for i, (msg, _, _) in enumerate(frames) if msg.get_type() == "ATTITUDE"),
             default=received - 1,
         )
-        for i, (msg, read_s, sender) in enumerate(frames):
-            self.message_read_s = read_s
-            self._on_message(msg, read_s, sender)
-            if i == act_after:
-                self._end_of_pass(time.monotonic())
+        # With a card flying, the taps' share of the frames up to the control action waits
+        # until the command was written (module docstring).
+        self._held = [] if received and self._pass_listeners and self._taps else None
+        try:
+            for i, (msg, read_s, sender) in enumerate(frames):
+                self.message_read_s = read_s
+                self._on_message(msg, read_s, sender)
+                if i == act_after:
+                    self._end_of_pass(time.monotonic())
+                    self._release_taps()
+        finally:
+            self._release_taps()
         if failure is not None:
             self._drop_connection(str(failure) or type(failure).__name__)
             return
@@ -599,10 +627,21 @@ class LinkRunner:
         # it: a pass reads every waiting frame first, and the session's silence clock starts
         # at the read, so stamping later made a 0.3 s silence look shorter in the log.
         ground_ns = time.time_ns() - max(0, int((time.monotonic() - now) * 1e9))
-        if msg.get_type() == "BAD_DATA":
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
             self.protocol.bad_frame(str(getattr(msg, "reason", "")))
             self._tap_frame("bad", msg, ground_ns)
             return
+        if self._held is not None and kind in TAPPED_AT_ONCE:
+            self._release_taps()  # what came before it first, then this one at once
+            try:
+                self._handle_message(msg, now, sender, ground_ns)
+            finally:
+                self._held = []
+            return
+        self._handle_message(msg, now, sender, ground_ns)
+
+    def _handle_message(self, msg: Any, now: float, sender: Any, ground_ns: int) -> None:
         self._tap_frame("rx", msg, ground_ns)
         self._dispatch(self.protocol.receive(msg, now))
         vehicle = self.protocol.vehicle
@@ -618,8 +657,11 @@ class LinkRunner:
         if self.params is not None:
             self._dispatch(self.params.receive(msg, now))
         sample = self.message_sample = decode(msg)
-        for tap in self._taps:
-            tap.on_message(msg, sample, ground_ns)
+        if self._held is not None:
+            self._held.append((self._taps, None, msg, sample, ground_ns))
+        else:
+            for tap in self._taps:
+                tap.on_message(msg, sample, ground_ns)
         for listener in self._listeners:
             try:
                 listener(msg, ground_ns)
@@ -645,8 +687,21 @@ class LinkRunner:
             self._tap_frame("tx", msg, time.time_ns())
 
     def _tap_frame(self, direction: str, msg: Any, ground_ns: int) -> None:
+        if self._held is not None:
+            self._held.append((self._taps, direction, msg, None, ground_ns))
+            return
         for tap in self._taps:
             tap.on_frame(direction, msg, ground_ns)
+
+    def _release_taps(self) -> None:
+        """Make the taps' calls held back in this pass, in their order; stop holding back."""
+        held, self._held = self._held, None
+        for taps, direction, msg, sample, ground_ns in held or ():
+            for tap in taps:
+                if direction is None:
+                    tap.on_message(msg, sample, ground_ns)
+                else:
+                    tap.on_frame(direction, msg, ground_ns)
 
     def _dispatch(self, events: list[Any]) -> None:
         for event in events:

@@ -16,6 +16,7 @@ vehicle type, PX4's main/sub mode encoding) are pymavlink's, read through here a
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -64,17 +65,29 @@ def frame_header(frame: bytes | bytearray) -> FrameHeader | None:
     return None
 
 
+#: The attribute :func:`message_header` keeps its answer in, with the frame buffer it read.
+_HEADER_ATTR = "_coaxgcs_frame_header"
+
+
 def message_header(msg: Any) -> FrameHeader | None:
     """The header of the frame a received message came in, decoded or not.
 
     A message of the dialect and an unknown one (pymavlink's ``UNKNOWN_<id>``, whose own
     sender and sequence read 0) both keep their whole frame; a BAD_DATA frame is None: its CRC
     or signature failed, so its header cannot be trusted either.
+
+    Read once per frame: the link's loss counting and the recorder's raw record both ask for
+    every frame, so the answer is kept on the message with the buffer it was read from (a
+    message packed again, to be re-sent, has a new buffer and is read anew).
     """
     buf = msg.get_msgbuf()
-    if msg.get_type() == "BAD_DATA" or not buf:
-        return None
-    return frame_header(bytes(buf))
+    kept = getattr(msg, _HEADER_ATTR, None)
+    if kept is not None and kept[0] is buf:
+        return kept[1]
+    header = None if msg.get_type() == "BAD_DATA" or not buf else frame_header(buf)
+    with contextlib.suppress(AttributeError, TypeError):  # an object that takes no attributes
+        setattr(msg, _HEADER_ATTR, (buf, header))
+    return header
 
 
 def ardupilot_mode_name(custom_mode: int, mav_type: int) -> str | None:

@@ -54,6 +54,27 @@ def test_servo_output() -> None:
         s.channel(17)
 
 
+def test_servo_output_of_a_message_without_channels_9_to_16() -> None:
+    """A message object with only servo1..8 (a MAVLink 1 era reader's, duck-typed) and one
+    with some channels None decode with 0 for what is missing, as pymavlink's own do."""
+
+    class Old:
+        time_usec = 1_000_000
+        port = None
+
+        def get_type(self) -> str:
+            return "SERVO_OUTPUT_RAW"
+
+    old = Old()
+    for i in range(1, 9):
+        setattr(old, f"servo{i}_raw", 1000 + i)
+    old.servo3_raw = None  # type: ignore[attr-defined]
+    s = decode(old)
+    assert isinstance(s, ServoOutput)
+    assert s.pwm_us == (1001, 1002, 0, 1004, 1005, 1006, 1007, 1008, *([0] * 8))
+    assert s.port == 0 and s.vehicle_time_s == 1.0
+
+
 def test_attitude_target_through_the_normalizing_conversion() -> None:
     roll, pitch, yaw = 0.3, -0.2, 1.1
     unit = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()[[3, 0, 1, 2]]
