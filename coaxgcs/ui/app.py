@@ -35,6 +35,7 @@ from coaxgcs.ui.messages import Notice, SnapshotReady
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen
 from coaxgcs.ui.screens.splash import SplashScreen
 from coaxgcs.ui.source import Source
+from coaxgcs.ui.wording import plural
 
 if TYPE_CHECKING:
     from coaxgcs.console.state import Snapshot
@@ -73,6 +74,9 @@ SCREEN_CLASSES = {
     "log": ("coaxgcs.ui.screens.log", "LogScreen"),
     "flights": ("coaxgcs.ui.screens.flights", "FlightsScreen"),
 }
+
+#: The actions on the vehicle, off while the built-in simulator has exited (see check_action).
+VEHICLE_ACTIONS = frozenset({"arm", "disarm", "hold"})
 
 #: Keys the help lists next to its own text (the help screen's module is shared).
 MORE_HELP = "[b]R[/b] restart the exited simulator   Log: [b]K[/b] kind filter, [b]/[/b] search"
@@ -334,10 +338,14 @@ class ConsoleApp(App[int]):
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         """``R`` (restart the simulator) is live, and in the footer, once the built-in SITL
-        has exited (the palette's Restart simulator asks first otherwise)."""
+        has exited (the palette's Restart simulator asks first otherwise); arm, disarm and
+        hold are not then (there is no vehicle)."""
+        exited = self._snapshot is not None and self._snapshot.simulator.exited
         if action == "restart_simulator":
-            return self._snapshot is not None and self._snapshot.simulator.exited
-        return True
+            return exited
+        # No vehicle to arm, disarm or hold: their place in the footer goes to R (with all
+        # three the footer overflowed 80 columns); Ctrl+X stays.
+        return not (action in VEHICLE_ACTIONS and exited)
 
     def action_restart_simulator(self) -> None:
         """Start the built-in SITL again (it has exited: nothing to ask)."""
@@ -371,8 +379,8 @@ class ConsoleApp(App[int]):
             self.notify("a card is already running", severity="warning")
             return
         detail = (
-            f"{card.mode}, {card.end_s:.1f} s, {len(card.maneuvers)} maneuvers. Preflight "
-            "runs first; the vehicle arms only if every check passes."
+            f"{card.mode}, {card.end_s:.1f} s, {plural(len(card.maneuvers), 'maneuver')}. "
+            "Preflight runs first; the vehicle arms only if every check passes."
         )
         self._confirm(f"Start card {card.name!r}?", detail, self.source.start_card)
 
@@ -417,7 +425,7 @@ class ConsoleApp(App[int]):
             warn = f"; {flagged} OUTSIDE THEIR RANGE" if flagged else ""
             self.notify(
                 text or "no differences",
-                title=f"diff {path}: {len(lines)} lines{warn} (all in the log, 4)",
+                title=f"diff {path}: {plural(len(lines), 'line')}{warn} (all in the log, 4)",
                 severity="warning" if flagged else "information",
                 timeout=15,
             )

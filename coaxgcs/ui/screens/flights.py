@@ -32,6 +32,7 @@ from coaxgcs.console.state import Snapshot, StepRow
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.screens.card import ABORT, ACTUAL, EXPECTED, fit, show_figure9, steps_text
 from coaxgcs.ui.widgets.plot import Series, TracePlot
+from coaxgcs.ui.wording import plural
 
 #: The list's columns and widths (80 columns: the steps column lists what fits, then "+N").
 COLUMNS = (("", 1), ("UTC", 11), ("card", 16), ("outcome", 10), ("steps size°/ts5 s", 26))
@@ -84,7 +85,7 @@ def comparison_text(c: FlightComparison, a: Flight, b: Flight) -> tuple[Text, Te
         t.append(f"{'AB'[k]} ", style=f"bold {(ACTUAL, EXPECTED)[k]}")
         t.append(f"{f.card} {f.date}\n", style="bold")
         t.append(f.outcome, style=outcome_style(f.outcome))
-        t.append(f"  {c.step_counts[k]} steps (mean)\n")
+        t.append(f"  {plural(c.step_counts[k], 'step')} (mean)\n")
         for name, label, scale, fmt in COMPARED:
             pair = c.means.get(name, (None, None))
             t.append(f"{label:<10}{_mean(pair[k], scale, fmt):>9}\n")
@@ -237,7 +238,7 @@ class FlightsScreen(ConsoleScreen):
     def _redraw(self) -> None:
         n = len(self.order)
         head = Text(no_wrap=True, overflow="ellipsis")
-        head.append(f"{n} flight{'s' if n != 1 else ''} in {self.log_dir}/", style="bold")
+        head.append(f"{plural(n, 'flight')} in {self.log_dir}/", style="bold")
         if getattr(self, "reading", 0):
             head.append(f"  reading {self.reading}…", style="italic")
         if self.marked is not None:
@@ -347,7 +348,10 @@ class FlightsScreen(ConsoleScreen):
             0.0,
             max(ends, default=1.0),
             "steps from their start, s; 1 = reference",
-            legend=[(f"A {c.step_counts[0]} steps", ACTUAL), (f"B {c.step_counts[1]}", EXPECTED)],
+            legend=[
+                (f"A {plural(c.step_counts[0], 'step')}", ACTUAL),
+                (f"B {c.step_counts[1]}", EXPECTED),
+            ],
         )
         col_a, col_b = comparison_text(c, a, b)
         self.compare_a.update(col_a)

@@ -14,6 +14,7 @@ from textual.widgets import Input, Static
 from coaxgcs.console.state import EventLine, Snapshot
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.widgets.panels import Panel, ScrollingEventLog, recording_text
+from coaxgcs.ui.wording import plural
 
 #: The kinds ``K`` steps through: (name shown, the event kinds it keeps; empty: every kind).
 KIND_FILTERS: tuple[tuple[str, frozenset[str]], ...] = (
@@ -99,7 +100,7 @@ class LogScreen(ConsoleScreen):
         if self.search.value.strip():
             t.append("  search ", style="dim")
             t.append(repr(self.search.value.strip()), style="bold")
-        t.append(f"  {len(shown)} of {len(self._events)} lines", style="dim")
+        t.append(f"  {len(shown)} of {plural(len(self._events), 'line')}", style="dim")
         t.append("  (K kind, / search)", style="dim")
         self.filter_line.update(t)
 

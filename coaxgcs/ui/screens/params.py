@@ -16,12 +16,41 @@ from coaxgcs.console.state import ParamRow, ParamsView, Snapshot
 from coaxgcs.params.parmfile import format_value
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.screens.dialogs import PromptScreen
+from coaxgcs.ui.wording import plural
 
 
 def _range(r: ParamRow) -> str:
     if math.isinf(r.lo) and math.isinf(r.hi):
         return "-"
     return f"[{r.lo:g}, {r.hi:g}]"
+
+
+#: The longest unit a meaning's last ", part" may be (longer: it is words, not a unit).
+MAX_UNIT_LEN = 8
+#: The meaning column is never narrower than this (it wraps, at spaces, to fit).
+MIN_MEANING_WIDTH = 12
+#: The table's vertical scrollbar and the cells' padding (one blank each side).
+SCROLLBAR_WIDTH = 2
+CELL_PADDING = 2
+
+
+def split_unit(doc: str) -> tuple[str, str]:
+    """(meaning, unit) of a parameter's one-line meaning, whose unit, if it has one, is its
+    last comma-separated part ("off-board timeout, ms" -> ("off-board timeout", "ms"))."""
+    head, sep, tail = doc.rpartition(", ")
+    if sep and tail and " " not in tail and len(tail) <= MAX_UNIT_LEN:
+        return head, tail
+    return doc, ""
+
+
+def meaning_width(table_width: int, cells: list[tuple[str, str, str, str]]) -> int:
+    """The meaning column's width: what the name, value, unit and range columns (as wide as
+    their widest cell or heading) leave of ``table_width``."""
+    headings = ("name", "value", "unit", "range")
+    used = SCROLLBAR_WIDTH + CELL_PADDING  # the meaning column's own padding
+    for k, heading in enumerate(headings):
+        used += max([len(heading), *(len(c[k]) for c in cells)]) + CELL_PADDING
+    return max(table_width - used, MIN_MEANING_WIDTH)
 
 
 def results_text(v: ParamsView, staged: dict[str, float]) -> Text:
@@ -33,7 +62,7 @@ def results_text(v: ParamsView, staged: dict[str, float]) -> Text:
         t.append("no parameters yet: they download once the vehicle is heard (R: now)\n",
                  style="dim")  # fmt: skip
     else:
-        t.append(f"{len(v.rows)} parameters  ")
+        t.append(f"{plural(len(v.rows), 'parameter')}  ")
     if staged:
         t.append(
             "staged: " + ", ".join(f"{k}={format_value(x)}" for k, x in staged.items()),
@@ -87,7 +116,7 @@ class ParamsScreen(ConsoleScreen):
     def body(self) -> ComposeResult:
         """Search box, table, results."""
         self.search = Input(placeholder="search parameters (/)", id="param-search")
-        self.table: DataTable[str] = DataTable(
+        self.table: DataTable[str | Text] = DataTable(
             id="param-table", cursor_type="row", zebra_stripes=True
         )
         self.results = Static("", id="param-results")
@@ -96,8 +125,8 @@ class ParamsScreen(ConsoleScreen):
         yield self.results
 
     def on_mount(self) -> None:
-        """Columns; nothing staged."""
-        self.table.add_columns("name", "value", "range", "meaning")
+        """Nothing staged (the columns come with the first rows: the meaning's width depends
+        on the others')."""
         self.staged: dict[str, float] = {}
         self._key: tuple[object, ...] = ()
         self._view = ParamsView()
@@ -117,19 +146,31 @@ class ParamsScreen(ConsoleScreen):
         self._draw(s.params)
 
     def _draw(self, v: ParamsView) -> None:
-        key = (v.generation, v.received, self.search.value, tuple(self.staged.items()))
+        width = self.table.size.width
+        key = (v.generation, v.received, self.search.value, tuple(self.staged.items()), width)
         if key == self._key:
             return
         self._key = key
         needle = self.search.value.strip().upper()
         rows = [r for r in v.rows if needle in r.name or needle.lower() in r.doc.lower()]
         cursor = self.table.cursor_row
-        self.table.clear()
+        cells = []
         for r in rows:
             value = format_value(r.value)
             if r.name in self.staged:
                 value = f"{value} → {format_value(self.staged[r.name])}"
-            self.table.add_row(r.name, value, _range(r), r.doc, key=r.name)
+            meaning, unit = split_unit(r.doc)
+            cells.append((r.name, value, unit, _range(r), meaning))
+        # The unit has its own column and the meaning wraps (at spaces) in what the others
+        # leave: at 80 columns a unit at the meaning's end was cut off.
+        self.table.clear(columns=True)
+        self.table.add_column("name")
+        self.table.add_column("value")
+        self.table.add_column("unit")
+        self.table.add_column("range")
+        self.table.add_column("meaning", width=meaning_width(width, [c[:4] for c in cells]))
+        for r, (name, value, unit, rng, meaning) in zip(rows, cells, strict=True):
+            self.table.add_row(name, value, unit, Text(rng), Text(meaning), key=r.name, height=None)
         if rows:
             self.table.move_cursor(row=min(cursor, len(rows) - 1))
         self.results.update(results_text(v, self.staged))
@@ -139,6 +180,13 @@ class ParamsScreen(ConsoleScreen):
             return None
         name = self.table.coordinate_to_cell_key(self.table.cursor_coordinate).row_key.value
         return next((r for r in self._view.rows if r.name == name), None)
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        """Once the built-in simulator has exited, R is the app's restart here too: the
+        footer shows that instead of Refresh (there is no vehicle to download from)."""
+        if action == "refresh":
+            return not self.app.snapshot.simulator.exited  # type: ignore[attr-defined]
+        return True
 
     def action_refresh(self) -> None:
         """Download the table again; once the built-in simulator has exited, R is the app's

@@ -18,6 +18,7 @@ from textual.widgets import Static
 
 from coaxgcs.console.state import ControllerView, EventLine, LinkView, RecordingView
 from coaxgcs.console.telemetry import VehicleView
+from coaxgcs.ui.wording import plural
 
 _SEVERITY_STYLE = {0: "bold red", 1: "bold red", 2: "bold red", 3: "red", 4: "yellow", 5: ""}
 
@@ -56,7 +57,9 @@ def link_text(v: LinkView) -> Text:
     t.append(f"lost {v.seq_lost} ({v.loss_percent:.1f}%) ")
     t.append(f"crc {v.bad_crc} ", style="yellow" if v.bad_crc else "")
     t.append(f"sig {v.bad_signature} ", style="red" if v.bad_signature else "")
-    t.append(f"rtt {_f(v.latency_ms, '.1f', 'ms')} outages {v.outages} rx {v.rx_msgs_per_s:.0f}/s")
+    # Two lines: on one, the left column's 46 cells cut the outage count at 80x24.
+    t.append(f"rtt {_f(v.latency_ms, '.1f', 'ms')}\n")
+    t.append(f"outages {v.outages}  rx {v.rx_msgs_per_s:.0f} msg/s")
     if v.detail:
         t.append(f"\n{v.detail}", style="yellow")
     return t
@@ -121,7 +124,7 @@ def recording_text(r: RecordingView) -> Text:
         t.append("not recording", style="dim")
         return t
     t.append(f"{r.path}\n")
-    t.append(f"{r.size_bytes / 1e6:.2f} MB  {r.written} msgs  queued {r.queued}  ")
+    t.append(f"{r.size_bytes / 1e6:.2f} MB  {plural(r.written, 'msg')}  queued {r.queued}  ")
     t.append(f"drops {r.dropped}", style="bold red" if r.dropped else "green")
     return t
 

@@ -41,7 +41,8 @@ class VLine:
 def tick_row(x0: float, x1: float, width: int, unit: str = "s") -> str:
     """``width`` characters with tick labels at round values of ``[x0, x1]`` (at least one
     blank between labels), the unit at the end when it fits; a label's first character is the
-    column of its value (the last one may end at the right edge instead)."""
+    column of its value (the last one may end one column short of the right edge instead: a
+    number in the last column could not be told from one the terminal cut)."""
     row = [" "] * width
     if width < 2 or not (math.isfinite(x0) and math.isfinite(x1) and x1 > x0):
         return "".join(row)
@@ -53,8 +54,8 @@ def tick_row(x0: float, x1: float, width: int, unit: str = "s") -> str:
     taken = -1
     while v <= x1 + 1e-9:
         label = f"{round(v / step) * step:.10g}"
-        # The last label may end at the right edge rather than start at its column.
-        col = min(round((v - x0) / span * (width - 1)), width - len(label))
+        # The last label may end before the right edge rather than start at its column.
+        col = min(round((v - x0) / span * (width - 1)), width - 1 - len(label))
         if col > taken:
             row[col : col + len(label)] = label
             taken = col + len(label)
@@ -62,6 +63,21 @@ def tick_row(x0: float, x1: float, width: int, unit: str = "s") -> str:
     if unit and taken + len(unit) + 1 < width:
         row[width - len(unit) :] = unit
     return "".join(row)
+
+
+def shorten_note(note: str, room: int) -> str:
+    """``note`` in ``room`` characters: whole, or its first words and "…" (never ending on a
+    word with a digit: "last 10 …" would read as a number cut); "" when no word fits."""
+    if len(note) <= room:
+        return note
+    words: list[str] = []
+    for word in note.split(" "):
+        if len(" ".join([*words, word])) + 1 > room:
+            break
+        words.append(word)
+    while words and any(ch.isdigit() for ch in words[-1]):
+        words.pop()
+    return " ".join(words) + "…" if words else ""
 
 
 @dataclass(frozen=True)
@@ -165,16 +181,22 @@ class TracePlot(Widget):
         for name, color in self._legend or ():
             out.append("━ ", style=color)
             out.append(f"{name}  ")
+        values = []
         for s in self._series if self._legend is None else ():
             last = s.xy[-1, 1] if len(s.xy) else math.nan
+            values.append(format(last, self.value_format) if math.isfinite(last) else "-")
+        # Each series' name and last value; where they do not all fit, the values alone (the
+        # colour says which is which): a value is never cut.
+        named = sum(len(f"━ {s.name} {v}  ") for s, v in zip(self._series, values, strict=False))
+        with_names = out.cell_len + named - 2 <= self.size.width  # the last gap may go
+        for s, value in zip(self._series, values, strict=False):
             out.append("━ ", style=s.color)
-            value = format(last, self.value_format) if math.isfinite(last) else "-"
-            out.append(f"{s.name} {value}  ")
+            out.append(f"{s.name} {value}  " if with_names else f"{value} ")
         if self._note:
-            # The note gives way to the values: cut with an ellipsis, never a number before it.
-            room = self.size.width - out.cell_len
-            if room >= 2:
-                note = self._note if len(self._note) <= room else self._note[: room - 1] + "…"
+            # The note gives way to the values: cut with an ellipsis, never a number before it;
+            # it leaves the last column blank (a digit there reads as a number cut).
+            note = shorten_note(self._note, self.size.width - 1 - out.cell_len)
+            if note:
                 out.append(note, style="dim")
         out.append("\n")
         y0, y1 = y_range(self._series, self.min_span)

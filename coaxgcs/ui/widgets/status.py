@@ -17,10 +17,46 @@ ABORT_KEY_LABEL = "Ctrl+X ABORT"
 BACK_BANNER_S = 5.0
 
 
-def status_text(s: Snapshot, screen: str) -> Text:
-    """Screen name, link, armed state, card progress, what is busy; the abort key at the end."""
+def status_text(s: Snapshot, screen: str, width: int | None = None) -> Text:
+    """Screen name, link, armed state, card progress, what is busy; the abort key at the end.
+
+    With ``width`` (the cells there are) the text is made to fit without cutting a word or a
+    number: the program's name goes first, then the card's name is shortened (its middle
+    elided), then left out (the card screen has it); only when even that does not fit is the
+    end cut (with an ellipsis)."""
+    full = _status_text(s, screen, brand=True, card_name=s.card.name)
+    if width is None or full.cell_len <= width:
+        return full
+    short = _status_text(s, screen, brand=False, card_name=s.card.name)
+    name = s.card.name
+    over = short.cell_len - width
+    if over > 0 and name:
+        keep = max(len(name) - over, MIN_CARD_NAME)
+        if keep < len(name):
+            short = _status_text(s, screen, brand=False, card_name=elide_middle(name, keep))
+        if short.cell_len > width:
+            short = _status_text(s, screen, brand=False, card_name="")
+    return short
+
+
+#: A card's name is not shortened below this many characters ("…" included).
+MIN_CARD_NAME = 7
+
+
+def elide_middle(text: str, width: int) -> str:
+    """``text`` in ``width`` characters: its start and end kept, an ellipsis between."""
+    if len(text) <= width:
+        return text
+    if width <= 1:
+        return "…"[:width]
+    head = width // 2
+    tail = width - 1 - head
+    return text[:head] + "…" + (text[-tail:] if tail else "")
+
+
+def _status_text(s: Snapshot, screen: str, *, brand: bool, card_name: str) -> Text:
     t = Text(no_wrap=True, overflow="ellipsis")
-    t.append(f" coaxgcs · {screen} ", style="bold reverse")
+    t.append(f" coaxgcs · {screen} " if brand else f" {screen} ", style="bold reverse")
     link = s.link.state
     t.append(f" link {link.upper()} ", style="green" if link == "up" else "bold red")
     v = s.vehicle
@@ -30,7 +66,7 @@ def status_text(s: Snapshot, screen: str) -> Text:
     t.append(f"{v.mode} ")
     c = s.card
     if c.name:
-        t.append(f"| {c.name} ")
+        t.append(f"| {card_name} " if card_name else "| ")
         if c.phase == "done" and c.outcome:
             # How it ended, not just "done": an abort must not read like a finished card.
             ok = c.outcome == "completed"
@@ -71,8 +107,10 @@ class StatusBar(Horizontal):
         yield Static(f" {ABORT_KEY_LABEL} ", id="abort-key")
 
     def show(self, s: Snapshot) -> None:
-        """Draw the state of ``s``."""
-        text = status_text(s, self.screen_name)
+        """Draw the state of ``s`` in the width the abort key leaves (0 before the first
+        layout: the full text then)."""
+        width = self._text.size.width or None
+        text = status_text(s, self.screen_name, width)
         if text.plain != self._last:
             self._last = text.plain
             self._text.update(text)

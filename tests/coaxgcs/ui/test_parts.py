@@ -222,3 +222,24 @@ def test_figure9_panels_and_flights_come_from_replay(tmp_path: Path) -> None:
     assert c.differences == {"params.MPC_N": ("20.0", "25.0")}
     assert c.step_counts == (4, 2) and len(c.aligned[0]) == 4
     assert "parameters that differ" in c.table
+
+
+def test_tick_row_leaves_the_last_column_to_no_digit() -> None:
+    """A label that would end at the right edge ends one column short (a digit in the
+    terminal's last column reads as a number cut there)."""
+    from coaxgcs.ui.widgets.plot import tick_row
+
+    for x1, width in ((3.5, 47), (12.0, 61), (3.0, 40), (10.0, 20)):
+        row = tick_row(0.0, x1, width)
+        assert len(row) == width and not row[-1].isdigit(), (x1, width, row)
+
+
+def test_a_plot_note_is_shortened_at_a_word_never_after_a_number() -> None:
+    from coaxgcs.ui.widgets.plot import shorten_note
+
+    note = "last 10 s, vehicle time"
+    assert shorten_note(note, 40) == note
+    assert shorten_note(note, 12) == "last 10 s,…"
+    assert shorten_note(note, 9) == "last…"  # not "last 10 …"
+    assert shorten_note("F: Figure 9", 10) == "F: Figure…"
+    assert shorten_note("F: Figure 9", 2) == ""

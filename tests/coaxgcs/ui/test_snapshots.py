@@ -90,3 +90,21 @@ def test_flights_screen(snap_compare: Any, tmp_path: Path, monkeypatch: pytest.M
         await _settle(pilot)
 
     assert snap_compare(app, terminal_size=SIZE, run_before=read_all)
+
+
+# ---------------------------------------------------------------- issue 14: 120x40 as well
+
+LARGE = (120, 40)
+
+
+@pytest.mark.parametrize(
+    ("name", "keys"),
+    [("flight", []), ("card", ["2"]), ("params", ["3"]), ("log", ["4"])],
+)
+def test_screen_120x40(snap_compare: Any, name: str, keys: list[str]) -> None:
+    assert snap_compare(_app(), terminal_size=LARGE, press=keys, run_before=_settle)
+
+
+@pytest.mark.parametrize(("keys"), [["2"], ["2", "f"]], ids=["figure9", "table"])
+def test_card_result_120x40(snap_compare: Any, keys: list[str]) -> None:
+    assert snap_compare(_result_app(), terminal_size=LARGE, press=keys, run_before=_settle)
