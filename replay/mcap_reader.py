@@ -26,10 +26,17 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from replay import mcap_scan
 from replay.errors import LogReadError
 from replay.mcap_decode import BoundedPool, ChannelDecoder, Message, Topic
+from replay.mcap_protobuf import (
+    PROTOBUF,
+    MessageType,
+    ProtobufChannelDecoder,
+    ProtobufSchemaError,
+)
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 2, 3, 4, 5, 6
@@ -143,7 +150,10 @@ class _Reader:
         self.pool = pool
         self.decompress = _Decompressor()
         self.schemas: dict[int, str] = {}
-        self.decoders: dict[int, ChannelDecoder | None] = {}
+        #: Protobuf schemas by id: their data, and the message type once a channel uses it.
+        self.protobuf_data: dict[int, bytes] = {}
+        self.message_types: dict[int, MessageType | None] = {}
+        self.decoders: dict[int, ChannelDecoder | ProtobufChannelDecoder | None] = {}
         self.topic_of: dict[int, str] = {}
         self.metadata: dict[str, dict[str, str]] = {}
         self.warnings: list[str] = []
@@ -161,6 +171,8 @@ class _Reader:
         if op == _OP_SCHEMA:
             s = Schema.read(ReadDataStream(io.BytesIO(body)))
             self.schemas[s.id] = s.name
+            if s.encoding == PROTOBUF:
+                self.protobuf_data[s.id] = bytes(s.data)
             if self.select is not None:
                 self.properties[s.id] = _properties(s.encoding, s.data)
         elif op == _OP_CHANNEL:
@@ -170,26 +182,45 @@ class _Reader:
             m = Metadata.read(ReadDataStream(io.BytesIO(body)))
             self.metadata[m.name] = dict(m.metadata)
 
+    def message_type(self, schema_id: int) -> MessageType | None:
+        """The protobuf message type of a schema (None, with a warning, when unusable)."""
+        if schema_id not in self.message_types:
+            kind: MessageType | None = None
+            try:
+                kind = MessageType(self.schemas[schema_id], self.protobuf_data[schema_id])
+            except ProtobufSchemaError as exc:
+                self.warnings.append(f"{self.path}: {exc}: its channels are not decoded")
+            self.message_types[schema_id] = kind
+            if kind is not None and self.select is not None:
+                self.properties[schema_id] = kind.properties
+        return self.message_types[schema_id]
+
     def channel(self, cid: int, topic: str, schema_id: int, encoding: str) -> None:
         if cid in self.decoders:
             return
-        wanted = (
-            (self.topics is None or topic in self.topics)
-            and topic not in self.skip
-            and encoding == "json"
-        )
-        keep_text = self.text_topics is None or topic in self.text_topics
-        schema = self.schemas.get(schema_id, "")
-        fields = None if self.select is None else self.select(topic, self.properties.get(schema_id))
-        self.decoders[cid] = (
-            ChannelDecoder(
-                topic, schema, keep_text, self.pool, self.expected.get(cid, 0), fields=fields
-            )
-            if wanted
-            else None
-        )
         self.topic_of[cid] = topic
         self.counts.setdefault(topic, 0)
+        wanted = (self.topics is None or topic in self.topics) and topic not in self.skip
+        keep_text = self.text_topics is None or topic in self.text_topics
+        schema = self.schemas.get(schema_id, "")
+        kind = None
+        if wanted and encoding == PROTOBUF and schema_id in self.protobuf_data:
+            kind = self.message_type(schema_id)
+        elif not wanted or encoding != "json":
+            self.decoders[cid] = None
+            return
+        fields = None if self.select is None else self.select(topic, self.properties.get(schema_id))
+        expected = self.expected.get(cid, 0)
+        if kind is not None:
+            self.decoders[cid] = ProtobufChannelDecoder(
+                topic, kind, schema, keep_text, expected, fields=fields
+            )
+        elif encoding == "json":
+            self.decoders[cid] = ChannelDecoder(
+                topic, schema, keep_text, self.pool, expected, fields=fields
+            )
+        else:
+            self.decoders[cid] = None
 
     def messages(self, cid: int, times: np.ndarray, data: list[Message]) -> None:
         decoder = self.decoders.get(cid)
@@ -265,22 +296,50 @@ class _Reader:
         offs = entries[:, 1].astype(np.int64) + bases[chunk_of]
         order = np.argsort(offs, kind="stable")
         # One writable buffer: the message headers are blanked in it in place (no copy).
-        parts = _split_messages(bytearray().join(bufs), offs[order], ids[order], entries[order, 0])
-        if parts is not None:
-            self.assign(parts, ids[order], entries[order, 0])
+        if self.cut(bytearray().join(bufs), offs[order], ids[order], entries[order, 0]):
             return
         # Some chunk holds other records too (channel definitions): one at a time, in order.
         for c, buf in zip(chunks, bufs, strict=True):
             ids_c = np.repeat(np.array(c.channels), [e.shape[0] for e in c.entries])
             ent = np.concatenate(c.entries)
             order_c = np.argsort(ent[:, 1], kind="stable")
-            parts_c = _split_messages(
+            if not self.cut(
                 bytearray(buf), ent[order_c, 1].astype(np.int64), ids_c[order_c], ent[order_c, 0]
-            )
-            if parts_c is None:
+            ):
                 self.walk_chunk(bytes(buf))
+
+    def cut(self, buf: bytearray, offs: np.ndarray, ids: np.ndarray, times: np.ndarray) -> bool:
+        """Hand the messages of ``buf`` (records at ``offs``, sorted, with the channel ``ids``
+        and log ``times`` their indexes give) to their decoders; False, with nothing handed
+        over, when ``buf`` holds other records too or disagrees with its indexes."""
+        cids = np.unique(ids).tolist()
+        protobuf = [c for c in cids if isinstance(self.decoders.get(c), ProtobufChannelDecoder)]
+        if not protobuf:
+            parts = _split_messages(buf, offs, ids, times)
+            if parts is None:
+                return False
+            self.assign(parts, ids, times)
+            return True
+        # Protobuf columns are gathered from the buffer in place, so no message is cut out
+        # for them (nor for a channel only counted); a JSON channel's messages are copied out.
+        u8 = np.frombuffer(buf, dtype=np.uint8)
+        lengths = _record_lengths(u8, offs, ids, times)
+        if lengths is None:
+            return False
+        for cid in cids:
+            sel = np.nonzero(ids == cid)[0]
+            decoder = self.decoders.get(cid)
+            if isinstance(decoder, ProtobufChannelDecoder):
+                self.counts[self.topic_of[cid]] += int(sel.size)
+                decoder.add_records(times[sel], u8, offs[sel] + 31, lengths[sel] - 22)
+            elif decoder is None and cid in self.topic_of:
+                self.counts[self.topic_of[cid]] += int(sel.size)
             else:
-                self.assign(parts_c, ids_c[order_c], ent[order_c, 0])
+                starts, ends = (offs[sel] + 31).tolist(), (offs[sel] + 9 + lengths[sel]).tolist()
+                self.messages(
+                    cid, times[sel], [buf[a:b] for a, b in zip(starts, ends, strict=True)]
+                )
+        return True
 
     def assign(self, parts: Sequence[Message], ids: np.ndarray, times: np.ndarray) -> None:
         for cid in np.unique(ids).tolist():
@@ -325,6 +384,38 @@ def _properties(encoding: str, data: bytes) -> dict[str, Any] | None:
     return props if isinstance(props, dict) else None
 
 
+#: A message record's head: opcode, length, channel id, sequence, log and publish time.
+_HEAD_DTYPE = np.dtype(
+    {
+        "names": ["op", "length", "channel", "log_time"],
+        "formats": ["u1", "<u8", "<u2", "<u8"],
+        "offsets": [0, 1, 9, 15],
+        "itemsize": 31,
+    }
+)
+
+
+def _record_lengths(
+    u8: np.ndarray, offs: np.ndarray, ids: np.ndarray, times: np.ndarray
+) -> np.ndarray | None:
+    """The record lengths (after opcode and length) of the message records at ``offs`` of
+    ``u8``, when they are all of it, back to back, with the channel ``ids`` and log ``times``
+    their indexes give; else None (indexes are outside the chunk's CRC)."""
+    if offs.size == 0 or offs[0] < 0 or offs[-1] + 31 > u8.size:
+        return None
+    # The 31-byte heads, one row per record (a window view indexed by row), as records.
+    heads = sliding_window_view(u8, 31)[offs].view(_HEAD_DTYPE).ravel()
+    lengths = heads["length"].astype(np.int64)
+    ends = offs + 9 + lengths
+    if offs[0] != 0 or ends[-1] != u8.size or not np.array_equal(offs[1:], ends[:-1]):
+        return None
+    if not (heads["op"] == _OP_MESSAGE).all() or (lengths < 22).any():
+        return None
+    if not (np.array_equal(heads["channel"], ids) and np.array_equal(heads["log_time"], times)):
+        return None
+    return lengths
+
+
 def _split_messages(
     buf: bytearray, offs: np.ndarray, ids: np.ndarray, times: np.ndarray
 ) -> Sequence[Message] | None:
@@ -335,17 +426,7 @@ def _split_messages(
     (bytearrays), ``buf`` has been overwritten (its message headers blanked); when it returns
     None, ``buf`` is untouched."""
     u8 = np.frombuffer(buf, dtype=np.uint8)
-    if offs.size == 0 or offs[0] < 0 or offs[-1] + 31 > u8.size:
-        return None
-    lengths = u8[offs[:, None] + 1 + np.arange(8)].copy().view("<u8").ravel().astype(np.int64)
-    ends = offs + 9 + lengths
-    if offs[0] != 0 or ends[-1] != len(buf) or not np.array_equal(offs[1:], ends[:-1]):
-        return None
-    if not (u8[offs] == _OP_MESSAGE).all():
-        return None
-    head_ids = u8[offs[:, None] + 9 + np.arange(2)].copy().view("<u2").ravel()
-    head_times = u8[offs[:, None] + 15 + np.arange(8)].copy().view("<u8").ravel()
-    if not (np.array_equal(head_ids, ids) and np.array_equal(head_times, times)):
+    if _record_lengths(u8, offs, ids, times) is None:
         return None
     n = offs.size * 31
     blanks = _BLANKS[:n] if n <= _BLANKS.size else np.tile(_HEADER_BLANK, offs.size)

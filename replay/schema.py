@@ -1,9 +1,12 @@
 """MCAP topics and their JSON schemas, shared by the recorder (``coaxgcs.recorder``) and the loader.
 
-Pure data, no I/O. Every channel is JSON-encoded (``message_encoding = "json"``) with a JSON
-schema (``schema encoding = "jsonschema"``) of ``"type": "object"`` and plain numeric fields
-whose names carry their units, so a file plots in Foxglove/Lichtblick and PlotJuggler without
-plugins.
+Pure data, no I/O. Every topic is defined by a JSON schema of ``"type": "object"`` and plain
+fields whose names carry their units. The recorder writes most channels as JSON
+(``message_encoding = "json"``, ``schema encoding = "jsonschema"``, these schemas); the
+high-rate ones (attitude, rates, servo outputs, attitude target, the session's reference and
+the off-board cycle) as Protobuf messages made from the same schemas, with their descriptor as
+the channel's schema (:mod:`coaxgcs.recorder.protobuf`). Either way a file plots in
+Foxglove/Lichtblick and PlotJuggler without plugins. Logs written before are JSON throughout.
 
 Times:
 

@@ -451,25 +451,42 @@ def _chain(first: Any, rest: Iterator[Any]) -> Iterator[Any]:
 def read_messages(
     path: Path | str, topic: str | None = None, status: dict[str, Any] | None = None
 ) -> Iterator[tuple[str, int, Any]]:
-    """``(topic, log_time_ns, decoded JSON)`` for every message, truncated files included.
+    """``(topic, log_time_ns, record)`` for every message, truncated files included.
 
-    A message whose data is not JSON is skipped; ``status`` (if given) receives what
-    :func:`iter_records` reports, plus ``undecodable_messages`` (how many were skipped).
+    A JSON message is its decoded JSON; a Protobuf one (the recorder's high-rate topics) is
+    decoded from the schema in the file into the same dict (NaN and absent numbers ``None``,
+    as JSON's ``null``; :meth:`replay.mcap_protobuf.MessageType.to_dict`). A message that does
+    not decode is skipped; ``status`` (if given) receives what :func:`iter_records` reports,
+    plus ``undecodable_messages`` (how many were skipped).
     """
-    from mcap.records import Channel, Message
+    from mcap.records import Channel, Message, Schema
+
+    from replay.mcap_protobuf import PROTOBUF, MessageType, ProtobufSchemaError
 
     state = status if status is not None else {}
     state["undecodable_messages"] = 0
     topics: dict[int, str] = {}
+    schemas: dict[int, Schema] = {}
+    types: dict[int, MessageType | None] = {}  # by channel id; None: a JSON channel
     for record in iter_records(path, state):
-        if isinstance(record, Channel):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
             topics[record.id] = record.topic
+            schema = schemas.get(record.schema_id)
+            types[record.id] = None
+            if record.message_encoding == PROTOBUF and schema is not None:
+                try:
+                    types[record.id] = MessageType(schema.name, schema.data)
+                except ProtobufSchemaError:
+                    types.pop(record.id)  # its messages cannot be decoded
         elif isinstance(record, Message):
             name = topics.get(record.channel_id)
             if name is not None and (topic is None or name == topic):
                 try:
-                    data = json.loads(record.data)
-                except _DECODE_ERRORS:
+                    kind = types[record.channel_id]
+                    data = json.loads(record.data) if kind is None else kind.to_dict(record.data)
+                except (*_DECODE_ERRORS, KeyError):
                     state["undecodable_messages"] += 1
                     continue
                 yield name, record.log_time, data

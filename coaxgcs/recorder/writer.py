@@ -1,8 +1,10 @@
 """The MCAP recorder: one writer thread behind a bounded queue, so callers never block.
 
 Callers (the link thread, a session, the off-board loop) hand over plain dicts with
-:meth:`Recorder.write`; the writer thread encodes them as JSON (floats with the digits their
-source holds, :mod:`coaxgcs.recorder.compact`) and appends them to the MCAP file.
+:meth:`Recorder.write`; the writer thread encodes them and appends them to the MCAP file: the
+high-rate topics (:data:`coaxgcs.recorder.protobuf.PROTOBUF_TOPICS`) as Protobuf with their
+descriptor as the schema (:mod:`coaxgcs.recorder.protobuf`), every other topic as JSON with its
+JSON Schema (floats with the digits their source holds, :mod:`coaxgcs.recorder.compact`).
 When the queue is full the record is dropped and counted, never waited for: a slow disk must not
 slow the thread that reads the link.
 
@@ -20,7 +22,7 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -29,6 +31,7 @@ from coaxgcs import __version__
 from coaxgcs.errors import LogError
 from coaxgcs.recorder.compact import FloatPrecision, TopicEncoder
 from coaxgcs.recorder.precision import TOPIC_PRECISION
+from coaxgcs.recorder.protobuf import PROTOBUF, PROTOBUF_TOPICS, ProtobufEncoder, descriptor_set
 from replay.schema import (
     LIBRARY,
     MESSAGE_ENCODING,
@@ -86,12 +89,18 @@ def encode_json(record: Mapping[str, Any]) -> bytes:
     return text.encode()
 
 
+#: Encodes one record of a topic (None: use ``json.dumps``'s path).
+Encoder = Callable[[Mapping[str, Any]], bytes | None]
+
+
 class Recorder:
-    """Writes JSON-encoded topics to an MCAP file from its own thread.
+    """Writes topics to an MCAP file from its own thread (Protobuf or JSON per topic).
 
     ``register_topic`` and ``write`` may be called from any thread. Records written to a topic
     must be plain dicts (numbers, strings, bytes are base64-encoded, numpy values converted)
-    that the caller no longer mutates.
+    that the caller no longer mutates. ``protobuf_topics`` names the topics written as Protobuf
+    (default :data:`~coaxgcs.recorder.protobuf.PROTOBUF_TOPICS`; ``()`` writes every topic as
+    JSON, as logs before it were).
     """
 
     def __init__(
@@ -103,6 +112,7 @@ class Recorder:
         max_queued: int = DEFAULT_QUEUE_LENGTH,
         compression: str = "zstd",
         register_link_topics: bool = True,
+        protobuf_topics: Iterable[str] | None = None,
     ) -> None:
         from mcap.writer import CompressionType, Writer
 
@@ -127,7 +137,10 @@ class Recorder:
         self._queue: deque[tuple[Any, ...]] = deque()
         self._topics: dict[str, TopicSpec] = {}
         self._channel_ids: dict[str, int] = {}
-        self._encoders: dict[str, TopicEncoder] = {}
+        self._encoders: dict[str, Encoder] = {}
+        self._protobuf_topics = frozenset(
+            PROTOBUF_TOPICS if protobuf_topics is None else protobuf_topics
+        )
         self._per_topic: dict[str, int] = {}
         self._written = 0
         self._dropped = 0
@@ -144,9 +157,11 @@ class Recorder:
     # ---------------------------------------------------------------- caller side (any thread)
 
     def register_topic(self, spec: TopicSpec, precision: FloatPrecision | None = None) -> None:
-        """Declare a topic and its JSON schema; registering the same topic twice is a no-op.
+        """Declare a topic and its schema; registering the same topic twice is a no-op.
 
-        ``precision`` says how its floats are written; by default the topic's entry in
+        A topic of ``protobuf_topics`` is written as Protobuf (its message made from the JSON
+        Schema, :func:`coaxgcs.recorder.protobuf.descriptor_set`); for any other ``precision``
+        says how its JSON floats are written; by default the topic's entry in
         :data:`coaxgcs.recorder.precision.TOPIC_PRECISION`, else exactly (``repr``).
         """
         with self._lock:
@@ -155,12 +170,17 @@ class Recorder:
                 if known.schema != spec.schema:
                     raise LogError(f"topic {spec.topic} already registered with another schema")
                 return
+            if spec.topic in self._protobuf_topics:
+                self._encoders[spec.topic] = ProtobufEncoder(spec)
+                schema = (PROTOBUF, descriptor_set(spec), PROTOBUF)
+            else:
+                precision = precision or TOPIC_PRECISION.get(spec.topic)
+                if precision is not None:
+                    self._encoders[spec.topic] = TopicEncoder(precision)
+                schema = (SCHEMA_ENCODING, json.dumps(spec.schema).encode(), MESSAGE_ENCODING)
             self._topics[spec.topic] = spec
-            precision = precision or TOPIC_PRECISION.get(spec.topic)
-            if precision is not None:
-                self._encoders[spec.topic] = TopicEncoder(precision)
             self._per_topic[spec.topic] = 0
-            self._queue.append(("topic", spec))
+            self._queue.append(("topic", spec, schema))
         self._wake.set()
 
     def write(self, topic: str, log_time_ns: int, record: Mapping[str, Any]) -> bool:
@@ -264,7 +284,7 @@ class Recorder:
                     data = encoder(record) if encoder is not None else None
                     if data is None:
                         data = encode_json(record)
-                except TypeError:  # a caller's bug (an object JSON cannot hold): count it
+                except TypeError:  # a caller's bug (a value its encoding cannot hold): count it
                     self._dropped += 1
                     continue
                 writer.add_message(channel_ids[topic], log_time_ns, data, log_time_ns)
@@ -272,11 +292,10 @@ class Recorder:
                 self._written += 1
             elif kind == "topic":
                 spec: TopicSpec = item[1]
-                schema_id = writer.register_schema(
-                    spec.schema_name, SCHEMA_ENCODING, json.dumps(spec.schema).encode()
-                )
+                schema_encoding, schema_data, message_encoding = item[2]
+                schema_id = writer.register_schema(spec.schema_name, schema_encoding, schema_data)
                 channel_ids[spec.topic] = writer.register_channel(
-                    spec.topic, MESSAGE_ENCODING, schema_id
+                    spec.topic, message_encoding, schema_id
                 )
             elif kind == "meta":
                 writer.add_metadata(item[1], item[2])

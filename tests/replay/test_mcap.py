@@ -65,11 +65,22 @@ def test_markers_and_steps(flight: tuple[Path, dict[str, np.ndarray]]) -> None:
 
 
 def _reference_decode(path: Path) -> dict[str, dict[str, np.ndarray]]:
-    """Every topic decoded message by message with mcap's reader and json.loads."""
+    """Every topic decoded message by message with mcap's reader: json.loads for the JSON
+    channels, mcap-protobuf-support's decoder (the schema in the file, nothing of coaxgcs)
+    for the Protobuf ones."""
+    from mcap_protobuf.decoder import DecoderFactory
+
+    protobuf = DecoderFactory()
     rows: dict[str, list[dict[str, object]]] = {}
     with path.open("rb") as f:
-        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
-            rows.setdefault(channel.topic, []).append(json.loads(message.data))
+        for sch, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            if channel.message_encoding == "protobuf":
+                decode = protobuf.decoder_for(channel.message_encoding, sch)
+                assert decode is not None, channel.topic
+                obj = {fd.name: v for fd, v in decode(message.data).ListFields()}
+            else:
+                obj = json.loads(message.data)
+            rows.setdefault(channel.topic, []).append(obj)
     out: dict[str, dict[str, np.ndarray]] = {}
     for topic, objs in rows.items():
         keys = [k for k, v in objs[0].items() if not isinstance(v, str)]
@@ -79,7 +90,9 @@ def _reference_decode(path: Path) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def test_fast_decoding_equals_json_loads(flight: tuple[Path, dict[str, np.ndarray]]) -> None:
+def test_fast_decoding_equals_a_message_by_message_reader(
+    flight: tuple[Path, dict[str, np.ndarray]],
+) -> None:
     path = flight[0]
     fast = read_mcap(path, text_topics=[schema.EVENTS.topic])
     ref = _reference_decode(path)

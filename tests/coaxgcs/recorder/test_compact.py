@@ -91,7 +91,9 @@ def test_recorder_writes_float32_exactly_and_internals_within_bound(tmp_path: Pa
     vt = 30.0 + np.arange(500) / 100.0  # float64 clock, e.g. 30.010000000000002: kept whole
     path = tmp_path / "compact.mcap"
     other = TopicSpec("/test/other", "t.Other", object_schema("t.Other", {"v": {}}), "")
-    with Recorder(path) as rec:
+    # Every topic as JSON: the compact JSON encoding is what is tested (the high-rate topics
+    # are Protobuf by default, tests/coaxgcs/recorder/test_protobuf.py).
+    with Recorder(path, protobuf_topics=()) as rec:
         rec.register_topic(OFFBOARD_CYCLE)
         rec.register_topic(other)
         for k in range(500):

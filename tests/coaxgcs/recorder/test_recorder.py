@@ -16,6 +16,7 @@ from mcap.reader import make_reader
 
 from coaxgcs.errors import LogError
 from coaxgcs.recorder import Recorder, repair, summarize
+from coaxgcs.recorder.protobuf import PROTOBUF_TOPICS
 from coaxgcs.recorder.repair import read_messages
 from replay.schema import (
     ATTITUDE,
@@ -63,11 +64,17 @@ def test_records_every_message_and_a_valid_summary(tmp_path: Path) -> None:
         }
         assert counts[ATTITUDE.topic] == 1000
         assert counts[EVENTS.topic] == 1
-        # every link topic has its channel and a JSON schema of type object
+        # every link topic has its channel; the high-rate ones a Protobuf descriptor (the
+        # message's full name), the others a JSON schema of type object
         assert {c.topic for c in summary.channels.values()} >= set(TOPICS)
-        for schema in summary.schemas.values():
-            assert schema.encoding == "jsonschema"
-            assert json.loads(schema.data)["type"] == "object"
+        for channel in summary.channels.values():
+            schema = summary.schemas[channel.schema_id]
+            if channel.topic in PROTOBUF_TOPICS:
+                assert (schema.encoding, channel.message_encoding) == ("protobuf", "protobuf")
+                assert schema.name == TOPICS[channel.topic].schema_name
+            else:
+                assert (schema.encoding, channel.message_encoding) == ("jsonschema", "json")
+                assert json.loads(schema.data)["type"] == "object"
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert meta["coaxgcs.recording"]["sitl"] == "True"
         msgs = list(reader.iter_messages(topics=[MAVLINK_RAW.topic]))
