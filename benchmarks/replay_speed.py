@@ -19,8 +19,11 @@
 
 ``--mcap FILE`` keeps the hour's log (written there when missing, reused otherwise: writing it
 takes about a minute). ``--baseline DIR`` (a tree of another revision, e.g. ``git archive``
-of the previous commit) times that tree's ``replay`` on the same file, its runs alternating
-with this tree's, so that before and after see the same load. The 1-minute load average
+of the previous commit) times that tree's ``replay`` on the log that tree's own recorder
+writes (``--baseline-mcap FILE``, written by a child process importing that tree when
+missing: the encoding is part of what changes between revisions), its runs alternating with
+this tree's, so that before and after see the same load; each tree's memory ratio is over its
+own file's size. The 1-minute load average
 (``os.getloadavg``, as ``uptime`` shows it) is printed at the start and at the end.
 
 The last line is one JSON object.
@@ -58,6 +61,9 @@ def _signals(n: int) -> dict[str, list[float]]:
     _, roll, _ = signal.lsim(([64.0], [1.0, 8.0, 64.0]), level, t)
     roll = np.asarray(roll) + 0.001 * np.random.default_rng(0).standard_normal(n)
     rate = np.gradient(roll, t)
+    # ATTITUDE carries float32: the link records the float32 values pymavlink decodes.
+    roll = roll.astype(np.float32).astype(np.float64)
+    rate = rate.astype(np.float32).astype(np.float64)
     pwm = np.clip(1540 + 4000 * (level - roll), 1000, 2000)
     return {
         "t": t.tolist(),
@@ -77,11 +83,9 @@ def write_mcap(path: Path, seconds: float) -> int:
     n = int(seconds * RATE_HZ)
     s = _signals(n)
     boot_ns = 1_765_000_000 * 10**9
-    cycle_numbers = [
-        f
-        for f in OFFBOARD_CYCLE.fields
-        if OFFBOARD_CYCLE.schema["properties"][f]["type"] != "string"
-    ]
+    cycle_types = {f: OFFBOARD_CYCLE.schema["properties"][f]["type"] for f in OFFBOARD_CYCLE.fields}
+    cycle_numbers = [f for f, t in cycle_types.items() if t not in ("string", "integer")]
+    cycle_integers = [f for f, t in cycle_types.items() if t == "integer"]
     count = 0
     with Recorder(path) as rec:
         rec.register_topic(REFERENCE)
@@ -117,6 +121,7 @@ def write_mcap(path: Path, seconds: float) -> int:
             cycle: dict[str, object] = {
                 f: roll * 0.5 + 0.01 * j for j, f in enumerate(cycle_numbers)
             }
+            cycle.update(dict.fromkeys(cycle_integers, 1))  # sent, ok: integers by the schema
             cycle.update(
                 vehicle_time_s=vt,
                 reason="",
@@ -171,10 +176,33 @@ def write_tlog(path: Path, seconds: float) -> int:
     return 3 * n
 
 
-def child_load(path: str) -> None:
-    """In a fresh process: time load + analysis, measure peak RSS growth; print JSON."""
+def child_write(path: str, seconds: float) -> None:
+    """In a fresh process (another tree's packages first on the path): write the log."""
+    import coaxgcs
+
+    messages = write_mcap(Path(path), seconds)
+    print(json.dumps({"messages": messages, "coaxgcs_from": coaxgcs.__file__}))
+
+
+def _peak_rss() -> int:
+    """This process's peak RSS in bytes: ``VmHWM``, the high-water mark of its own memory
+    map. ``getrusage``'s ``ru_maxrss`` survives ``fork`` + ``exec``: a child started by a
+    parent that had just written the hour's log (about 250 MB resident) reported the parent's
+    RSS as its own peak (measured: 213 against 154 MB of growth for the same load)."""
     import resource
 
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
+
+
+def child_load(path: str) -> None:
+    """In a fresh process: time load + analysis, measure peak RSS growth; print JSON."""
     import psutil
 
     import replay
@@ -188,7 +216,7 @@ def child_load(path: str) -> None:
     ms = analyze(log, "roll")
     t2 = time.perf_counter()
     cpu = time.process_time() - c0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
+    peak = _peak_rss()
     print(
         json.dumps(
             {
@@ -271,6 +299,42 @@ def _message_count(path: Path) -> int:
     return int(summary.statistics.message_count)
 
 
+def _log(mcap: Path, seconds: float, tree: Path | None) -> int:
+    """The hour's log at ``mcap``: reused when present (and of that length), else written by
+    ``tree``'s recorder (None: this tree's, in this process); its message count."""
+    expected = MESSAGES_PER_SAMPLE * int(seconds * RATE_HZ)
+    if mcap.exists():
+        messages = _message_count(mcap)
+        if messages != expected:  # its per-hour figures would be scaled by the wrong length
+            raise SystemExit(
+                f"{mcap}: {messages} messages, {expected} expected for --seconds "
+                f"{seconds:g}; delete it to write it again"
+            )
+        print(f"reusing {mcap}: {messages} messages")
+        return messages
+    t0 = time.perf_counter()
+    if tree is None:
+        messages = write_mcap(mcap, seconds)
+    else:
+        env = dict(os.environ, PYTHONPATH=str(tree))
+        out = subprocess.run(
+            [sys.executable, __file__, "--child-write", str(mcap), "--seconds", str(seconds)],
+            check=True,
+            capture_output=True,
+            text=True,
+            env=env,
+        )
+        raw = json.loads(out.stdout.strip().splitlines()[-1])
+        if not Path(raw["coaxgcs_from"]).resolve().is_relative_to(tree.resolve()):
+            raise SystemExit(f"the writer for {tree} imported coaxgcs from {raw['coaxgcs_from']}")
+        messages = int(raw["messages"])
+    print(
+        f"wrote {messages} messages ({seconds:.0f} s at {RATE_HZ} Hz) through the "
+        f"{'baseline' if tree else 'current'} recorder in {time.perf_counter() - t0:.1f} s"
+    )
+    return messages
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3600.0, help="flight length (1 h)")
@@ -278,7 +342,11 @@ def main() -> int:
     parser.add_argument("--tlog-minutes", type=float, default=10.0, help="pymavlink sample")
     parser.add_argument("--mcap", type=Path, help="the hour's log: reused if present, else kept")
     parser.add_argument("--baseline", type=Path, help="another revision's tree, timed alongside")
+    parser.add_argument(
+        "--baseline-mcap", type=Path, help="the baseline tree's log: reused if present, else kept"
+    )
     parser.add_argument("--child-load", help=argparse.SUPPRESS)
+    parser.add_argument("--child-write", help=argparse.SUPPRESS)
     parser.add_argument("--child-pymavlink", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child_load:
@@ -287,46 +355,39 @@ def main() -> int:
     if args.child_pymavlink:
         child_pymavlink(args.child_pymavlink)
         return 0
+    if args.child_write:
+        child_write(args.child_write, args.seconds)
+        return 0
 
     hours = args.seconds / 3600.0
     load_start = os.getloadavg()
     print(f"load average at start: {load_start[0]:.2f} {load_start[1]:.2f} {load_start[2]:.2f}")
     with tempfile.TemporaryDirectory(prefix="replay-bench-") as tmp:
         mcap = args.mcap or Path(tmp) / "hour.mcap"
-        if mcap.exists():
-            messages = _message_count(mcap)
-            expected = MESSAGES_PER_SAMPLE * int(args.seconds * RATE_HZ)
-            if messages != expected:  # its per-hour figures would be scaled by the wrong length
-                raise SystemExit(
-                    f"{mcap}: {messages} messages, {expected} expected for --seconds "
-                    f"{args.seconds:g}; delete it to write it again"
-                )
-            print(f"reusing {mcap}: {messages} messages")
-        else:
-            t0 = time.perf_counter()
-            messages = write_mcap(mcap, args.seconds)
-            print(
-                f"wrote {messages} messages ({args.seconds:.0f} s at {RATE_HZ} Hz) through the "
-                f"recorder in {time.perf_counter() - t0:.1f} s"
-            )
-        size = mcap.stat().st_size
-        print(f"{mcap}: {size / 1e6:.1f} MB")
+        messages = _log(mcap, args.seconds, None)
         trees: dict[str, Path | None] = {"current": None}
+        files = {"current": mcap}
         if args.baseline is not None:
             trees = {"baseline": args.baseline, "current": None}
+            files["baseline"] = args.baseline_mcap or Path(tmp) / "baseline-hour.mcap"
+            _log(files["baseline"], args.seconds, args.baseline)
+        sizes = {name: f.stat().st_size for name, f in files.items()}
+        size = sizes["current"]
+        for name, f in files.items():
+            print(f"{name}: {f}: {sizes[name] / 1e6:.1f} MB")
         runs: dict[str, list[dict[str, float]]] = {name: [] for name in trees}
         for _ in range(args.repeat):
             for name, tree in trees.items():
-                r = _child("load", mcap, tree)
+                r = _child("load", files[name], tree)
                 runs[name].append(r)
                 print(
                     f"  {name}: load {r['load_s']:.2f} s + analyze {r['analyze_s']:.2f} s "
                     f"({r['steps']:.0f} steps, {r['samples']:.0f} samples; CPU {r['cpu_s']:.2f} s "
                     f"on all threads), peak RSS growth {r['peak_rss_growth_bytes'] / 1e6:.0f} MB "
-                    f"({r['peak_rss_growth_bytes'] / size:.2f}x the file); "
+                    f"({r['peak_rss_growth_bytes'] / sizes[name]:.2f}x the file); "
                     f"load average {os.getloadavg()[0]:.2f}"
                 )
-        figures = {name: _summary(rs, size, hours) for name, rs in runs.items()}
+        figures = {name: _summary(rs, sizes[name], hours) for name, rs in runs.items()}
         for name, fig in figures.items():
             print(
                 f"{name}: median wall {fig['load_analyze_s_1h']:.2f} s, CPU "
@@ -361,7 +422,7 @@ def main() -> int:
         "date": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
     }
     if "baseline" in figures:
-        result["baseline"] = figures["baseline"]
+        result["baseline"] = {**figures["baseline"], "mcap_bytes": sizes["baseline"]}
     print(json.dumps(result))
     return 0
 
