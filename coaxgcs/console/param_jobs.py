@@ -13,17 +13,13 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from coaxgcs.console.event_log import EventSink, NoticeSink
 from coaxgcs.console.params_model import ParamModel
 from coaxgcs.errors import CoaxgcsError, FlightTestError
 from coaxgcs.link.runner import LinkRunner
 from controller.params import Airframe, ControllerConfig
 
 log = logging.getLogger("coaxgcs.console")
-
-#: Adds a line to the event log: ``(kind, text, severity)``.
-EventSink = Callable[[str, str, int], None]
-#: A notification for the operator: ``(text, severity)``.
-NoticeSink = Callable[[str, str], None]
 
 
 class ParamJobs:
@@ -54,6 +50,9 @@ class ParamJobs:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="console-job")
         #: What the job thread is doing now ("" when idle), shown in the status bar.
         self.busy = ""
+        #: Download the parameter table when the vehicle is (next) heard: at connect, and
+        #: after the simulator was restarted (its table starts afresh).
+        self.download_when_heard = True
 
     def shutdown(self) -> None:
         """Drop queued jobs; a running one finishes on its own."""
@@ -88,6 +87,20 @@ class ParamJobs:
             self._event("params", f"{len(done.values)} parameters downloaded{missing}", 6)
 
         return self._job("parameter download", run)
+
+    def download_when_heard_again(self) -> None:
+        """Download the table once the vehicle is heard again (a restarted simulator's table
+        starts afresh)."""
+        self.download_when_heard = True
+
+    def download_if_due(self, *, heard: bool) -> None:
+        """The parameter table, downloaded in the background once the vehicle is ``heard`` (at
+        connect, and after a simulator restart), as QGroundControl does."""
+        if not self.download_when_heard or not heard:
+            return
+        self.download_when_heard = False
+        self._event("params", "downloading the parameter table (at connect)", 6)
+        self.refresh()
 
     def upload(self, values: Mapping[str, float]) -> Future[Any]:
         """Range-check, then set with read-back; the result per parameter in the snapshot."""

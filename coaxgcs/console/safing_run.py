@@ -18,6 +18,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from coaxgcs.console.event_log import EventSink, NoticeSink
+from coaxgcs.console.state import SafingView
 from coaxgcs.contract.profiles import profile_for_autopilot
 from coaxgcs.errors import CoaxgcsError
 from coaxgcs.link.runner import LinkRunner
@@ -140,3 +142,76 @@ def adapter_for(link: LinkRunner) -> VehicleAdapter:
     if v is None:
         return vehicle_adapter(profile_for_autopilot(-1))
     return vehicle_adapter(profile_for_autopilot(v.autopilot), mav_type=v.mav_type)
+
+
+def safe_mode_name(link: LinkRunner | None) -> str:
+    """The vehicle's own name of the safe state: HOLD on this SITL, LAND on ArduPilot."""
+    v = link.vehicle if link is not None else None
+    return profile_for_autopilot(-1 if v is None else v.autopilot).safe_mode_name
+
+
+class SafingDesk:
+    """The console's safing outside a card: the one running (:attr:`current`) or the last.
+
+    One at a time: asked again while one runs, it is that one. ``disarms`` says whether the
+    abort action is HOLD + DISARM; the outcome goes to ``event`` and ``notify``.
+    """
+
+    def __init__(
+        self,
+        *,
+        give_up_s: float,
+        disarms: Callable[[], bool],
+        event: EventSink,
+        notify: NoticeSink,
+    ) -> None:
+        self.current: ConsoleSafing | None = None
+        self._give_up_s = give_up_s
+        self._disarms = disarms
+        self._event = event
+        self._notify = notify
+
+    def active(self) -> bool:
+        """A safing is re-sending, not yet confirmed or given up."""
+        return self.current is not None and not self.current.finished.is_set()
+
+    def start(self, link: LinkRunner | None, reason: str) -> ConsoleSafing | None:
+        """HOLD (+ DISARM) re-sent until confirmed; the safing already running if there is
+        one; None without a vehicle to send to."""
+        if link is None or link.vehicle is None:
+            return None
+        if self.current is not None and not self.current.finished.is_set():
+            return self.current
+        disarm = self._disarms()
+        hold = safe_mode_name(link)
+        self._event("safing", f"{reason}: {hold}{' + DISARM' if disarm else ''} until confirmed", 4)
+        self.current = ConsoleSafing(
+            link,
+            disarm=disarm,
+            config=SafingConfig(give_up_s=self._give_up_s),
+            on_done=self._done,
+        ).start()
+        return self.current
+
+    def _done(self, safing: Safing) -> None:
+        self._event("safing", safing.summary, 6 if safing.confirmed else 2)
+        if safing.confirmed:
+            self._notify(f"safe state: {safing.summary}", "information")
+        else:
+            self._notify(f"SAFE STATE NOT CONFIRMED: {safing.summary}", "error")
+
+    def view(self) -> SafingView:
+        """Running, or how the last one ended."""
+        safing = self.current
+        if safing is None:
+            return SafingView()
+        active = not safing.finished.is_set()
+        return SafingView(active, safing.safing.summary, safing.safing.confirmed)
+
+    def close(self) -> None:
+        """Wait what is left of a short wait for a safing under way, then stop it."""
+        safing = self.current
+        if safing is not None and not safing.finished.is_set():
+            # Quitting waits for it in the UI; here only what is left of a short wait.
+            safing.join(5.0)
+            safing.cancel()
