@@ -28,7 +28,8 @@ from coaxgcs.session.card import StepCard
 from coaxgcs.session.events import AttitudeSample, Mark, SessionAction
 from coaxgcs.session.flight import assemble_runner, write_card_metadata
 from coaxgcs.session.offboard import CycleRecord, OffboardLoop
-from coaxgcs.session.runner import FlightResult, RunObserver, StepResult, step_results
+from coaxgcs.session.results import FlightResult, StepResult, step_results
+from coaxgcs.session.runner import RunObserver
 from controller.params import Airframe, ControllerConfig
 
 if TYPE_CHECKING:

@@ -16,7 +16,6 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -26,7 +25,7 @@ from coaxgcs.errors import CoaxgcsError
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.autopilot_vehicle import VehicleAdapter
-from coaxgcs.session.card import AXES, StepCard
+from coaxgcs.session.card import StepCard
 from coaxgcs.session.events import (
     Arm,
     AttitudeSample,
@@ -51,16 +50,13 @@ from coaxgcs.session.events import (
 )
 from coaxgcs.session.machine import Phase, Session
 from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop, RateCommand
-from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
+from coaxgcs.session.results import FlightResult, step_results
+from coaxgcs.session.results import StepResult as StepResult  # its former home
+from coaxgcs.session.results import format_steps as format_steps  # its former home
+from coaxgcs.session.run_log import SessionLog
 from coaxgcs.wire.codec import mavlink
 from coaxgcs.wire.samples import Attitude, Heartbeat
 from controller.params import Airframe
-from replay.schema import (
-    EVENTS,
-    REFERENCE_ANGLE_FIELDS,
-    STEP_TARGET_FIELD,
-    STEP_TARGET_FIELD_OLD,
-)
 
 #: The contract's custom_mode values (README, "MAVLink contract") by session mode name.
 MODE_IDS: dict[str, int] = {
@@ -79,39 +75,9 @@ _MODE_NAMES: dict[int, VehicleMode] = {
 TICK_S = 0.005
 LINK_REPORT_S = 0.25
 STATUS_S = 0.2
-FINAL_WINDOW_S = 0.5
 
 #: A preflight check the caller performs: returns ``(ok, detail)``.
 CheckFn = Callable[[], tuple[bool, str]]
-
-
-@dataclass(frozen=True)
-class StepResult:
-    """One step maneuver's response, computed with :func:`replay.metrics.response_metrics`."""
-
-    label: str
-    start_s: float
-    size_rad: float
-    values: Mapping[str, float | None]
-    reasons: Mapping[str, str]
-    #: Mean of reference - angle over the step's last ``FINAL_WINDOW_S`` (NaN: no samples).
-    #: Defined even while gusts keep the response from a strict steady state.
-    final_error_rad: float = math.nan
-
-
-@dataclass
-class FlightResult:
-    """What a flight test ended with."""
-
-    outcome: str
-    reason: str
-    checks: list[tuple[str, bool, str]]
-    steps: list[StepResult] = field(default_factory=list)
-    counters: dict[str, int] = field(default_factory=dict)
-    #: What the vehicle confirmed of its safe state ("" when nothing was armed).
-    safe_state: str = ""
-    #: The vehicle confirmed HOLD (and disarm, when asked) from its own reports.
-    safe_confirmed: bool = True
 
 
 class RunObserver:
@@ -126,16 +92,6 @@ class RunObserver:
 
     def on_cycle(self, record: CycleRecord) -> None:
         """A control cycle of the off-board loop, as recorded."""
-
-
-def mark_record(mark: Mark, vehicle_time_s: float | None) -> dict[str, Any]:
-    """The ``/events`` record of a session mark (step marks carry axis and levels)."""
-    rec: dict[str, Any] = {"kind": mark.kind, "text": mark.text, "severity": mark.severity}
-    if vehicle_time_s is not None:
-        rec["vehicle_time_s"] = vehicle_time_s
-    for key, value in mark.data.items():
-        rec[STEP_TARGET_FIELD if key == STEP_TARGET_FIELD_OLD else key] = value
-    return rec
 
 
 class FlightRunner:
@@ -172,7 +128,6 @@ class FlightRunner:
         self._pending_commands: dict[int, str] = {}
         self._last_sample: AttitudeSample | None = None
         self._batch: list[AttitudeSample] = []  # read in this pass of the link loop, not fed yet
-        self._unix_minus_mono = time.time() - time.monotonic()
         self._next_link_report = 0.0
         #: The link's message rates a :class:`RequestStreams` replaced (put back at the end).
         self._restore_intervals: dict[str, float] = {}
@@ -181,9 +136,7 @@ class FlightRunner:
         self._commanded_vt: float | None = None
         self._observers: list[RunObserver] = []
         self.result: FlightResult | None = None
-        if recorder is not None:
-            for spec in SESSION_TOPICS:
-                recorder.register_topic(spec)
+        self.log = SessionLog(recorder, self._vehicle_time)
 
     def add_observer(self, observer: RunObserver) -> None:
         """Have ``observer`` called on the link thread (add before :meth:`run`)."""
@@ -382,7 +335,7 @@ class FlightRunner:
             elif isinstance(action, SendAttitudeTarget):
                 self._send_attitude_target(action, now)
             elif isinstance(action, Mark):
-                self._record_mark(action)
+                self.log.mark(action)
             elif isinstance(action, SetMode):
                 self._command(mavlink.MAV_CMD_DO_SET_MODE, f"mode:{action.mode}", now,
                               *self.vehicle_adapter.mode_params(action.mode))  # fmt: skip
@@ -437,7 +390,7 @@ class FlightRunner:
         )
         self.link.protocol.send(msg, now)
         if action.run_time_s >= 0:
-            self._record_reference(action.reference_rad, action.run_time_s, now)
+            self.log.reference(action.reference_rad, action.run_time_s, now)
 
     def _control(self, action: ControlCycle, now: float) -> None:
         assert self.loop is not None
@@ -478,9 +431,9 @@ class FlightRunner:
         if rec is not None:
             for obs in self._observers:
                 obs.on_cycle(rec)
-        if rec is not None and self.recorder is not None:
-            self.recorder.write(OFFBOARD_CYCLE.topic, self._unix_ns(now), rec.to_record())
-        self._record_reference(action.reference_rad, action.run_time_s, now)
+        if rec is not None:
+            self.log.cycle(rec, now)
+        self.log.reference(action.reference_rad, action.run_time_s, now)
 
     def _watch_command_silence(self, rec: CycleRecord, now: float) -> None:
         """At rate level, no command for longer than the card's link-silence limit (vehicle
@@ -501,23 +454,6 @@ class FlightRunner:
             self._commanded_vt = math.inf  # once
             self._feed(OperatorAbort(now, why))  # the session's abort path, with this reason
 
-    def _record_reference(self, ref: Any, run_time_s: float, now: float) -> None:
-        if self.recorder is None:
-            return
-        rec: dict[str, Any] = {"vehicle_time_s": self._vehicle_time(now), "run_time_s": run_time_s}
-        for i, name in enumerate(REFERENCE_ANGLE_FIELDS):
-            rec[name] = float(ref[i])
-        self.recorder.write(REFERENCE.topic, self._unix_ns(now), rec)
-
-    def _record_mark(self, mark: Mark) -> None:
-        # STATUSTEXT is already on /events: the link records it.
-        if self.recorder is not None and mark.kind != "statustext":
-            record = mark_record(mark, self._vehicle_time(mark.now_s))
-            self.recorder.write(EVENTS.topic, self._unix_ns(mark.now_s), record)
-
-    def _unix_ns(self, mono_s: float) -> int:
-        return int((mono_s + self._unix_minus_mono) * 1e9)
-
     # ------------------------------------------------------------------ results
 
     def _result(self) -> FlightResult:
@@ -532,60 +468,3 @@ class FlightRunner:
             safe_state=s.safing.summary if s.safing is not None else "",
             safe_confirmed=s.safing is None or s.safing.confirmed,
         )
-
-
-def step_results(session: Session, samples: np.ndarray) -> list[StepResult]:
-    """Per step maneuver: rise, overshoot, settling, steady error (replay's metrics).
-
-    ``samples`` rows are ``(run_time_s, roll, pitch, yaw)``; a step cut short by an abort
-    still gets its row, with the reasons replay gives for what it cannot compute.
-    """
-    from replay.metrics import response_metrics
-
-    out: list[StepResult] = []
-    t = samples[:, 0]
-    for m in session.sequence.maneuvers:
-        if m.kind != "step":
-            continue
-        k = 1 + AXES.index(m.axis)
-        inside = (t >= m.start_s) & (t < m.end_s)
-        before = (t < m.start_s) & (t >= m.start_s - 0.2)
-        y0 = float(np.mean(samples[before, k])) if before.any() else m.from_rad
-        values, reasons = response_metrics(t[inside] - m.start_s, samples[inside, k], m.to_rad, y0)
-        final = inside & (t >= m.end_s - FINAL_WINDOW_S)
-        err = float(np.mean(m.to_rad - samples[final, k])) if final.any() else math.nan
-        out.append(StepResult(m.label, m.start_s, m.to_rad - m.from_rad, values, reasons, err))
-    return out
-
-
-def format_steps(steps: list[StepResult]) -> str:
-    """The per-step table for the terminal."""
-    head = (
-        f"{'step':<14} {'start_s':>7} {'size_deg':>8} {'rise_s':>7} {'overshoot_%':>11} "
-        f"{'settle5_s':>9} {'ss_err_deg':>10} {'rms_deg':>8} {'end_err_deg':>11}"
-    )
-    lines = [head]
-
-    def cell(v: float | None, width: int, scale: float = 1.0) -> str:
-        return f"{'-':>{width}}" if v is None else f"{v * scale:>{width}.2f}"
-
-    deg = 180.0 / math.pi
-    for r in steps:
-        v = r.values
-        lines.append(
-            f"{r.label:<14} {r.start_s:>7.2f} {r.size_rad * deg:>8.2f} "
-            f"{cell(v.get('rise_time_s'), 7)} {cell(v.get('overshoot_pct'), 11)} "
-            f"{cell(v.get('settling_5pct_s'), 9)} "
-            f"{cell(v.get('steady_state_error_rad'), 10, deg)} "
-            f"{cell(v.get('rms_error_rad'), 8, deg)} "
-            f"{cell(r.final_error_rad if math.isfinite(r.final_error_rad) else None, 11, deg)}"
-        )
-        for name, why in sorted(r.reasons.items()):
-            if name in (
-                "rise_time_s",
-                "overshoot_pct",
-                "settling_5pct_s",
-                "steady_state_error_rad",
-            ):
-                lines.append(f"{'':<14}   {name}: {why}")
-    return "\n".join(lines)

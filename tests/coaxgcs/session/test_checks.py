@@ -13,7 +13,8 @@ from coaxgcs.session.card import load_card
 from coaxgcs.session.checks import compare_params, disturbance_params, expected_airframe_params
 from coaxgcs.session.events import Mark
 from coaxgcs.session.machine import Session
-from coaxgcs.session.runner import format_steps, mark_record, step_results
+from coaxgcs.session.results import format_steps, step_results
+from coaxgcs.session.run_log import mark_record
 
 AIRFRAME = load_airframe()
 SHORT = load_card(CONFIG_DIR / "cards" / "short-roll-step.toml")

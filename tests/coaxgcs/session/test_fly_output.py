@@ -7,7 +7,7 @@ import math
 import pytest
 
 from coaxgcs.commands.fly import print_result
-from coaxgcs.session.runner import FlightResult, StepResult
+from coaxgcs.session.results import FlightResult, StepResult
 
 
 def _steps() -> list[StepResult]:

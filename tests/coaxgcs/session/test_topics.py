@@ -18,7 +18,7 @@ from coaxgcs.recorder.topics import telemetry_records
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.session.events import Mark
 from coaxgcs.session.offboard import CycleRecord
-from coaxgcs.session.runner import mark_record
+from coaxgcs.session.run_log import mark_record
 from coaxgcs.session.topics import OFFBOARD_CYCLE, REFERENCE, SESSION_TOPICS
 from coaxgcs.wire.codec import mavlink
 from replay import mcap_log, schema
