@@ -24,9 +24,7 @@ import enum
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from coaxgcs.session.card import AXES, StepCard, require_positive_fields
+from coaxgcs.session.card import StepCard, require_positive_fields
 from coaxgcs.session.events import (
     Arm,
     AttitudeSample,
@@ -47,14 +45,12 @@ from coaxgcs.session.events import (
     VehicleReport,
     VehicleText,
 )
+from coaxgcs.session.flight_limits import limit_exceeded, unsettled
+from coaxgcs.session.preflight import IO_CHECKS, judge, preflight_checks
 from coaxgcs.session.rate_guard import RateGuard
 from coaxgcs.session.safing import Safing, SafingConfig
 from coaxgcs.session.timeline import StepSequence
 
-#: Preflight checks that need I/O: the machine asks with RunCheck, the runner answers.
-IO_CHECKS = ("parameters_verified", "loop_timing", "gains_uploaded", "disturbance_set")
-#: Messages whose achieved rate preflight checks against the card's telemetry rate.
-CHECKED_STREAMS = ("ATTITUDE", "SERVO_OUTPUT_RAW")
 #: Messages asked for at the card's telemetry rate.
 STREAMS = ("ATTITUDE", "SERVO_OUTPUT_RAW", "ATTITUDE_TARGET")
 
@@ -101,24 +97,6 @@ class SessionTiming:
 
     def __post_init__(self) -> None:
         require_positive_fields(self)
-
-
-def preflight_checks(card: StepCard) -> tuple[str, ...]:
-    """The checks, in the order they run, for ``card``.
-
-    Every check that can refuse without changing the vehicle runs first (link, rates, the
-    vehicle's state, its parameters read back, the loop's timing), the ones that write to it
-    (gain upload, disturbance set-up) last: an armed or tilted vehicle is refused before
-    anything is uploaded to it.
-    """
-    checks = ["link_healthy", "message_rates", "vehicle_state", "parameters_verified"]
-    if card.mode == "offboard":
-        checks.append("loop_timing")  # after the parameters: it needs the off-board timeout
-    if card.mode == "onboard":
-        checks.append("gains_uploaded")
-    if card.disturbance.kind != "none":
-        checks.append("disturbance_set")
-    return tuple(checks)
 
 
 class Session:
@@ -234,7 +212,10 @@ class Session:
                 if now - self._check_started_s > self.timing.io_check_timeout_s:
                     return out + self._fail_check(now, name, "no answer in time")
                 return out
-            ok, detail = self._evaluate(name, now)
+            ok, detail = judge(
+                name, now, self.card, link=self._link, vehicle=self._vehicle,
+                sample=self.last_sample, still_rate_deg_s=self.timing.still_rate_deg_s,
+            )  # fmt: skip
             if ok:
                 out += self._pass_check(now, name, detail)
                 continue
@@ -267,51 +248,6 @@ class Session:
             Mark(now, "check_failed", reason, {"check": name}, SEVERITY_ERROR),
             *self._finish(now, "preflight_failed", reason),
         ]
-
-    def _evaluate(self, name: str, now: float) -> tuple[bool, str]:
-        card = self.card
-        if name == "link_healthy":
-            if self._link is None:
-                return False, "no link report yet"
-            if not self._link.connected:
-                return False, f"link not connected ({self._link.detail or 'no heartbeat'})"
-            if self.last_sample is None:
-                return False, "no ATTITUDE received"
-            age = now - self.last_sample.now_s
-            if age > card.limits.max_link_silence_s:
-                return False, f"last ATTITUDE {age:.2f} s old"
-            return True, f"heartbeat fresh, ATTITUDE {age * 1000:.0f} ms old"
-        if name == "message_rates":
-            if self._link is None:
-                return False, "no link report yet"
-            if not self._link.rates_measured:
-                return (
-                    False,
-                    f"rates not measured yet since {card.telemetry_rate_hz:g} Hz was asked",
-                )
-            want = card.min_rate_share * card.telemetry_rate_hz
-            got = {m: self._link.rates_hz.get(m, 0.0) for m in CHECKED_STREAMS}
-            short = {m: r for m, r in got.items() if r < want}
-            text = ", ".join(f"{m} {r:.1f} Hz" for m, r in got.items())
-            if short:
-                return False, f"{text}; need {want:.0f} Hz of {card.telemetry_rate_hz:g} Hz asked"
-            return True, f"{text} (asked {card.telemetry_rate_hz:g} Hz)"
-        if name == "vehicle_state":
-            if self._vehicle is None:
-                return False, "no heartbeat decoded yet"
-            if self._vehicle.armed:
-                return False, "vehicle already armed"
-            s = self.last_sample
-            if s is None:
-                return False, "no ATTITUDE received"
-            tilt = float(np.degrees(np.max(np.abs(s.angles_rad[:2]))))
-            if tilt > card.settle_tolerance_deg:
-                return False, f"not level: tilt {tilt:.1f} deg > {card.settle_tolerance_deg:g} deg"
-            rate = float(np.degrees(np.max(np.abs(s.rates_rad_s))))
-            if rate > self.timing.still_rate_deg_s:
-                return False, f"not still: |rate| {rate:.1f} deg/s"
-            return True, f"disarmed, {self._vehicle.mode}, level (tilt {tilt:.1f} deg)"
-        raise AssertionError(f"unknown check {name}")  # preflight_checks names only these
 
     # ----------------------------------------------------------------------------------------
     # Arming, settling, running
@@ -377,7 +313,9 @@ class Session:
                 f"{self.timing.mode_timeout_s:g} s",
             )
         if isinstance(event, AttitudeSample):
-            exceeded = self._limit_exceeded(event, t)
+            exceeded = limit_exceeded(
+                self.card, event, self.sequence.reference_rad(t), self._moving
+            )
             if exceeded:
                 return self._abort(now, exceeded)
         if self.card.mode == "offboard":
@@ -386,9 +324,9 @@ class Session:
                 return out  # aborted
 
         if self.phase is Phase.SETTLING and t >= self.sequence.settle_end_s:
-            unsettled = self._unsettled(t)
-            if unsettled:
-                return self._abort(now, unsettled)
+            why = unsettled(self.card, self.last_sample, t)
+            if why:
+                return self._abort(now, why)
             self._enter(Phase.RUNNING, now)
             out.append(
                 Mark(now, "run_start", f"settled; running {len(self.sequence.maneuvers)} maneuvers")
@@ -451,39 +389,6 @@ class Session:
                 now, f"link lost: no telemetry for {now - last:.2f} s (limit {silence:g} s)"
             )
         return []
-
-    def _limit_exceeded(self, s: AttitudeSample, t: float) -> str:
-        lim = self.card.limits
-        roll, pitch = (math.degrees(float(a)) for a in s.angles_rad[:2])
-        if not all(math.isfinite(float(v)) for v in (*s.angles_rad, *s.rates_rad_s)):
-            return "limit: telemetry not finite"
-        if abs(roll) > lim.max_abs_roll_deg:
-            return f"limit: |roll| {abs(roll):.1f} deg > {lim.max_abs_roll_deg:g} deg"
-        if abs(pitch) > lim.max_abs_pitch_deg:
-            return f"limit: |pitch| {abs(pitch):.1f} deg > {lim.max_abs_pitch_deg:g} deg"
-        rate = float(np.degrees(np.max(np.abs(s.rates_rad_s))))
-        if rate > lim.max_abs_rate_deg_s:
-            return f"limit: |rate| {rate:.1f} deg/s > {lim.max_abs_rate_deg_s:g} deg/s"
-        ref = self.sequence.reference_rad(t)
-        for k in self._moving:
-            err = math.degrees(abs(float(s.angles_rad[k] - ref[k])))
-            if err > lim.max_tracking_error_deg:
-                return (
-                    f"limit: {AXES[k]} tracking error {err:.1f} deg > "
-                    f"{lim.max_tracking_error_deg:g} deg"
-                )
-        return ""
-
-    def _unsettled(self, t: float) -> str:
-        s = self.last_sample
-        if s is None:
-            return "did not settle: no telemetry"
-        tol = self.card.settle_tolerance_deg
-        for k in (0, 1):
-            err = math.degrees(abs(float(s.angles_rad[k])))
-            if err > tol:
-                return f"did not settle: {AXES[k]} {err:.1f} deg from level at {t:.2f} s"
-        return ""
 
     def _step_marks(self, t: float) -> list[SessionAction]:
         assert self.armed_at_s is not None

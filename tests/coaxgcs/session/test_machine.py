@@ -136,7 +136,7 @@ def test_an_armed_vehicle_is_refused_before_anything_is_uploaded(mode: str) -> N
 
 
 def test_checks_that_write_to_the_vehicle_come_last() -> None:
-    from coaxgcs.session.machine import preflight_checks
+    from coaxgcs.session.preflight import preflight_checks
 
     for mode in ("onboard", "offboard"):
         names = preflight_checks(_card(mode=mode, disturbance={"kind": "fan"}))
