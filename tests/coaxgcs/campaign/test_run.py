@@ -31,9 +31,15 @@ def _rows(path: Path) -> list[dict[str, object]]:
     return table.to_pylist()
 
 
-def test_serial_campaign_writes_rows_summary_and_plots(tiny: Path, tmp_path: Path) -> None:
+#: TINY varying one parameter, ``delay_s``: one pass-rate figure to draw instead of six (the
+#: figures of the other parameters are drawn by the same function; their number is not tested).
+ONE_VARIED = TINY[: TINY.index("[vary.inertia_scale]")] + TINY[TINY.index("[vary.delay_s]") :]
+
+
+def test_serial_campaign_writes_rows_summary_and_plots(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    assert main(["campaign", str(tiny), "--out", str(out), "--backend", "serial", "--json"]) == 0
+    one = write(tmp_path, ONE_VARIED)
+    assert main(["campaign", str(one), "--out", str(out), "--backend", "serial", "--json"]) == 0
     rows = _rows(out / "runs.parquet")
     assert len(rows) == 4 * 2 * 3  # runs x controllers x axes
     assert [r["run_id"] for r in rows[:6]] == [0] * 6

@@ -122,7 +122,9 @@ def test_an_unfinished_loop_timing_measurement_is_refused_with_that_reason(
 ) -> None:
     monkeypatch.setattr(loop_timing, "DRAIN_TIMEOUT_S", 0.01)
     link = LinkRunner("udpin:127.0.0.1:14999")  # never started: its thread never comes back
-    timing = loop_timing.measure_on_link(link, offboard_controller(AIRFRAME, CFG), 0.0)
+    # No sample ever comes: no wait for them (max_duration_s 0), only the drain's.
+    ctrl = offboard_controller(AIRFRAME, CFG)
+    timing = loop_timing.measure_on_link(link, ctrl, 0.0, max_duration_s=0.0)
     assert timing is not None and timing.unfinished.startswith("loop timing did not finish")
     ok, detail = loop_timing.judge(timing, 0.05, 0.05, 0.3)
     assert not ok and detail == timing.unfinished
