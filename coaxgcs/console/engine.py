@@ -6,10 +6,9 @@ built-in SITL, the console log, the link), the simulator's supervision and resta
 (:mod:`.simulator`), the link's state and events (:mod:`.link_events`), the event log and
 notifications (:mod:`.event_log`), the cards and their runs (:mod:`.cards`), safing outside a
 card (:mod:`.safing_run`), parameter traffic and the download at connect (:mod:`.param_jobs`,
-one job thread). The engine wires them, judges the commands that need more than one of them and
+one job thread). The engine wires them, judges the commands that need several of them, and
 builds the immutable :class:`~coaxgcs.console.state.Snapshot` the UI asks for from a worker
-thread (views from :mod:`coaxgcs.console.views`). Its commands never block; nothing here
-imports textual, so the same engine runs under the benchmark without a UI.
+thread. Its commands never block; nothing here imports textual (the benchmark runs it bare).
 """
 
 from __future__ import annotations
