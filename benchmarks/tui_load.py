@@ -6,8 +6,8 @@ interpreter (``same_process``, for comparison). Prints the redraw rate the UI ac
 off-board loop's latency (p50/p99/max) in each run and the recorders' drops; the last line is
 JSON::
 
-    {"redraw_hz": ..., "latency_ms_p99_with_ui": ..., "latency_ms_p99_without_ui": ...,
-     "recorder_drops": ..., ...}
+    {"redraw_hz": ..., "plot_hz": ..., "p99_ratio_per_pair": [...], "p99_ratio_median": ...,
+     "latency_ms_p99_with_ui": [...], "latency_ms_p99_without_ui": [...], "recorder_drops": ...}
 
 Two latencies per cycle, both from the card's MCAP log (``/offboard/cycle``):
 
@@ -20,7 +20,12 @@ Two latencies per cycle, both from the card's MCAP log (``/offboard/cycle``):
 Targets (issue 7): redraw >= 10 Hz, p99 with the UI within 1.5x of without, zero drops;
 with the UI runs showing the card screen's live response plot half the time (issue 14).
 
-Usage: ``python benchmarks/tui_load.py [--seconds 30] [--rate 250]``
+The with/without-UI runs go in interleaved pairs (``--pairs``, the order alternating) so that
+the machine's load, which moves over minutes on a shared machine, weighs on both alike; each
+pair gives a ratio, and the median of the pairs is the figure. The UI's plots draw only on
+change and at most ``PLOT_MAX_HZ``; their own rate is printed beside the redraw rate.
+
+Usage: ``python benchmarks/tui_load.py [--seconds 30] [--rate 250] [--pairs 3]``
 """
 
 from __future__ import annotations
@@ -116,13 +121,21 @@ def _wait_rate(snapshot: Any, rate_hz: float) -> None:
         time.sleep(0.2)
 
 
-def run_phase(link: str, card: Path, log_dir: Path, rate_hz: float, mode: str) -> dict[str, Any]:
+def _renders(plots: list[Any]) -> int:
+    """How many times ``plots`` were drawn (0 for a tree whose plots do not count)."""
+    return sum(getattr(p, "renders", 0) for p in plots)
+
+
+def run_phase(
+    link: str, card: Path, log_dir: Path, rate_hz: float, mode: str, redraw_hz: float = 30.0
+) -> dict[str, Any]:
     """Fly ``card`` once. ``mode``: ``without_ui`` (the engine alone), ``with_ui`` (the console
     as ``coaxgcs tui`` runs it: UI here, engine in its own process) or ``same_process`` (UI
     and engine threads in one interpreter)."""
     from coaxgcs.console.engine import Engine, EngineOptions
     from coaxgcs.console.remote import RemoteEngine
     from coaxgcs.ui.app import ConsoleApp
+    from coaxgcs.ui.widgets.plot import TracePlot
 
     opts = EngineOptions(
         connect=link, card_path=card, log_dir=log_dir, telemetry_hz=rate_hz, figures=False
@@ -136,7 +149,7 @@ def run_phase(link: str, card: Path, log_dir: Path, rate_hz: float, mode: str) -
             while engine.snapshot().card.phase != "done":
                 time.sleep(0.5)  # the snapshot is what a UI would take, at 2 Hz
         else:
-            app = ConsoleApp(engine, redraw_hz=30.0)
+            app = ConsoleApp(engine, redraw_hz=redraw_hz)
 
             async def drive() -> None:
                 async with app.run_test(size=(120, 40)) as pilot:
@@ -150,11 +163,19 @@ def run_phase(link: str, card: Path, log_dir: Path, rate_hz: float, mode: str) -
                     # growing log included, on a thread of this process).
                     keys = ["2", "1", "2", "5"]
                     i = 0
+                    plot_s = plot_renders = 0.0
                     while app.snapshot.card.phase != "done":
                         await pilot.press(keys[i % len(keys)])  # a new screen now and then
                         i += 1
+                        plots = list(app.screen.query(TracePlot))
+                        shown = [p for p in plots if p.display and p.size.area]
+                        before, t1 = _renders(shown), time.monotonic()
                         await pilot.pause(1.0)
+                        if shown:  # the plots' own frame rate (they draw only on change)
+                            plot_renders += (_renders(shown) - before) / len(shown)
+                            plot_s += time.monotonic() - t1
                     out["redraw_hz"] = (app.redraws - r0) / (time.monotonic() - t0)
+                    out["plot_hz"] = plot_renders / plot_s if plot_s else float("nan")
 
             quick_idle()
             asyncio.run(drive())
@@ -172,18 +193,48 @@ def run_phase(link: str, card: Path, log_dir: Path, rate_hz: float, mode: str) -
     return out
 
 
+def _p99(v: np.ndarray) -> float:
+    return float(np.percentile(v, 99)) if len(v) else float("nan")
+
+
+def _line(name: str, r: dict[str, Any]) -> str:
+    lp, ee = r["loop_ms"], r["e2e_ms"]
+    extra = ""
+    if "redraw_hz" in r:
+        extra = f"; redraw {r['redraw_hz']:.1f} Hz, plots {r['plot_hz']:.1f} Hz"
+    return (
+        f"{name:>12}: {r['outcome']} ({r['reason']}); {len(lp)} cycles; loop latency "
+        f"p50 {np.percentile(lp, 50):.2f} p99 {_p99(lp):.2f} max {lp.max():.2f} ms; e2e p99 "
+        f"{_p99(ee):.2f} max {ee.max():.2f} ms; drops {r['drops']}; sent {r['sent']}{extra}"
+    )
+
+
+def _load() -> float:
+    import os
+
+    return round(os.getloadavg()[0], 2)
+
+
 def main() -> int:
-    """Run both phases and print the figures."""
+    """Run the phases, interleaved, and print the figures."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="card length (default 30 s)")
     ap.add_argument("--rate", type=float, default=250.0, help="telemetry rate, Hz (default 250)")
+    ap.add_argument(
+        "--pairs", type=int, default=1,
+        help="without/with-UI pairs, interleaved (default 1); the ratio is each pair's, and "
+        "the median over the pairs",
+    )  # fmt: skip
+    ap.add_argument("--redraw-hz", type=float, default=30.0,
+                    help="the UI's snapshot rate (default 30; coaxgcs tui runs at 20)")  # fmt: skip
+    ap.add_argument("--no-same-process", action="store_true",
+                    help="leave out the one-interpreter run (for comparison only)")  # fmt: skip
     args = ap.parse_args()
 
     from coaxgcs.sitl.launcher import SitlProcess
 
     tmp = Path(tempfile.mkdtemp(prefix="tui-load-"))
     card = write_card(tmp / "bench.toml", args.seconds)
-    results: dict[str, dict[str, Any]] = {}
     # Longer than the 100 ms default: the ground station answers each sample at 20 Hz, so a
     # stall of its process or of the SITL (whose telemetry, caught up, then arrives late) makes
     # a command late in vehicle time and the failsafe trips on it (at 100 ms, after the
@@ -192,41 +243,53 @@ def main() -> int:
     # what is measured here.
     params = tmp / "sitl.parm"
     params.write_text(f"FS_OFFB_TO_MS {FAILSAFE_MS}\n")
+    pairs: list[dict[str, Any]] = []
+    same: dict[str, Any] | None = None
     with SitlProcess("udpin:127.0.0.1:0", params_file=params) as sitl:
-        for name in ("without_ui", "with_ui", "same_process"):
-            r = run_phase(sitl.gcs_link, card, tmp / name, args.rate, name)
-            results[name] = r
-            lp, ee = r["loop_ms"], r["e2e_ms"]
-            print(
-                f"{name:>10}: {r['outcome']} ({r['reason']}); {len(lp)} cycles; loop latency "
-                f"p50 {np.percentile(lp, 50):.2f} p99 {np.percentile(lp, 99):.2f} "
-                f"max {lp.max():.2f} ms; e2e p50 {np.percentile(ee, 50):.2f} "
-                f"p99 {np.percentile(ee, 99):.2f} max {ee.max():.2f} ms; drops "
-                f"{r['drops']}; commands sent {r['sent']}"
-                + (f"; redraw {r['redraw_hz']:.1f} Hz" if "redraw_hz" in r else "")
-            )
-    wo, wi, sp = results["without_ui"], results["with_ui"], results["same_process"]
-    figures = {
-        "redraw_hz": round(float(wi["redraw_hz"]), 1),
-        "latency_ms_p99_with_ui": round(float(np.percentile(wi["loop_ms"], 99)), 3),
-        "latency_ms_p99_without_ui": round(float(np.percentile(wo["loop_ms"], 99)), 3),
-        "e2e_latency_ms_p99_with_ui": round(float(np.percentile(wi["e2e_ms"], 99)), 3),
-        "e2e_latency_ms_p99_without_ui": round(float(np.percentile(wo["e2e_ms"], 99)), 3),
-        "recorder_drops": int(sum(r["drops"] for r in results.values())),
-        "redraw_hz_same_process": round(float(sp["redraw_hz"]), 1),
-        "latency_ms_p99_same_process": round(float(np.percentile(sp["loop_ms"], 99)), 3),
-        "e2e_latency_ms_p99_same_process": round(float(np.percentile(sp["e2e_ms"], 99)), 3),
-        "outcome_with_ui": wi["outcome"],
-        "outcome_without_ui": wo["outcome"],
-        "outcome_same_process": sp["outcome"],
+        for k in range(args.pairs):
+            pair: dict[str, Any] = {}
+            # Alternate which goes first, so a trend in the machine's load favours neither.
+            order = ("without_ui", "with_ui") if k % 2 == 0 else ("with_ui", "without_ui")
+            for name in order:
+                load = _load()
+                r = run_phase(sitl.gcs_link, card, tmp / f"{name}-{k}", args.rate, name,
+                              args.redraw_hz)  # fmt: skip
+                r["load"] = (load, _load())
+                pair[name] = r
+                print(f"pair {k + 1} {_line(name, r)}; load {r['load'][0]}-{r['load'][1]}")
+            pairs.append(pair)
+        if not args.no_same_process:
+            same = run_phase(sitl.gcs_link, card, tmp / "same_process", args.rate,
+                             "same_process", args.redraw_hz)  # fmt: skip
+            print(_line("same_process", same))
+    ratios = [_p99(p["with_ui"]["loop_ms"]) / _p99(p["without_ui"]["loop_ms"]) for p in pairs]
+    wi = [p["with_ui"] for p in pairs]
+    wo = [p["without_ui"] for p in pairs]
+    figures: dict[str, Any] = {
+        "redraw_hz": round(float(np.median([r["redraw_hz"] for r in wi])), 1),
+        "plot_hz": round(float(np.median([r["plot_hz"] for r in wi])), 1),
+        "latency_ms_p99_with_ui": [round(_p99(r["loop_ms"]), 3) for r in wi],
+        "latency_ms_p99_without_ui": [round(_p99(r["loop_ms"]), 3) for r in wo],
+        "p99_ratio_per_pair": [round(x, 2) for x in ratios],
+        "p99_ratio_median": round(float(np.median(ratios)), 2),
+        "e2e_latency_ms_p99_with_ui": [round(_p99(r["e2e_ms"]), 3) for r in wi],
+        "e2e_latency_ms_p99_without_ui": [round(_p99(r["e2e_ms"]), 3) for r in wo],
+        "recorder_drops": int(sum(r["drops"] for p in pairs for r in p.values())),
+        "outcomes": [r["outcome"] for p in pairs for r in p.values()],
+        "loads": [r["load"] for p in pairs for r in p.values()],
         "telemetry_hz": args.rate,
+        "ui_snapshot_hz": args.redraw_hz,
         "sitl_failsafe_ms": FAILSAFE_MS,
         "seconds": args.seconds,
     }
+    if same is not None:
+        figures["redraw_hz_same_process"] = round(float(same["redraw_hz"]), 1)
+        figures["latency_ms_p99_same_process"] = round(_p99(same["loop_ms"]), 3)
+        figures["outcome_same_process"] = same["outcome"]
     print(
-        f"redraw {figures['redraw_hz']} Hz (target >= 10); p99 with/without UI "
-        f"{figures['latency_ms_p99_with_ui']}/{figures['latency_ms_p99_without_ui']} ms "
-        "(target within 1.5x); drops "
+        f"redraw {figures['redraw_hz']} Hz, plots {figures['plot_hz']} Hz (target >= 10); "
+        f"p99 with/without UI, per pair: {figures['p99_ratio_per_pair']} "
+        f"(median {figures['p99_ratio_median']}x, target within 1.5x); drops "
         f"{figures['recorder_drops']} (target 0)"
     )
     print(json.dumps(figures))

@@ -48,13 +48,25 @@ class Ring:
         self._count = 0
 
     def since(self, t0: float) -> FloatArray:
-        """A copy of the rows with time >= ``t0``, oldest first."""
+        """A copy of the rows with time >= ``t0``, oldest first.
+
+        The rows are in time order (the store clears the rings when the vehicle's clock goes
+        back), so the first row kept is found by bisection and only the rows kept are copied:
+        the ring holds 40 s at 250 Hz for a 10 s window, and copying all of it, under the lock
+        the link thread takes for every sample, cost 2.3 ms per snapshot."""
         n = self._count
+        data = self._data
         if n == 0:
-            return self._data[:0].copy()
-        idx = (self._next - n + np.arange(n)) % len(self._data)
-        rows = self._data[idx]
-        return rows[rows[:, 0] >= t0]
+            return data[:0].copy()
+        start = (self._next - n) % len(data)
+        if start + n <= len(data):  # one stretch
+            part = data[start : start + n]
+            return part[int(np.searchsorted(part[:, 0], t0, side="left")) :].copy()
+        older, newer = data[start:], data[: self._next]  # wrapped: two stretches
+        if t0 > older[-1, 0]:
+            return newer[int(np.searchsorted(newer[:, 0], t0, side="left")) :].copy()
+        k = int(np.searchsorted(older[:, 0], t0, side="left"))
+        return np.concatenate([older[k:], newer])
 
     @property
     def last_time(self) -> float:

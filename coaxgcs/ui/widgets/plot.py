@@ -9,13 +9,16 @@ the console redraws at its snapshot rate whatever the telemetry rate.
 
 from __future__ import annotations
 
+import itertools
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from rich.text import Text
+from textual.timer import Timer
 from textual.widget import Widget
 
 FloatArray = NDArray[np.float64]
@@ -23,6 +26,11 @@ FloatArray = NDArray[np.float64]
 #: Braille dot bits by (row 0..3, column 0..1) inside a cell.
 _BITS = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.int32)
 _LABEL_WIDTH = 7
+#: A plot is drawn at most this often (a frame of three plots cost more than the rest of the
+#: screen; 10 Hz scrolls a 10 s window by a hundredth of its width per frame).
+PLOT_MAX_HZ = 10.0
+#: A cell's character by its dot bits (0: a blank, not the empty braille pattern).
+_CELL_CHARS = np.array([" ", *(chr(0x2800 + code) for code in range(1, 256))], dtype=object)
 
 
 #: Tick spacings tried, in x units (seconds), smallest first.
@@ -80,6 +88,12 @@ def shorten_note(note: str, room: int) -> str:
     return " ".join(words) + "…" if words else ""
 
 
+def _ends(xy: FloatArray) -> tuple[float, ...]:
+    """A series' first and last rows, flattened (with its length: what :meth:`TracePlot.show`
+    compares to tell a new series from the one drawn)."""
+    return tuple(xy[[0, -1]].ravel().tolist()) if len(xy) else ()
+
+
 @dataclass(frozen=True)
 class Series:
     """One line: rows of (x, y), a name for the legend and a Rich colour."""
@@ -90,28 +104,30 @@ class Series:
 
 
 def _dots(xy: FloatArray, x0: float, x1: float, y0: float, y1: float, w: int, h: int) -> FloatArray:
-    """Dot coordinates (column, row) of the points, joined column to column."""
+    """Dot coordinates (column, row) of the points, joined column to column: each dot column
+    holds one vertical run from the previous column's level (its last point's) to its own
+    range. Vectorised (it ran once per frame per series as a Python loop over columns)."""
     ok = np.isfinite(xy).all(axis=1) & (xy[:, 0] >= x0) & (xy[:, 0] <= x1)
     pts = xy[ok]
     if len(pts) == 0:
         return np.zeros((0, 2))
     cx = np.clip(((pts[:, 0] - x0) / (x1 - x0) * (w - 1)).round(), 0, w - 1).astype(int)
     ry = np.clip(((y1 - pts[:, 1]) / (y1 - y0) * (h - 1)).round(), 0, h - 1).astype(int)
-    # One vertical run per dot column, from the previous column's level to this one's.
     lo = np.full(w, h, dtype=int)
     hi = np.full(w, -1, dtype=int)
     np.minimum.at(lo, cx, ry)
     np.maximum.at(hi, cx, ry)
+    last = np.full(w, -1, dtype=int)  # the index of each column's last point
+    np.maximum.at(last, cx, np.arange(len(cx)))
     cols = np.flatnonzero(hi >= 0)
-    out: list[tuple[int, int]] = []
-    prev: int | None = None
-    for c in cols:
-        a, b = int(lo[c]), int(hi[c])
-        if prev is not None:
-            a, b = min(a, prev), max(b, prev)
-        out.extend((int(c), r) for r in range(a, b + 1))
-        prev = int(ry[cx == c][-1])
-    return np.array(out, dtype=float).reshape(-1, 2)
+    a, b = lo[cols], hi[cols]
+    prev = ry[last[cols[:-1]]]  # the level the previous drawn column ended at
+    a[1:] = np.minimum(a[1:], prev)
+    b[1:] = np.maximum(b[1:], prev)
+    counts = b - a + 1
+    first = np.cumsum(counts) - counts
+    rows = np.repeat(a, counts) + (np.arange(int(counts.sum())) - np.repeat(first, counts))
+    return np.column_stack([np.repeat(cols, counts), rows]).astype(float)
 
 
 def y_range(series: Sequence[Series], min_span: float) -> tuple[float, float]:
@@ -153,6 +169,12 @@ class TracePlot(Widget):
         self._legend: tuple[tuple[str, str], ...] | None = None
         self._x: tuple[float, float] = (0.0, 1.0)
         self._note = ""
+        #: What was last given to :meth:`show` (an unchanged plot is not drawn again).
+        self._key: tuple[object, ...] = ()
+        self._drawn_at = -math.inf
+        self._pending: Timer | None = None
+        #: How many times the plot was drawn (the console benchmark reports the rate).
+        self.renders = 0
 
     def show(
         self,
@@ -164,16 +186,37 @@ class TracePlot(Widget):
         legend: Sequence[tuple[str, str]] | None = None,
     ) -> None:
         """Plot ``series`` between ``x0`` and ``x1`` (seconds), with ``vlines`` marked;
-        ``legend`` (name, colour) pairs replace the series' names and last values."""
+        ``legend`` (name, colour) pairs replace the series' names and last values.
+
+        Nothing is drawn when nothing changed (judged by each series' length and end rows),
+        and at most :data:`PLOT_MAX_HZ` times a second: a newer call within that time is
+        drawn when it is over (the last one always is)."""
+        key = (
+            tuple((s.name, s.color, len(s.xy), _ends(s.xy)) for s in series),
+            x0, x1, note, tuple(vlines), None if legend is None else tuple(legend),
+        )  # fmt: skip
+        if key == self._key:
+            return
+        self._key = key
         self._series = tuple(series)
         self._vlines = tuple(vlines)
         self._legend = tuple(legend) if legend is not None else None
         self._x = (x0, x1) if math.isfinite(x0) and math.isfinite(x1) and x1 > x0 else (0.0, 1.0)
         self._note = note
+        wait = self._drawn_at + 1.0 / PLOT_MAX_HZ - time.monotonic()
+        if wait <= 0:
+            self._draw_now()
+        elif self._pending is None:
+            self._pending = self.set_timer(wait, self._draw_now)
+
+    def _draw_now(self) -> None:
+        self._pending = None
+        self._drawn_at = time.monotonic()
         self.refresh()
 
     def render(self) -> Text:
         """The legend line, the dot rows with the y scale on the left, the time ticks."""
+        self.renders += 1
         width = max(self.size.width - _LABEL_WIDTH, 4)
         rows = max(self.size.height - 1 - (1 if self.x_ticks else 0), 1)
         out = Text(no_wrap=True, overflow="crop")
@@ -229,18 +272,15 @@ class TracePlot(Widget):
             else:
                 label = " " * (_LABEL_WIDTH - 1) + "│"
             out.append(label, style="dim")
-            run_owner, run = -2, list[str]()
-            for c in range(width):
-                o = int(owner[r, c])
-                code = int(codes[r, c])
-                ch = marks.get(o, " ") if code < 0 else chr(0x2800 + code) if code else " "
-                if o != run_owner and run:
-                    out.append("".join(run), style=colors[run_owner] if run_owner >= 0 else "")
-                    run = []
-                run_owner = o
-                run.append(ch)
-            if run:
-                out.append("".join(run), style=colors[run_owner] if run_owner >= 0 else "")
+            # The row's characters by table look-up, then one append per run of one owner
+            # (a per-cell Python loop here was most of a frame's drawing).
+            chars = _CELL_CHARS[np.clip(codes[r], 0, 255)]
+            for col in np.flatnonzero(codes[r] < 0).tolist():
+                chars[col] = marks.get(int(owner[r, col]), " ")
+            cuts = [0, *(np.flatnonzero(np.diff(owner[r])) + 1).tolist(), width]
+            for a, b in itertools.pairwise(cuts):
+                o = int(owner[r, a])
+                out.append("".join(chars[a:b]), style=colors[o] if o >= 0 else "")
             if r < rows - 1:
                 out.append("\n")
         if self.x_ticks:

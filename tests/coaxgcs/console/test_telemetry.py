@@ -52,3 +52,26 @@ def test_a_target_that_names_no_attitude_is_skipped_but_counted() -> None:
     assert len(store.window().reference) == 0
     _feed(store, mavlink.MAVLink_attitude_message(200, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     assert store.vehicle.messages == 2
+
+
+def test_ring_since_keeps_the_rows_from_t0_on_in_order_wrapped_or_not() -> None:
+    """since() bisects instead of copying the whole ring: the same rows as the plain filter
+    over the rows in order, for every start time, before and after the ring wraps."""
+    import numpy as np
+
+    from coaxgcs.console.telemetry import Ring
+
+    for count in (0, 1, 5, 7, 8, 13, 30):  # capacity 8: not full, full, wrapped (twice)
+        ring = Ring(capacity=8, width=2)
+        rows = [(0.5 * i, float(i), -float(i)) for i in range(count)]
+        for r in rows:
+            ring.append(*r)
+        kept = np.array(rows[-8:]).reshape(-1, 3)
+        for t0 in (-1.0, 0.0, 0.25, 0.5, 2.0, 3.1, 6.0, 11.5, 14.5, 99.0):
+            want = kept[kept[:, 0] >= t0]
+            got = ring.since(t0)
+            assert got.shape == want.shape and np.array_equal(got, want), (count, t0)
+            if len(got):
+                got[0, 1] = 1e9  # a copy: the ring is untouched
+                assert np.array_equal(ring.since(t0), want)
+        assert ring.since(-1.0).shape == (min(count, 8), 3)

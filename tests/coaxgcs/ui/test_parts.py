@@ -243,3 +243,46 @@ def test_a_plot_note_is_shortened_at_a_word_never_after_a_number() -> None:
     assert shorten_note(note, 9) == "last…"  # not "last 10 …"
     assert shorten_note("F: Figure 9", 10) == "F: Figure…"
     assert shorten_note("F: Figure 9", 2) == ""
+
+
+def test_a_plot_draws_only_on_change_and_at_most_plot_max_hz_the_last_call_drawn() -> None:
+    """An unchanged show() draws nothing; a burst of shows is drawn at most PLOT_MAX_HZ (the
+    console benchmark's CPU), and the last one always is."""
+    import asyncio
+
+    from textual.app import App, ComposeResult
+
+    from coaxgcs.ui.widgets.plot import PLOT_MAX_HZ, TracePlot
+    from tests.coaxgcs.ui.screen_text import screen_text
+
+    class One(App[None]):
+        def compose(self) -> ComposeResult:
+            yield TracePlot("roll °", id="p")
+
+    def series(v: float) -> list[Series]:
+        return [Series("roll", np.array([[0.0, 0.0], [1.0, v]]), "red")]
+
+    async def go() -> None:
+        app = One()
+        async with app.run_test(size=(60, 10)) as pilot:
+            plot = app.query_one(TracePlot)
+            plot.show(series(1.0), 0.0, 1.0)
+            await pilot.pause(0.3)
+            drawn = plot.renders
+            assert drawn >= 1
+            for _ in range(5):  # the same data: nothing to draw
+                plot.show(series(1.0), 0.0, 1.0)
+                await pilot.pause()
+            assert plot.renders == drawn
+            start = asyncio.get_running_loop().time()
+            for k in range(20):  # a burst within one period: at most two frames
+                plot.show(series(2.0 + k), 0.0, 1.0)
+            for _ in range(100):  # until the last one is on the screen (an event)
+                await pilot.pause(0.02)
+                if "roll +21.00" in screen_text(app):
+                    break
+            elapsed = asyncio.get_running_loop().time() - start
+            assert "roll +21.00" in screen_text(app)
+            assert plot.renders - drawn <= 1 + elapsed * PLOT_MAX_HZ, (plot.renders, elapsed)
+
+    asyncio.run(go())
