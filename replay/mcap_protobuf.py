@@ -231,7 +231,7 @@ class MessageType:
             records_out = [{} for _ in range(n)]
         elif keep_text:  # the text fields: every record parsed (only a full read asks for them)
             _, rows_parsed = self._parsed_rows(u8, starts, lengths, [])
-            records_out = [{t: row.get(t) for t in self.text} for row in rows_parsed]
+            records_out = [{t: row[t] for t in self.text if t in row} for row in rows_parsed]
         return n, names, cols, records_out
 
 

@@ -386,6 +386,22 @@ OFFBOARD_CYCLE = TopicSpec(
     ),
 )
 
+#: Extra fields of a rate-level loop's cycle on :data:`OFFBOARD_CYCLE` (beyond its schema's
+#: own, as ``additionalProperties`` allows; :class:`coaxgcs.session.offboard.CycleRecord`
+#: writes them only for a rate-level loop).
+CYCLE_RATE_LEVEL_PROPERTIES: dict[str, dict[str, Any]] = {
+    "command_level": string('"rate" for a rate-level loop (absent: torque level)'),
+    **{
+        name: optional_number(what)
+        for rate in BODY_RATES
+        for name, what in (
+            (f"rate_cmd_{rate}_rad_s", f"commanded {rate}, as computed, before the guard"),
+            (f"u_s_{rate}_rad_s", f"artificial steady input, {rate}"),
+            (f"plan_{rate}_rad_s", f"the plan's next {rate}"),
+        )
+    },
+}
+
 #: The topics a session registers with the recorder.
 SESSION_TOPICS = (SESSION_REFERENCE, OFFBOARD_CYCLE)
 

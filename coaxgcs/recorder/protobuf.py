@@ -9,7 +9,9 @@ writes them). The message type is made from the topic's JSON Schema (:mod:`repla
 still the one definition of every topic's fields):
 
 - field numbers follow the JSON Schema's declaration order (1, 2, ...; fields are only ever
-  added at the end, so numbers never change);
+  added at the end, so numbers never change); the fields a topic's records may hold beyond
+  its schema (the rate-level loop's on the off-board cycle, :data:`EXTRA_PROPERTIES`) are
+  declared too, from 1001 on;
 - ``"number"`` (null allowed or not) is ``optional double`` (a MAVLink float32, as pymavlink
   gives it, is a double exactly; the controller's internals keep every digit),
   ``"integer"`` ``optional sfixed32`` (the recorded integers are ids, flags and bit masks),
@@ -35,6 +37,7 @@ from typing import Any
 from replay.schema import (
     ATTITUDE,
     ATTITUDE_TARGET,
+    CYCLE_RATE_LEVEL_PROPERTIES,
     OFFBOARD_CYCLE,
     RATES,
     SERVO_OUTPUT,
@@ -50,6 +53,14 @@ PROTOBUF_TOPICS = frozenset(
     spec.topic
     for spec in (ATTITUDE, RATES, SERVO_OUTPUT, ATTITUDE_TARGET, SESSION_REFERENCE, OFFBOARD_CYCLE)
 )
+
+#: Fields a topic's records may hold beyond its JSON Schema's properties (which allows them):
+#: the message declares them too, numbered from :data:`EXTRA_FIELD_NUMBERS` on, so that the
+#: schema's own fields keep their numbers when it grows.
+EXTRA_PROPERTIES: dict[str, dict[str, dict[str, Any]]] = {
+    OFFBOARD_CYCLE.topic: CYCLE_RATE_LEVEL_PROPERTIES,
+}
+EXTRA_FIELD_NUMBERS = 1001
 
 _DOUBLE, _SFIXED32, _STRING = "double", "sfixed32", "string"
 _WIRE = {_DOUBLE: 1, _SFIXED32: 5, _STRING: 2}
@@ -74,7 +85,12 @@ def field_kinds(spec: TopicSpec) -> list[tuple[int, str, str]]:
     """``(field number, name, kind)`` of the topic's message, kind one of double, sfixed32,
     string (see the module docstring)."""
     props = spec.schema.get("properties", {})
-    return [(i, name, _kind(name, prop)) for i, (name, prop) in enumerate(props.items(), 1)]
+    extra = EXTRA_PROPERTIES.get(spec.topic, {})
+    return [(i, name, _kind(name, prop)) for i, (name, prop) in enumerate(props.items(), 1)] + [
+        (i, name, _kind(name, prop))
+        for i, (name, prop) in enumerate(extra.items(), EXTRA_FIELD_NUMBERS)
+        if name not in props
+    ]
 
 
 def _package_and_name(spec: TopicSpec) -> tuple[str, str]:
@@ -159,8 +175,10 @@ class ProtobufEncoder:
     """Encodes one topic's records (plain dicts, the JSON records' keys) as its message.
 
     Raises ``TypeError`` for a record the message cannot hold (a key outside the schema, a
-    value of another type), which the recorder counts as dropped. A field the record lacks is
-    left out (absent); ``None`` and NaN are NaN doubles (an integer field left out).
+    value of another type), which the recorder counts as dropped. A number field the record
+    lacks or holds as ``None`` is written as NaN (JSON's ``null``: unknown), so the record keeps
+    the topic's one layout (the torque loop's cycle lacks the rate loop's fields); an integer
+    or text field it lacks is left out (absent).
     """
 
     def __init__(self, spec: TopicSpec) -> None:
@@ -185,19 +203,16 @@ class ProtobufEncoder:
         self._kind = {name: kind for _, name, kind in kinds}
 
     def __call__(self, record: Mapping[str, Any]) -> bytes:
-        if len(record) == len(self._names) and self._names.issuperset(record):
-            args = self._template.copy()
-            try:
-                for slot, name in zip(self._slots, self._fixed_names, strict=True):
-                    value = record[name]
-                    args[slot] = math.nan if value is None else value
-                head = self._struct.pack(*args)
-            except struct.error:
-                head = self._fixed_part(record)  # an integral float in an integer field, ...
-        else:
+        if not self._names.issuperset(record):
             unknown = [k for k in record if k not in self._names]
-            if unknown:
-                raise TypeError(f"{self.topic}: field {unknown[0]!r} is not in its schema")
+            raise TypeError(f"{self.topic}: field {unknown[0]!r} is not in its schema")
+        args = self._template.copy()
+        try:
+            for slot, name in zip(self._slots, self._fixed_names, strict=True):
+                value = record.get(name)
+                args[slot] = math.nan if value is None else value
+            head = self._struct.pack(*args)
+        except struct.error:  # an integer field absent or a float, a value of another type
             head = self._fixed_part(record)
         if not self._strings:
             return head
@@ -213,12 +228,11 @@ class ProtobufEncoder:
         return b"".join(parts)
 
     def _fixed_part(self, record: Mapping[str, Any]) -> bytes:
-        """The fixed-size fields one by one: absent ones left out, values checked."""
+        """The fixed-size fields one by one, values checked: an integer field the record lacks
+        (or holds as None) is left out; a number is NaN."""
         parts: list[bytes] = []
         for _, name, kind in self._fixed:
-            if name not in record:
-                continue
-            value = record[name]
+            value = record.get(name)
             if kind == _DOUBLE:
                 parts.append(self._tags[name] + struct.pack("<d", _as_double(name, value)))
             elif value is not None and not (isinstance(value, float) and math.isnan(value)):

@@ -203,3 +203,43 @@ def test_a_record_its_message_cannot_hold_is_dropped_and_counted(tmp_path: Path)
     assert stats.per_topic[ATTITUDE.topic] == 1 and stats.per_topic[SERVO_OUTPUT.topic] == 1
     [(_, _, back)] = list(read_messages(path, SERVO_OUTPUT.topic))
     assert back["port"] == 1
+
+
+def _cycle(rate_level: bool) -> Any:
+    from coaxgcs.session.offboard import CycleRecord
+
+    v3 = np.array([0.1, -0.2, 0.3])
+    return CycleRecord(
+        vehicle_time_s=12.5, run_time_s=2.5, received_s=100.0, sent=True, reason="",
+        latency_s=0.002, solve_time_s=0.001, status="solved", ok=True, reference_rad=v3,
+        u_Nm=v3 * 2, controls=v3 / 2, expected_pwm_us=v3 + 1500, d_hat_rad_s2=-v3,
+        x_s=np.arange(6.0), u_s_Nm=v3, y_s_rad=v3, expected_rate_rad_s=v3 * 3,
+        rate_cmd_rad_s=v3 * 4 if rate_level else None,
+        u_s_rad_s=v3 * 5 if rate_level else None,
+        plan_rate_rad_s=v3 * 6 if rate_level else None,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("rate_level", [False, True])
+def test_the_loops_cycle_records_are_written_whole(tmp_path: Path, rate_level: bool) -> None:
+    """Both loops' cycle records fit the message (the rate loop's extra fields included) and
+    come back as written; the torque loop's lack of them keeps the fixed layout (NaN)."""
+    rec = _cycle(rate_level).to_record()
+    path = tmp_path / "cycle.mcap"
+    with Recorder(path, register_link_topics=False) as recorder:
+        recorder.register_topic(OFFBOARD_CYCLE)
+        for k in range(3):
+            assert recorder.write(OFFBOARD_CYCLE.topic, k, rec)
+        stats = recorder.close()
+    assert stats.dropped == 0
+    back = [d for _, _, d in read_messages(path, OFFBOARD_CYCLE.topic)]
+    assert len(back) == 3
+    assert {k: v for k, v in back[0].items() if v is not None} == {
+        k: v for k, v in rec.items() if not (isinstance(v, float) and math.isnan(v))
+    }
+    cols = read_mcap(path).topics[OFFBOARD_CYCLE.topic].columns
+    np.testing.assert_array_equal(cols["rate_cmd_q_rad_s"], [-0.8 if rate_level else math.nan] * 3)
+    # The numbers take the same bytes either way: only the text "rate" (tag 1001: 2 bytes,
+    # length 1 byte) tells the rate loop's record apart.
+    encode = ProtobufEncoder(OFFBOARD_CYCLE)
+    assert len(encode(_cycle(True).to_record())) - len(encode(_cycle(False).to_record())) == 7
