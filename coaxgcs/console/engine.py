@@ -37,8 +37,8 @@ from coaxgcs.console.views import link_view
 from coaxgcs.errors import CoaxgcsError, FlightTestError, LinkError
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
+from coaxgcs.session.autopilot_vehicle import MODE_IDS
 from coaxgcs.session.card import StepCard
-from coaxgcs.session.runner import MODE_IDS
 from coaxgcs.wire.codec import mavlink
 
 

@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from coaxgcs.contract.modes import MODE_HOLD, MODE_NEUTRAL, MODE_OFFBOARD, MODE_ONBOARD_ATTITUDE
 from coaxgcs.errors import CoaxgcsError
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.recorder.writer import Recorder
@@ -44,7 +43,6 @@ from coaxgcs.session.events import (
     SessionEvent,
     SetMode,
     Tick,
-    VehicleMode,
     VehicleReport,
     VehicleText,
 )
@@ -57,20 +55,6 @@ from coaxgcs.session.run_log import SessionLog
 from coaxgcs.wire.codec import mavlink
 from coaxgcs.wire.samples import Attitude, Heartbeat
 from controller.params import Airframe
-
-#: The contract's custom_mode values (README, "MAVLink contract") by session mode name.
-MODE_IDS: dict[str, int] = {
-    "neutral": MODE_NEUTRAL,
-    "onboard": MODE_ONBOARD_ATTITUDE,
-    "offboard": MODE_OFFBOARD,
-    "hold": MODE_HOLD,
-}
-_MODE_NAMES: dict[int, VehicleMode] = {
-    MODE_NEUTRAL: "neutral",
-    MODE_ONBOARD_ATTITUDE: "onboard",
-    MODE_OFFBOARD: "offboard",
-    MODE_HOLD: "hold",
-}
 
 TICK_S = 0.005
 LINK_REPORT_S = 0.25
