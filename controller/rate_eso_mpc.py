@@ -11,8 +11,18 @@ on the rate dynamics. One :meth:`RateEsoMpcController.step` per sample:
 2. ``x_t`` (the estimate, or the measurement as ``mpc.initial_state`` says) is carried over the
    delay with the commands already sent but not yet acting (a Smith predictor on the model
    linearized at ``x_t``), so the MPC plans the command that acts ``delay`` from now;
-3. Problem (10) is solved there with ``d_hat``; its first input is the rate to command, always
-   finite and within ``RateResponse.rate_limit_rad_s`` (the MPC's fallback chain otherwise).
+3. Problem (10) is solved there with ``d_hat`` limited to what the bounded commands can hold
+   (:func:`holdable_disturbance`); its first input is the rate to command, always finite and
+   within ``RateResponse.rate_limit_rad_s`` (the MPC's fallback chain otherwise).
+
+Why the limit: the steady input that holds a rate at zero under ``d`` is ``-tau d``, and
+Problem (10) bounds it by ``steady_state_margin * rate_limit``. A disturbance estimate past
+``margin * rate_limit / tau`` leaves the steady-state set empty, so Problem (10) *and* its
+soft-terminal fallback are infeasible and the chain falls through to a shifted old plan. On
+ArduPilot's coax SITL that was 42 % of the plans (yaw: ``tau`` 0.5 s, limit 0.5 rad/s, feasible
+only for ``|d| < 1 rad/s²``). A disturbance the bounds cannot hold is one no command cancels:
+planning against the holdable part keeps the plan (and its steady state at the bound) the best
+the vehicle can do, and the estimate itself is reported unchanged.
 """
 
 from __future__ import annotations
@@ -53,6 +63,31 @@ class RateControlOutput:
     x_pred: FloatArray | None = None
 
 
+def holdable_disturbance(
+    d_hat: FloatArray, tau: FloatArray, rate_limit: FloatArray, margin: float
+) -> FloatArray:
+    """``d_hat`` clipped per axis to ``±margin * rate_limit / tau``: the largest disturbance
+    whose steady input ``-tau d`` is within Problem (10)'s steady-state bound (module
+    docstring). A non-finite ``d_hat`` is returned as it is (the MPC refuses it)."""
+    bound = margin * np.asarray(rate_limit, dtype=float) / np.asarray(tau, dtype=float)
+    out: FloatArray = np.clip(np.asarray(d_hat, dtype=float), -bound, bound)
+    return out
+
+
+def rate_horizon(response: RateResponse, Ts: float, minimum: int) -> int:
+    """Problem (10)'s horizon at rate level: at least ``minimum``, and long enough to cover the
+    slowest axis' delay and two of its lags, ``ceil((max delay + 2 max tau) / Ts)``.
+
+    The terminal constraint asks every body rate to be zero ``N`` periods after the delay;
+    with ArduPilot's yaw (lag 0.2 s, delay 0.15 s: three periods at 20 Hz) the paper's N = 4
+    left one period to do it in, and Problem (10) was infeasible whenever the yaw rate was
+    more than the bound could stop (a quarter of the plans in a simulated ArduPilot flight, 1 %
+    at N = 11).
+    """
+    need = (max(response.delay_s) + 2.0 * max(response.time_constant_s)) / Ts
+    return max(int(minimum), math.ceil(need - 1e-9))
+
+
 def place_rate_gain(model: RateCommandedModel, Ts: float, eso_cfg: EsoConfig) -> FloatArray:
     """``L_c`` of the ESO on the rate model at hover, placed as :mod:`controller.eso` places
     it (configured poles with scipy's YT method, or the per-axis bandwidth triple pole)."""
@@ -88,6 +123,8 @@ class RateEsoMpcController:
         self.eso = ExtendedStateObserver(self.model, Ts, gain, cfg.eso.measured)
         self.mpc = SteadyStateMPC(self.model, Ts, mpc_cfg, cfg.solver)
         self.delay_steps = response.delay_samples(Ts)
+        self._umax = np.asarray(response.rate_limit_rad_s, dtype=float)
+        self._margin = float(mpc_cfg.steady_state_margin)
         self._x_from_measurement = self.cfg.x_t_measured
         self._rates_measured = cfg.eso.measured == "angles_and_rates"
         self._depth = max(self.delay_steps) + 1
@@ -128,7 +165,11 @@ class RateEsoMpcController:
         est = self.eso._update(y, acted, self._dm_prev)
         x_t = np.concatenate([angles, rates]) if self._x_from_measurement else est.x_hat
         d_hat = est.d_hat
-        d_used = d_hat if self.use_disturbance_estimate else np.zeros(3)
+        d_used = (
+            holdable_disturbance(d_hat, self.model.tau, self._umax, self._margin)
+            if self.use_disturbance_estimate
+            else np.zeros(3)
+        )
         if est.corrected and math.isfinite(float(x_t @ x_t)):
             dm_t = discretize(self.model.linearize(x_t), self.sample_time_s)
             x0 = self._over_the_delay(x_t, d_used, dm_t)

@@ -357,14 +357,22 @@ COAXGCS = AutopilotProfile(
 )
 
 #: ArduCopter's coax frame (4.7.0-dev SITL, copter-single + copter-coax defaults) under body-rate
-#: setpoints, fitted from the commanded against the measured rates of an off-board flight
-#: (2026-12-20): roll and pitch follow within 0.06-0.08 s and ~15 ms; yaw is slow and
-#: saturates (differential rotor speed: 0.48 rad/s reached 0.6 s after 1.45 rad/s was asked,
-#: fitted lag 0.5 s, delay 0.1 s), so its commands are bounded to what it follows, 0.5 rad/s.
-#: With the placeholder (0.05, 0.05, 0.08 s) an EKF yaw re-alignment (-2.9 deg) after take-off
-#: made the loop's disturbance estimate run away and pitch to 18 deg.
+#: setpoints (2026-12-20). ArduPilot's GUIDED integrates the body rates it is sent into its own
+#: attitude target, shapes them (ATC_INPUT_TC) and closes its angle loop on that target
+#: (AC_AttitudeControl::input_rate_bf_roll_pitch_yaw_rads): the angle follows the integral of
+#: the commands, later. Roll and pitch: 0.07/0.08 s and 20 ms from an off-board flight's small
+#: commands, 0.12-0.14 s and 30-50 ms from 1 rad/s pulses (the shaping limits the
+#: acceleration); the model takes 0.10/0.11 s and 30 ms (one period at 20 Hz; 20 ms rounded to
+#: none). Yaw: 0.2 s and 0.15 s, bounded to 0.3 rad/s. Held yaw-rate steps of 0.1-0.3 rad/s fit
+#: 0.07 s / 0.1 s, but with that model the ground loop limit-cycled (+-4 deg, 1.2 s period,
+#: bang-bang +-0.3 rad/s commands, the disturbance estimate swinging +-5 rad/s^2); an
+#: ArduPilot-like plant (target integration, shaping 0.15 s, yaw-rate lag 0.2 s) reproduces
+#: that cycle, and 0.2 s / 0.15 s is the model that stays within 0.4 deg on plants with a yaw
+#: lag of 0.05-0.3 s. The earlier 0.5 s / 0.1 s with a 0.5 rad/s bound was a saturated fit: at
+#: 0.5 rad/s the yaw output reaches 0.8-0.9 of its range and ArduPilot's target runs ahead of
+#: the vehicle (a +-10 deg limit cycle, and Problem (10) infeasible for |d| > 1 rad/s^2).
 ARDUPILOT_COAX_RATE_RESPONSE = RateResponse(
-    time_constant_s=(0.07, 0.08, 0.5), delay_s=(0.02, 0.02, 0.1), rate_limit_rad_s=(3.0, 3.0, 0.5)
+    time_constant_s=(0.10, 0.11, 0.20), delay_s=(0.03, 0.03, 0.15), rate_limit_rad_s=(3.0, 3.0, 0.3)
 )
 
 ARDUPILOT = AutopilotProfile(

@@ -46,7 +46,7 @@ from coaxgcs.contract.bounds import mpc_input_bounds
 from coaxgcs.session.events import AttitudeSample, FloatArray
 from coaxgcs.session.vehicle_clock import VehicleClock
 from controller.params import Airframe, ControllerConfig, PwmMapping
-from controller.rate_eso_mpc import RateControlOutput, RateEsoMpcController
+from controller.rate_eso_mpc import RateControlOutput, RateEsoMpcController, rate_horizon
 from controller.rate_model import RateResponse
 from controller.types import AttitudeController, ControlOutput, Measurement
 from replay.schema import (
@@ -484,7 +484,30 @@ def rate_offboard_controller(response: RateResponse, cfg: ControllerConfig) -> R
     # paper's cheap yaw torque (0.02) made a bang-bang yaw rate of +-0.5 rad/s here, a 1 deg
     # limit cycle on ArduPilot's slow coax yaw (SITL flight, 2026-12-20).
     r_diag = (max(cfg.mpc.r_diag),) * 3
-    mpc = dataclasses.replace(cfg.mpc, r_diag=r_diag)
+    # The horizon covers the slowest axis' delay and lags (rate_horizon: with the paper's 4
+    # periods ArduPilot's yaw had one period left to stop in, and the terminal constraint
+    # made Problem (10) infeasible whenever its rate was above what the bound stops).
+    horizon = rate_horizon(response, cfg.sample_time_s, cfg.mpc.horizon)
+    # The steady-state set is the rate model's exact one (zero body rates, u_s = -tau d_hat,
+    # with d_hat limited to what the bounds hold: never empty). The paper's linearized set at a
+    # state with body rates carries the kinematics' affine term, which can ask for a steady rate
+    # the bounds cannot hold: re-run on a flight's samples (ArduPilot SITL, 216 plans), it gave
+    # 24 plans past OSQP's iteration limit (up to 0.49 s each) and 30 old shifted plans, the
+    # exact set none (its failures all solved by the soft terminal, p99 19 ms).
+    # The offset weight S grows with the horizon (S N / N_cfg): the plan pays Q on each of its N
+    # states' distance to the artificial steady state and S once on that state's distance to
+    # the reference, so at 11 periods with the paper's S the steady state was placed nearer the
+    # vehicle and the roll step's 90 % rise took 1.29 s instead of 0.85 s (0.94 s scaled).
+    scale = horizon / cfg.mpc.horizon
+    s0, s1, s2 = cfg.mpc.s_diag
+    s_diag = (s0 * scale, s1 * scale, s2 * scale)
+    mpc = dataclasses.replace(
+        cfg.mpc,
+        r_diag=r_diag,
+        horizon=horizon,
+        s_diag=s_diag,
+        steady_state_set="exact",
+    )
     return RateEsoMpcController(response, dataclasses.replace(cfg, mpc=mpc))
 
 

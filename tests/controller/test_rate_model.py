@@ -115,3 +115,54 @@ def test_bad_measurement_gives_the_fallback_within_bounds() -> None:
     assert not out.ok and "invalid measurement" in out.status
     assert np.all(np.isfinite(out.rate_cmd_rad_s))
     assert np.all(np.abs(out.rate_cmd_rad_s) <= np.array(RateResponse().rate_limit_rad_s))
+
+
+def test_a_disturbance_beyond_what_the_bounds_hold_keeps_the_soft_terminal_feasible() -> None:
+    # ArduPilot's coax SITL (2026-12-20): yaw lag 0.5 s and commands bounded to 0.5 rad/s hold
+    # |d| < 0.98 rad/s² at most (u = -tau d). Under a 2 rad/s² yaw disturbance no command stops
+    # the yaw, so Problem (10)'s terminal constraint (rates zero at N) cannot hold; but with
+    # d_hat as it is the steady-state set was empty too, the soft-terminal fallback infeasible
+    # as well, and old shifted plans were sent. Planned against the holdable part, the soft
+    # terminal solves every step and the yaw command sits at its bound (the best the vehicle
+    # can do; spinning at 0.5 rad/s, the roll step is not held: that is not asked here). On the
+    # rate model's exact steady-state set (zero rates, u_s = -tau d): the paper's linearized set
+    # at a state spinning at 0.5 rad/s carries the kinematics' affine term, and still sends
+    # shifted plans there.
+    cfg = ControllerConfig()
+    profile = RateResponse((0.07, 0.08, 0.5), (0.05, 0.05, 0.1), (3.0, 3.0, 0.5))
+    for steady_state_set in ("exact",):
+        c = dataclasses.replace(
+            cfg, mpc=dataclasses.replace(cfg.mpc, steady_state_set=steady_state_set)
+        )
+        ctrl = RateEsoMpcController(profile, c)
+        plant = RateLoopPlant(profile, c.sample_time_s)
+        d = np.array([0.0, 0.0, 2.0])
+        n = round(6.0 / c.sample_time_s)
+        fallbacks: set[str | None] = set()
+        cmd, roll, d_hat = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3))
+        for k in range(n):
+            ref = np.array([0.2 if k * c.sample_time_s >= 1.0 else 0.0, 0.0, 0.0])
+            out = ctrl.step(Measurement(plant.x[:3].copy(), plant.x[3:].copy()), ref)
+            assert ctrl.last_solution is not None
+            if k * c.sample_time_s >= 0.5:  # the observer has seen the disturbance
+                fallbacks.add(ctrl.last_solution.fallback)
+            cmd[k], d_hat[k] = out.rate_cmd_rad_s, out.d_hat
+            plant.step(out.rate_cmd_rad_s, d)
+            roll[k] = plant.x[0]
+        assert fallbacks <= {None, "soft_terminal"}, (steady_state_set, fallbacks)
+        assert np.all(np.abs(cmd) <= np.array(profile.rate_limit_rad_s) + 1e-9)
+        late = slice(round(4.0 / c.sample_time_s), n)
+        assert np.allclose(cmd[late, 2], -0.5, atol=1e-3)  # yaw held back at the bound
+        assert np.all(np.isfinite(roll))
+        assert d_hat[late, 2].mean() == pytest.approx(2.0, rel=0.05)  # reported unclipped
+
+
+def test_holdable_disturbance_clips_to_the_steady_input_bound() -> None:
+    from controller.rate_eso_mpc import holdable_disturbance
+
+    tau, limit = np.array([0.1, 0.1, 0.5]), np.array([3.0, 3.0, 0.5])
+    d = np.array([10.0, -40.0, 2.0])
+    out = holdable_disturbance(d, tau, limit, 0.98)
+    assert np.allclose(out, [10.0, -29.4, 0.98])
+    nan = holdable_disturbance(np.array([np.nan, 0.0, 0.0]), tau, limit, 0.98)
+    assert np.isnan(nan[0])  # left for the MPC to refuse, not turned into a number

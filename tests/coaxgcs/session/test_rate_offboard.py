@@ -5,6 +5,7 @@ and the loop with the real rate ESO + MPC closing a roll step on a simulated rat
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -22,7 +23,7 @@ from coaxgcs.session.offboard import (
     rate_offboard_controller,
 )
 from coaxgcs.wire.codec import mavlink
-from controller.rate_eso_mpc import RateControlOutput
+from controller.rate_eso_mpc import RateControlOutput, RateEsoMpcController, rate_horizon
 from controller.rate_model import RateLoopPlant, RateResponse
 from controller.types import Measurement
 from tests.coaxgcs.session.fake_clock import FakeClock
@@ -136,9 +137,10 @@ def test_guided_nogps_is_the_cards_mode_for_an_offboard_card() -> None:
 
 
 def test_guard_clips_to_the_limits_and_refuses_non_finite_rates() -> None:
-    out, why = guard_rates(np.array([5.0, -4.0, 0.5]), LIMIT)
+    within = 0.5 * LIMIT[2]  # a yaw rate inside the profile's limit passes unchanged
+    out, why = guard_rates(np.array([5.0, -4.0, within]), LIMIT)
     assert why == "" and out is not None
-    assert out.tolist() == [LIMIT[0], -LIMIT[1], 0.5]
+    assert out.tolist() == [LIMIT[0], -LIMIT[1], within]
     for bad in (np.array([math.nan, 0, 0]), np.array([0, 0, math.inf]), np.zeros(2)):
         out, why = guard_rates(bad, LIMIT)
         assert out is None and why.startswith("guard: rate command not finite")
@@ -242,12 +244,67 @@ def test_rate_loop_closes_a_roll_step_on_a_simulated_rate_loop() -> None:
         roll_log.append(plant.x[0])
     t_arr, roll = np.array(t_log), np.array(roll_log)
     assert loop.counters.sent == 80 and loop.counters.fallbacks == 0  # every 50 ms, 4 s
-    late = t_arr >= 3.0
-    assert np.max(np.abs(roll[late] - 0.15)) < 0.15 * 0.02  # offset-free within 2 % of the step
+    # Offset-free within 2 % of the step from 2.5 s after it (2 s with the 0.07 s roll model
+    # and N = 4; the profile's 0.10 s model and the horizon over the yaw's lag approach more
+    # slowly: 2.7 % at 2 s, 0.5 % at 3 s).
+    late = t_arr >= 3.5
+    assert np.max(np.abs(roll[late] - 0.15)) < 0.15 * 0.02
     # 90 % of the step 0.77 s after it here (the plan's weights and rate bounds); a
     # loop that did not close, or fought the delay, takes longer or never gets there.
     rose = t_arr[(t_arr >= 1.0) & (roll >= 0.9 * 0.15)]
     assert rose.size and rose[0] - 1.0 < 1.0
+
+
+def _figure9_roll(t: float) -> float:
+    """figure9-ardupilot.toml's roll reference (rad), time from the card's start."""
+    for start, end, deg in ((1.0, 3.0, 10.0), (4.5, 6.5, -10.0), (6.5, 8.5, 5.0)):
+        if start <= t < end:
+            return math.radians(deg)
+    return 0.0
+
+
+def _fly_figure9(ctrl: object, plant: RateLoopPlant) -> tuple[float, np.ndarray, np.ndarray]:
+    """The card's roll steps at the controller's 20 Hz from a 3 deg yaw offset; the share of
+    fallback plans, the times and the roll."""
+    assert isinstance(ctrl, RateEsoMpcController)
+    plant.x[2] = math.radians(3.0)
+    ctrl.reset(plant.x.copy())
+    n = 200  # 10 s
+    failed, t, roll = 0, np.arange(n) * CFG.sample_time_s, np.zeros(n)
+    for k in range(n):
+        ref = np.array([_figure9_roll(float(t[k])), 0.0, 0.0])
+        out = ctrl.step(Measurement(plant.x[:3].copy(), plant.x[3:].copy()), ref)
+        failed += not out.ok
+        assert np.all(np.abs(out.rate_cmd_rad_s) <= LIMIT + 1e-9)
+        plant.step(out.rate_cmd_rad_s)
+        roll[k] = plant.x[0]
+    return failed / n, t, roll
+
+
+def test_figure9_at_rate_level_plans_are_solved_on_a_faster_yaw() -> None:
+    # ArduPilot's yaw as modelled is slow (lag 0.2 s, delay 0.15 s: three periods); a vehicle
+    # whose yaw is faster (0.1 s, 0.1 s) than that, roll and pitch as modelled. With the
+    # paper's horizon (4) the terminal constraint left the yaw one period after its delay to
+    # stop in, and the linearized steady-state set moved with the kinematics' affine term:
+    # Problem (10) was infeasible on 18 % of the card's plans (checked below). With the
+    # horizon over the slowest lag and the exact set, they are solved.
+    assert RESPONSE.delay_samples(CFG.sample_time_s)[2] == 3
+    tau, delay = RESPONSE.time_constant_s, RESPONSE.delay_s
+    faster_yaw = RateResponse((tau[0], tau[1], 0.1), (delay[0], delay[1], 0.1))
+    ctrl = rate_offboard_controller(RESPONSE, CFG)
+    assert isinstance(ctrl, RateEsoMpcController)
+    assert ctrl.mpc.horizon == rate_horizon(RESPONSE, CFG.sample_time_s, 4) == 11
+    assert ctrl.cfg.mpc.steady_state_set == "exact"
+    share, t, roll = _fly_figure9(ctrl, RateLoopPlant(faster_yaw, CFG.sample_time_s))
+    assert share == 0.0, share
+    for end, deg in ((3.0, 10.0), (4.5, 0.0), (6.5, -10.0), (8.5, 5.0)):
+        at = int(np.searchsorted(t, end)) - 1  # the last sample of each step: within 1 deg
+        assert abs(math.degrees(roll[at]) - deg) < 1.0, (end, math.degrees(roll[at]))
+
+    paper = dataclasses.replace(CFG, mpc=dataclasses.replace(CFG.mpc, r_diag=(0.2,) * 3))
+    old = RateEsoMpcController(RESPONSE, paper)  # N = 4, linearized set
+    old_share, _, _ = _fly_figure9(old, RateLoopPlant(faster_yaw, CFG.sample_time_s))
+    assert old_share > 0.1, old_share
 
 
 def test_rate_loop_starts_its_observer_from_the_first_measured_state() -> None:
@@ -300,14 +357,16 @@ def test_timing_controller_is_closed_on_its_model_and_stays_solved() -> None:
         for _ in range(100)
     }
     assert statuses == {"solved"}
-    # Open on that measurement the same controller runs into infeasible plans.
+    # Open on that measurement the loop once ran into infeasible plans (N = 4, the linearized
+    # steady-state set); with the horizon over the slowest lag and the exact set it no longer
+    # does, and the timing still closes the loop, as the flight will.
     open_loop = rate_offboard_controller(RESPONSE, CFG)
     open_loop.reset(np.zeros(6))
     open_statuses = {
         open_loop.step(Measurement(np.zeros(3), np.zeros(3)), np.array([0.05, 0.0, 0.0])).status
         for _ in range(100)
     }
-    assert open_statuses != {"solved"}
+    assert open_statuses == {"solved"}
 
 
 def test_no_command_for_the_link_silence_limit_aborts_the_card() -> None:
