@@ -8,6 +8,15 @@ attitude target ramps towards a commanded step) is one step: its ramp is the cha
 two holds. A pilot's stick moves the target continuously and never holds, so it gives no
 steps, and :func:`no_steps_reason` says so in one line.
 
+An autopilot's own attitude target (the reference of logs without one, ArduPilot's
+``ATT``/``ANG.DesRoll``) is shaped: ArduCopter 4.7 ramps a commanded 10° step over about 0.75 s
+(90 % in about 0.5 s, its ``ATC_INPUT_TC`` and acceleration limits), and the ramp eats into the
+card's hold (1.5 s of 0° between two steps leaves 0.73 s at the new level). So, when the steps
+come from the attitude target, a change may take up to ``shaped_rise_s`` (1 s) and the new
+level needs to hold ``shaped_dwell_s`` (0.6 s), unless ``rise_s``/``dwell_s`` ask for more
+latitude still. A pilot's stick still never holds within the band, and the logged reference
+(a card's sent setpoints) keeps ``rise_s`` and ``dwell_s``.
+
 A step lasts until the reference leaves its new level, a step-end marker or the end of the
 log, whichever comes first (a link gap inside a step does not end it: the metrics say why they
 cannot be computed). Step-start markers confirm a step within ``marker_tolerance_s``; a marker
@@ -17,6 +26,7 @@ angle held before it to the marker's target.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
@@ -36,9 +46,20 @@ class StepDetection:
     #: How far the reference may wander and still hold (None: a tenth of the minimum step).
     band_rad: float | None = None
     marker_tolerance_s: float = 0.25
+    #: For an autopilot's shaped attitude target (module docstring): the rise it may take and
+    #: the hold its new level needs, where these are more lenient than rise_s and dwell_s.
+    shaped_rise_s: float = 1.0
+    shaped_dwell_s: float = 0.6
 
     def __post_init__(self) -> None:
-        for name in ("min_step_rad", "rise_s", "dwell_s", "marker_tolerance_s"):
+        for name in (
+            "min_step_rad",
+            "rise_s",
+            "dwell_s",
+            "marker_tolerance_s",
+            "shaped_rise_s",
+            "shaped_dwell_s",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"step detection: {name} must be finite and > 0, got {value}")
@@ -51,6 +72,17 @@ class StepDetection:
     def band(self) -> float:
         """The hold band actually used."""
         return self.band_rad if self.band_rad is not None else 0.1 * self.min_step_rad
+
+    def for_source(self, source: str) -> StepDetection:
+        """The detection for steps found in ``source``: an "attitude target" is shaped
+        (module docstring), anything else is taken as given."""
+        if source != "attitude target":
+            return self
+        return dataclasses.replace(
+            self,
+            rise_s=max(self.rise_s, self.shaped_rise_s),
+            dwell_s=min(self.dwell_s, self.shaped_dwell_s),
+        )
 
 
 DEFAULT_DETECTION = StepDetection()
@@ -207,9 +239,9 @@ def find_steps(
     detection: StepDetection = DEFAULT_DETECTION,
 ) -> list[Step]:
     """Every reference step of ``axis`` in ``log``, in time order."""
-    det = detection
     i = axis_index(axis)
     ref, source = log.step_reference(axis)
+    det = detection.for_source(source)
     t = log.t_s
     n = t.size
     starts = _markers(log, axis, "start")
@@ -281,8 +313,8 @@ def no_steps_reason(
     log: FlightLog, axis: str = "roll", detection: StepDetection = DEFAULT_DETECTION
 ) -> str:
     """Why :func:`find_steps` finds nothing in ``log``, in one line."""
-    det = detection
     ref, source = log.step_reference(axis)
+    det = detection.for_source(source)
     deg = math.degrees
     finite = np.isfinite(ref)
     if not finite.any():
