@@ -555,13 +555,11 @@ class LinkRunner:
         # locked onto the sender of *its* message, not of the last datagram read).
         frames: list[tuple[Any, float, Any]] = []
         failure: OSError | None = None
-        drained = False  # the read stopped on an empty connection, not on a bound
         try:
             pass_ends = time.monotonic() + MAX_PASS_S
             while len(frames) < MAX_PASS_MESSAGES and (not frames or time.monotonic() < pass_ends):
                 msg = self._conn.recv_msg()
                 if msg is None:
-                    drained = True
                     break
                 frames.append((msg, time.monotonic(), getattr(self._conn, "sender", None)))
         except OSError as exc:
@@ -607,12 +605,7 @@ class LinkRunner:
             ground_ns = time.time_ns()
             for tap in self._taps:
                 tap.on_health(self._health, ground_ns)
-        if drained:
-            # Nothing was left to read (pymavlink returns None only when neither its buffer
-            # nor the connection holds a whole frame): wait for the next frame now instead of
-            # running a pass that would read nothing first. A vehicle that sends ATTITUDE
-            # ahead of the rest of its tick made every cycle two such empty passes, 1.8x the
-            # passes of f4c494e per control cycle (about 60 us of link-thread CPU each).
+        if received == 0:
             self._wait_readable(self.config.idle_wait_s)
 
     def _wait_readable(self, timeout_s: float) -> None:
