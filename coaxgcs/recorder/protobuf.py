@@ -167,7 +167,7 @@ def _as_double(name: str, value: Any) -> float:
         raise TypeError(f"field {name}: {value!r} is not a number")
     try:
         return float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise TypeError(f"field {name}: {value!r} is not a number") from None
 
 
@@ -212,7 +212,7 @@ class ProtobufEncoder:
                 value = record.get(name)
                 args[slot] = math.nan if value is None else value
             head = self._struct.pack(*args)
-        except struct.error:  # an integer field absent or a float, a value of another type
+        except (struct.error, OverflowError):  # an absent integer, a value of another type
             head = self._fixed_part(record)
         if not self._strings:
             return head
@@ -223,7 +223,8 @@ class ProtobufEncoder:
                 continue
             if not isinstance(value, str):
                 raise TypeError(f"{self.topic}: field {name}: {value!r} is not a string")
-            data = value.encode("utf-8")
+            # Protobuf strings are UTF-8: a lone surrogate is kept visibly, as its escape.
+            data = value.encode("utf-8", "backslashreplace")
             parts.append(tag + _varint(len(data)) + data)
         return b"".join(parts)
 

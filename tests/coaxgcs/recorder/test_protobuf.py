@@ -243,3 +243,19 @@ def test_the_loops_cycle_records_are_written_whole(tmp_path: Path, rate_level: b
     # length 1 byte) tells the rate loop's record apart.
     encode = ProtobufEncoder(OFFBOARD_CYCLE)
     assert len(encode(_cycle(True).to_record())) - len(encode(_cycle(False).to_record())) == 7
+
+
+def test_odd_values_never_stop_the_recording(tmp_path: Path) -> None:
+    """A lone surrogate in a text, an integer too large for a double: the record is kept
+    (the text escaped) or dropped and counted; the recording goes on."""
+    rec = _cycle(False).to_record()
+    path = tmp_path / "odd.mcap"
+    with Recorder(path, register_link_topics=False) as recorder:
+        recorder.register_topic(OFFBOARD_CYCLE)
+        assert recorder.write(OFFBOARD_CYCLE.topic, 1, {**rec, "reason": "bad \udc80 byte"})
+        assert recorder.write(OFFBOARD_CYCLE.topic, 2, {**rec, "latency_s": 10**400})
+        assert recorder.write(OFFBOARD_CYCLE.topic, 3, rec)
+        stats = recorder.close()
+    assert stats.dropped == 1 and stats.written == 2
+    back = [d for _, _, d in read_messages(path, OFFBOARD_CYCLE.topic)]
+    assert [d["reason"] for d in back] == ["bad \\udc80 byte", ""]
