@@ -193,8 +193,13 @@ def run_phase(
     return out
 
 
+def _pct(v: np.ndarray, q: float) -> float:
+    """The ``q`` percentile of ``v`` (NaN for a run with no cycle: a failed preflight)."""
+    return float(np.percentile(v, q)) if len(v) else float("nan")
+
+
 def _p99(v: np.ndarray) -> float:
-    return float(np.percentile(v, 99)) if len(v) else float("nan")
+    return _pct(v, 99)
 
 
 def _line(name: str, r: dict[str, Any]) -> str:
@@ -204,8 +209,8 @@ def _line(name: str, r: dict[str, Any]) -> str:
         extra = f"; redraw {r['redraw_hz']:.1f} Hz, plots {r['plot_hz']:.1f} Hz"
     return (
         f"{name:>12}: {r['outcome']} ({r['reason']}); {len(lp)} cycles; loop latency "
-        f"p50 {np.percentile(lp, 50):.2f} p99 {_p99(lp):.2f} max {lp.max():.2f} ms; e2e p99 "
-        f"{_p99(ee):.2f} max {ee.max():.2f} ms; drops {r['drops']}; sent {r['sent']}{extra}"
+        f"p50 {_pct(lp, 50):.2f} p99 {_p99(lp):.2f} max {_pct(lp, 100):.2f} ms; e2e p99 "
+        f"{_p99(ee):.2f} max {_pct(ee, 100):.2f} ms; drops {r['drops']}; sent {r['sent']}{extra}"
     )
 
 

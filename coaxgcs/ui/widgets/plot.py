@@ -27,8 +27,9 @@ FloatArray = NDArray[np.float64]
 _BITS = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.int32)
 _LABEL_WIDTH = 7
 #: A plot is drawn at most this often (a frame of three plots cost more than the rest of the
-#: screen; 10 Hz scrolls a 10 s window by a hundredth of its width per frame).
-PLOT_MAX_HZ = 10.0
+#: screen). Draws fall on snapshots, so at 20-30 snapshots a second this gives 12-15 frames,
+#: above the console's 10 Hz target (10 gave 8).
+PLOT_MAX_HZ = 15.0
 #: A cell's character by its dot bits (0: a blank, not the empty braille pattern).
 _CELL_CHARS = np.array([" ", *(chr(0x2800 + code) for code in range(1, 256))], dtype=object)
 
