@@ -16,7 +16,7 @@ import pytest
 
 from coaxgcs.session.flight import fly, load_setup
 from replay.log import load
-from replay.steps import StepDetection, find_steps
+from replay.steps import find_steps
 from tests.coaxgcs.ardupilot.sitl import (
     FAST_ATTITUDE_LOGGING,
     ArduPilotSitl,
@@ -29,9 +29,6 @@ from tests.coaxgcs.ardupilot.sitl import (
 pytestmark = [pytest.mark.ardupilot, pytest.mark.e2e, pytest.mark.slow]
 
 CARD = Path("configs/cards/short-roll-step.toml")
-#: ArduPilot's logged attitude target (ANG.DesRoll) is its input-shaped ramp (~0.5 s for 8-15
-#: deg), not the step sent: a step may take up to 1 s to reach its level, and holds shorter.
-SHAPED_TARGET = StepDetection(rise_s=1.0, dwell_s=0.8)
 
 
 def test_short_card_flies_onboard_on_ardupilot_and_replay_finds_its_steps(tmp_path: Path) -> None:
@@ -65,7 +62,9 @@ def test_short_card_flies_onboard_on_ardupilot_and_replay_finds_its_steps(tmp_pa
 
     assert bin_log is not None, f"no DataFlash log under {sitl.workdir / 'logs'}"
     assert bin_log.rate_hz > 100  # ANG at the loop rate, not ATT's 10 Hz
-    bin_steps = find_steps(bin_log, "roll", SHAPED_TARGET)
+    # ArduPilot's logged attitude target (ANG.DesRoll) is its input-shaped ramp (~0.5 s for
+    # 8-15 deg), not the step sent: replay's default detection allows it by itself.
+    bin_steps = find_steps(bin_log, "roll")
     assert [round(math.degrees(s.final_rad)) for s in bin_steps] == [8, 0], [
         (s.start_s, s.final_rad, s.source) for s in bin_steps
     ]
