@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from coaxgcs.session.runner import FlightResult
+    from coaxgcs.session.results import FlightResult
 
 HELP = "fly the paper's Figure 9 roll steps off-board against the built-in SITL, log and plot"
 

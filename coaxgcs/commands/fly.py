@@ -56,7 +56,7 @@ def status_printer() -> Callable[[str], None]:
 def print_result(result: object, limits: AbortLimits | None = None) -> None:
     """Checks (after the card's ``limits``, saying which are defaults), per-step table and
     counters on stdout."""
-    from coaxgcs.session.runner import FlightResult, format_steps
+    from coaxgcs.session.results import FlightResult, format_steps
 
     assert isinstance(result, FlightResult)
     if sys.stderr.isatty():

@@ -28,7 +28,6 @@ from coaxgcs.console.param_jobs import ParamJobs
 from coaxgcs.console.params_model import ParamModel
 from coaxgcs.console.safing_run import ConsoleSafing, SafingDesk, safe_mode_name
 from coaxgcs.console.simulator import SimulatorSupervisor
-from coaxgcs.console.simulator import exit_status as exit_status  # its former home
 from coaxgcs.console.start_sequence import StartSequence
 from coaxgcs.console.startup import engine_steps
 from coaxgcs.console.state import RecordingView, SafingView, SimulatorView, Snapshot, StartupView

@@ -19,7 +19,8 @@ from coaxgcs.errors import FlightTestError
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.session.card import Mode, StepCard, load_card
 from coaxgcs.session.machine import STREAMS, Session, SessionTiming
-from coaxgcs.session.runner import FlightResult, FlightRunner, RunObserver
+from coaxgcs.session.results import FlightResult
+from coaxgcs.session.runner import FlightRunner, RunObserver
 from controller.params import Airframe, ControllerConfig
 
 if TYPE_CHECKING:

@@ -49,8 +49,6 @@ from coaxgcs.session.events import (
 from coaxgcs.session.machine import Phase, Session
 from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop, RateCommand
 from coaxgcs.session.results import FlightResult, step_results
-from coaxgcs.session.results import StepResult as StepResult  # its former home
-from coaxgcs.session.results import format_steps as format_steps  # its former home
 from coaxgcs.session.run_log import SessionLog
 from coaxgcs.wire.codec import mavlink
 from coaxgcs.wire.samples import Attitude, Heartbeat

@@ -4,7 +4,7 @@ The topic names and JSON schemas live in :mod:`replay.schema` (``SESSION_REFEREN
 ``OFFBOARD_CYCLE`` and the field-name tuples), next to the link's, so the writer (this
 package) and the reader (:mod:`replay.mcap_log`) share one definition. Step marks and
 aborts go to the shared ``/events`` topic with the extra fields of
-:data:`replay.schema.STEP_EVENT_PROPERTIES` (see :func:`coaxgcs.session.runner.mark_record`).
+:data:`replay.schema.STEP_EVENT_PROPERTIES` (see :func:`coaxgcs.session.run_log.mark_record`).
 """
 
 from __future__ import annotations

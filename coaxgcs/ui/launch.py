@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 def build_engine(args: argparse.Namespace) -> RemoteEngine:
     """Load and validate the configuration, start the engine's process (returns at once)."""
     from coaxgcs.config import load_airframe, load_controller
-    from coaxgcs.console.engine import EngineOptions
+    from coaxgcs.console.options import EngineOptions
     from coaxgcs.console.remote import RemoteEngine
 
     airframe, controller = load_airframe(), load_controller()

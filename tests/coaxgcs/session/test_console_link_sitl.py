@@ -24,7 +24,8 @@ from coaxgcs.session.card import StepCard
 from coaxgcs.session.flight import io_checks
 from coaxgcs.session.machine import Session
 from coaxgcs.session.offboard import OffboardLoop, offboard_controller
-from coaxgcs.session.runner import FlightResult, FlightRunner
+from coaxgcs.session.results import FlightResult
+from coaxgcs.session.runner import FlightRunner
 from coaxgcs.sitl.launcher import SitlProcess
 
 pytestmark = pytest.mark.slow

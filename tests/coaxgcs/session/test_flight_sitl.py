@@ -40,7 +40,7 @@ from coaxgcs.recorder.repair import read_messages, summarize
 from coaxgcs.session.card import StepCard
 from coaxgcs.session.flight import FlightSetup, fly, load_setup
 from coaxgcs.session.machine import SessionTiming
-from coaxgcs.session.runner import FlightResult
+from coaxgcs.session.results import FlightResult
 from coaxgcs.sitl.launcher import SitlProcess
 from coaxgcs.sitl.modes import MODE_HOLD
 from tests.coaxgcs.link.lossy_relay import LossyUdpRelay

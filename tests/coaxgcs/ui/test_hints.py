@@ -8,8 +8,8 @@ from dataclasses import replace
 
 import pytest
 
-from coaxgcs.console.engine import exit_status
 from coaxgcs.console.params_model import ParamModel
+from coaxgcs.console.simulator import exit_status
 from coaxgcs.console.state import (
     CardView,
     EventLine,
