@@ -182,7 +182,7 @@ def assemble_runner(
     session = Session(card, timing)
     runner = FlightRunner(
         link, session, airframe, loop=loop, recorder=recorder, checks=check_fns,
-        on_status=on_status, vehicle=adapter,
+        on_status=on_status, vehicle=adapter, clock_drift=profile.vehicle_clock_drift,
     )  # fmt: skip
     for observer in observers:
         runner.add_observer(observer)

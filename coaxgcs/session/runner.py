@@ -50,6 +50,7 @@ from coaxgcs.session.machine import Phase, Session
 from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop, RateCommand
 from coaxgcs.session.results import FlightResult, step_results
 from coaxgcs.session.run_log import SessionLog
+from coaxgcs.session.vehicle_clock import VehicleClock
 from coaxgcs.wire.codec import mavlink
 from coaxgcs.wire.samples import Attitude, Heartbeat
 from controller.params import Airframe
@@ -70,7 +71,8 @@ class RunObserver:
         """What the session asked for after an event (marks among them)."""
 
     def on_sample(self, sample: AttitudeSample, run_time_s: float) -> None:
-        """An ATTITUDE sample inside the run (settling or running), at its run time."""
+        """An ATTITUDE sample inside the run (settling or running), at its run time: the
+        instant its vehicle stamp places it at, however late it was read."""
 
     def on_cycle(self, record: CycleRecord) -> None:
         """A control cycle of the off-board loop, as recorded."""
@@ -90,6 +92,7 @@ class FlightRunner:
         checks: Mapping[str, CheckFn] | None = None,
         on_status: Callable[[str], None] | None = None,
         vehicle: VehicleAdapter | None = None,
+        clock_drift: float | None = None,
     ) -> None:
         if session.card.mode == "offboard" and loop is None:
             raise ValueError("an off-board card needs an OffboardLoop")
@@ -114,6 +117,9 @@ class FlightRunner:
         #: The link's message rates a :class:`RequestStreams` replaced (put back at the end).
         self._restore_intervals: dict[str, float] = {}
         self._samples: list[tuple[float, float, float, float]] = []  # run time, angles
+        #: Places each sample at its vehicle-clock instant on the local clock (the autopilot
+        #: profile's drift allowance, as the off-board loop's).
+        self._sample_clock = VehicleClock() if clock_drift is None else VehicleClock(clock_drift)
         #: Rate level: the vehicle time of the last command sent (or of the first cycle).
         self._commanded_vt: float | None = None
         self._observers: list[RunObserver] = []
@@ -271,7 +277,12 @@ class FlightRunner:
                 np.array(sample.rates_rad_s, dtype=float),
             )
             self._last_sample = event
-            t = self.session.run_time_s(now)
+            # A step's response is judged on the vehicle's clock: a sample read late (this
+            # process descheduled, samples waiting in the socket) keeps its own instant instead
+            # of the burst's read time, which would date a crossing during the stall late.
+            self._sample_clock.observe(sample.vehicle_time_s, now)
+            at = self._sample_clock.local_time_of(sample.vehicle_time_s)
+            t = self.session.run_time_s(at if math.isfinite(at) else now)
             if t is not None and self.session.phase in (Phase.SETTLING, Phase.RUNNING):
                 a = event.angles_rad
                 self._samples.append((t, float(a[0]), float(a[1]), float(a[2])))

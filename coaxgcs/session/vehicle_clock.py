@@ -61,6 +61,12 @@ class VehicleClock:
         by_newest = self.newest_vehicle_s + (local_s - self._newest_local_s)
         return max(by_offset, by_newest)
 
+    def local_time_of(self, vehicle_s: float) -> float:
+        """The local time at which a sample stamped ``vehicle_s`` would have been read with the
+        least delay seen: its place on the local clock however late it was read (NaN before
+        any sample). Samples read in one burst after a stall get their own instants back."""
+        return vehicle_s + self._offset_s
+
     def age(self, vehicle_s: float, local_s: float) -> float:
         """How old, on the vehicle's clock, a sample stamped ``vehicle_s`` is at ``local_s``."""
         return self.now(local_s) - vehicle_s
