@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from coaxgcs.wording import plural
+
 HELP = "vehicle parameters: pull, push, diff (.parm files) and upload-gains"
 
 
@@ -128,11 +130,6 @@ def _diff(runner: Any, args: argparse.Namespace, file_values: dict[str, float]) 
         print("no differences", file=sys.stderr)
         return 0
     return 1  # as diff(1) does: the file and the vehicle differ
-
-
-def plural(n: int, noun: str) -> str:
-    """``1 parameter``, ``2 parameters``."""
-    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _push(runner: Any, args: argparse.Namespace, file_values: dict[str, float]) -> int:

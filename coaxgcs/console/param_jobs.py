@@ -17,6 +17,7 @@ from coaxgcs.console.event_log import EventSink, NoticeSink
 from coaxgcs.console.params_model import ParamModel
 from coaxgcs.errors import CoaxgcsError, FlightTestError
 from coaxgcs.link.runner import LinkRunner
+from coaxgcs.wording import plural
 from controller.params import Airframe, ControllerConfig
 
 log = logging.getLogger("coaxgcs.console")
@@ -84,7 +85,7 @@ class ParamJobs:
             done = link.pull_params(timeout_s=60.0, progress=self.params.progress)
             self.params.downloaded(done, sitl=self._is_sitl())
             missing = f", {len(done.missing)} missing" if done.missing else ""
-            self._event("params", f"{len(done.values)} parameters downloaded{missing}", 6)
+            self._event("params", f"{plural(len(done.values), 'parameter')} downloaded{missing}", 6)
 
         return self._job("parameter download", run)
 
@@ -115,10 +116,11 @@ class ParamJobs:
                 self._event("param_set", f"{r.name}: {r.reason}", 6 if r.ok else 4)
             if bad:
                 self._notify(
-                    f"{len(bad)} of {len(rows)} parameters not set: {bad[0].reason}", "warning"
+                    f"{len(bad)} of {plural(len(rows), 'parameter')} not set: {bad[0].reason}",
+                    "warning",
                 )
             else:
-                self._notify(f"{len(rows)} parameters set and verified", "information")
+                self._notify(f"{plural(len(rows), 'parameter')} set and verified", "information")
 
         return self._job("parameter upload", run)
 
@@ -151,7 +153,7 @@ class ParamJobs:
         if not values:
             raise FlightTestError("no parameters downloaded yet")
         parmfile.save(path, values, header=f"coaxgcs console, {self._connection()}")
-        self._event("params", f"{len(values)} parameters saved to {path}", 6)
+        self._event("params", f"{plural(len(values), 'parameter')} saved to {path}", 6)
 
     def diff(self, path: Path | str) -> list[str]:
         """The differences from the vehicle's table to a ``.parm`` file, one per line; a file
@@ -193,7 +195,8 @@ class ParamJobs:
         d = parmfile.diff(self.params.values(), parmfile.load(path))
         wanted = {k: new for k, (_old, new) in d.changed.items()}
         wanted.update(d.added)
-        self._event("params", f"{path}: {len(wanted)} values differ from the vehicle", 6)
+        verb = "differs" if len(wanted) == 1 else "differ"
+        self._event("params", f"{path}: {plural(len(wanted), 'value')} {verb} from the vehicle", 6)
         return self.upload(wanted)
 
 

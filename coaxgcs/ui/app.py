@@ -35,7 +35,7 @@ from coaxgcs.ui.messages import Notice, SnapshotReady
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen
 from coaxgcs.ui.screens.splash import SplashScreen
 from coaxgcs.ui.source import Source
-from coaxgcs.ui.wording import plural
+from coaxgcs.wording import plural
 
 if TYPE_CHECKING:
     from coaxgcs.console.state import Snapshot

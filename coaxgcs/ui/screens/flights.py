@@ -32,7 +32,7 @@ from coaxgcs.console.state import Snapshot, StepRow
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.screens.card import ABORT, ACTUAL, EXPECTED, fit, show_figure9, steps_text
 from coaxgcs.ui.widgets.plot import Series, TracePlot
-from coaxgcs.ui.wording import plural
+from coaxgcs.wording import plural
 
 #: The list's columns and widths (80 columns: the steps column lists what fits, then "+N").
 COLUMNS = (("", 1), ("UTC", 11), ("card", 16), ("outcome", 10), ("steps size°/ts5 s", 26))

@@ -14,7 +14,7 @@ from textual.widgets import Input, Static
 from coaxgcs.console.state import EventLine, Snapshot
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.widgets.panels import Panel, ScrollingEventLog, recording_text
-from coaxgcs.ui.wording import plural
+from coaxgcs.wording import plural
 
 #: The kinds ``K`` steps through: (name shown, the event kinds it keeps; empty: every kind).
 KIND_FILTERS: tuple[tuple[str, frozenset[str]], ...] = (

@@ -16,7 +16,7 @@ from coaxgcs.console.state import ParamRow, ParamsView, Snapshot
 from coaxgcs.params.parmfile import format_value
 from coaxgcs.ui.screens.base import ConsoleScreen
 from coaxgcs.ui.screens.dialogs import PromptScreen
-from coaxgcs.ui.wording import plural
+from coaxgcs.wording import plural
 
 
 def _range(r: ParamRow) -> str:

@@ -18,7 +18,7 @@ from textual.widgets import Static
 
 from coaxgcs.console.state import ControllerView, EventLine, LinkView, RecordingView
 from coaxgcs.console.telemetry import VehicleView
-from coaxgcs.ui.wording import plural
+from coaxgcs.wording import plural
 
 _SEVERITY_STYLE = {0: "bold red", 1: "bold red", 2: "bold red", 3: "red", 4: "yellow", 5: ""}
 

@@ -1,4 +1,4 @@
-"""Counts in words: "1 parameter", "2 parameters" (the console said "1 parameters")."""
+"""Counts in words: "1 parameter", "2 parameters" (the console and `params` said "1 parameters")."""
 
 from __future__ import annotations
 
