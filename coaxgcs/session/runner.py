@@ -283,7 +283,10 @@ class FlightRunner:
             self._sample_clock.observe(sample.vehicle_time_s, now)
             at = self._sample_clock.local_time_of(sample.vehicle_time_s)
             t = self.session.run_time_s(at if math.isfinite(at) else now)
-            if t is not None and self.session.phase in (Phase.SETTLING, Phase.RUNNING):
+            # Placed so, a sample read just after the armed HEARTBEAT (itself dated by its read)
+            # may fall a fraction of a millisecond before the run began: it is not in the run.
+            running = self.session.phase in (Phase.SETTLING, Phase.RUNNING)
+            if t is not None and t >= 0.0 and running:
                 a = event.angles_rad
                 self._samples.append((t, float(a[0]), float(a[1]), float(a[2])))
                 for obs in self._observers:

@@ -57,6 +57,14 @@ def test_samples_read_in_a_burst_keep_their_vehicle_clock_spacing() -> None:
     assert np.allclose(t, np.arange(120) * PERIOD_S + 0.002, atol=6e-4)
 
 
+def test_a_sample_placed_before_the_run_began_is_not_in_it() -> None:
+    runner = _runner()
+    # Armed as read 0.5 ms after the least-delay placement of sample 0: sample 0 falls before.
+    _feed(runner, 5, armed_at_s=100.0 + 0.002 + 0.0005)
+    t = np.array([row[0] for row in runner._samples])
+    assert t.size == 4 and t.min() >= 0.0
+
+
 def test_local_time_of_is_the_least_delay_placement() -> None:
     clock = VehicleClock()
     assert np.isnan(clock.local_time_of(1.0))
