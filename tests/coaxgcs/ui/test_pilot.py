@@ -284,8 +284,13 @@ async def test_abort_mid_card(sitl: SitlProcess, tmp_path: Path, where: str) -> 
         log = [f"{e.unix_s % 100:.2f} {e.kind} {e.text}" for e in app.snapshot.events]
         assert card.outcome == "aborted", log
         assert "operator abort" in card.reason, log
-        await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "disarm")
-        assert app.snapshot.vehicle.mode == "HOLD"
+        # The vehicle's own heartbeat (1 Hz) shows it: an abort 0.3 s after arming can come
+        # before any heartbeat reported the arming, so "not armed" alone may be the old state.
+        await wait_for(
+            pilot, lambda: (v := app.snapshot.vehicle).mode == "HOLD" and not v.armed, 5.0, "HOLD"
+        )
+        texts = [e.text for e in app.snapshot.events]
+        assert any(t.startswith("vehicle confirmed HOLD + disarmed") for t in texts), texts
         assert any(e.kind == "abort" for e in app.snapshot.events)
 
 
