@@ -47,7 +47,9 @@ class ProtobufSchemaError(ValueError):
     """A protobuf Schema record that names no usable message type."""
 
 
-def _varint(value: int) -> bytes:
+def varint(value: int) -> bytes:
+    """``value`` (>= 0) as a Protobuf base-128 varint: the tag and length bytes of a record
+    (the recorder writes with it, so the layout read here is the one written)."""
     out = bytearray()
     while True:
         low = value & 0x7F
@@ -123,7 +125,7 @@ class MessageType:
             fields: list[_Field] = []
             for f in sorted(scalar, key=lambda f: f.number):
                 dtype, wire = _FIXED[f.type]
-                tag = _varint((f.number << 3) | wire)
+                tag = varint((f.number << 3) | wire)
                 tag_at.extend(range(pos, pos + len(tag)))
                 tag_bytes.extend(tag)
                 pos += len(tag)

@@ -34,6 +34,7 @@ import struct
 from collections.abc import Mapping
 from typing import Any
 
+from replay.mcap_protobuf import varint
 from replay.schema import (
     ATTITUDE,
     ATTITUDE_TARGET,
@@ -130,20 +131,8 @@ def descriptor_set(spec: TopicSpec) -> bytes:
     return fds.SerializeToString()
 
 
-def _varint(value: int) -> bytes:
-    out = bytearray()
-    while True:
-        low = value & 0x7F
-        value >>= 7
-        if value:
-            out.append(low | 0x80)
-        else:
-            out.append(low)
-            return bytes(out)
-
-
 def _tag(number: int, kind: str) -> bytes:
-    return _varint((number << 3) | _WIRE[kind])
+    return varint((number << 3) | _WIRE[kind])
 
 
 def _as_int32(name: str, value: Any) -> int:
@@ -225,7 +214,7 @@ class ProtobufEncoder:
                 raise TypeError(f"{self.topic}: field {name}: {value!r} is not a string")
             # Protobuf strings are UTF-8: a lone surrogate is kept visibly, as its escape.
             data = value.encode("utf-8", "backslashreplace")
-            parts.append(tag + _varint(len(data)) + data)
+            parts.append(tag + varint(len(data)) + data)
         return b"".join(parts)
 
     def _fixed_part(self, record: Mapping[str, Any]) -> bytes:
