@@ -103,6 +103,9 @@ def run(args: argparse.Namespace) -> int:
         server.stop()
 
     signal.signal(signal.SIGTERM, _stop)
+    # Started in the background by a script, the process inherits SIGINT ignored: it must still
+    # stop on SIGINT as it does in a terminal (the console's simulator panel, a test's Ctrl-C).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     if isinstance(link, PtyLink):
         print(f"SERIAL {link.device}", flush=True)
     # Everything built so far lives as long as the process: keep it out of the collector's

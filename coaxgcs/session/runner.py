@@ -4,7 +4,8 @@ Threads: the session machine and the off-board loop run on the link thread (a li
 :class:`coaxgcs.link.runner.LinkRunner` and functions posted with ``call_soon``), so a command
 goes out in the same pass of the link loop that received its ATTITUDE; the calling thread posts
 ticks and link reports, performs the preflight checks that block on parameter traffic, prints the
-status line, and turns SIGINT into an operator abort. Everything the session does is recorded.
+status line, and turns SIGINT and SIGTERM into an operator abort. Everything the session does is
+recorded.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop,
 from coaxgcs.session.results import FlightResult, step_results
 from coaxgcs.session.run_log import SessionLog
 from coaxgcs.session.vehicle_clock import VehicleClock
+from coaxgcs.stop_signals import stop_on_signals
 from coaxgcs.wire.codec import mavlink
 from coaxgcs.wire.samples import Attitude, Heartbeat
 from controller.params import Airframe
@@ -137,7 +139,8 @@ class FlightRunner:
         self.link.call_soon(lambda _now: self._feed(OperatorAbort(time.monotonic(), reason)))
 
     def run(self, timeout_s: float | None = None) -> FlightResult:
-        """Fly the card; returns when the session finished. SIGINT becomes an operator abort."""
+        """Fly the card; returns when the session finished. SIGINT and SIGTERM (in the main
+        thread) become an operator abort; a second one ends the run at once."""
         # The off-board loop runs on the link thread; with the default 5 ms GIL switch interval
         # a sample that arrives while the recorder or this thread holds the GIL waits up to
         # 5 ms (measured: 4-11 ms telemetry-to-command latency). 0.5 ms keeps it near 1 ms.
@@ -181,23 +184,24 @@ class FlightRunner:
         deadline = time.monotonic() + limit
         interrupted = False
         next_status = 0.0
-        while not self._finished.is_set():
-            try:
-                while not self._finished.wait(TICK_S):
-                    now = time.monotonic()
-                    self.link.call_soon(self._tick)
-                    self._serve_checks()
-                    if self.on_status is not None and now >= next_status:
-                        next_status = now + STATUS_S
-                        self.on_status(self.status_line())
-                    if now > deadline:
-                        self.abort(f"session did not finish within {limit:.0f} s")
-                        deadline = math.inf
-            except KeyboardInterrupt:
-                if interrupted:
-                    raise
-                interrupted = True
-                self.abort("operator abort (SIGINT)")
+        with stop_on_signals() as stop:
+            while not self._finished.is_set():
+                try:
+                    while not self._finished.wait(TICK_S):
+                        now = time.monotonic()
+                        self.link.call_soon(self._tick)
+                        self._serve_checks()
+                        if self.on_status is not None and now >= next_status:
+                            next_status = now + STATUS_S
+                            self.on_status(self.status_line())
+                        if now > deadline:
+                            self.abort(f"session did not finish within {limit:.0f} s")
+                            deadline = math.inf
+                except KeyboardInterrupt:
+                    if interrupted:
+                        raise
+                    interrupted = True
+                    self.abort(stop.reason("operator abort"))
         self.result = self._result()
         return self.result
 

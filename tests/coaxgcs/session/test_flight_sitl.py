@@ -292,23 +292,36 @@ def test_injected_solver_failure_never_reaches_the_vehicle(tmp_path: Path) -> No
     assert refused and all(r["reason"].startswith("guard") for r in refused)
 
 
-def test_sigint_mid_card_leaves_the_vehicle_safe_and_the_log_valid(tmp_path: Path) -> None:
-    log = tmp_path / "sigint.mcap"
+#: Execs ``coaxgcs`` with SIGINT ignored, as a non-interactive shell starts a background job
+#: (``coaxgcs fly ... &`` in a script); an ignored signal stays ignored across exec.
+SIGINT_IGNORED = (
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+    "os.execv(sys.executable, [sys.executable, '-m', 'coaxgcs.cli', *sys.argv[1:]])"
+)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_stop_signal_mid_card_leaves_the_vehicle_safe_and_the_log_valid(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
+    """``kill -INT`` and ``kill`` mid-card both abort into the safe state, even for a ``fly``
+    that inherited SIGINT ignored (it flew its card to the end before)."""
+    log = tmp_path / "stopped.mcap"
     with _sitl(tmp_path) as sitl:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         proc = subprocess.Popen(
-            [sys.executable, "-m", "coaxgcs.cli", "fly", "--connect", sitl.gcs_link,
+            [sys.executable, "-c", SIGINT_IGNORED, "fly", "--connect", sitl.gcs_link,
              "--card", str(SHORT), "--log", str(log)],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         )  # fmt: skip
         assert proc.stderr is not None
         for line in proc.stderr:
             if line.startswith(("settling", "running")):
-                proc.send_signal(signal.SIGINT)
+                proc.send_signal(sig)
                 break
         out, err = proc.communicate(timeout=30)
     assert proc.returncode == 1, err
-    assert "aborted: operator abort (SIGINT)" in out
+    assert f"aborted: operator abort ({sig.name})" in out
     kinds = _kinds(log)
     assert kinds.index("abort") < kinds.index("disarmed")
     # The vehicle said so itself (its heartbeat is 1 Hz, the ACK and STATUSTEXT come at once).
