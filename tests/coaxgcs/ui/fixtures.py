@@ -162,3 +162,14 @@ def flying_snapshot(link_state: str = "up") -> Snapshot:
 def card_files() -> list[Path]:
     """The cards shipped in configs/cards/."""
     return sorted((REPO / "configs" / "cards").glob("*.toml"))
+
+
+def onboard_card(folder: Path, name: str = "tmux-roll-step") -> Path:
+    """The short roll-step card (8 deg and back, 3 s), flown by the on-board controller: a card
+    whose flight does not hang on this machine's load (an off-board card's ``loop_timing``
+    preflight rightly refuses a machine too loaded to close the loop in time)."""
+    text = CARD.read_text().replace('mode = "offboard"', 'mode = "onboard"')
+    assert 'mode = "onboard"' in text
+    card = folder / f"{name}.toml"
+    card.write_text(text.replace('name = "short-roll-step"', f'name = "{name}"'))
+    return card

@@ -27,7 +27,7 @@ from coaxgcs.ui.screens.card import CardScreen
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen, PromptScreen
 from coaxgcs.ui.screens.params import ParamsScreen
 from replay.schema import ATTITUDE
-from tests.coaxgcs.ui.fixtures import CARD
+from tests.coaxgcs.ui.fixtures import CARD, onboard_card
 
 SIZE = (100, 30)
 
@@ -127,8 +127,9 @@ def text_of(app: ConsoleApp, selector: str) -> str:
 @sync
 async def test_console_as_the_cli_runs_it(tmp_path: Path) -> None:
     """Engine in its own process starting the built-in SITL: the splash while it starts, then
-    connect, show, fly, abort."""
-    engine = RemoteEngine(EngineOptions(card_path=CARD, log_dir=tmp_path, figures=False))
+    connect, show, fly (on-board), abort."""
+    card = onboard_card(tmp_path, "cli-roll-step")
+    engine = RemoteEngine(EngineOptions(card_path=card, log_dir=tmp_path, figures=False))
     engine.start()  # returns at once: the process and the SITL start meanwhile
     try:
         app = ConsoleApp(engine)

@@ -25,6 +25,7 @@ from pathlib import Path
 import pytest
 
 from tests.coaxgcs.ui.cut_numbers import cut_numbers
+from tests.coaxgcs.ui.fixtures import onboard_card
 
 REPO = Path(__file__).resolve().parents[3]
 CARD = REPO / "configs" / "cards" / "short-roll-step.toml"
@@ -86,15 +87,6 @@ class Terminal:
 
     def close(self) -> None:
         subprocess.run(["tmux", "-L", self.server, "kill-server"], capture_output=True, timeout=10)
-
-
-def onboard_card(folder: Path) -> Path:
-    """The short roll-step card (8 deg and back, 3 s), flown by the on-board controller."""
-    text = CARD.read_text().replace('mode = "offboard"', 'mode = "onboard"')
-    assert 'mode = "onboard"' in text
-    card = folder / "tmux-roll-step.toml"
-    card.write_text(text.replace('name = "short-roll-step"', 'name = "tmux-roll-step"'))
-    return card
 
 
 @pytest.fixture
