@@ -20,7 +20,7 @@ format    angles and rates            attitude target / reference      PWM
 ========  ==========================  ===============================  =====================
 .tlog     ATTITUDE                    ATTITUDE_TARGET; the ground's    SERVO_OUTPUT_RAW
                                       SET_ATTITUDE_TARGET as reference
-.bin      ATT (deg), RATE (deg/s)     ATT.Des*, RATE.*Des              RCOU
+.bin      ATT (deg), RATE (deg/s)     ATT.Des* (or .*In), RATE.*Des    RCOU (C, Ch or Chan)
 .ulg      vehicle_attitude (q),       vehicle_attitude_setpoint,       actuator_outputs
           vehicle_angular_velocity    vehicle_rates_setpoint
 ========  ==========================  ===============================  =====================
@@ -354,7 +354,11 @@ def load_dataflash(
     pwm_channels: tuple[int, int, int] = (1, 2, 3),
     progress: Progress | None = None,
 ) -> FlightLog:
-    """An ArduPilot DataFlash log (``.bin``) into a :class:`FlightLog` (degrees -> radians)."""
+    """An ArduPilot DataFlash log (``.bin``) into a :class:`FlightLog` (degrees -> radians).
+
+    Every layout ArduPilot has written is read (:mod:`replay.dataflash_fields`): ``TimeUS`` or
+    ``TimeMS`` times, ``DesRoll`` or ``RollIn`` targets, ``C1`` / ``Ch1`` / ``Chan1`` servos."""
+    from replay import dataflash_fields as dff
     from replay.mavlink import DFReader
 
     p = Path(path)
@@ -374,7 +378,7 @@ def load_dataflash(
             m = dlog.recv_match(type=list(got))
             if m is None:
                 break
-            got[m.get_type()].append(m.to_dict())
+            got[m.get_type()].append(dff.record(m))
             n += 1
             if progress is not None and n % 5000 == 0:
                 progress(dlog.offset / max(1, dlog.data_len))
@@ -383,19 +387,45 @@ def load_dataflash(
     att = "ANG" if len(got["ANG"]) > len(got["ATT"]) else "ATT"
     if not got[att]:
         raise LogReadError(p, "no ATT messages: nothing to analyse")
+    # Times from the records' own boot clock (TimeUS or TimeMS) when every type used has one;
+    # a layout without (Copter 3.1's ATT) puts every type on pymavlink's clock instead.
+    used = [k for k in (att, "RATE", "RCOU") if got[k]]
+    own_clock = all(dff.time_field(got[k][0]) is not None for k in used)
+    if not own_clock:
+        # pymavlink dates such a record by the timed record before it; one before any has 0.
+        undated = 0
+        for k in used:
+            kept = [r for r in got[k] if r[dff.READER_TIME] > 0]
+            undated += len(got[k]) - len(kept)
+            got[k] = kept
+        warnings.append(
+            f"{p}: {att} has no TimeUS or TimeMS field: times from pymavlink's clock (each "
+            f"record dated by the timed record before it; {undated} before any left out)"
+        )
+        if not got[att]:
+            raise LogReadError(p, f"no {att} message dated by the log: nothing to analyse")
+    drop = {dff.READER_TIME, "TimeUS", "TimeMS", "mavpackettype"}
     rad = math.pi / 180.0
-    a = _rows(got[att], ["TimeUS", "Roll", "Pitch", "Yaw", "DesRoll", "DesPitch", "DesYaw"])
-    t = a["TimeUS"] / 1e6
-    angle = np.column_stack([a["Roll"], a["Pitch"], a["Yaw"]]) * rad
-    target = np.column_stack([a["DesRoll"], a["DesPitch"], a["DesYaw"]]) * rad
+    first = got[att][0]
+    des = dff.first_present(first, dff.ATT_TARGET_FIELDS) or dff.ATT_TARGET_FIELDS[0]
+    a = _rows(got[att], [k for k in first if k not in drop])
+    t = dff.times_s(got[att], own_clock)
+    nan = np.full(t.size, math.nan)
+    angle = np.column_stack([a.get(k, nan) for k in ("Roll", "Pitch", "Yaw")]) * rad
+    target = np.column_stack([a.get(k, nan) for k in des]) * rad
     series: dict[str, tuple[FloatArray, FloatArray] | None] = {"target_rad": (t, target)}
-    streams = {att: Stream(att, t, {k: v for k, v in a.items() if k != "TimeUS"})}
+    streams = {att: Stream(att, t, a)}
     if got["RATE"]:
-        r = _rows(got["RATE"], ["TimeUS", "R", "P", "Y", "RDes", "PDes", "YDes"])
-        rt = r["TimeUS"] / 1e6
-        series["rate_rad_s"] = (rt, np.column_stack([r["R"], r["P"], r["Y"]]) * rad)
-        series["target_rate_rad_s"] = (rt, np.column_stack([r["RDes"], r["PDes"], r["YDes"]]) * rad)
-        streams["RATE"] = Stream("RATE", rt, {k: v for k, v in r.items() if k != "TimeUS"})
+        r = _rows(got["RATE"], [k for k in got["RATE"][0] if k not in drop])
+        rt = dff.times_s(got["RATE"], own_clock)
+        rnan = np.full(rt.size, math.nan)
+
+        def rate(*names: str) -> FloatArray:
+            return np.column_stack([r.get(k, rnan) for k in names]) * rad
+
+        series["rate_rad_s"] = (rt, rate("R", "P", "Y"))
+        series["target_rate_rad_s"] = (rt, rate("RDes", "PDes", "YDes"))
+        streams["RATE"] = Stream("RATE", rt, r)
     params = {
         str(m.get("Name", "")): float(m.get("Value", math.nan)) for m in got["PARM"] if "Name" in m
     }
@@ -403,14 +433,16 @@ def load_dataflash(
         pwm_channels, note = surface_channels(params, pwm_channels)
         if note:
             warnings.append(f"{p}: {note}")
-    if got["RCOU"]:
-        fields = ["TimeUS", *(f"C{c}" for c in range(1, 15))]
-        c = _rows(got["RCOU"], fields)
-        ct = c["TimeUS"] / 1e6
-        pwm = np.column_stack([c[f"C{k}"] for k in pwm_channels])
+    prefix = dff.rcou_prefix(got["RCOU"][0]) if got["RCOU"] else None
+    if prefix is not None:
+        c = _rows(got["RCOU"], [k for k in got["RCOU"][0] if k not in drop])
+        ct = dff.times_s(got["RCOU"], own_clock)
+        cnan = np.full(ct.size, math.nan)
+        pwm = np.column_stack([c.get(f"{prefix}{k}", cnan) for k in pwm_channels])
         pwm[pwm <= 0] = np.nan
         series["pwm_us"] = (ct, pwm)
-        streams["RCOU"] = Stream("RCOU", ct, {k: v for k, v in c.items() if k != "TimeUS"})
+        streams["RCOU"] = Stream("RCOU", ct, c)
+    rcou_names = "/".join(f"{pre}{pwm_channels[0]}" for pre in dff.RCOU_PREFIXES)
     return _assemble(
         p,
         "dataflash",
@@ -421,7 +453,7 @@ def load_dataflash(
         warnings,
         LOGGER_JITTER_PERIODS,
         neutral=servo_trims(params, pwm_channels),
-        looked_for={"rate_rad_s": "RATE.R/P/Y", "pwm_us": f"RCOU.C{pwm_channels[0]}"},
+        looked_for={"rate_rad_s": "RATE.R/P/Y", "pwm_us": f"RCOU.{rcou_names}"},
     )
 
 

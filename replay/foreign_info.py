@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from replay.dataflash_fields import message_time_s
 from replay.errors import LogReadError
 from replay.foreign import quiet_reader
 
@@ -56,14 +57,17 @@ class ForeignSummary:
         """Earliest message time (s, the log's own clock)."""
         if self.span_s is not None:
             return self.span_s[0]
-        return min((m.first_s for m in self.messages.values() if m.count), default=math.nan)
+        # Types without times (PARM and FMT in older layouts) have NaN: leave them out.
+        firsts = [m.first_s for m in self.messages.values() if math.isfinite(m.first_s)]
+        return min(firsts, default=math.nan)
 
     @property
     def end_s(self) -> float:
         """Latest message time (s)."""
         if self.span_s is not None:
             return self.span_s[1]
-        return max((m.last_s for m in self.messages.values() if m.count), default=math.nan)
+        lasts = [m.last_s for m in self.messages.values() if math.isfinite(m.last_s)]
+        return max(lasts, default=math.nan)
 
     @property
     def duration_s(self) -> float:
@@ -135,8 +139,7 @@ def _describe_dataflash(p: Path, s: ForeignSummary) -> None:
             name = m.get_type()
             if name == "FMT":
                 continue
-            us = getattr(m, "TimeUS", None)
-            _count(s, name, float(us) / 1e6 if us is not None else math.nan)
+            _count(s, name, message_time_s(m))  # TimeUS, or TimeMS in older layouts
             if name == "PARM":
                 s.parameters[str(m.Name)] = float(m.Value)
 

@@ -68,7 +68,7 @@ _FMT = struct.Struct("<BBB BB4s16s64s")
 
 
 def _fmt(type_id: int, name: str, fmt: str, columns: str) -> bytes:
-    sizes = {"Q": 8, "f": 4, "H": 2}
+    sizes = {"Q": 8, "I": 4, "f": 4, "H": 2, "h": 2, "c": 2, "C": 2}
     length = 3 + sum(sizes[c] for c in fmt)
     return _FMT.pack(
         0xA3, 0x95, 0x80, type_id, length, name.encode(), fmt.encode(), columns.encode()
@@ -100,6 +100,26 @@ def write_dataflash(path: Path, f: dict[str, np.ndarray]) -> None:
             out.write(
                 head + struct.pack("<BQ14H", rcou, us, int(f["pwm"][k]), 1540, 1540, *([0] * 11))
             )
+
+
+def write_dataflash_copter31(path: Path, f: dict[str, np.ndarray]) -> None:
+    """ArduCopter 3.1's layout: ATT without a time field (``RollIn``, ``Roll`` ... in
+    centidegrees, format ``cccccCC``), RCOU dated by ``TimeMS`` with ``Chan1..Chan8``, each
+    ATT written just after the RCOU of its instant (pymavlink dates it by that RCOU)."""
+    cdeg = 18000.0 / math.pi
+    att, rcou = 0x40, 0x42
+    with path.open("wb") as out:
+        out.write(_fmt(att, "ATT", "cccccCC", "RollIn,Roll,PitchIn,Pitch,YawIn,Yaw,NavYaw"))
+        out.write(
+            _fmt(rcou, "RCOU", "I" + "h" * 8, "TimeMS," + ",".join(f"Chan{i}" for i in range(1, 9)))
+        )
+        head = bytes([0xA3, 0x95])
+        for k, t in enumerate(f["t"]):
+            ms = int(np.rint(t * 1e3))
+            pwm = (int(f["pwm"][k]), 1540, 1540, 0, 0, 0, 0, 0)
+            out.write(head + struct.pack("<BI8h", rcou, ms, *pwm))
+            ref, roll = (int(np.rint(f[c][k] * cdeg)) for c in ("ref", "roll"))
+            out.write(head + struct.pack("<B5h2H", att, ref, roll, 0, 0, 0, 0, 0))
 
 
 def _ulog_msg(kind: bytes, payload: bytes) -> bytes:

@@ -4,8 +4,10 @@
 
 Keeps every format and unit record (FMT, FMTU, UNIT, MULT), every parameter (PARM), mode
 change (MODE) and text (MSG), and the attitude, rate and servo records (ATT, ANG, RATE, RCOU)
-whose ``TimeUS`` falls within ``[START_S, END_S]`` of the log's clock. The records are copied
-byte for byte: the result is a valid DataFlash log that pymavlink's DFReader reads.
+whose time falls within ``[START_S, END_S]`` of the log's clock: their first field, ``TimeUS``
+(µs, ArduPilot 3.3 and later) or ``TimeMS`` (ms, older logs); a record with neither is kept.
+The records are copied byte for byte: the result is a valid DataFlash log that pymavlink's
+DFReader reads.
 """
 
 from __future__ import annotations
@@ -19,12 +21,15 @@ FMT_ID = 128
 FMT_LEN = 89
 ALWAYS = {"FMT", "FMTU", "UNIT", "MULT", "PARM", "MODE", "MSG"}
 WINDOWED = {"ATT", "ANG", "RATE", "RCOU"}
+#: The leading time field of a record: its name, struct code and seconds per count.
+TIME_FIELDS = {"TimeUS": ("<Q", 1e-6), "TimeMS": ("<I", 1e-3)}
 
 
 def trim(data: bytes, start_s: float, end_s: float) -> bytes:
     """The records of ``data`` kept (module docstring), in their order."""
     lengths = {FMT_ID: FMT_LEN}
     names = {FMT_ID: "FMT"}
+    clocks: dict[int, tuple[str, float]] = {}
     out = bytearray()
     i = 0
     while i + 3 <= len(data):
@@ -41,11 +46,18 @@ def trim(data: bytes, start_s: float, end_s: float) -> bytes:
             ftype, flen = rec[3], rec[4]
             lengths[ftype] = flen
             names[ftype] = rec[5:9].rstrip(b"\0").decode("ascii", "replace")
+            first = rec[25:89].rstrip(b"\0").decode("ascii", "replace").split(",")[0]
+            if first in TIME_FIELDS:
+                clocks[ftype] = TIME_FIELDS[first]
         name = names.get(mtype, "")
         keep = name in ALWAYS
         if name in WINDOWED:
-            (time_us,) = struct.unpack_from("<Q", rec, 3)  # TimeUS leads these records
-            keep = start_s <= time_us / 1e6 <= end_s
+            clock = clocks.get(mtype)
+            if clock is None:
+                keep = True
+            else:
+                (count,) = struct.unpack_from(clock[0], rec, 3)
+                keep = start_s <= count * clock[1] <= end_s
         if keep:
             out += rec
         i += n

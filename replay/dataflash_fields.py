@@ -1,0 +1,91 @@
+"""The field names ArduPilot's DataFlash records have had, and how to read each variant.
+
+A ``.bin`` carries its own formats (FMT records), but the names in them changed over the
+years; a reader that knows one layout reads the others as empty columns. Seen in ArduPilot's
+source and in real logs:
+
+============  ==========================================  ===================================
+record        ArduPilot 3.4 and later (2016-)             older
+============  ==========================================  ===================================
+time          ``TimeUS`` (µs since boot, first field)     ``TimeMS`` (ms since boot, 3.1-3.3);
+                                                          none in Copter 3.1's ATT (dated by
+                                                          pymavlink's clock, from GPS)
+ATT target    ``DesRoll``/``DesPitch``/``DesYaw``         ``RollIn``/``PitchIn``/``YawIn``
+                                                          (Copter 3.1)
+RCOU          ``C1`` .. ``C14``                           ``Ch1`` .. ``Ch8`` (3.2-3.3),
+                                                          ``Chan1`` .. ``Chan8`` (3.1)
+============  ==========================================  ===================================
+
+Angles stay in the log's degrees here (pymavlink applies the centidegree scalings of the
+``c``/``C`` format codes); the reader converts to radians.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from replay.flightlog import FloatArray
+
+#: A record's time field and the seconds one count of it is, newest layout first.
+TIME_FIELDS = (("TimeUS", 1e-6), ("TimeMS", 1e-3))
+#: The key under which a record read by :func:`record` keeps pymavlink's own timestamp.
+READER_TIME = "_timestamp"
+#: ATT's attitude target, newest layout first.
+ATT_TARGET_FIELDS = (("DesRoll", "DesPitch", "DesYaw"), ("RollIn", "PitchIn", "YawIn"))
+#: RCOU's channel name prefixes, newest layout first ("C1", "Ch1", "Chan1").
+RCOU_PREFIXES = ("C", "Ch", "Chan")
+
+
+def record(m: Any) -> dict[str, Any]:
+    """A DFReader message as a dict of its fields, plus pymavlink's timestamp (for layouts
+    without a time field of their own)."""
+    d: dict[str, Any] = m.to_dict()
+    d[READER_TIME] = getattr(m, "_timestamp", np.nan)
+    return d
+
+
+def time_field(fields: dict[str, Any] | list[str]) -> tuple[str, float] | None:
+    """The time field of a record layout (its field names) and its seconds per count."""
+    for name, scale in TIME_FIELDS:
+        if name in fields:
+            return name, scale
+    return None
+
+
+def message_time_s(m: Any) -> float:
+    """A DFReader message's time on the vehicle's boot clock (s), NaN when it has none."""
+    for name, scale in TIME_FIELDS:
+        v = getattr(m, name, None)
+        if v is not None:
+            return float(v) * scale
+    return float("nan")
+
+
+def times_s(records: list[dict[str, Any]], own_clock: bool) -> FloatArray:
+    """The records' times (s): from their own time field when ``own_clock`` (every record type
+    used has one, all on the boot clock), else pymavlink's timestamps for every type alike."""
+    tf = time_field(records[0]) if records else None
+    if own_clock and tf is not None:
+        name, scale = tf
+        return np.array([r[name] for r in records], dtype=np.float64) * scale
+    return np.array([r[READER_TIME] for r in records], dtype=np.float64)
+
+
+def first_present(
+    fields: dict[str, Any], variants: tuple[tuple[str, str, str], ...]
+) -> tuple[str, str, str] | None:
+    """The first of ``variants`` (three field names each) whose names a record has."""
+    for names in variants:
+        if all(n in fields for n in names):
+            return names
+    return None
+
+
+def rcou_prefix(fields: dict[str, Any]) -> str | None:
+    """The channel prefix of an RCOU record ("C", "Ch" or "Chan"), None if none matches."""
+    for prefix in RCOU_PREFIXES:
+        if f"{prefix}1" in fields:
+            return prefix
+    return None
