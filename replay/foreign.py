@@ -33,10 +33,12 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
 import re
+import sys
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -49,54 +51,103 @@ MAX_AGE_S = 0.5
 
 
 @contextlib.contextmanager
-def quiet_reader(path: Path, warnings: list[str], fds: bool = False) -> Iterator[None]:
+def quiet_reader(
+    path: Path, warnings: list[str], fds: bool = False
+) -> Iterator[Callable[[Progress | None], Progress | None]]:
     """Capture what a reader prints (stdout and stderr) and add one summary warning.
 
     ``fds`` also captures file descriptors 1 and 2, for readers whose C parts print there
     (pymavlink's DataFlash indexer writes its "bad header" lines to the C ``stderr``).
+
+    Yields ``unmuted``: it wraps the caller's progress callback so that each call runs with
+    the process's own streams and descriptors, its output the caller's (a progress bar on
+    stderr), not the reader's chatter.
     """
-    out = io.StringIO()
-    with contextlib.ExitStack() as stack:
-        if fds:
-            stack.enter_context(_captured_fds(out))
-        stack.enter_context(contextlib.redirect_stdout(out))
-        stack.enter_context(contextlib.redirect_stderr(out))
-        try:
-            yield
-        finally:
-            stack.close()
-            summary = summarize_chatter(out.getvalue())
-            if summary:
-                warnings.append(f"{path}: {summary}")
+    capture = _Capture(fds)
+    capture.start()
+    try:
+        yield capture.unmuted
+    finally:
+        capture.stop()
+        summary = summarize_chatter(capture.text())
+        if summary:
+            warnings.append(f"{path}: {summary}")
 
 
-@contextlib.contextmanager
-def _captured_fds(sink: io.StringIO) -> Iterator[None]:
-    """Point file descriptors 1 and 2 at a temporary file; its text goes to ``sink``."""
-    import ctypes
-    import os
-    import sys
-    import tempfile
+class _Capture:
+    """sys.stdout and sys.stderr (and with ``fds`` the descriptors 1 and 2) pointed at a sink,
+    with a way to step outside for a moment."""
 
-    libc_fflush: Any = getattr(ctypes.CDLL(None), "fflush", None)
-    for stream in (sys.stdout, sys.stderr):
+    def __init__(self, fds: bool) -> None:
+        self.fds = fds
+        self.sink = io.StringIO()
+        self.own = (sys.stdout, sys.stderr)
+        self.saved: list[int] = []
+        self.tmp: IO[bytes] | None = None
+
+    def start(self) -> None:
+        if self.fds:
+            import tempfile
+
+            _flush(self.own)
+            self.tmp = tempfile.TemporaryFile()  # noqa: SIM115 (closed by stop())
+            self.saved = [os.dup(1), os.dup(2)]
+            self._fds_to(self.tmp.fileno(), self.tmp.fileno())
+        sys.stdout = sys.stderr = self.sink
+
+    def stop(self) -> None:
+        sys.stdout, sys.stderr = self.own
+        if self.tmp is not None:
+            self._fds_to(*self.saved)
+            for fd in self.saved:
+                os.close(fd)
+            self.tmp.seek(0)
+            self.sink.write(self.tmp.read().decode("utf-8", errors="replace"))
+            self.tmp.close()
+            self.tmp = None
+
+    def text(self) -> str:
+        """What the reader printed."""
+        return self.sink.getvalue()
+
+    def _fds_to(self, out_fd: int, err_fd: int) -> None:
+        _libc_fflush()  # C stdio's buffered output goes where it was written, before the move
+        os.dup2(out_fd, 1)
+        os.dup2(err_fd, 2)
+
+    def unmuted(self, fn: Progress | None) -> Progress | None:
+        """``fn`` run outside the capture (None stays None)."""
+        if fn is None:
+            return None
+
+        def call(share: float) -> None:
+            sys.stdout, sys.stderr = self.own
+            if self.tmp is not None:
+                self._fds_to(*self.saved)
+            try:
+                fn(share)
+            finally:
+                _flush(self.own)
+                if self.tmp is not None:
+                    self._fds_to(self.tmp.fileno(), self.tmp.fileno())
+                sys.stdout = sys.stderr = self.sink
+
+        return call
+
+
+def _flush(streams: Iterable[Any]) -> None:
+    for stream in streams:
         with contextlib.suppress(Exception):
             stream.flush()
-    with tempfile.TemporaryFile() as tmp:
-        saved = [os.dup(1), os.dup(2)]
-        try:
-            os.dup2(tmp.fileno(), 1)
-            os.dup2(tmp.fileno(), 2)
-            yield
-        finally:
-            if libc_fflush is not None:
-                libc_fflush(None)  # C stdio's buffered stdout, before the descriptors move back
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            for fd in saved:
-                os.close(fd)
-            tmp.seek(0)
-            sink.write(tmp.read().decode("utf-8", errors="replace"))
+
+
+def _libc_fflush() -> None:
+    """Flush every C stdio stream (its buffered stdout would otherwise land late)."""
+    import ctypes  # only where a capture of descriptors needs it
+
+    fflush: Any = getattr(ctypes.CDLL(None), "fflush", None)
+    if fflush is not None:
+        fflush(None)
 
 
 def summarize_chatter(text: str) -> str | None:
@@ -264,7 +315,8 @@ def load_tlog(
     got: dict[str, list[dict[str, Any]]] = {k: [] for k in _TLOG_TYPES}
     n = 0
     warnings: list[str] = []
-    with quiet_reader(p, warnings):
+    with quiet_reader(p, warnings) as unmuted:
+        shown = unmuted(progress)
         try:
             while True:
                 m = mlog.recv_match(type=_TLOG_TYPES)
@@ -274,8 +326,10 @@ def load_tlog(
                 d["_receive_s"] = getattr(m, "_timestamp", math.nan)
                 got[m.get_type()].append(d)
                 n += 1
-                if progress is not None and n % 5000 == 0:
-                    progress(mlog.f.tell() / size)
+                if shown is not None and n % 5000 == 0:
+                    shown(mlog.f.tell() / size)
+            if shown is not None:
+                shown(1.0)
         finally:
             mlog.close()
     att = got["ATTITUDE"]
@@ -366,7 +420,8 @@ def load_dataflash(
     got: dict[str, list[dict[str, Any]]] = {
         "ATT": [], "ANG": [], "RATE": [], "RCOU": [], "PARM": []
     }  # fmt: skip
-    with quiet_reader(p, warnings, fds=True):
+    with quiet_reader(p, warnings, fds=True) as unmuted:
+        shown = unmuted(progress)
         try:
             dlog = DFReader.DFReader_binary(str(p), zero_time_base=False)
         except OSError as exc:
@@ -380,8 +435,10 @@ def load_dataflash(
                 break
             got[m.get_type()].append(dff.record(m))
             n += 1
-            if progress is not None and n % 5000 == 0:
-                progress(dlog.offset / max(1, dlog.data_len))
+            if shown is not None and n % 5000 == 0:
+                shown(dlog.offset / max(1, dlog.data_len))
+        if shown is not None:
+            shown(1.0)
     # ArduCopter 4.6+ logs its attitude controller at the loop rate as ANG (same fields,
     # degrees) when LOG_BITMASK asks for fast attitude; ATT then stays at 10 Hz.
     att = "ANG" if len(got["ANG"]) > len(got["ATT"]) else "ATT"
