@@ -6,7 +6,9 @@ holds again for at least ``dwell_s`` (:class:`StepDetection`, defaults 2°, 0.3 
 "Holds" means staying within ``band_rad`` of its level. A shaped or ramped target (ArduPilot's
 attitude target ramps towards a commanded step) is one step: its ramp is the change between
 two holds. A pilot's stick moves the target continuously and never holds, so it gives no
-steps, and :func:`no_steps_reason` says so in one line.
+steps, and :func:`no_steps_reason` says so in one line. An attitude target that is the
+measured attitude itself (ArduPlane's ``ATT.DesRoll`` in MANUAL) commands nothing and gives no
+steps either.
 
 An autopilot's own attitude target (the reference of logs without one, ArduPilot's
 ``ATT``/``ANG.DesRoll``) is shaped: ArduCopter 4.7 ramps a commanded 10° step over about 0.75 s
@@ -250,7 +252,10 @@ def find_steps(
 
     steps: list[Step] = []
     used_markers: set[int] = set()
-    for k, _, hold, before in _changes(t, ref, det):
+    # A target that is the measured attitude itself carries no command: its "steps" would be
+    # the vehicle's own motion (ArduPlane logs ATT.DesRoll = Roll in MANUAL).
+    mirrored = source == "attitude target" and mirrors_attitude(log, axis)
+    for k, _, hold, before in [] if mirrored else _changes(t, ref, det):
         start = float(t[k])
         end_i = hold.i1
         later_ends = ends[ends > start]
@@ -309,6 +314,20 @@ def find_steps(
     return sorted(steps, key=lambda s: s.start_s)
 
 
+#: A target within this of the measured attitude at every sample is that attitude, logged
+#: again (half the 0.01° resolution of ArduPilot's centidegree logging).
+MIRROR_TOLERANCE_RAD = math.radians(0.005)
+
+
+def mirrors_attitude(log: FlightLog, axis: str = "roll") -> bool:
+    """True when the attitude target of ``axis`` is the measured attitude at every sample
+    where both are known (and at least two are)."""
+    i = axis_index(axis)
+    d = np.abs(log.target_rad[:, i] - log.angle_rad[:, i])
+    d = d[np.isfinite(d)]
+    return bool(d.size >= 2 and float(d.max()) <= MIRROR_TOLERANCE_RAD)
+
+
 def no_steps_reason(
     log: FlightLog, axis: str = "roll", detection: StepDetection = DEFAULT_DETECTION
 ) -> str:
@@ -319,6 +338,11 @@ def no_steps_reason(
     finite = np.isfinite(ref)
     if not finite.any():
         return f"no {axis} reference or attitude target in this log, and no step markers"
+    if source == "attitude target" and mirrors_attitude(log, axis):
+        return (
+            f"the {axis} attitude target is the measured attitude itself (no controller "
+            "target was logged: a manual mode?)"
+        )
     spread = float(np.nanmax(ref) - np.nanmin(ref))
     if spread < det.min_step_rad:
         return (

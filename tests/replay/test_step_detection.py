@@ -121,3 +121,18 @@ def test_the_cli_says_why_there_are_no_steps(
     with pytest.raises(SystemExit) as exit_info:
         main(["replay", str(pilot_bin), "--min-step-deg", "-1"])
     assert exit_info.value.code == 2
+
+
+def test_a_target_that_is_the_measured_attitude_gives_no_steps(tmp_path: Path) -> None:
+    # ArduPlane in MANUAL logs ATT.DesRoll = Roll: a sharp move of the airframe by hand is
+    # the vehicle's own motion, no command (the real case: tests/replay/test_real_plane_log.py).
+    t = np.arange(0.0, 17.0, 1.0 / RATE_HZ)
+    f = _flight(_card_target(t), t)
+    f["ref"] = f["roll"]
+    write_dataflash(tmp_path / "manual.bin", f)
+    log = load(tmp_path / "manual.bin")
+    assert find_steps(log, "roll") == []
+    assert "measured attitude itself" in no_steps_reason(log, "roll")
+    f["ref"] = f["roll"] + np.radians(0.05)  # a target of its own, however close: steps
+    write_dataflash(tmp_path / "tracked.bin", f)
+    assert len(find_steps(load(tmp_path / "tracked.bin"), "roll")) == len(CARD_DEG)
