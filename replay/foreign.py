@@ -303,21 +303,23 @@ def load_tlog(
     pwm_channels: tuple[int, int, int] = (1, 2, 3),
     progress: Progress | None = None,
 ) -> FlightLog:
-    """A MAVLink telemetry log (8-byte timestamp + frame records) into a :class:`FlightLog`."""
-    from replay.mavlink import mavutil
+    """A MAVLink telemetry log (8-byte timestamp + frame records) into a :class:`FlightLog`.
+
+    Read with pymavlink's indexed reader (:class:`~pymavlink.mavutil.mavmmaplog`, what
+    ``mavlogdump.py`` uses: frames of other types are skipped by their length, not decoded),
+    robust to bad frames. A log spanning reboots of the vehicle is put on one time axis
+    (:mod:`replay.boot_sessions`)."""
+    from replay.boot_sessions import boot_sessions
 
     p = Path(path)
-    try:
-        mlog = mavutil.mavlogfile(str(p), robust_parsing=True)
-    except OSError as exc:
-        raise LogReadError(p, f"cannot open: {exc.strerror}") from None
     size = max(1, p.stat().st_size)
     got: dict[str, list[dict[str, Any]]] = {k: [] for k in _TLOG_TYPES}
-    n = 0
     warnings: list[str] = []
     with quiet_reader(p, warnings) as unmuted:
         shown = unmuted(progress)
+        mlog = _open_tlog(p, shown)
         try:
+            n = 0
             while True:
                 m = mlog.recv_match(type=_TLOG_TYPES)
                 if m is None:
@@ -327,7 +329,7 @@ def load_tlog(
                 got[m.get_type()].append(d)
                 n += 1
                 if shown is not None and n % 5000 == 0:
-                    shown(mlog.f.tell() / size)
+                    shown(0.5 + 0.5 * mlog.f.tell() / size)
             if shown is not None:
                 shown(1.0)
         finally:
@@ -336,8 +338,20 @@ def load_tlog(
     if not att:
         raise LogReadError(p, "no ATTITUDE messages: nothing to analyse")
     a = _rows(att, ["time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed"])
-    t = a["time_boot_ms"] / 1000.0
     receive = np.array([r["_receive_s"] for r in att])
+    sessions = boot_sessions(a["time_boot_ms"] / 1000.0, receive)
+    for before, after, at in sessions.reboots:
+        warnings.append(
+            f"{p}: the vehicle rebooted {at:.1f} s into the log (time_boot_ms went back from "
+            f"{before:.1f} s to {after:.1f} s): its boot sessions are joined on the ground's "
+            "receive clock"
+        )
+
+    def vehicle_s(recs: list[dict[str, Any]], field: str, scale: float) -> FloatArray:
+        v = np.array([r[field] for r in recs], dtype=np.float64) * scale
+        return sessions.join(v, np.array([r["_receive_s"] for r in recs]))
+
+    t = vehicle_s(att, "time_boot_ms", 1e-3)
     clock = Clock(*fit_clock(receive, t))
     angle = np.column_stack([a["roll"], a["pitch"], a["yaw"]])
     rates = np.column_stack([a["rollspeed"], a["pitchspeed"], a["yawspeed"]])
@@ -352,8 +366,8 @@ def load_tlog(
 
     tgt = got["ATTITUDE_TARGET"]
     if tgt:
-        tt = _rows(tgt, ["time_boot_ms", "body_roll_rate", "body_pitch_rate", "body_yaw_rate"])
-        ttime = tt["time_boot_ms"] / 1000.0
+        tt = _rows(tgt, ["body_roll_rate", "body_pitch_rate", "body_yaw_rate"])
+        ttime = vehicle_s(tgt, "time_boot_ms", 1e-3)
         target = quats(tgt)
         series["target_rad"] = (ttime, target)
         trates = np.column_stack([tt["body_roll_rate"], tt["body_pitch_rate"], tt["body_yaw_rate"]])
@@ -376,15 +390,13 @@ def load_tlog(
             warnings.append(f"{p}: {note}")
     servo = got["SERVO_OUTPUT_RAW"]
     if servo:
-        fields = ["time_usec", *(f"servo{c}_raw" for c in range(1, 17))]
+        fields = [f"servo{c}_raw" for c in range(1, 17)]
         s = _rows(servo, fields)
-        st = s["time_usec"] / 1e6
+        st = vehicle_s(servo, "time_usec", 1e-6)
         pwm = np.column_stack([s[f"servo{c}_raw"] for c in pwm_channels])
         pwm[pwm <= 0] = np.nan
         series["pwm_us"] = (st, pwm)
-        streams["SERVO_OUTPUT_RAW"] = Stream(
-            "SERVO_OUTPUT_RAW", st, {k: v for k, v in s.items() if k != "time_usec"}
-        )
+        streams["SERVO_OUTPUT_RAW"] = Stream("SERVO_OUTPUT_RAW", st, s)
     return _assemble(
         p,
         "tlog",
@@ -396,6 +408,26 @@ def load_tlog(
         neutral=servo_trims(params, pwm_channels),
         looked_for={"pwm_us": f"SERVO_OUTPUT_RAW.servo{pwm_channels[0]}_raw"},
     )
+
+
+def _open_tlog(p: Path, progress: Progress | None) -> Any:
+    """pymavlink's indexed reader on ``p``, parsing robustly (a bad frame is BAD_DATA, not an
+    exception); its indexing pass reports the first half of ``progress``."""
+    from replay.mavlink import mavutil
+
+    def indexed(pct: int) -> None:
+        if progress is not None:
+            progress(pct / 200.0)
+
+    try:
+        mlog = mavutil.mavmmaplog(str(p), progress_callback=indexed)
+    except OSError as exc:
+        raise LogReadError(p, f"cannot open: {exc.strerror}") from None
+    except Exception as exc:  # the indexer trips over a malformed first frame of a type
+        raise LogReadError(p, f"not a MAVLink telemetry log: {exc}") from None
+    mlog.robust_parsing = True
+    mlog.mav.robust_parsing = True
+    return mlog
 
 
 # --------------------------------------------------------------------------------------------
