@@ -30,7 +30,6 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from controller.model import N_STATE, CoaxialAttitudeModel, DiscreteModel, FloatArray, discretize
 from controller.params import ControllerConfig, EsoConfig
@@ -220,10 +219,15 @@ def gain_on_extended_model(
         L_p = axis_assigned_gain(Phi, C, z, eso_cfg.pole_axes, mix)
         got = np.sort_complex(np.linalg.eigvals(Phi - L_p @ C))
     else:
+        # Imported here, not at the top: scipy.signal (and the scipy.stats it loads) is 0.8 s
+        # of every start of the SITL and of `coaxgcs fly`, whose default placement never
+        # needs it.
+        from scipy.signal import place_poles
+
         with warnings.catch_warnings():
             # YT may warn that it stopped early although the poles are exact: checked below.
             warnings.simplefilter("ignore", UserWarning)
-            placed = scipy.signal.place_poles(Phi.T, C.T, z, method="YT")  # maxiter 30
+            placed = place_poles(Phi.T, C.T, z, method="YT")  # maxiter 30
         got = np.sort_complex(np.asarray(placed.computed_poles))
         L_p = np.asarray(placed.gain_matrix, dtype=float).T
     want = np.sort_complex(z)

@@ -90,6 +90,7 @@ class SitlServer:
         self.lag_resets = 0
         self._datagrams = isinstance(link, UdpLink)
         self._connections = 0
+        self._greeted_connection = -1
         self.stopped = False
         # select(2) sleeps with µs resolution; epoll and poll round timeouts up to whole ms,
         # which showed as ±1.5 ms jitter of a 100 Hz stream.
@@ -175,6 +176,9 @@ class SitlServer:
             msgs = self._parse(data)
             if any(_is_frame(m) for m in msgs):
                 self.link.note_peer(source)  # garbage alone never makes a ground station
+                if self._greeted_connection != self._connections:
+                    self._greeted_connection = self._connections
+                    self.vehicle.greet()
             out.extend((tick, msg) for msg in msgs)
         out.sort(key=lambda item: item[0])  # stable: one link's order is kept
         return out, target

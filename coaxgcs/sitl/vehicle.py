@@ -147,6 +147,12 @@ class Vehicle:
     def time_usec(self) -> int:
         return int(self.tick * self.tick_us)
 
+    def greet(self) -> None:
+        """A ground station was heard for the first time (or over a new connection): the
+        heartbeat is due at the next step instead of up to a second later, when the first
+        one went out before anyone listened (on ``udpin`` or ``tcpin`` every start did)."""
+        self.heartbeat.due_us = min(self.heartbeat.due_us, self.tick * self.tick_us)
+
     def send(self, msg: Any) -> None:
         """Queue ``msg`` (a pymavlink message object) for the ground station."""
         self._out.append(msg)

@@ -8,7 +8,7 @@ from collections.abc import Callable
 import pytest
 
 from coaxgcs.sitl.launcher import SitlProcess, SitlThread
-from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.codec import mavlink, mavutil
 from tests.coaxgcs.sitl.helpers import collect, command, connect, of_type, wait_for
 
 pytestmark = pytest.mark.slow
@@ -32,6 +32,32 @@ def test_heartbeat_type_mode_and_ids(start_sitl: StartSitl) -> None:
     att = of_type(msgs, "ATTITUDE")
     span = (att[-1].time_boot_ms - att[0].time_boot_ms) / 1000.0
     assert abs((len(att) - 1) / span - 100.0) < 5.0
+
+
+@pytest.mark.parametrize("link", ["udpin:127.0.0.1:0", "tcpin:127.0.0.1:0"])
+def test_a_ground_station_heard_first_gets_a_heartbeat_at_once(
+    start_sitl: StartSitl, link: str
+) -> None:
+    """On udpin/tcpin the vehicle's first heartbeats go out before anyone listens; the first
+    ground station heard is answered at the next step, not up to 1 s later (every test and
+    every `coaxgcs fly` against a fresh SITL waited for it). Judged on the vehicle's clock: the
+    heartbeat comes before any ATTITUDE 50 ms newer than the first one received."""
+    sitl = start_sitl(link, speedup=1)
+    conn = mavutil.mavlink_connection(sitl.gcs_link, source_system=255, source_component=190)
+    conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    first_att_ms: int | None = None
+    deadline = time.monotonic() + 10.0  # only a bound on a test gone wrong
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(type=["HEARTBEAT", "ATTITUDE"], blocking=True, timeout=0.5)
+        if msg is None:
+            continue
+        if msg.get_type() == "HEARTBEAT":
+            break
+        first_att_ms = msg.time_boot_ms if first_att_ms is None else first_att_ms
+        assert msg.time_boot_ms - first_att_ms < 50, "ATTITUDE streams, no heartbeat yet"
+    else:
+        raise AssertionError("no HEARTBEAT from the SITL")
+    conn.close()
 
 
 @pytest.mark.parametrize("rate_hz", [250.0, 40.0])
