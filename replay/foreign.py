@@ -191,7 +191,7 @@ def _assemble(
     signal without data gets one warning line saying so."""
     columns: dict[str, FloatArray | None] = {}
     for name, s in series.items():
-        columns[name] = None if s is None or s[0].size == 0 else hold(s[0], s[1], t, MAX_AGE_S)
+        columns[name] = None if s is None or s[0].size == 0 else hold(s[0], s[1], t, max_age(s[0]))
     for name, (panel, what) in _PANELS.items():
         col = columns.get(name)
         if col is None or not np.isfinite(col).any():
@@ -222,6 +222,18 @@ def _assemble(
         pwm_neutral_us=neutral[0] if neutral else (1540.0, 1540.0, 1540.0),
         pwm_neutral_source=neutral[1] if neutral else None,
     )
+
+
+def max_age(t_src: FloatArray) -> float:
+    """How long a sample of a series stays valid when held onto the attitude times:
+    ``MAX_AGE_S``, or for a series logged more slowly (telemetry at 2-4 Hz) until its next
+    sample is due, allowing the logger's jitter (``LOGGER_JITTER_PERIODS`` of its median
+    interval), so that a 3 Hz series is not blank between its samples."""
+    dt = np.diff(np.sort(t_src[np.isfinite(t_src)]))
+    dt = dt[dt > 0]
+    if dt.size == 0:
+        return MAX_AGE_S
+    return max(MAX_AGE_S, LOGGER_JITTER_PERIODS * float(np.median(dt)))
 
 
 #: Figure 9's signals per panel: (panel, what it shows).

@@ -55,14 +55,15 @@ def test_every_attitude_and_servo_message_is_read(
     # In the order logged: the joined time axis keeps the two boot sessions apart.
     np.testing.assert_array_equal(log.angle_rad[:, 0], reference["att"][:, 2].astype(np.float32))
     assert np.isfinite(log.rate_rad_s[:, 0]).all()
-    # Servo outputs come at about 3 Hz, not in step with ATTITUDE: a sample is held for at
-    # most 0.5 s (replay's MAX_AGE_S), so an attitude sample without a servo output in the
-    # 0.5 s before it stays empty, and every other one has its value.
+    # Servo outputs come at about 3 Hz (every 0.34 s), not in step with ATTITUDE: each is held
+    # until the next is due (2.5 intervals, 0.86 s), so an attitude sample is empty only where
+    # the latest servo output is older (the first seconds, at 1 Hz, a few late frames).
     st = np.sort(log.streams["SERVO_OUTPUT_RAW"].t_s)
+    assert np.median(np.diff(st)) == pytest.approx(0.34, abs=0.02)
     latest = st[np.maximum(np.searchsorted(st, log.t_s, side="right") - 1, 0)]
-    held = (latest <= log.t_s) & (log.t_s - latest <= 0.5)
+    held = (latest <= log.t_s) & (log.t_s - latest <= 2.5 * np.median(np.diff(st)))
     np.testing.assert_array_equal(np.isfinite(log.pwm_us[:, 0]), held)
-    assert held.mean() > 0.95
+    assert int(np.sum(~held)) <= 10  # 54 with a fixed 0.5 s hold
 
 
 def test_the_reboot_is_joined_on_the_receive_clock(
