@@ -14,6 +14,8 @@ ATT target    ``DesRoll``/``DesPitch``/``DesYaw``         ``RollIn``/``PitchIn``
                                                           (Copter 3.1)
 RCOU          ``C1`` .. ``C14``                           ``Ch1`` .. ``Ch8`` (3.2-3.3),
                                                           ``Chan1`` .. ``Chan8`` (3.1)
+RATE unit     degrees/s (3.5+; FMTU says so in 3.6+)      centidegrees/s (Copter up to 3.4),
+                                                          told apart by the attitude itself
 ============  ==========================================  ===================================
 
 Angles stay in the log's degrees here (pymavlink applies the centidegree scalings of the
@@ -89,3 +91,42 @@ def rcou_prefix(fields: dict[str, Any]) -> str | None:
         if f"{prefix}1" in fields:
             return prefix
     return None
+
+
+#: RATE's unit, where the log's FMTU records do not say: ArduCopter up to 3.4 logged body rates
+#: in centidegrees/s (gyro x AC_ATTITUDE_CONTROL_DEGX100), later versions in degrees/s. The
+#: log's own attitude tells which: the rates are the derivative of the angles, and the two
+#: units are a factor 100 apart, so a ratio of RMS values above this is centidegrees.
+CENTIDEGREE_RATIO = 10.0
+
+
+def rate_unit_scale(
+    units: list[str] | None,
+    rate_t: FloatArray,
+    rate_deg: FloatArray,
+    att_t: FloatArray,
+    roll_deg: FloatArray,
+) -> tuple[float, str | None]:
+    """The factor that takes RATE's values to degrees/s, and a note when it is not 1.
+
+    ``units`` are the RATE format's units from FMTU (pymavlink's ``DFFormat.units``, None
+    without FMTU); ``rate_deg`` its roll rate ``R`` as logged, ``roll_deg`` ATT's roll."""
+    if units:
+        return 1.0, None  # FMTU came with ArduPilot 3.6+, which logs degrees/s
+    ok = np.isfinite(roll_deg)
+    if ok.sum() < 3 or rate_t.size < 3:
+        return 1.0, None
+    t, roll = att_t[ok], np.unwrap(roll_deg[ok], period=360.0)
+    slope = np.gradient(roll, t)
+    r = np.interp(t, rate_t, rate_deg)
+    fin = np.isfinite(slope) & np.isfinite(r)
+    moving = float(np.sqrt(np.mean(slope[fin] ** 2))) if fin.any() else 0.0
+    if moving < 1.0:  # the attitude barely moves (< 1 deg/s RMS): nothing to judge by
+        return 1.0, None
+    ratio = float(np.sqrt(np.mean(r[fin] ** 2))) / moving
+    if ratio > CENTIDEGREE_RATIO:
+        return 0.01, (
+            f"RATE is in centidegrees/s (an ArduCopter before 3.5; no FMTU units in the log: "
+            f"its rates are {ratio:.0f}x the rate of change of ATT.Roll), divided by 100"
+        )
+    return 1.0, None

@@ -483,6 +483,8 @@ def load_dataflash(
                 shown(dlog.offset / max(1, dlog.data_len))
         if shown is not None:
             shown(1.0)
+    rate_id = dlog.name_to_id.get("RATE")
+    rate_units = getattr(dlog.formats[rate_id], "units", None) if rate_id is not None else None
     # ArduCopter 4.6+ logs its attitude controller at the loop rate as ANG (same fields,
     # degrees) when LOG_BITMASK asks for fast attitude; ATT then stays at 10 Hz.
     att = "ANG" if len(got["ANG"]) > len(got["ATT"]) else "ATT"
@@ -520,9 +522,12 @@ def load_dataflash(
         r = _rows(got["RATE"], [k for k in got["RATE"][0] if k not in drop])
         rt = dff.times_s(got["RATE"], own_clock)
         rnan = np.full(rt.size, math.nan)
+        scale, note = dff.rate_unit_scale(rate_units, rt, r.get("R", rnan), t, a.get("Roll", nan))
+        if note:
+            warnings.append(f"{p}: {note}")
 
         def rate(*names: str) -> FloatArray:
-            return np.column_stack([r.get(k, rnan) for k in names]) * rad
+            return np.column_stack([r.get(k, rnan) for k in names]) * (rad * scale)
 
         series["rate_rad_s"] = (rt, rate("R", "P", "Y"))
         series["target_rate_rad_s"] = (rt, rate("RDes", "PDes", "YDes"))

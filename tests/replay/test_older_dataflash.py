@@ -76,10 +76,19 @@ def test_every_panel_has_its_data_without_a_warning(
     assert not [w for w in log.warnings if "panel" in w], log.warnings
     att_t = np.array([a["TimeMS"] for a in reference["ATT"]]) / 1000.0
     # Panel (b): RATE.R held onto the ATT times (the latest at or before each: RATE is logged
-    # in the same loop, now and then 1 ms after its ATT).
-    rate = _latest(reference["RATE"], "R", att_t)
+    # in the same loop, now and then 1 ms after its ATT). ArduCopter 3.3 logs it in
+    # centidegrees/s (gyro x AC_ATTITUDE_CONTROL_DEGX100) and the log has no FMTU to say so.
+    rate = _latest(reference["RATE"], "R", att_t) / 100.0
     assert np.isfinite(log.rate_rad_s[:, 0]).sum() == np.isfinite(rate).sum() > 2300
     np.testing.assert_allclose(np.degrees(log.rate_rad_s[:, 0]), rate, rtol=1e-6)
+    units = [w for w in log.warnings if "centidegrees/s" in w]
+    assert len(units) == 1 and "divided by 100" in units[0]
+    # Deg/s now agrees with the rate of change of the logged roll (while it is not flipping).
+    steady = log.t_s < 215.0
+    slope = np.gradient(np.degrees(log.angle_rad[:, 0]), log.t_s)
+    fin = steady & np.isfinite(slope) & np.isfinite(rate)
+    gain = np.sum(rate[fin] * slope[fin]) / np.sum(slope[fin] ** 2)
+    assert 0.5 < gain < 2.0
     # Panel (c): RCOU.Ch1 held onto the ATT times likewise.
     assert np.isfinite(log.pwm_us[:, 0]).all()
     np.testing.assert_array_equal(log.pwm_us[:, 0], _latest(reference["RCOU"], "Ch1", att_t))
