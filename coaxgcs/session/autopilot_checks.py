@@ -26,8 +26,10 @@ from coaxgcs.contract.profiles import (
     ARDUPILOT_GUID_OPTIONS_THRUST_BIT,
     ardupilot_thrust_is_climb_rate,
 )
+from coaxgcs.session import loop_timing
+from coaxgcs.session.loop_timing import LoopTimingCheck, LoopTimingProbe
 from coaxgcs.session.machine import SessionTiming
-from coaxgcs.session.offboard import RateController
+from coaxgcs.session.offboard import RateController, default_stale_after_s, rate_offboard_controller
 from controller.model import FloatArray
 from controller.rate_eso_mpc import RateControlOutput
 from controller.rate_model import RateLoopPlant, RateResponse
@@ -121,17 +123,31 @@ class ClosedOnItsModel:
         return out
 
 
-def check_rate_loop_timing(
+def rate_loop_probe(
     link: LinkRunner, controller: ControllerConfig, profile: AutopilotProfile = ARDUPILOT
-) -> tuple[bool, str]:
-    """``loop_timing`` at rate level: a rate ESO + MPC of its own (the flight's stays
-    untouched) timed on the link thread, judged against the vehicle's setpoint failsafe
-    (``profile.failsafe``: GUID_TIMEOUT) and the loop's stale limit."""
-    from coaxgcs.session import loop_timing
-    from coaxgcs.session.offboard import default_stale_after_s, rate_offboard_controller
-
+) -> LoopTimingProbe | None:
+    """The rate-level loop's timing probe: a rate ESO + MPC of its own closed on ``profile``'s
+    rate response; None when the profile has none."""
     response = profile.rate_response
     if response is None:
+        return None
+    ctrl = rate_offboard_controller(response, controller)
+    return LoopTimingProbe(link, ClosedOnItsModel(ctrl, response))
+
+
+def check_rate_loop_timing(
+    link: LinkRunner,
+    controller: ControllerConfig,
+    profile: AutopilotProfile = ARDUPILOT,
+    probe: LoopTimingProbe | None = None,
+) -> tuple[bool, str]:
+    """``loop_timing`` at rate level: a rate ESO + MPC of its own (the flight's stays
+    untouched) timed on the link thread (by ``probe`` when one was begun earlier), judged
+    against the vehicle's setpoint failsafe (``profile.failsafe``: GUID_TIMEOUT) and the loop's
+    stale limit."""
+    if probe is None:
+        probe = rate_loop_probe(link, controller, profile)
+    if probe is None:
         return False, f"{profile.autopilot}: its profile has no rate response for the loop"
     timeout_s, timeout_name = loop_timing.offboard_timeout(profile, lambda n: _param(link, n))
     if timeout_s is None:
@@ -141,11 +157,10 @@ def check_rate_loop_timing(
             f"{timeout_name} = {timeout_s:g} s: at rate level the vehicle holds the last body "
             f"rate that long when commands stop; expected at most {RATE_LEVEL_MAX_TIMEOUT_S:g} s"
         )
-    ctrl = rate_offboard_controller(response, controller)
-    timing = loop_timing.measure_on_link(link, ClosedOnItsModel(ctrl, response))
+    timing = probe.finish()
     if timing is None:
         return False, "no ATTITUDE to time the loop on"
-    period = float(ctrl.sample_time_s)
+    period = float(probe.controller.sample_time_s)
     stale_s = default_stale_after_s(period)
     return loop_timing.judge(timing, period, stale_s, timeout_s, timeout_name)
 
@@ -166,10 +181,16 @@ def ardupilot_checks(
     def gains() -> tuple[bool, str]:
         return True, "ArduPilot flies its own attitude controller (ATC_*): nothing uploaded"
 
-    def loop_timing() -> tuple[bool, str]:
-        if controller is None:
-            return False, "off-board (rate level) on ArduPilot: no controller configuration given"
-        return check_rate_loop_timing(link, controller, profile)
+    def no_loop_timing() -> tuple[bool, str]:
+        return False, "off-board (rate level) on ArduPilot: no controller configuration given"
+
+    loop_timing: Callable[[], tuple[bool, str]] = no_loop_timing
+    if controller is not None:
+        config = controller
+        loop_timing = LoopTimingCheck(
+            lambda: rate_loop_probe(link, config, profile),
+            lambda probe: check_rate_loop_timing(link, config, profile, probe),
+        )
 
     def disturbance() -> tuple[bool, str]:
         return False, f"ArduPilot takes no injected disturbance ({card.disturbance.kind!r} asked)"

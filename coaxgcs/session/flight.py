@@ -18,6 +18,7 @@ from coaxgcs import __version__
 from coaxgcs.errors import FlightTestError
 from coaxgcs.link.runner import LinkRunner
 from coaxgcs.session.card import Mode, StepCard, load_card
+from coaxgcs.session.loop_timing import LoopTimingCheck, LoopTimingProbe
 from coaxgcs.session.machine import STREAMS, Session, SessionTiming
 from coaxgcs.session.results import FlightResult
 from coaxgcs.session.runner import FlightRunner, RunObserver
@@ -231,9 +232,12 @@ def io_checks(
         report = upload_gains(link, controller, airframe)
         return bool(report.ok), str(report.summary())
 
-    def loop_timing() -> tuple[bool, str]:
-        return check_loop_timing(link, card, airframe, controller, profile)
+    from coaxgcs.session.offboard import offboard_controller
 
+    loop_timing = LoopTimingCheck(
+        lambda: LoopTimingProbe(link, offboard_controller(airframe, controller)),
+        lambda probe: check_loop_timing(link, card, airframe, controller, profile, probe),
+    )
     return {
         "parameters_verified": lambda: checks.verify_parameters(link, airframe, card, period_s),
         "loop_timing": loop_timing,
@@ -248,11 +252,12 @@ def check_loop_timing(
     airframe: Airframe,
     controller: ControllerConfig,
     profile: AutopilotProfile | None = None,
+    probe: LoopTimingProbe | None = None,
 ) -> tuple[bool, str]:
     """The ``loop_timing`` preflight check (:mod:`coaxgcs.session.loop_timing`): a controller of
-    its own (the flight's stays untouched) timed on the link thread for about a second, against
-    the vehicle's off-board timeout, the failsafe parameter of ``profile`` (default: by the
-    vehicle's HEARTBEAT)."""
+    its own (the flight's stays untouched) timed on the link thread for about two seconds, by
+    ``probe`` when one was begun earlier, against the vehicle's off-board timeout, the failsafe
+    parameter of ``profile`` (default: by the vehicle's HEARTBEAT)."""
     from coaxgcs.contract.profiles import select_profile
     from coaxgcs.session import loop_timing
     from coaxgcs.session.offboard import default_stale_after_s, offboard_controller
@@ -268,12 +273,13 @@ def check_loop_timing(
     timeout_s, timeout_name = loop_timing.offboard_timeout(profile, read)
     if timeout_s is None:
         return False, f"{timeout_name} unknown: the vehicle's off-board timeout is needed"
-    ctrl = offboard_controller(airframe, controller)
-    timing = loop_timing.measure_on_link(link, ctrl)
+    if probe is None:
+        probe = LoopTimingProbe(link, offboard_controller(airframe, controller))
+    timing = probe.finish()
     if timing is None:
         return False, "no ATTITUDE to time the loop on"
     # The flight's loop holds back a command from a sample older than its stale limit.
-    period = float(ctrl.sample_time_s)
+    period = float(probe.controller.sample_time_s)
     stale_s = default_stale_after_s(period)
     return loop_timing.judge(timing, period, stale_s, timeout_s, timeout_name)
 

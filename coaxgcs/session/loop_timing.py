@@ -1,6 +1,7 @@
 """Preflight: can this machine, loaded as it is now, keep the vehicle's off-board timeout?
 
-For about two seconds (at least :data:`MIN_SAMPLES` samples, at most :data:`MAX_DURATION_S`), on
+For about two seconds (at least :data:`MIN_SAMPLES` samples, at most :data:`MAX_DURATION_S`,
+counted from the session's start: :class:`LoopTimingCheck`), on
 the link thread where the off-board loop runs, each pass that read an ATTITUDE steps a
 controller of its own (the flight's stays untouched) on the newest sample and
 measures, on the vehicle's clock (:class:`~coaxgcs.session.vehicle_clock.VehicleClock`), how old
@@ -79,6 +80,102 @@ class LoopTiming:
         )
 
 
+class LoopTimingProbe:
+    """The measurement in two halves: :meth:`begin` sets ``controller`` stepping on ``link``'s
+    thread (returns at once), :meth:`finish` waits out the rest and gives the figures.
+
+    Begun when the session starts, the measurement runs while the checks before it do (the
+    message rates alone take two seconds of telemetry): the preflight is shorter by its length,
+    and it is taken under the load of those checks, not less. ``link`` is a
+    :class:`~coaxgcs.link.runner.LinkRunner`.
+    """
+
+    def __init__(
+        self,
+        link: Any,
+        controller: AttitudeController | RateController,
+        duration_s: float = 1.0,
+        min_samples: int = MIN_SAMPLES,
+        max_duration_s: float = MAX_DURATION_S,
+    ) -> None:
+        self.link = link
+        self.controller = controller
+        self.duration_s = duration_s
+        self.min_samples = min_samples
+        self.max_duration_s = max_duration_s
+        self._clock = VehicleClock()
+        self._newest: list[float] = []
+        self._ages: list[float] = []
+        self._work: list[float] = []
+        self._started_s: float | None = None
+        self._attached = False
+
+    def _on_message(self, msg: Any, _ns: int) -> None:
+        if msg.get_type() == "ATTITUDE":
+            self._clock.observe(msg.time_boot_ms / 1000.0, self.link.message_read_s)
+            self._newest[:] = [msg.time_boot_ms / 1000.0]
+
+    def _on_pass(self, _now: float) -> None:
+        if not self._newest:
+            return
+        vehicle_s = self._newest.pop()
+        start = time.monotonic()
+        self.controller.step(Measurement(_ZEROS, _ZEROS), _REF)
+        done = time.monotonic()
+        self._work.append(done - start)
+        self._ages.append(self._clock.age(vehicle_s, done))
+
+    def begin(self) -> None:
+        """Start stepping the controller on the link thread (once; later calls do nothing)."""
+        if self._started_s is not None:
+            return
+        self.controller.reset(np.zeros(6))
+        self._started_s = time.monotonic()
+        self.link.add_listener(self._on_message)
+        self.link.add_pass_listener(self._on_pass)
+        self._attached = True
+
+    def close(self) -> None:
+        """Stop stepping (idempotent); the figures are then not read."""
+        if self._attached:
+            self._attached = False
+            self.link.remove_listener(self._on_message)
+            self.link.remove_pass_listener(self._on_pass)
+
+    def finish(self) -> LoopTiming | None:
+        """Block until ``duration_s`` since :meth:`begin` (begun now if it was not), and on until
+        ``min_samples`` were timed or ``max_duration_s`` passed; the figures, or None when no
+        ATTITUDE came."""
+        self.begin()
+        assert self._started_s is not None
+        try:
+            threading.Event().wait(max(0.0, self._started_s + self.duration_s - time.monotonic()))
+            # len() of a list the link thread appends to is atomic; the lists are read only
+            # after the drain below.
+            while (
+                len(self._ages) < self.min_samples
+                and time.monotonic() - self._started_s < self.max_duration_s
+            ):
+                threading.Event().wait(0.05)
+        finally:
+            self.close()
+        # A pass under way when the listeners went may still step once: the link thread's next
+        # turn at its inbox comes after that pass.
+        drained = threading.Event()
+        self.link.call_soon(lambda _now: drained.set())
+        if not drained.wait(DRAIN_TIMEOUT_S):
+            # The link thread may still be appending: its lists are not read while it might.
+            return LoopTiming.not_finished(
+                f"loop timing did not finish: the link thread did not come back within "
+                f"{DRAIN_TIMEOUT_S:.0f} s"
+            )
+        return LoopTiming.of(self._ages, self._work) if self._ages else None
+
+
+_ZEROS = np.zeros(3)
+_REF = np.array([0.05, 0.0, 0.0])
+
+
 def measure_on_link(
     link: Any,
     controller: AttitudeController | RateController,
@@ -89,52 +186,49 @@ def measure_on_link(
     """Time ``controller`` on ``link``'s thread for ``duration_s``, and on until ``min_samples``
     were timed or ``max_duration_s`` passed (blocks the caller that long); None when no
     ATTITUDE came. ``link`` is a :class:`~coaxgcs.link.runner.LinkRunner`."""
-    clock = VehicleClock()
-    newest: list[Any] = []
-    ages: list[float] = []
-    work: list[float] = []
-    zeros = np.zeros(3)
-    ref = np.array([0.05, 0.0, 0.0])
-    controller.reset(np.zeros(6))
+    return LoopTimingProbe(link, controller, duration_s, min_samples, max_duration_s).finish()
 
-    def on_message(msg: Any, _ns: int) -> None:
-        if msg.get_type() == "ATTITUDE":
-            clock.observe(msg.time_boot_ms / 1000.0, link.message_read_s)
-            newest[:] = [msg.time_boot_ms / 1000.0]
 
-    def on_pass(_now: float) -> None:
-        if not newest:
-            return
-        vehicle_s = newest.pop()
-        start = time.monotonic()
-        controller.step(Measurement(zeros, zeros), ref)
-        done = time.monotonic()
-        work.append(done - start)
-        ages.append(clock.age(vehicle_s, done))
+class LoopTimingCheck:
+    """The ``loop_timing`` preflight check, begun when the session starts and judged when its
+    turn comes (after ``parameters_verified``: the judgement needs the off-board timeout).
 
-    link.add_listener(on_message)
-    link.add_pass_listener(on_pass)
-    try:
-        start = time.monotonic()
-        threading.Event().wait(duration_s)
-        # len() of a list the link thread appends to is atomic; the lists are read only after
-        # the drain below.
-        while len(ages) < min_samples and time.monotonic() - start < max_duration_s:
-            threading.Event().wait(0.05)
-    finally:
-        link.remove_listener(on_message)
-        link.remove_pass_listener(on_pass)
-    # A pass under way when the listeners went may still step once: the link thread's next
-    # turn at its inbox comes after that pass.
-    drained = threading.Event()
-    link.call_soon(lambda _now: drained.set())
-    if not drained.wait(DRAIN_TIMEOUT_S):
-        # The link thread may still be appending: its lists are not read while it might.
-        return LoopTiming.not_finished(
-            f"loop timing did not finish: the link thread did not come back within "
-            f"{DRAIN_TIMEOUT_S:.0f} s"
-        )
-    return LoopTiming.of(ages, work) if ages else None
+    ``make_probe()`` builds the probe (a controller of the check's own; None when there is
+    nothing to time); ``judge(probe)`` reads the timeout, finishes the probe (or says why there
+    is none) and gives ``(ok, detail)``. A
+    :class:`~coaxgcs.session.runner.FlightRunner` calls :meth:`begin` at the session's start
+    and :meth:`close` at its end; called without :meth:`begin`, it measures from then on.
+    """
+
+    def __init__(
+        self,
+        make_probe: Callable[[], LoopTimingProbe | None],
+        judge: Callable[[LoopTimingProbe | None], tuple[bool, str]],
+    ) -> None:
+        self._make_probe = make_probe
+        self._judge = judge
+        self._probe: LoopTimingProbe | None = None
+        self._begun = False
+
+    def begin(self) -> None:
+        """Build the probe and start it (once)."""
+        if not self._begun:
+            self._begun = True
+            self._probe = self._make_probe()
+            if self._probe is not None:
+                self._probe.begin()
+
+    def __call__(self) -> tuple[bool, str]:
+        self.begin()
+        try:
+            return self._judge(self._probe)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Stop the probe if it still runs (a preflight that failed before its turn)."""
+        if self._probe is not None:
+            self._probe.close()
 
 
 def offboard_timeout(

@@ -47,6 +47,7 @@ from coaxgcs.session.events import (
     VehicleReport,
     VehicleText,
 )
+from coaxgcs.session.loop_timing import LoopTimingCheck
 from coaxgcs.session.machine import Phase, Session
 from coaxgcs.session.offboard import ActuatorCommand, CycleRecord, OffboardLoop, RateCommand
 from coaxgcs.session.results import FlightResult, step_results
@@ -166,9 +167,19 @@ class FlightRunner:
         # One link serves many cards in the console: the listener goes when the card does.
         self.link.add_listener(self._on_message)
         self.link.add_pass_listener(self._end_of_pass)
+        # Checks that measure (the loop's timing) start now and run while the others do.
+        begun = [
+            fn
+            for name, fn in self.checks.items()
+            if name in self.session.checks and isinstance(fn, LoopTimingCheck)
+        ]
         try:
+            for check in begun:
+                check.begin()
             return self._fly(timeout_s)
         finally:
+            for check in begun:
+                check.close()
             self.link.remove_listener(self._on_message)
             self.link.remove_pass_listener(self._end_of_pass)
             if self._restore_intervals:

@@ -77,6 +77,66 @@ def test_a_loop_too_slow_for_the_timeout_is_refused_with_its_measured_p99() -> N
     assert not ok and f"loop p99 {slow.p99_s * 1e3:.1f} ms" in detail
 
 
+class CountingController:
+    """The real controller, its steps counted."""
+
+    name = "counting"
+
+    def __init__(self) -> None:
+        self._inner = offboard_controller(AIRFRAME, CFG)
+        self.sample_time_s = self._inner.sample_time_s
+        self.steps = 0
+
+    def reset(self, x0: Any) -> None:
+        self._inner.reset(x0)
+
+    def step(self, m: Any, ref: Any) -> Any:
+        self.steps += 1
+        return self._inner.step(m, ref)
+
+
+@pytest.mark.e2e
+def test_a_check_begun_at_the_session_start_is_judged_on_what_it_measured_meanwhile() -> None:
+    """The runner begins ``loop_timing`` when the session starts: by its turn (after the two
+    seconds of the message-rate check) its samples are in, and judging it measures no longer.
+    An unasked check's probe stops at close()."""
+    with (
+        SitlProcess("udpin:127.0.0.1:0", speedup=1.0) as sitl,
+        LinkRunner(sitl.gcs_link) as link,
+    ):
+        link.wait_for_vehicle(10.0)
+        ctrl = CountingController()
+        judged: list[LoopTiming | None] = []
+
+        def judge_probe(probe: loop_timing.LoopTimingProbe | None) -> tuple[bool, str]:
+            assert probe is not None
+            judged.append(probe.finish())
+            return True, "judged"
+
+        check = loop_timing.LoopTimingCheck(
+            lambda: loop_timing.LoopTimingProbe(link, ctrl), judge_probe
+        )
+        check.begin()
+        deadline = time.monotonic() + 30.0  # a bound on a test gone wrong, not the judgement
+        while ctrl.steps < loop_timing.MIN_SAMPLES and time.monotonic() < deadline:
+            time.sleep(0.05)
+        before = ctrl.steps
+        assert before >= loop_timing.MIN_SAMPLES
+        assert check() == (True, "judged")
+        timing = judged[0]
+        assert timing is not None and timing.samples >= before
+        assert link.listener_count == 0  # the probe's listeners went with the judgement
+        after = ctrl.steps
+        unasked = loop_timing.LoopTimingCheck(
+            lambda: loop_timing.LoopTimingProbe(link, CountingController()), judge_probe
+        )
+        unasked.begin()
+        assert link.listener_count == 1
+        unasked.close()
+        assert link.listener_count == 0
+    assert ctrl.steps == after  # nothing stepped it once judged
+
+
 @pytest.mark.parametrize(
     ("profile_name", "params", "timeout_s", "name"),
     [
