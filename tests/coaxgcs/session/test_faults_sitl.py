@@ -203,6 +203,8 @@ def _fly_process(relay: LossyUdpRelay, log: Path, stall_s: float) -> tuple[str, 
 
 
 #: One roll step and back; 1 s of telemetry silence allowed, so a 0.4 s stall is survivable.
+#: The stall comes about 1 s into the 3 s step; the 1 s back to level is enough to show the
+#: commands after it.
 STALL_CARD = """
 name = "stall"
 mode = "offboard"
@@ -217,7 +219,7 @@ duration_s = 3.0
 [[roll]]
 kind = "step"
 angle_deg = 0.0
-duration_s = 3.0
+duration_s = 1.0
 """
 
 
