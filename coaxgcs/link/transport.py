@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import socket
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -21,6 +22,8 @@ from coaxgcs.errors import LinkError
 from coaxgcs.wire.codec import mavutil
 
 DEFAULT_BAUD = 57600
+#: What a UDP link asks of the kernel for its receive buffer (bytes): seconds of telemetry.
+UDP_RECEIVE_BUFFER = 4 << 20
 NETWORK_SCHEMES = ("udpin", "udpout", "udp", "tcp", "tcpin")
 
 
@@ -164,6 +167,12 @@ def open_connection(endpoint: Endpoint, source_system: int, source_component: in
             conn = mavutil.mavserial(addr, baud=endpoint.baud, **ids)
         except Exception as exc:  # pyserial's SerialException is not always an OSError
             raise OSError(str(exc)) from None
+    if scheme in ("udpin", "udpout"):
+        # The kernel's default (208 kB) holds about 0.6 s of 300 small datagrams a second: a
+        # ground station descheduled that long on a loaded laptop lost ATTITUDEs (gaps of
+        # 40-80 ms in a 100 Hz log at load 5). Linux caps the request at net.core.rmem_max.
+        with contextlib.suppress(OSError):
+            conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER)
     conn.robust_parsing = True
     conn.mav.robust_parsing = True
     return conn
