@@ -324,7 +324,10 @@ async def test_edit_and_upload_a_parameter(sitl: SitlProcess, tmp_path: Path) ->
         box.value = "500"  # type: ignore[attr-defined]
         await pilot.press("enter")
         assert isinstance(app.screen, PromptScreen)  # refused: the dialog stays
-        assert "out of range [0.5, 90]" in text_of(app, "#error")
+        # Drawn by the dialog's next refresh, which a loaded machine may not have run yet.
+        await wait_for(
+            pilot, lambda: "out of range [0.5, 90]" in text_of(app, "#error"), 5.0, "the refusal"
+        )
         box.value = "7.5"  # type: ignore[attr-defined]
         await pilot.press("enter")
         assert isinstance(app.screen, ParamsScreen)
