@@ -274,8 +274,8 @@ async def test_abort_mid_card(sitl: SitlProcess, tmp_path: Path, where: str) -> 
     """Ctrl+X from the flight, params and log screens, the help screen and a dialog (an
     on-board card: the keys are the subject, and an off-board card's loop_timing preflight
     rightly refuses a machine too loaded to close its loop)."""
-    card = onboard_card(tmp_path, "abort-keys")
-    async with console(sitl, tmp_path, card_path=card) as (_engine, app, pilot):
+    card_path = onboard_card(tmp_path, "abort-keys")
+    async with console(sitl, tmp_path, card_path=card_path) as (_engine, app, pilot):
         await _start_card(pilot, app)
         await pilot.press(where)
         if where == "question_mark":
@@ -300,8 +300,8 @@ async def test_abort_mid_card(sitl: SitlProcess, tmp_path: Path, where: str) -> 
 
 @sync
 async def test_abort_from_the_card_screen(sitl: SitlProcess, tmp_path: Path) -> None:
-    card = onboard_card(tmp_path, "abort-keys")  # as test_abort_mid_card
-    async with console(sitl, tmp_path, card_path=card) as (_engine, app, pilot):
+    card_path = onboard_card(tmp_path, "abort-keys")  # as test_abort_mid_card
+    async with console(sitl, tmp_path, card_path=card_path) as (_engine, app, pilot):
         await _start_card(pilot, app)
         await pilot.press("ctrl+x")  # still on the card screen
         await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
