@@ -6,7 +6,9 @@ Built by hand so the screens render the same every time (no clock, no SITL).
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -173,3 +175,16 @@ def onboard_card(folder: Path, name: str = "tmux-roll-step") -> Path:
     card = folder / f"{name}.toml"
     card.write_text(text.replace('name = "short-roll-step"', f'name = "{name}"'))
     return card
+
+
+async def redrawn(pilot: Any, app: Any, times: int = 2, timeout_s: float = 10.0) -> None:
+    """Wait until ``app`` has drawn ``times`` more snapshots than now and handled what that
+    posted: the screens show what the keys pressed before this call asked for. An event to wait
+    for, not a sleep (the feed draws at ``redraw_hz``, 20 Hz by default)."""
+    want = app.redraws + times
+    deadline = time.monotonic() + timeout_s  # a bound on a test gone wrong
+    while app.redraws < want:
+        if time.monotonic() > deadline:
+            raise AssertionError(f"no redraw within {timeout_s:g} s ({app.redraws} of {want})")
+        await pilot.pause(0.01)
+    await pilot.pause()

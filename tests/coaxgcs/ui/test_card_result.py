@@ -12,7 +12,7 @@ from coaxgcs.ui.app import ConsoleApp
 from coaxgcs.ui.screens.card import CardScreen, step_cells
 from coaxgcs.ui.screens.dialogs import HelpScreen
 from coaxgcs.ui.source import FixedSource
-from tests.coaxgcs.ui.fixtures import card_files
+from tests.coaxgcs.ui.fixtures import card_files, redrawn
 from tests.coaxgcs.ui.result_fixtures import STEPS, result_snapshot
 from tests.coaxgcs.ui.screen_text import missing_whole, screen_text
 
@@ -29,7 +29,7 @@ async def _card_screen(pilot: Any, app: ConsoleApp) -> CardScreen:
         if isinstance(app.screen, CardScreen):
             break
         await pilot.pause(0.05)
-    await pilot.pause(0.3)
+    await redrawn(pilot, app)
     screen = app.screen
     assert isinstance(screen, CardScreen)
     return screen
@@ -65,7 +65,7 @@ def test_a_finished_card_shows_figure9_three_panels_with_time_ticks() -> None:
 def test_the_table_view_keeps_every_number_and_file_whole_at_80x24() -> None:
     async def body(pilot: Any, app: ConsoleApp, screen: CardScreen) -> None:
         await pilot.press("f")
-        await pilot.pause(0.3)
+        await redrawn(pilot, app)
         assert not screen.figure_view
         text = screen_text(app)
         numbers = [c for r in STEPS for c in step_cells(1, r)[1:]]
@@ -78,10 +78,10 @@ def test_the_table_view_keeps_every_number_and_file_whole_at_80x24() -> None:
         assert ".png .svg .csv" in fig_line
         # Maneuver rows: each segment's size whole (the left column scrolls at 80x24).
         screen.query_one("#card-left").scroll_end(animate=False)
-        await pilot.pause(0.2)
+        await redrawn(pilot, app)
         assert not missing_whole(screen_text(app), ["+0.0→+8.0°", "+8.0→+0.0°"])
         await pilot.press("F")  # and back to Figure 9 (either case)
-        await pilot.pause(0.2)
+        await redrawn(pilot, app)
         assert screen.figure_view
 
     _run(False, body)
@@ -103,7 +103,7 @@ def test_an_aborted_card_is_marked_aborted_in_its_figure() -> None:
 def test_the_help_explains_every_abbreviation() -> None:
     async def body(pilot: Any, app: ConsoleApp, screen: CardScreen) -> None:
         await pilot.press("question_mark")
-        await pilot.pause(0.3)
+        await redrawn(pilot, app)
         assert isinstance(app.screen, HelpScreen)
         help_text = str(app.screen.query_one("#help-text").render())
         for word in (

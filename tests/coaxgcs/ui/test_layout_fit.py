@@ -21,7 +21,7 @@ from coaxgcs.console.state import EventLine, ParamRow, ParamsView, SimulatorView
 from coaxgcs.ui.app import ConsoleApp
 from coaxgcs.ui.source import FixedSource
 from tests.coaxgcs.ui.cut_numbers import cut_numbers
-from tests.coaxgcs.ui.fixtures import T0, card_files, flying_snapshot
+from tests.coaxgcs.ui.fixtures import T0, card_files, flying_snapshot, redrawn
 from tests.coaxgcs.ui.result_fixtures import result_snapshot
 from tests.coaxgcs.ui.screen_text import screen_text
 
@@ -56,11 +56,11 @@ def _drive(
     async def go() -> None:
         app = ConsoleApp(FixedSource(snap, card_files()))
         async with app.run_test(size=size) as pilot:
-            await pilot.pause(0.3)
+            await redrawn(pilot, app)
             for k, keys in enumerate(visits):
                 for key in keys:
                     await pilot.press(key)
-                await pilot.pause(0.3)
+                await redrawn(pilot, app)
                 result = check(app, k)
                 if isinstance(result, Awaitable):
                     await result
@@ -144,9 +144,9 @@ def test_every_parameter_unit_is_shown_whole_in_its_own_column_at_80x24() -> Non
     async def go() -> None:
         app = ConsoleApp(FixedSource(snap, card_files()))
         async with app.run_test(size=(80, 24)) as pilot:
-            await pilot.pause(0.3)
+            await redrawn(pilot, app)
             await pilot.press("3")
-            await pilot.pause(0.3)
+            await redrawn(pilot, app)
             seen: set[str] = set()
             for _ in range(len(units)):  # down the whole table, a screen at a time
                 for line in _lines(app):
@@ -158,7 +158,7 @@ def test_every_parameter_unit_is_shown_whole_in_its_own_column_at_80x24() -> Non
                 if seen == set(units):
                     break
                 await pilot.press("pagedown")
-                await pilot.pause(0.05)
+                await redrawn(pilot, app, 1)
             assert seen == set(units), sorted(set(units) - seen)
 
     asyncio.run(go())
@@ -196,7 +196,7 @@ def test_flights_screen_has_no_cut_number(tmp_path: Path) -> None:
                 for keys in ([], ["enter"]):
                     for key in keys:
                         await pilot.press(key)
-                    await pilot.pause(0.3)
+                    await redrawn(pilot, app)
                     cuts = cut_numbers(_lines(app), size[0])
                     assert not cuts, "\n".join(map(str, cuts))
 

@@ -9,7 +9,7 @@ import pytest
 
 from coaxgcs.ui.app import ConsoleApp
 from coaxgcs.ui.source import FixedSource
-from tests.coaxgcs.ui.fixtures import card_files, flying_snapshot
+from tests.coaxgcs.ui.fixtures import card_files, flying_snapshot, redrawn
 
 SIZE = (80, 24)
 
@@ -19,7 +19,7 @@ def _app(link_state: str = "up") -> ConsoleApp:
 
 
 async def _settle(pilot: Any) -> None:
-    await pilot.pause(0.3)  # a few snapshots drawn
+    await redrawn(pilot, pilot.app)  # a few snapshots drawn
 
 
 @pytest.mark.parametrize(
