@@ -35,6 +35,11 @@ def _env() -> dict[str, str]:
     env.setdefault("OMP_NUM_THREADS", "1")
     env.setdefault("MKL_NUM_THREADS", "1")
     env.setdefault("MPLBACKEND", "Agg")
+    # Bytecode caches in the checkout's (ignored) __pycache__: with PYTHONDONTWRITEBYTECODE set,
+    # as on this project's machines, every pytest worker re-did pytest's assertion rewriting of
+    # every test module (9 s of a fast lane's collection) and every SITL and `coaxgcs fly`
+    # process compiled the project again.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     return env
 
 
