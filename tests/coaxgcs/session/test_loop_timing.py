@@ -34,10 +34,10 @@ def test_judge_refuses_when_period_plus_twice_p99_exceeds_the_timeout() -> None:
     assert judge(_timing(45.0), 0.05, 0.05, 5.0)[0]
 
 
-class SlowController:
-    """The real controller, each step 60 ms longer (a machine too loaded to fly)."""
+class CountingController:
+    """The real controller, its steps counted."""
 
-    name = "slow"
+    name = "counting"
 
     def __init__(self) -> None:
         self._inner = offboard_controller(AIRFRAME, CFG)
@@ -49,8 +49,17 @@ class SlowController:
 
     def step(self, m: Any, ref: Any) -> Any:
         self.steps += 1
-        time.sleep(0.06)
         return self._inner.step(m, ref)
+
+
+class SlowController(CountingController):
+    """The real controller, each step 60 ms longer (a machine too loaded to fly)."""
+
+    name = "slow"
+
+    def step(self, m: Any, ref: Any) -> Any:
+        time.sleep(0.06)
+        return super().step(m, ref)
 
 
 @pytest.mark.e2e
@@ -75,24 +84,6 @@ def test_a_loop_too_slow_for_the_timeout_is_refused_with_its_measured_p99() -> N
     # Nothing comparing the two: at load 15 the real controller's p99 can pass the slow one's.
     ok, detail = judge(slow, 0.05, 0.05, 0.3)
     assert not ok and f"loop p99 {slow.p99_s * 1e3:.1f} ms" in detail
-
-
-class CountingController:
-    """The real controller, its steps counted."""
-
-    name = "counting"
-
-    def __init__(self) -> None:
-        self._inner = offboard_controller(AIRFRAME, CFG)
-        self.sample_time_s = self._inner.sample_time_s
-        self.steps = 0
-
-    def reset(self, x0: Any) -> None:
-        self._inner.reset(x0)
-
-    def step(self, m: Any, ref: Any) -> Any:
-        self.steps += 1
-        return self._inner.step(m, ref)
 
 
 @pytest.mark.e2e
