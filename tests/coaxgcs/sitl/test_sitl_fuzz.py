@@ -38,6 +38,8 @@ pytestmark = pytest.mark.e2e
 
 FRAMES = 100_000
 BATCH = 1_000
+#: The least vehicle time the rates are judged over while the fuzz goes on (s).
+MIN_SPAN_S = 5.0
 ATTITUDE_HZ = 50.0
 FUZZ_SYS, FUZZ_COMP = 250, 190
 _PARSER = mavlink.MAVLink(None, FUZZ_SYS, FUZZ_COMP)
@@ -175,7 +177,10 @@ def test_100k_hostile_frames_leave_the_vehicle_alive_unchanged_and_on_rate(
     malformed = {"unknown_id": 0, "other": 0}
     hostile = 0
     wall0 = time.monotonic()
-    for i in range(FRAMES):
+    # At least FRAMES, and on until the rates below are judged over MIN_SPAN_S of vehicle time
+    # under fuzz (on a quiet machine the 100,000 went by in 4.4 s of it).
+    i = -1
+    while (i := i + 1) < FRAMES or watch.attitude_ms[-1] - t0_ms < MIN_SPAN_S * 1000:
         if i % 2:
             kind, data = malformed_datagram(rng)
             malformed["unknown_id" if kind == "unknown_id" else "other"] += 1
@@ -187,6 +192,7 @@ def test_100k_hostile_frames_leave_the_vehicle_alive_unchanged_and_on_rate(
         if i % BATCH == BATCH - 1:
             _sync(sock, port, framer, i)
             assert sitl.alive, f"the SITL died after {i + 1} frames"
+    sent = i
     fuzz_wall_s = time.monotonic() - wall0
     sock.close()
     t1_ms = watch.attitude_ms[-1]
@@ -196,7 +202,7 @@ def test_100k_hostile_frames_leave_the_vehicle_alive_unchanged_and_on_rate(
 
     assert sitl.alive
     span_s, att_hz, hb_hz = watch.window(t0_ms, t1_ms)
-    assert span_s > 5.0
+    assert span_s >= MIN_SPAN_S and sent >= FRAMES
     assert abs(att_hz / ATTITUDE_HZ - 1) <= 0.05, f"ATTITUDE {att_hz:.2f} Hz over {span_s:.1f} s"
     assert abs(hb_hz * span_s - span_s) <= max(1.0, 0.05 * span_s), f"HEARTBEAT {hb_hz:.2f} Hz"
     assert watch.servo and all(pwm_min <= p <= pwm_max for s in watch.servo for p in s)
@@ -211,10 +217,10 @@ def test_100k_hostile_frames_leave_the_vehicle_alive_unchanged_and_on_rate(
     assert counts["unknown"] >= malformed["unknown_id"]
     # Counted refusals of the hostile frames; not counted are those a vehicle rightly just
     # ignores (torques outside OFFBOARD, TIMESYNC answers, unsupported command ids, unknown
-    # names read), about half. The frames are seeded, so this is the same number every run.
+    # names read), about half. The frames are seeded; how many follows the machine's speed.
     assert counts["invalid"] + counts["wrong_target"] + counts["params_refused"] > 0.45 * hostile
     print(
-        f"\nfuzz: {FRAMES} frames in {fuzz_wall_s:.1f} s wall; vehicle {span_s:.1f} s; "
+        f"\nfuzz: {sent} frames in {fuzz_wall_s:.1f} s wall; vehicle {span_s:.1f} s; "
         f"ATTITUDE {att_hz:.2f} Hz (asked {ATTITUDE_HZ:g}), HEARTBEAT {hb_hz:.3f} Hz; "
         f"counted bad={counts['bad']} unknown={counts['unknown']} invalid={counts['invalid']} "
         f"wrong_target={counts['wrong_target']} params_refused={counts['params_refused']} "
