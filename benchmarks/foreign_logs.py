@@ -33,6 +33,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from replay.foreign import TLOG_TYPES
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 REAL_LOGS = [
@@ -90,11 +92,7 @@ def _reference(path: Path) -> list[str]:
     if ext == ".ulg":
         return [str(BIN / "ulog_info"), str(path)]
     # Exactly the types replay.foreign reads of each format.
-    types = (
-        "ATTITUDE,ATTITUDE_TARGET,SERVO_OUTPUT_RAW,SET_ATTITUDE_TARGET,PARAM_VALUE"
-        if ext == ".tlog"
-        else "ATT,ANG,RATE,RCOU,PARM"
-    )
+    types = ",".join(TLOG_TYPES) if ext == ".tlog" else "ATT,ANG,RATE,RCOU,PARM"
     return [sys.executable, str(BIN / "mavlogdump.py"), "--types", types, str(path)]
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from replay.flightlog import FloatArray
 
@@ -38,20 +39,23 @@ class BootSessions:
         takes the n-th offset. A type that has as many steps back as the attitude has reboots
         is matched that way; otherwise each message by the session its receive time falls in.
         """
-        back = np.flatnonzero(np.diff(vehicle_s) < -REBOOT_STEP_BACK_S) + 1
+        back = _step_backs(vehicle_s)
         if back.size == self.offsets_s.size - 1:
-            k = np.zeros(vehicle_s.size, dtype=np.intp)
-            for b in back:
-                k[b:] += 1
+            k = np.searchsorted(back, np.arange(vehicle_s.size), side="right")
         else:
             k = np.searchsorted(self.starts_receive_s, receive_s, side="right") - 1
         out: FloatArray = vehicle_s + self.offsets_s[np.clip(k, 0, None)]
         return out
 
 
+def _step_backs(vehicle_s: FloatArray) -> npt.NDArray[np.intp]:
+    """The indices where the boot clock steps back by more than a reordered sample would."""
+    return np.flatnonzero(np.diff(vehicle_s) < -REBOOT_STEP_BACK_S) + 1
+
+
 def boot_sessions(vehicle_s: FloatArray, receive_s: FloatArray) -> BootSessions:
     """The sessions of a sequence of samples (in the order logged) carrying both clocks."""
-    back = np.flatnonzero(np.diff(vehicle_s) < -REBOOT_STEP_BACK_S) + 1
+    back = _step_backs(vehicle_s)
     starts = np.concatenate(([0], back)).astype(np.intp)
     offsets = np.zeros(starts.size)
     reboots = []

@@ -56,15 +56,6 @@ def time_field(fields: dict[str, Any] | list[str]) -> tuple[str, float] | None:
     return None
 
 
-def message_time_s(m: Any) -> float:
-    """A DFReader message's time on the vehicle's boot clock (s), NaN when it has none."""
-    for name, scale in TIME_FIELDS:
-        v = getattr(m, name, None)
-        if v is not None:
-            return float(v) * scale
-    return float("nan")
-
-
 def times_s(records: list[dict[str, Any]], own_clock: bool) -> FloatArray:
     """The records' times (s): from their own time field when ``own_clock`` (every record type
     used has one, all on the boot clock), else pymavlink's timestamps for every type alike."""

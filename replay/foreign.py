@@ -300,7 +300,8 @@ def dropped_beyond_jitter(t: FloatArray, jitter_periods: float = LOGGER_JITTER_P
 # MAVLink telemetry logs
 
 
-_TLOG_TYPES = [
+#: The message types a ``.tlog`` is read for.
+TLOG_TYPES = [
     "ATTITUDE",
     "ATTITUDE_TARGET",
     "SERVO_OUTPUT_RAW",
@@ -325,7 +326,7 @@ def load_tlog(
 
     p = Path(path)
     size = max(1, p.stat().st_size)
-    got: dict[str, list[dict[str, Any]]] = {k: [] for k in _TLOG_TYPES}
+    got: dict[str, list[dict[str, Any]]] = {k: [] for k in TLOG_TYPES}
     warnings: list[str] = []
     with quiet_reader(p, warnings) as unmuted:
         shown = unmuted(progress)
@@ -333,7 +334,7 @@ def load_tlog(
         try:
             n = 0
             while True:
-                m = mlog.recv_match(type=_TLOG_TYPES)
+                m = mlog.recv_match(type=TLOG_TYPES)
                 if m is None:
                     break
                 d = m.to_dict()
@@ -351,7 +352,8 @@ def load_tlog(
         raise LogReadError(p, "no ATTITUDE messages: nothing to analyse")
     a = _rows(att, ["time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed"])
     receive = np.array([r["_receive_s"] for r in att])
-    sessions = boot_sessions(a["time_boot_ms"] / 1000.0, receive)
+    boot_s = a["time_boot_ms"] / 1000.0
+    sessions = boot_sessions(boot_s, receive)
     for before, after, at in sessions.reboots:
         warnings.append(
             f"{p}: the vehicle rebooted {at:.1f} s into the log (time_boot_ms went back from "
@@ -363,7 +365,7 @@ def load_tlog(
         v = np.array([r[field] for r in recs], dtype=np.float64) * scale
         return sessions.join(v, np.array([r["_receive_s"] for r in recs]))
 
-    t = vehicle_s(att, "time_boot_ms", 1e-3)
+    t = sessions.join(boot_s, receive)
     clock = Clock(*fit_clock(receive, t))
     angle = np.column_stack([a["roll"], a["pitch"], a["yaw"]])
     rates = np.column_stack([a["rollspeed"], a["pitchspeed"], a["yawspeed"]])

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from replay.dataflash_fields import message_time_s
+from replay.dataflash_fields import time_field
 from replay.errors import LogReadError
 from replay.foreign import quiet_reader
 
@@ -132,6 +132,7 @@ def _describe_dataflash(p: Path, s: ForeignSummary) -> None:
             dlog = DFReader.DFReader_binary(str(p), zero_time_base=False)
         except Exception as exc:  # DFReader raises bare exceptions on malformed headers
             raise LogReadError(p, f"not a DataFlash log: {exc}") from None
+        clocks: dict[str, tuple[str, float] | None] = {}
         while True:
             m = dlog.recv_msg()
             if m is None:
@@ -139,7 +140,11 @@ def _describe_dataflash(p: Path, s: ForeignSummary) -> None:
             name = m.get_type()
             if name == "FMT":
                 continue
-            _count(s, name, message_time_s(m))  # TimeUS, or TimeMS in older layouts
+            # TimeUS, or TimeMS in older layouts: resolved once per message type.
+            if name not in clocks:
+                clocks[name] = time_field(m.get_fieldnames())
+            clock = clocks[name]
+            _count(s, name, float(getattr(m, clock[0])) * clock[1] if clock else math.nan)
             if name == "PARM":
                 s.parameters[str(m.Name)] = float(m.Value)
 
