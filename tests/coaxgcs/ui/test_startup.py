@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import re
-import time
+import threading
 from pathlib import Path
 
 import pytest
@@ -43,14 +43,29 @@ from tests.coaxgcs.ui.test_pilot import (
 
 
 def _start_while_downloading(engine: Engine) -> str:
-    """Start a download, and a card the moment it runs (a loopback download is over in tens
-    of ms: polled from the event loop, it is missed); why the card was refused."""
-    engine.refresh_params()
-    deadline = time.monotonic() + 5.0
-    while not engine.params.view().downloading:
-        assert time.monotonic() < deadline, "no download"
-    with pytest.raises(FlightTestError) as refused:
-        engine.start_card()
+    """Start a download, and a card while it runs; why the card was refused.
+
+    A loopback download is over in tens of ms, so a poll of ``downloading`` can miss it on a
+    loaded machine (the CI run of stop 19 did). The download is held at its first progress
+    report instead, until the card has been tried: judged by events, not by luck."""
+    in_download, tried = threading.Event(), threading.Event()
+    progress = engine.params.progress
+
+    def held(received: int, total: int) -> None:
+        progress(received, total)
+        if not in_download.is_set():
+            in_download.set()
+            tried.wait(10.0)
+
+    engine.params.progress = held  # type: ignore[method-assign]
+    try:
+        engine.refresh_params()
+        assert in_download.wait(10.0), "no download"
+        with pytest.raises(FlightTestError) as refused:
+            engine.start_card()
+    finally:
+        tried.set()
+        engine.params.progress = progress  # type: ignore[method-assign]
     return str(refused.value)
 
 
