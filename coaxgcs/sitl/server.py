@@ -152,26 +152,30 @@ class SitlServer:
     def _drain(self, now: float, target: int) -> tuple[list[tuple[int, Any]], int]:
         """Every message waiting on the link with the tick it acts at (in arrival order), and
         the tick to advance to (earlier than ``target`` when the clock was re-anchored)."""
-        ready: list[Received] = []
+        ready: list[tuple[Received, float]] = []
         for key, _ in self._selector.select(0.0):
             if isinstance(key.fd, int):
-                ready.extend(self.link.read(key.fd))
+                received = self.link.read(key.fd)
+                # An age is counted back from the read, not from ``now``: a process descheduled
+                # between the two (a loaded machine) placed every datagram that much too early.
+                read_at = self.clock()
+                ready.extend((r, read_at) for r in received)
         if not ready:
             return [], target
-        if self.speedup > 0 and any(age is None for _, age, _src in ready):
+        if self.speedup > 0 and any(age is None for (_, age, _src), _at in ready):
             due = self.vehicle.next_event_s()
             if self._sim_of_wall(now) - due > FAST_CHUNK_S * self.speedup:
                 # stream bytes after a stall: their arrival is unknown, so do not catch up
                 self._reanchor(now)
                 target = self.vehicle.tick
         out: list[tuple[int, Any]] = []
-        for data, age, source in ready:
+        for (data, age, source), read_at in ready:
             if self.speedup <= 0:
                 tick = self.vehicle.tick  # flat out: no wall clock to place it by
             elif age is None:
                 tick = target  # arrived by now, as far as a stream can tell
             else:
-                tick = self._tick_of(self._sim_of_wall(now - age))
+                tick = self._tick_of(self._sim_of_wall(read_at - age))
             tick = max(self.vehicle.tick, min(tick, target))
             msgs = self._parse(data)
             if any(_is_frame(m) for m in msgs):
