@@ -11,23 +11,43 @@ class RateMeter:
 
     A rate is the count of the last completed window divided by its length, so it reads 0 one
     window after a message type stops.
+
+    A type whose messages carry the vehicle's clock (``stamp_s``: ATTITUDE's ``time_boot_ms``)
+    is measured on that clock instead: the window's messages of that type, less one, over the
+    vehicle time from its first to its last. It is the rate the vehicle sends at, with every
+    loss counted, and neither a stall of this process (a backlog read at once) nor a vehicle
+    catching up after one (a burst) reads as a change of rate. Where the stamps cannot be used
+    (fewer than three, or a step back: a reboot, a wrapped counter) the window's receive
+    count is used.
     """
 
     def __init__(self, window_s: float = 1.0) -> None:
         self.window_s = window_s
         self._start: float | None = None
         self._counts: dict[str, int] = {}
+        #: name -> [first stamp, last stamp, stamps counted, all in order]
+        self._stamps: dict[str, list[Any]] = {}
         self._bytes = 0
         self.rates_hz: dict[str, float] = {}
         self.bytes_per_s = 0.0
         self.total_per_s = 0.0
 
-    def count(self, name: str, now: float, nbytes: int = 0) -> None:
-        """One message of type ``name`` seen at ``now``."""
+    def count(self, name: str, now: float, nbytes: int = 0, stamp_s: float | None = None) -> None:
+        """One message of type ``name`` seen at ``now`` (sent at ``stamp_s`` on the vehicle's
+        clock, where it says)."""
         if self._start is None:
             self._start = now
         self._counts[name] = self._counts.get(name, 0) + 1
         self._bytes += nbytes
+        if stamp_s is None:
+            return
+        seen = self._stamps.get(name)
+        if seen is None:
+            self._stamps[name] = [stamp_s, stamp_s, 1, True]
+        else:
+            seen[3] = seen[3] and stamp_s >= seen[1]
+            seen[1] = stamp_s
+            seen[2] += 1
 
     def tick(self, now: float) -> bool:
         """Close the window if it is over; True when the rates were updated."""
@@ -37,13 +57,22 @@ class RateMeter:
         span = now - self._start
         if span < self.window_s:
             return False
-        self.rates_hz = {k: v / span for k, v in self._counts.items()}
+        self.rates_hz = {k: self._rate(k, v, span) for k, v in self._counts.items()}
         self.total_per_s = sum(self._counts.values()) / span
         self.bytes_per_s = self._bytes / span
         self._counts = {}
+        self._stamps = {}
         self._bytes = 0
         self._start = now
         return True
+
+    def _rate(self, name: str, count: int, span: float) -> float:
+        stamps = self._stamps.get(name)
+        if stamps is not None:
+            first, last, n, in_order = stamps
+            if in_order and n >= 3 and last > first:
+                return float((n - 1) / (last - first))
+        return count / span
 
     def rate(self, name: str) -> float:
         """Rate of ``name`` in the last completed window (0 if unseen)."""
@@ -53,6 +82,7 @@ class RateMeter:
         """Forget everything (the link was lost)."""
         self._start = None
         self._counts = {}
+        self._stamps = {}
         self._bytes = 0
         self.rates_hz = {}
         self.bytes_per_s = 0.0

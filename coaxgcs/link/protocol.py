@@ -40,6 +40,18 @@ DEFAULT_INTERVALS_HZ: dict[str, float] = {"ATTITUDE": 100.0, "SERVO_OUTPUT_RAW":
 _STATUSTEXT_CHUNK = 50
 
 
+def vehicle_time_s(msg: Any) -> float | None:
+    """When the vehicle sent ``msg``, on its own clock, where the message says: ``time_boot_ms``,
+    or SERVO_OUTPUT_RAW's ``time_usec`` (a 32-bit count of µs: it wraps after 71 minutes,
+    which :class:`RateMeter` sees as a step back)."""
+    ms = getattr(msg, "time_boot_ms", None)
+    if isinstance(ms, int):
+        return ms / 1e3
+    if msg.get_type() == "SERVO_OUTPUT_RAW":
+        return float(msg.time_usec) / 1e6
+    return None
+
+
 @dataclass(frozen=True)
 class LinkConfig:
     """Timing of the link; all times in seconds."""
@@ -136,7 +148,7 @@ class LinkProtocol:
                 self._on_timesync(msg, now)  # a router or companion may answer for the vehicle
             return events
         self.sequence.observe(src[0], src[1], header.seq if header else msg.get_seq())
-        self.rates.count(name, now, len(msg.get_msgbuf()))
+        self.rates.count(name, now, len(msg.get_msgbuf()), vehicle_time_s(msg))
         if name == "COMMAND_ACK":
             events.extend(self._on_command_ack(msg, now))
         elif name == "TIMESYNC":

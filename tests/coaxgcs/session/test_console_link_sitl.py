@@ -117,11 +117,12 @@ def test_cards_on_one_link_get_their_rates_and_leave_no_listener_or_subscriber_b
         assert (link.listener_count, link.subscriber_count) == base
         # The card asked 50 Hz of a link streaming 100 Hz: the vehicle sent 50 Hz during the
         # card (20 ms apart on its own clock), and preflight measured the new rate, not the
-        # old one (one 1 s window on a loaded machine: 61 Hz was seen once after a SITL stall,
-        # so only "not the 100 Hz it was" is asserted on it).
+        # old one, on the vehicle's clock (counted on arrival, a window after a stall read 61
+        # and 91 Hz on a loaded machine).
         assert _vehicle_interval_ms(attitude, flown - 2.0, flown - 0.1) == pytest.approx(20, abs=1)
         got = _checked_rates(offboard)
-        assert got["ATTITUDE"] < 80.0 and got["SERVO_OUTPUT_RAW"] < 80.0, got
+        assert got["ATTITUDE"] == pytest.approx(50.0, rel=0.05), got
+        assert got["SERVO_OUTPUT_RAW"] == pytest.approx(50.0, rel=0.05), got
         # ... and the console's own rate is back once the card is over
         deadline = time.monotonic() + 5.0  # put back on the link thread's next pass
         while time.monotonic() < deadline and not (
