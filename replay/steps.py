@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from replay.flightlog import FlightLog, FloatArray, StepMarker, axis_index
 
@@ -242,7 +243,7 @@ def find_steps(
 ) -> list[Step]:
     """Every reference step of ``axis`` in ``log``, in time order."""
     i = axis_index(axis)
-    ref, source = log.step_reference(axis)
+    ref, source = commanded_reference(log, axis)
     det = detection.for_source(source)
     t = log.t_s
     n = t.size
@@ -252,10 +253,7 @@ def find_steps(
 
     steps: list[Step] = []
     used_markers: set[int] = set()
-    # A target that is the measured attitude itself carries no command: its "steps" would be
-    # the vehicle's own motion (ArduPlane logs ATT.DesRoll = Roll in MANUAL).
-    mirrored = source == "attitude target" and mirrors_attitude(log, axis)
-    for k, _, hold, before in [] if mirrored else _changes(t, ref, det):
+    for k, _, hold, before in _changes(t, ref, det):
         start = float(t[k])
         end_i = hold.i1
         later_ends = ends[ends > start]
@@ -317,32 +315,67 @@ def find_steps(
 #: A target within this of the measured attitude at every sample is that attitude, logged
 #: again (half the 0.01° resolution of ArduPilot's centidegree logging).
 MIRROR_TOLERANCE_RAD = math.radians(0.005)
+#: ... for at least this long: a controller's own target meets the attitude only in passing.
+MIRROR_MIN_S = 0.5
+#: ... while the attitude moves by at least this: a target and an attitude that agree at
+#: rest (a simulated vehicle level before its first step) are a controller holding level.
+MIRROR_MIN_MOTION_RAD = math.radians(0.5)
 
 
-def mirrors_attitude(log: FlightLog, axis: str = "roll") -> bool:
-    """True when the attitude target of ``axis`` is the measured attitude at every sample
-    where both are known (and at least two are)."""
+def mirrored_stretches(log: FlightLog, axis: str = "roll") -> npt.NDArray[np.bool_]:
+    """The samples where the attitude target of ``axis`` is the measured attitude itself:
+    stretches of at least :data:`MIRROR_MIN_S` where the two agree within
+    :data:`MIRROR_TOLERANCE_RAD` at every sample (ArduPlane logs ``ATT.DesRoll = Roll`` in
+    MANUAL, and only there), while the attitude moves by :data:`MIRROR_MIN_MOTION_RAD` or
+    more; a gap in the log ends a stretch."""
     i = axis_index(axis)
-    d = np.abs(log.target_rad[:, i] - log.angle_rad[:, i])
-    d = d[np.isfinite(d)]
-    return bool(d.size >= 2 and float(d.max()) <= MIRROR_TOLERANCE_RAD)
+    angle = log.angle_rad[:, i]
+    same = np.abs(log.target_rad[:, i] - angle) <= MIRROR_TOLERANCE_RAD
+    out = np.zeros(same.size, dtype=np.bool_)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], same.astype(np.int8), [0]))))
+    t = log.t_s
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        long_enough = b - a >= 2 and t[b - 1] - t[a] >= MIRROR_MIN_S
+        if long_enough and np.ptp(angle[a:b]) >= MIRROR_MIN_MOTION_RAD:
+            out[a:b] = True
+    return out
+
+
+def commanded_reference(log: FlightLog, axis: str = "roll") -> tuple[FloatArray, str]:
+    """:meth:`FlightLog.step_reference` without the stretches where an attitude target is
+    the measured attitude itself (NaN there): they carry no command, and their "steps" would
+    be the vehicle's own motion, or a mode switch (FBWA to MANUAL)."""
+    ref, source = log.step_reference(axis)
+    if source == "attitude target":
+        mirrored = mirrored_stretches(log, axis)
+        if mirrored.any():
+            ref = np.where(mirrored, np.nan, ref)
+    return ref, source
 
 
 def no_steps_reason(
     log: FlightLog, axis: str = "roll", detection: StepDetection = DEFAULT_DETECTION
 ) -> str:
     """Why :func:`find_steps` finds nothing in ``log``, in one line."""
-    ref, source = log.step_reference(axis)
-    det = detection.for_source(source)
-    deg = math.degrees
-    finite = np.isfinite(ref)
-    if not finite.any():
+    logged, source = log.step_reference(axis)
+    if not np.isfinite(logged).any():
         return f"no {axis} reference or attitude target in this log, and no step markers"
-    if source == "attitude target" and mirrors_attitude(log, axis):
+    ref, _ = commanded_reference(log, axis)
+    if not np.isfinite(ref).any():
         return (
             f"the {axis} attitude target is the measured attitude itself (no controller "
             "target was logged: a manual mode?)"
         )
+    reason = _why_no_steps(log, ref, source, detection.for_source(source))
+    left_out = int(np.count_nonzero(np.isfinite(logged) & ~np.isfinite(ref)))
+    if left_out:
+        seconds = left_out * float(np.median(np.diff(log.t_s)))
+        reason += f" ({seconds:.0f} s where it is the measured attitude itself left out)"
+    return reason
+
+
+def _why_no_steps(log: FlightLog, ref: FloatArray, source: str, det: StepDetection) -> str:
+    deg = math.degrees
     spread = float(np.nanmax(ref) - np.nanmin(ref))
     if spread < det.min_step_rad:
         return (

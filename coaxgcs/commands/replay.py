@@ -184,9 +184,11 @@ def _run(args: argparse.Namespace) -> int:
             units=args.units,
         )
         if not args.json:
+            # An on-board log has no link: its gaps are the logger's.
+            gaps = "logging" if flight.source in ("dataflash", "ulog") else "link"
             title = (
                 f"{path} ({flight.source}, {flight.duration_s:.1f} s at {flight.rate_hz:.0f} Hz, "
-                f"{len(flight.gaps)} link gaps, {flight.dropped_samples} dropped samples; "
+                f"{len(flight.gaps)} {gaps} gaps, {flight.dropped_samples} dropped samples; "
                 f"times in {flight.time_axis})"
             )
             info(report.table(ms, title=title, units=args.units))

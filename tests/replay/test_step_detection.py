@@ -136,3 +136,46 @@ def test_a_target_that_is_the_measured_attitude_gives_no_steps(tmp_path: Path) -
     f["ref"] = f["roll"] + np.radians(0.05)  # a target of its own, however close: steps
     write_dataflash(tmp_path / "tracked.bin", f)
     assert len(find_steps(load(tmp_path / "tracked.bin"), "roll")) == len(CARD_DEG)
+
+
+def test_manual_stretches_are_left_out_and_the_stabilised_steps_kept(tmp_path: Path) -> None:
+    # As a real ArduPlane maiden flight logged it (a Bixler 3, ArduPlane 4.3.1: MANUAL with
+    # short FBWA stretches; no licence, so not kept here): in MANUAL ATT.DesRoll is Roll, and
+    # each switch out of FBWA makes the target jump to wherever the airframe is (33.7° there),
+    # which the whole-log rule counted as a step.
+    t = np.arange(0.0, 40.0, 1.0 / 50.0)
+    f = _flight(_card_target(t - 12.0), t)  # the card from 14 s, in "FBWA" 12-30 s
+    rng = np.random.default_rng(3)
+    b, a = signal.butter(2, 0.5, fs=50.0)
+    stick = signal.filtfilt(b, a, rng.standard_normal(t.size))
+    manual = (t < 12.0) | (t >= 30.0)
+    f["roll"] = np.where(manual, np.radians(30.0) * stick / np.max(np.abs(stick)), f["roll"])
+    f["roll"] = f["roll"] + np.radians(0.02) * rng.standard_normal(t.size)  # the sensor's
+    f["ref"] = np.where(manual, f["roll"], f["ref"])
+    write_dataflash(tmp_path / "bixler-like.bin", f)
+    log = load(tmp_path / "bixler-like.bin")
+    steps = find_steps(log, "roll")
+    np.testing.assert_allclose(
+        [math.degrees(s.size_rad) for s in steps], np.diff([0.0, *CARD_DEG]), atol=0.3
+    )
+    # each where the card commanded it, in the stabilised stretch (log time from 0)
+    np.testing.assert_allclose(
+        [s.start_s for s in steps], [14.0 + 3.0 * k for k in range(5)], atol=2.5 / 50.0
+    )
+    # Manual only: none, and the reason says the target was the attitude.
+    f["ref"] = f["roll"] = np.radians(30.0) * stick / np.max(np.abs(stick))
+    write_dataflash(tmp_path / "manual-only.bin", f)
+    only = load(tmp_path / "manual-only.bin")
+    assert find_steps(only, "roll") == []
+    assert "measured attitude itself" in no_steps_reason(only, "roll")
+    # A stabilised stretch held level: no steps, and the reason says what was left out.
+    f["ref"] = np.where(manual, f["roll"], 0.0)
+    f["roll"] = np.where(manual, f["roll"], np.radians(0.02) * rng.standard_normal(t.size))
+    f["ref"] = np.where(manual, f["roll"], f["ref"])
+    write_dataflash(tmp_path / "level.bin", f)
+    level = load(tmp_path / "level.bin")
+    assert find_steps(level, "roll") == []
+    reason = no_steps_reason(level, "roll")
+    assert reason.startswith("the attitude target moves by "), reason
+    left_out = float(reason.rsplit("(", 1)[1].split(" s where")[0])
+    assert left_out == pytest.approx(22.0, abs=1.0), reason  # 12 s + 10 s of MANUAL
