@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import multiprocessing
+import signal
 import threading
 from collections.abc import Mapping
 from concurrent.futures import Future
@@ -60,8 +61,18 @@ def thin_window(w: PlotWindow | None) -> PlotWindow | None:
 
 
 def serve(options: Any, conn: Connection) -> None:
-    """The engine process: answer ``(method, args)`` requests until ``close``."""
+    """The engine process: answer ``(method, args)`` requests until ``close``.
+
+    It ignores the stop signals: the console owns the stop. A terminal hang-up (SIGHUP) or a
+    ``kill`` of the whole process group reaches this process too, and dying of it would leave
+    a flying card to the vehicle's own failsafe; the console, told by the same signal, aborts
+    the card through this process and closes it once the vehicle is safe. Should the console
+    die without closing it, the pipe's end (EOFError below) closes the engine, card aborted.
+    """
     from coaxgcs.console.engine import Engine
+
+    for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
 
     log_dir = Path(options.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -301,5 +312,5 @@ class RemoteEngine:
         self._closed = True
         self._proc.join(timeout_s)
         if self._proc.is_alive():
-            self._proc.terminate()
+            self._proc.kill()  # it ignores SIGTERM (see serve)
             self._proc.join(5.0)

@@ -12,9 +12,11 @@ state, load in a worker thread while the engine starts, and the flight screen fo
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import importlib
 import logging
+import signal
 import sys
 import threading
 import time
@@ -42,6 +44,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("coaxgcs.ui")
 
+
+#: What the real console takes as a quit (:meth:`ConsoleApp.stop_signal`).
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)
 
 #: How long a thread may hold the GIL while another waits (CPython's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0005
@@ -149,14 +154,19 @@ class ConsoleApp(App[int]):
         *,
         redraw_hz: float = 20.0,
         on_first_paint: Callable[[], object] | None = None,
+        stop_signals: bool = False,
     ) -> None:
         """``on_first_paint`` runs once the splash is on the terminal (``coaxgcs tui`` starts
         loading the engine then: its imports would compete with the first paint for the
-        interpreter)."""
+        interpreter). With ``stop_signals`` (the real console, not a test's pilot) SIGTERM,
+        SIGHUP and SIGINT are a quit: see :meth:`stop_signal`."""
         super().__init__()
         self.source = source
         self.redraw_hz = redraw_hz
         self._on_first_paint = on_first_paint
+        self._stop_signals = stop_signals
+        #: The stop signal that arrived first ("SIGTERM"; None: none).
+        self.stopped_by: str | None = None
         self._snapshot: Snapshot | None = None
         self.redraws = 0
         #: The screens' modules are loaded (a worker does it while the splash shows).
@@ -184,6 +194,10 @@ class ConsoleApp(App[int]):
     async def on_mount(self) -> None:
         """A started source: straight to the flight screen. One still starting: the splash
         (already the screen) until it runs, while the screens load in a worker thread."""
+        if self._stop_signals:
+            loop = asyncio.get_running_loop()
+            for sig in STOP_SIGNALS:
+                loop.add_signal_handler(sig, self.stop_signal, sig)
         if not self.source.starting():
             _import_screens()
             self._screens_ready.set()
@@ -458,6 +472,27 @@ class ConsoleApp(App[int]):
         self.notify(f"{text or 'ABORT failed'}; quitting once the vehicle confirms",
                     severity="warning", timeout=30)  # fmt: skip
         self.quitting = True  # _draw exits once nothing is safing any more
+
+    def stop_signal(self, sig: int) -> None:
+        """``kill`` (SIGTERM), a closed terminal (SIGHUP), ``kill -INT``: a quit that does not
+        ask. While armed, flying or safing it aborts with the signal's name as the reason, the
+        screen showing the safing until the vehicle confirms (or the safing gives up), as a
+        confirmed quit does; otherwise the console ends at once. A second signal ends it at
+        once whatever the state (the engine process still aborts and safes as it closes)."""
+        name = signal.Signals(sig).name
+        log.warning("%s received", name)
+        if self.stopped_by is not None:
+            self.exit(3)
+            return
+        self.stopped_by = name
+        s = self.snapshot
+        if not (s.vehicle.armed or s.card.running or s.safing.active):
+            self.exit(1 if s.startup.error else 0)
+            return
+        text = self._safely("stop", lambda: self.source.abort(f"operator abort ({name})"))
+        self.notify(f"{name}: {text or 'ABORT failed'}; quitting once the vehicle confirms",
+                    severity="warning", timeout=30)  # fmt: skip
+        self.quitting = True
 
     async def action_quit(self) -> None:
         """Textual's quit (the command palette's Quit, Ctrl+Q) goes through the same question."""

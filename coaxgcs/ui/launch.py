@@ -58,7 +58,7 @@ def run_console(args: argparse.Namespace) -> int:
     source = StartingEngine(lambda: build_engine(args), steps, log_dir)
     try:
         # The build (configuration, engine process) begins once the splash is drawn.
-        code = ConsoleApp(source, on_first_paint=source.start).run()
+        code = ConsoleApp(source, on_first_paint=source.start, stop_signals=True).run()
     finally:
         source.close()
     source.raise_failure()

@@ -13,26 +13,17 @@ with a generous deadline), none is a fixed sleep.
 
 from __future__ import annotations
 
-import os
-import shlex
 import shutil
-import subprocess
-import sys
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from tests.coaxgcs.ui.cut_numbers import cut_numbers
 from tests.coaxgcs.ui.fixtures import onboard_card
+from tests.coaxgcs.ui.tmux_terminal import Terminal, console_command, private_server
 
-REPO = Path(__file__).resolve().parents[3]
-CARD = REPO / "configs" / "cards" / "short-roll-step.toml"
 WIDTH, HEIGHT = 80, 24
-#: Generous: the console starts the SITL, downloads its table and flies a 3.5 s card on a
-#: loaded machine (load 3 to 8).
-DEADLINE_S = 60.0
 
 pytestmark = [
     pytest.mark.e2e,
@@ -40,65 +31,12 @@ pytestmark = [
 ]
 
 
-class Terminal:
-    """A detached tmux session of a fixed size on its own server (``-L``)."""
-
-    def __init__(self, server: str, command: str) -> None:
-        self.server = server
-        self._tmux(
-            "new-session", "-d", "-s", "console", "-x", str(WIDTH), "-y", str(HEIGHT), command
-        )
-        # The window keeps its size whatever client attaches (none will).
-        self._tmux("set-option", "-t", "console", "window-size", "manual")
-
-    def _tmux(self, *args: str) -> str:
-        out = subprocess.run(
-            ["tmux", "-L", self.server, *args], capture_output=True, text=True, timeout=10
-        )
-        if out.returncode != 0:
-            raise AssertionError(f"tmux {args[0]}: {out.stderr.strip()}")
-        return out.stdout
-
-    def keys(self, *keys: str) -> None:
-        """Press ``keys`` (tmux key names: "2", "S", "y", "C-x", "Escape")."""
-        for key in keys:
-            self._tmux("send-keys", "-t", "console", key)
-
-    def lines(self) -> list[str]:
-        """The screen now, one string per row (tmux drops trailing blanks)."""
-        return self._tmux("capture-pane", "-p", "-t", "console").split("\n")[:HEIGHT]
-
-    def size(self) -> tuple[int, int]:
-        w, h = self._tmux(
-            "display-message", "-p", "-t", "console", "#{pane_width} #{pane_height}"
-        ).split()
-        return int(w), int(h)
-
-    def wait_for(self, what: str, ok: Callable[[str], bool], timeout: float = DEADLINE_S) -> str:
-        """Poll the screen until ``ok(text)``; the text then (the last screen in the error)."""
-        end = time.monotonic() + timeout
-        text = ""
-        while time.monotonic() < end:
-            text = "\n".join(self.lines())
-            if ok(text):
-                return text
-            time.sleep(0.1)  # a polling period, not a wait for something
-        raise AssertionError(f"{what}: not on screen within {timeout:.0f} s; last screen:\n{text}")
-
-    def close(self) -> None:
-        subprocess.run(["tmux", "-L", self.server, "kill-server"], capture_output=True, timeout=10)
-
-
 @pytest.fixture
 def terminal(tmp_path: Path) -> Iterator[Terminal]:
-    program = "import sys; from coaxgcs.cli import main; sys.argv[0] = 'coaxgcs'; sys.exit(main())"
-    console = [sys.executable, "-c", program, "tui", "--log-dir", str(tmp_path / "logs"),
-               "--card", str(onboard_card(tmp_path))]  # fmt: skip
-    env = f"PYTHONPATH={shlex.quote(str(REPO))} TERM=xterm-256color"
-    # The shell stays after the console ends, so its exit status can be read on the screen.
-    command = f"cd {shlex.quote(str(tmp_path))} && env {env} {shlex.join(console)}; " \
-        "echo console-exited-$?; sleep 600"  # fmt: skip
-    term = Terminal(f"coaxgcs-test-{os.getpid()}", command)
+    command = console_command(
+        tmp_path, "tui", "--log-dir", str(tmp_path / "logs"), "--card", str(onboard_card(tmp_path))
+    )
+    term = Terminal(private_server("test"), command, (WIDTH, HEIGHT))
     try:
         yield term
     finally:
