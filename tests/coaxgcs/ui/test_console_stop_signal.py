@@ -8,7 +8,9 @@ that the vehicle can be asked afterwards what state the console left it in. Two 
   terminal's alternate screen;
 - SIGHUP to the whole process group, console and engine process, as a terminal that closes
   sends it: the engine process must not die of it with the card flying (it did: it had
-  Python's default SIGHUP action), and the console safes the vehicle as for SIGTERM.
+  Python's default SIGHUP action), and the console safes the vehicle as for SIGTERM;
+- SIGKILL to the console alone: the engine process sees its pipe end, aborts the card and
+  safes the vehicle before it ends.
 """
 
 from __future__ import annotations
@@ -76,7 +78,9 @@ def _vehicle_state(sitl: SitlProcess) -> tuple[bool, int]:
         conn.close()
 
 
-@pytest.mark.parametrize("how", ["SIGTERM to the console", "SIGHUP to the process group"])
+@pytest.mark.parametrize(
+    "how", ["SIGTERM to the console", "SIGHUP to the process group", "SIGKILL to the console"]
+)
 def test_a_console_stopped_by_a_signal_mid_card_leaves_the_vehicle_safe(
     sitl: SitlProcess, tmp_path: Path, how: str
 ) -> None:
@@ -99,21 +103,23 @@ def test_a_console_stopped_by_a_signal_mid_card_leaves_the_vehicle_safe(
         term.wait_for("the card flying", lambda t: "ARMED" in status(t) and "running" in status(t))
         shell = int(term.value("#{pane_pid}"))
         (console,) = _children(shell)
+        engines = _children(console)
+        assert engines, "the console has no engine process"
         if how.startswith("SIGTERM"):
             os.kill(console, signal.SIGTERM)
-            sig = "SIGTERM"
-        else:
-            engines = _children(console)
-            assert engines, "the console has no engine process"
+            reason = "operator abort (SIGTERM)"
+        elif how.startswith("SIGHUP"):
             os.killpg(os.getpgid(console), signal.SIGHUP)
-            sig = "SIGHUP"
-        if sig == "SIGTERM":
+            reason = "operator abort (SIGHUP)"
+        else:  # nothing of the console runs any more: the engine sees its pipe end
+            os.kill(console, signal.SIGKILL)
+            reason = "console closed"
+        if how.startswith("SIGTERM"):
             end = term.wait_for("the console's exit", lambda t: "console-exited-" in t)
             assert "console-exited-0" in end, end
             assert term.value("#{alternate_on}") == "0"  # the terminal was given back
-        else:
-            # The pane's shell dies of the hang-up with its children: wait for the engine.
-            _wait_gone(engines[0])
+        # The engine process ends once the vehicle is safe (or its safing gave up).
+        _wait_gone(engines[0])
     finally:
         term.close()
     armed, mode = _vehicle_state(sitl)
@@ -122,7 +128,7 @@ def test_a_console_stopped_by_a_signal_mid_card_leaves_the_vehicle_safe(
     events = [rec for _, _, rec in read_messages(flown, "/events")]
     kinds = [e["kind"] for e in events]
     aborts = [e for e in events if e["kind"] == "abort"]
-    assert aborts and aborts[0]["text"].endswith(f"operator abort ({sig})"), aborts
+    assert aborts and aborts[0]["text"].endswith(reason), aborts
     assert kinds.index("abort") < kinds.index("disarmed")
     assert summarize(flown).complete
 
