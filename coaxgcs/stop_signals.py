@@ -1,11 +1,13 @@
-"""SIGINT and SIGTERM as a request to stop, whatever the process inherited.
+"""SIGINT, SIGTERM and SIGHUP as a request to stop, whatever the process inherited.
 
 A program started in the background by a non-interactive shell (``coaxgcs fly ... &`` in a
 script, a CI job) inherits SIGINT *ignored*, and Python then installs no KeyboardInterrupt
 handler: ``kill -INT`` did nothing and the card flew on to its end; ``kill`` (SIGTERM) ended the
-process without safing the vehicle. Inside :func:`stop_on_signals` both raise
-:class:`KeyboardInterrupt` in the main thread, so the caller's one ``except KeyboardInterrupt``
-turns either into its orderly stop (an operator abort, the SITL's shutdown).
+process without safing the vehicle; so did closing the terminal ``fly`` ran in (SIGHUP).
+Inside :func:`stop_on_signals` each raises :class:`KeyboardInterrupt` in the main thread, so
+the caller's one ``except KeyboardInterrupt`` turns any into its orderly stop (an operator
+abort, the SITL's shutdown). The console has its own (:meth:`ConsoleApp.stop_signal
+<coaxgcs.ui.app.ConsoleApp.stop_signal>`): the same signals, on its event loop.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 class StopRequest:
@@ -32,7 +34,7 @@ class StopRequest:
 
 @contextmanager
 def stop_on_signals() -> Iterator[StopRequest]:
-    """Have SIGINT and SIGTERM raise :class:`KeyboardInterrupt` while inside.
+    """Have SIGINT, SIGTERM and SIGHUP raise :class:`KeyboardInterrupt` while inside.
 
     Only the main thread can own signal handlers; elsewhere (a card flown on the console's
     worker thread) this changes nothing and the process's own handlers stay in charge. The

@@ -33,6 +33,7 @@ from textual.widgets import Static
 from textual.worker import get_current_worker
 
 from coaxgcs.errors import CoaxgcsError
+from coaxgcs.stop_signals import STOP_SIGNALS
 from coaxgcs.ui.messages import Notice, SnapshotReady
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, HelpScreen
 from coaxgcs.ui.screens.splash import SplashScreen
@@ -44,9 +45,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("coaxgcs.ui")
 
-
-#: What the real console takes as a quit (:meth:`ConsoleApp.stop_signal`).
-STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)
 
 #: How long a thread may hold the GIL while another waits (CPython's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0005

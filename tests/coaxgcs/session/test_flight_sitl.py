@@ -300,12 +300,15 @@ SIGINT_IGNORED = (
 )
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"]
+)
 def test_a_stop_signal_mid_card_leaves_the_vehicle_safe_and_the_log_valid(
     tmp_path: Path, sig: signal.Signals
 ) -> None:
-    """``kill -INT`` and ``kill`` mid-card both abort into the safe state, even for a ``fly``
-    that inherited SIGINT ignored (it flew its card to the end before)."""
+    """``kill -INT``, ``kill`` and a closed terminal (SIGHUP) mid-card abort into the safe
+    state, even for a ``fly`` that inherited SIGINT ignored (it flew its card to the end
+    before; SIGHUP killed it, the vehicle armed)."""
     log = tmp_path / "stopped.mcap"
     with _sitl(tmp_path) as sitl:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
