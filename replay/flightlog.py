@@ -216,28 +216,47 @@ def nan3(n: int) -> FloatArray:
     return np.broadcast_to(np.float64(np.nan), (n, 3))
 
 
+def spacings(t_s: FloatArray) -> FloatArray:
+    """The positive spacings of the finite times in ``t_s``, in time order (a log's times
+    may come unsorted or repeated)."""
+    ts = t_s[np.isfinite(t_s)]
+    dt = np.diff(ts)
+    if (dt < 0).any():
+        dt = np.diff(np.sort(ts))
+    return dt[dt > 0]
+
+
+def nominal_period(t_s: FloatArray) -> float:
+    """A sample-time vector's nominal period: its median spacing (NaN with fewer than two
+    distinct times)."""
+    dt = spacings(t_s)
+    return float(np.median(dt)) if dt.size else float("nan")
+
+
+def count_dropped(dt: FloatArray, period: float, tolerance_periods: float) -> int:
+    """Samples missing from spacings ``dt`` of nominal ``period``: ``round(dt / period) - 1``
+    for each spacing of more than ``tolerance_periods`` periods."""
+    late = dt[dt > tolerance_periods * period]
+    return int(np.sum(np.rint(late / period) - 1))
+
+
 def find_gaps(
     t_s: FloatArray, min_gap_s: float = 0.1, gap_periods: float = 5.0
 ) -> tuple[float, tuple[Gap, ...], int]:
-    """Nominal period, holes and dropped samples of a sample-time vector.
+    """Nominal period, holes and dropped samples of a sorted sample-time vector.
 
-    The nominal period is the median spacing. A spacing of more than 1.5 periods counts
-    ``round(dt / period) - 1`` dropped samples; one longer than both ``min_gap_s`` and
-    ``gap_periods`` periods is also a :class:`Gap`.
+    A spacing of more than 1.5 periods counts ``round(dt / period) - 1`` dropped samples; one
+    longer than both ``min_gap_s`` and ``gap_periods`` periods is also a :class:`Gap`.
     """
-    if t_s.size < 2:
-        return float("nan"), (), 0
-    dt = np.diff(t_s)
-    period = float(np.median(dt))
+    period = nominal_period(t_s)
     if not period > 0:
         return float("nan"), (), 0
-    late = np.nonzero(dt > 1.5 * period)[0]
-    dropped = int(np.sum(np.rint(dt[late] / period) - 1))
+    dt = np.diff(t_s)
+    dropped = count_dropped(dt, period, 1.5)
     threshold = max(min_gap_s, gap_periods * period)
     gaps = tuple(
         Gap(float(t_s[i]), float(t_s[i + 1]), int(np.rint(dt[i] / period)) - 1)
-        for i in late
-        if dt[i] > threshold
+        for i in np.flatnonzero(dt > threshold)
     )
     return period, gaps, dropped
 

@@ -44,7 +44,18 @@ import numpy as np
 
 from controller.quaternion import euler_from_quaternion
 from replay.errors import LogReadError
-from replay.flightlog import Clock, FlightLog, FloatArray, Stream, build, fit_clock, hold
+from replay.flightlog import (
+    Clock,
+    FlightLog,
+    FloatArray,
+    Stream,
+    build,
+    count_dropped,
+    fit_clock,
+    hold,
+    nominal_period,
+    spacings,
+)
 
 Progress = Callable[[float], None]
 MAX_AGE_S = 0.5
@@ -191,7 +202,11 @@ def _assemble(
     signal without data gets one warning line saying so."""
     columns: dict[str, FloatArray | None] = {}
     for name, s in series.items():
-        columns[name] = None if s is None or s[0].size == 0 else hold(s[0], s[1], t, max_age(s[0]))
+        columns[name] = (
+            None
+            if s is None or s[0].size == 0
+            else hold(s[0], s[1], t, max_age(s[0], jitter_periods or LOGGER_JITTER_PERIODS))
+        )
     for name, (panel, what) in _PANELS.items():
         col = columns.get(name)
         if col is None or not np.isfinite(col).any():
@@ -224,16 +239,19 @@ def _assemble(
     )
 
 
-def max_age(t_src: FloatArray) -> float:
+#: An autopilot's logger (PX4's, ArduPilot's) takes a topic's samples as they are published,
+#: so one spacing of twice the nominal interval now and then is normal; a drop is a spacing
+#: beyond this many nominal intervals.
+LOGGER_JITTER_PERIODS = 2.5
+
+
+def max_age(t_src: FloatArray, jitter_periods: float = LOGGER_JITTER_PERIODS) -> float:
     """How long a sample of a series stays valid when held onto the attitude times:
     ``MAX_AGE_S``, or for a series logged more slowly (telemetry at 2-4 Hz) until its next
-    sample is due, allowing the logger's jitter (``LOGGER_JITTER_PERIODS`` of its median
-    interval), so that a 3 Hz series is not blank between its samples."""
-    dt = np.diff(np.sort(t_src[np.isfinite(t_src)]))
-    dt = dt[dt > 0]
-    if dt.size == 0:
-        return MAX_AGE_S
-    return max(MAX_AGE_S, LOGGER_JITTER_PERIODS * float(np.median(dt)))
+    sample is due, allowing the logger's jitter (``jitter_periods`` of its nominal interval),
+    so that a 3 Hz series is not blank between its samples."""
+    period = nominal_period(t_src)
+    return max(MAX_AGE_S, jitter_periods * period) if period > 0 else MAX_AGE_S
 
 
 #: Figure 9's signals per panel: (panel, what it shows).
@@ -275,25 +293,11 @@ def surface_channels(
     return chosen, f"servo outputs {chosen} from SERVOn_FUNCTION (aileron, elevator, rudder)"
 
 
-#: An autopilot's logger (PX4's, ArduPilot's) takes a topic's samples as they are published,
-#: so one spacing of twice the nominal interval now and then is normal; a drop is a spacing
-#: beyond this many nominal intervals.
-LOGGER_JITTER_PERIODS = 2.5
-
-
 def dropped_beyond_jitter(t: FloatArray, jitter_periods: float = LOGGER_JITTER_PERIODS) -> int:
-    """Samples missing from ``t`` (sorted), judged against its own nominal interval (the
-    median spacing), where spacings up to ``jitter_periods`` intervals are not drops."""
-    ts = np.sort(t[np.isfinite(t)])
-    if ts.size < 2:
-        return 0
-    dt = np.diff(ts)
-    dt = dt[dt > 0]
-    if dt.size == 0:
-        return 0
-    period = float(np.median(dt))
-    late = dt[dt > jitter_periods * period]
-    return int(np.sum(np.rint(late / period) - 1))
+    """Samples missing from ``t``, judged against its own nominal interval (the median
+    spacing), where spacings up to ``jitter_periods`` intervals are not drops."""
+    dt = spacings(t)
+    return count_dropped(dt, float(np.median(dt)), jitter_periods) if dt.size else 0
 
 
 # --------------------------------------------------------------------------------------------
