@@ -371,6 +371,15 @@ class LinkProtocol:
     def _on_command_ack(self, msg: Any, now: float) -> list[LinkEvent]:
         if msg.command != mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             return []
+        target = getattr(msg, "target_system", 0) or 0  # MAVLink 2 only; 0: not said
+        if target not in (0, self.config.source_system):
+            return []  # another ground station's answer (the vehicle may send it to all)
+        # COMMAND_ACK does not name the message: an answer to a dropped or retried request can
+        # be taken for a later request's, which the vehicle then applies after "every answer
+        # is in". So the rates are judged only on windows that begin after the last answer
+        # heard, whatever it was matched to (a window that began earlier read 64 Hz of a
+        # stream going from 100 to 50 Hz).
+        self._rates_checked_after = None
         pending = next((r for r in self._intervals if not r.done and r.sent_at is not None), None)
         if pending is None:
             return []

@@ -252,3 +252,33 @@ def test_reassert_intervals_asks_again_for_unchanged_rates() -> None:
     link.reassert_intervals(["ATTITUDE", "NOT_CONFIGURED"])
     link.poll(0.2)
     assert _interval_requests(link.take_outgoing()) == [(mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e4)]
+
+
+def test_rates_are_measured_only_after_the_last_interval_answer_heard() -> None:
+    # The card asks 50 Hz while the connect's 100 Hz request is still unanswered: the late
+    # answer to the dropped request is taken for the new one, and the real answer comes a
+    # round trip later. Rates measured from the first "answer" would include 100 Hz traffic.
+    link = LinkProtocol(LinkConfig(intervals_hz={"ATTITUDE": 100.0}, link_timeout_s=100.0))
+    v = FrameWire()
+    link.receive(v.heartbeat(), 0.0)
+    link.poll(0.0)
+    assert _interval_requests(link.take_outgoing()) == [(30, 1e4)]
+    link.request_intervals({"ATTITUDE": 50.0})  # the 100 Hz request is dropped in flight
+    link.poll(0.1)
+    assert _interval_requests(link.take_outgoing()) == [(30, 2e4)]
+    link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 0.2)  # the 100 Hz one's
+    assert link.intervals_settled  # taken for the 50 Hz request's: it cannot tell
+    for k in range(1, 40):
+        link.poll(0.2 + 0.05 * k)
+    assert link.rates_measured  # (windows after that answer)
+    link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 2.2)  # the 50 Hz one's
+    assert not link.rates_measured  # judged afresh from now
+    t = 2.2
+    while not link.rates_measured and t < 6.0:
+        t = round(t + 0.05, 6)
+        link.poll(t)
+    assert 3.2 <= t <= 2.2 + 2 * link.config.rate_window_s + 0.1
+    # Another ground station's answer (addressed to it) is not ours: the rates stay measured.
+    other = v.carry(mavlink.MAVLink_command_ack_message(SET_INTERVAL, 0, 0, 0, 77, 190))
+    link.receive(other, t)
+    assert link.rates_measured
