@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from coaxgcs.sitl.launcher import SitlProcess
-from tests.coaxgcs.ui.fixtures import CARD
+from tests.coaxgcs.ui.fixtures import CARD, onboard_card
 from tests.coaxgcs.ui.test_pilot import (
     _start_card,
     console,
@@ -35,6 +35,7 @@ def _onboard_copy(tmp: Path) -> Path:
     return path
 
 
+@pytest.mark.serial  # an off-board card first: its loop-timing preflight needs a quiet machine
 @sync
 async def test_an_abort_reads_aborted_keeps_its_progress_then_an_onboard_card_clears_the_panel(
     sitl: SitlProcess,  # noqa: F811
@@ -106,14 +107,17 @@ async def test_a_card_flown_shows_its_response_then_replays_figure9_and_is_in_th
 ) -> None:
     """Issue 14 item 6 and the flights screen, against the real SITL: the measured roll drawn
     over the reference while the card runs, Figure 9's three panels as replay computes them
-    from the card's log when it ends, and the log listed on the flights screen."""
+    from the card's log when it ends, and the log listed on the flights screen.
+    (Flown on board: an off-board card's loop-timing preflight rightly refuses a loaded machine,
+    and the console's results are the same either way.)"""
     from coaxgcs.ui.screens.card import CardScreen
     from coaxgcs.ui.screens.flights import FlightsScreen
     from replay.figures import figure9_columns
     from replay.mcap_log import load_mcap
     from tests.coaxgcs.ui.screen_text import screen_text
 
-    async with console(sitl, tmp_path) as (_engine, app, pilot):
+    card_path = onboard_card(tmp_path, CARD.stem)
+    async with console(sitl, tmp_path, card_path=card_path) as (_engine, app, pilot):
         await _start_card(pilot, app)
         await wait_for(pilot, lambda: app.snapshot.card.phase == "running", 20.0, "running")
         await wait_for(pilot, lambda: app.snapshot.card.progress > 0.3, 10.0, "a third flown")
@@ -164,7 +168,8 @@ async def test_an_aborted_card_is_marked_in_its_figure_and_in_the_flights(
     from coaxgcs.console.flights import read_flight
     from tests.coaxgcs.ui.screen_text import screen_text
 
-    async with console(sitl, tmp_path) as (_engine, app, pilot):
+    card_path = onboard_card(tmp_path, CARD.stem)  # the console's marks, whoever flies
+    async with console(sitl, tmp_path, card_path=card_path) as (_engine, app, pilot):
         await _start_card(pilot, app)
         await wait_for(pilot, lambda: app.snapshot.card.progress > 0.4, 20.0, "part flown")
         await pilot.press("ctrl+x")

@@ -35,6 +35,9 @@ from tests.coaxgcs.ui.tmux_terminal import Terminal, console_command, private_se
 
 pytestmark = [
     pytest.mark.e2e,
+    # a console, its engine process and a SITL at once: run alone, so that the tests beside
+    # it that time an off-board loop are not measuring this one's load
+    pytest.mark.serial,
     pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed"),
 ]
 

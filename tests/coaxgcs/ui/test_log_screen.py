@@ -15,6 +15,7 @@ from coaxgcs.sitl.launcher import SitlProcess
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, PromptScreen
 from coaxgcs.ui.screens.log import LogScreen
 from coaxgcs.ui.screens.params import ParamsScreen
+from tests.coaxgcs.ui.fixtures import onboard_card
 from tests.coaxgcs.ui.test_pilot import (
     _start_card,
     console,
@@ -65,7 +66,8 @@ async def test_a_card_s_statustext_and_abort_appear_once_and_modes_have_names(
     sitl: SitlProcess,  # noqa: F811
     tmp_path: Path,
 ) -> None:
-    async with console(sitl, tmp_path) as (_engine, app, pilot):
+    card_path = onboard_card(tmp_path, "log-once")  # the log is the subject, not the loop
+    async with console(sitl, tmp_path, card_path=card_path) as (_engine, app, pilot):
         await _start_card(pilot, app)
         await pilot.press("ctrl+x")
         await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")

@@ -182,6 +182,7 @@ async def test_arm_asks_for_confirmation(sitl: SitlProcess, tmp_path: Path) -> N
         assert any("COMPONENT_ARM_DISARM: ACCEPTED" in k for k in kinds)
 
 
+@pytest.mark.serial  # off board in the console's process: its loop timing needs a quiet machine
 @sync
 async def test_card_runs_to_the_end_with_results_and_figure(
     sitl: SitlProcess, tmp_path: Path
