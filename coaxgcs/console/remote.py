@@ -27,6 +27,7 @@ from coaxgcs.console.startup import ENGINE_PROCESS_STEP, engine_steps
 from coaxgcs.errors import CoaxgcsError, LinkError
 
 if TYPE_CHECKING:
+    from coaxgcs.console.engine import Engine
     from coaxgcs.console.state import Snapshot
     from coaxgcs.console.telemetry import PlotWindow
 
@@ -67,7 +68,9 @@ def serve(options: Any, conn: Connection) -> None:
     ``kill`` of the whole process group reaches this process too, and dying of it would leave
     a flying card to the vehicle's own failsafe; the console, told by the same signal, aborts
     the card through this process and closes it once the vehicle is safe. Should the console
-    die without closing it, the pipe's end (EOFError below) closes the engine, card aborted.
+    die without closing it, the pipe's end closes the engine, card aborted: also when it dies
+    in the middle of an answer (the send then fails; that had ended this process at once,
+    vehicle left armed).
     """
     from coaxgcs.console.engine import Engine
 
@@ -86,35 +89,49 @@ def serve(options: Any, conn: Connection) -> None:
     except CoaxgcsError as exc:  # a bad card file: every request gets the one-line reason
         _refuse_all(conn, str(exc))
         return
+    try:
+        _answer_until_closed(engine, conn)
+    finally:
+        # However the loop ended (the UI closed it, went away between two requests or in the
+        # middle of an answer, or a bug), the card is aborted and the vehicle safed first.
+        engine.close()
+
+
+def _answer_until_closed(engine: Engine, conn: Connection) -> None:
     while True:
         try:
             name, args = conn.recv()
-        except EOFError:  # the UI went away: stop flying, close the log
-            engine.close()
+        except (EOFError, OSError):  # the UI went away: stop flying, close the log
             return
-        value: Any = None
+        ok, value = _answer(engine, name, args)
         try:
-            if name == "start":
-                # The SITL, recorder and link start on the engine's thread: snapshots answer
-                # meanwhile and say how far it is (and why it failed).
-                engine.start(wait=False)
-            elif name == "snapshot":
-                snap = engine.snapshot()
-                value = (replace(snap, plots=thin_window(snap.plots)), engine.take_notices())
-            else:
-                value = getattr(engine, name)(*args)
-                # Jobs run here (their outcome comes back in snapshots); objects stay here.
-                if name not in RETURNS_VALUE:
-                    value = None
-            conn.send((True, value))
-        except Exception as exc:  # reported to the UI as one line; bugs also to the log file
-            if not isinstance(exc, CoaxgcsError):
-                logging.getLogger("coaxgcs.console").exception("%s failed", name)
-            conn.send((False, f"{type(exc).__name__}: {exc}" if not isinstance(exc, CoaxgcsError)
-                       else str(exc)))  # fmt: skip
+            conn.send((ok, value))
+        except OSError:  # the UI went away while this was answered (a snapshot, at 20 Hz)
+            return
         if name == "close":
             conn.close()
             return
+
+
+def _answer(engine: Engine, name: str, args: tuple[Any, ...]) -> tuple[bool, Any]:
+    """``(True, value)`` of one request, or ``(False, the reason in one line)``."""
+    try:
+        if name == "start":
+            # The SITL, recorder and link start on the engine's thread: snapshots answer
+            # meanwhile and say how far it is (and why it failed).
+            engine.start(wait=False)
+            return True, None
+        if name == "snapshot":
+            snap = engine.snapshot()
+            return True, (replace(snap, plots=thin_window(snap.plots)), engine.take_notices())
+        value = getattr(engine, name)(*args)
+        # Jobs run here (their outcome comes back in snapshots); objects stay here.
+        return True, value if name in RETURNS_VALUE else None
+    except CoaxgcsError as exc:  # reported to the UI as one line
+        return False, str(exc)
+    except Exception as exc:  # a bug: one line to the UI, the trace to the log file
+        logging.getLogger("coaxgcs.console").exception("%s failed", name)
+        return False, f"{type(exc).__name__}: {exc}"
 
 
 def _refuse_all(conn: Connection, reason: str) -> None:

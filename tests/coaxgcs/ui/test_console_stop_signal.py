@@ -25,6 +25,8 @@ from typing import Any
 
 import pytest
 
+from coaxgcs.console.options import EngineOptions
+from coaxgcs.console.remote import RemoteEngine
 from coaxgcs.recorder.repair import read_messages, summarize
 from coaxgcs.sitl.launcher import SitlProcess
 from coaxgcs.sitl.modes import MODE_HOLD
@@ -149,3 +151,42 @@ def _wait_gone(pid: int, timeout_s: float = 60.0) -> None:
                 return
         time.sleep(0.1)
     raise AssertionError(f"process {pid} still running after {timeout_s:g} s")
+
+
+def test_a_console_that_dies_in_the_middle_of_an_answer_still_has_the_vehicle_safed(
+    sitl: SitlProcess, tmp_path: Path
+) -> None:
+    """The engine process answers the console's snapshots 20 times a second, so a console
+    killed mid-card most often dies while an answer is on its way. The answer's send then
+    fails; that ended the engine process at once, with the card flying and the vehicle armed
+    (the CI run of 03:54 caught it: armed, ONBOARD_ATTITUDE). Here the death is exact: the
+    request is written, then the console's end of the pipe closed, before the engine answers.
+    """
+    logs = tmp_path / "logs"
+    options = EngineOptions(
+        connect=sitl.gcs_link, card_path=_onboard_figure9(tmp_path), log_dir=logs, figures=False
+    )
+    engine = RemoteEngine(options).start(wait=True)
+    try:
+        deadline = time.monotonic() + 60.0  # a bound on a test gone wrong
+        while not (engine.snapshot().link.state == "up" and engine.snapshot().params.rows):
+            assert time.monotonic() < deadline, "no link and table"
+            time.sleep(0.1)
+        engine.start_card()
+        while engine.snapshot().card.phase != "running":
+            assert time.monotonic() < deadline, f"not flying: {engine.snapshot().card}"
+            time.sleep(0.1)
+        engine._conn.send(("snapshot", ()))  # asked, and gone before the answer
+        engine._conn.close()
+        engine._proc.join(60.0)
+        assert engine._proc.exitcode is not None, "the engine process did not end"
+    finally:
+        engine._closed = True  # its pipe is gone; only the process is left to end
+        if engine._proc.is_alive():
+            engine._proc.kill()
+    armed, mode = _vehicle_state(sitl)
+    assert not armed and mode == MODE_HOLD, (armed, mode)
+    (flown,) = list(logs.glob("stop-signal-*.mcap"))
+    aborts = [rec for _, _, rec in read_messages(flown, "/events") if rec["kind"] == "abort"]
+    assert aborts and aborts[0]["text"].endswith("console closed"), aborts
+    assert summarize(flown).complete
