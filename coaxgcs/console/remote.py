@@ -139,9 +139,9 @@ def _refuse_all(conn: Connection, reason: str) -> None:
     while True:
         try:
             name, _args = conn.recv()
-        except EOFError:
+            conn.send((True, None) if name == "close" else (False, reason))
+        except (EOFError, OSError):
             return
-        conn.send((True, None) if name == "close" else (False, reason))
         if name == "close":
             conn.close()
             return
