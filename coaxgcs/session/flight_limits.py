@@ -33,7 +33,10 @@ def limit_exceeded(
     if rate > lim.max_abs_rate_deg_s:
         return f"limit: |rate| {rate:.1f} deg/s > {lim.max_abs_rate_deg_s:g} deg/s"
     for k in moving:
-        err = math.degrees(abs(float(sample.angles_rad[k] - reference_rad[k])))
+        # wrapped: a yaw of -179° against a reference of 179° is 2° off, not 358°
+        err = math.degrees(
+            abs(math.remainder(float(sample.angles_rad[k] - reference_rad[k]), math.tau))
+        )
         if err > lim.max_tracking_error_deg:
             return (
                 f"limit: {AXES[k]} tracking error {err:.1f} deg > "

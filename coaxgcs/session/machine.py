@@ -49,7 +49,7 @@ from coaxgcs.session.flight_limits import limit_exceeded, unsettled
 from coaxgcs.session.preflight import IO_CHECKS, judge, preflight_checks
 from coaxgcs.session.rate_guard import RateGuard
 from coaxgcs.session.safing import Safing, SafingConfig
-from coaxgcs.session.timeline import StepSequence
+from coaxgcs.session.timeline import FloatArray, StepSequence
 
 #: Messages asked for at the card's telemetry rate.
 STREAMS = ("ATTITUDE", "SERVO_OUTPUT_RAW", "ATTITUDE_TARGET")
@@ -115,6 +115,9 @@ class Session:
         self.safe_mode_name = "HOLD"
         self.check_results: list[tuple[str, bool, str]] = []
         self.armed_at_s: float | None = None
+        #: The vehicle's heading when it armed (rad): the card's yaw is relative to it, so a
+        #: card holds the heading the vehicle has instead of turning it to north (yaw 0).
+        self.heading_rad = 0.0
         self.last_sample: AttitudeSample | None = None
         self._moving = self.sequence.moving_axes()
         self._ref_period_s = 1.0 / card.reference_rate_hz
@@ -148,6 +151,13 @@ class Session:
     def run_time_s(self, now_s: float) -> float | None:
         """Seconds since the vehicle reported armed (None before)."""
         return None if self.armed_at_s is None else now_s - self.armed_at_s
+
+    def reference_rad(self, run_time_s: float) -> FloatArray:
+        """The attitude reference at ``run_time_s``: the card's, its yaw taken from the
+        heading at arming (:attr:`heading_rad`) and wrapped to [-pi, pi]."""
+        ref = self.sequence.reference_rad(run_time_s)
+        ref[2] = math.remainder(ref[2] + self.heading_rad, math.tau)
+        return ref
 
     def start(self, now_s: float) -> list[SessionAction]:
         """Begin preflight: ask for the telemetry streams and start checking."""
@@ -267,6 +277,8 @@ class Session:
         armed_ack = isinstance(event, CommandResult) and event.command == "arm" and event.accepted
         if (isinstance(event, VehicleReport) and event.armed) or armed_ack:
             self.armed_at_s = now
+            yaw = float(self.last_sample.angles_rad[2]) if self.last_sample is not None else 0.0
+            self.heading_rad = yaw if math.isfinite(yaw) else 0.0
             self._enter(Phase.SETTLING, now)
             out: list[SessionAction] = [Mark(now, "armed", "vehicle armed; settling")]
             if self.card.mode == "offboard":
@@ -313,9 +325,7 @@ class Session:
                 f"{self.timing.mode_timeout_s:g} s",
             )
         if isinstance(event, AttitudeSample):
-            exceeded = limit_exceeded(
-                self.card, event, self.sequence.reference_rad(t), self._moving
-            )
+            exceeded = limit_exceeded(self.card, event, self.reference_rad(t), self._moving)
             if exceeded:
                 return self._abort(now, exceeded)
         if self.card.mode == "offboard":
@@ -334,7 +344,7 @@ class Session:
         if self.phase is Phase.RUNNING:
             out += self._step_marks(min(t, self.sequence.end_s))
 
-        reference = self.sequence.reference_rad(t)
+        reference = self.reference_rad(t)
         if self.card.mode == "offboard" and isinstance(event, AttitudeSample):
             out.append(ControlCycle(event, reference, t))
         if self.card.mode == "onboard" and now >= self._next_ref_s:

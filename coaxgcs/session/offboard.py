@@ -209,6 +209,16 @@ class CycleRecord:
         return rec
 
 
+def yaw_about(angles_rad: FloatArray, reference_yaw_rad: float) -> FloatArray:
+    """``angles_rad`` with the yaw moved by whole turns to within half a turn of the reference:
+    ATTITUDE's yaw wraps at ±pi, and a heading near south would otherwise jump by a turn
+    between two samples, for the observer and the MPC alike."""
+    out = np.array(angles_rad, dtype=float)
+    if math.isfinite(out[2]) and math.isfinite(reference_yaw_rad):
+        out[2] = reference_yaw_rad + math.remainder(out[2] - reference_yaw_rad, math.tau)
+    return out
+
+
 def _finite(sample: AttitudeSample) -> bool:
     return bool(np.isfinite(sample.angles_rad).all() and np.isfinite(sample.rates_rad_s).all())
 
@@ -347,13 +357,15 @@ class OffboardLoop:
             self._rephase = False
             self._next_due_s = None
         self._advance_grid(sample.vehicle_time_s)
-        if self.rate_limit_rad_s is not None and not self._started and _finite(sample):
-            # At rate level the vehicle is already flying (an autopilot's take-off) when the
-            # loop starts: the observer starts from the first measured state, not from level
-            # at yaw 0, so its first estimates are not a transient it made up.
-            self.controller.reset(np.concatenate([sample.angles_rad, sample.rates_rad_s]))
+        angles = yaw_about(sample.angles_rad, float(ref[2]))
+        if not self._started and _finite(sample):
+            # The observer starts from the first measured state, not from level at yaw 0: a
+            # vehicle at another heading (or already flying, an autopilot's take-off) made
+            # its first correction a disturbance estimate of tens of rad/s², whose fallback
+            # command pitched the vehicle 5° in half a second (the 03:54 CI run, yaw 35°).
+            self.controller.reset(np.concatenate([angles, sample.rates_rad_s]))
         self._started = True
-        out = self.controller.step(Measurement(sample.angles_rad, sample.rates_rad_s), ref)
+        out = self.controller.step(Measurement(angles, sample.rates_rad_s), ref)
         self.counters.cycles += 1
         if not out.ok:
             self.counters.fallbacks += 1

@@ -59,6 +59,10 @@ def step_results(session: Session, samples: np.ndarray) -> list[StepResult]:
 
     out: list[StepResult] = []
     t = samples[:, 0]
+    # The card's yaw is relative to the heading at arming (Session.reference_rad): so is the
+    # measured yaw here, unwrapped about it.
+    samples = np.array(samples, dtype=float)
+    samples[:, 3] = np.remainder(samples[:, 3] - session.heading_rad + np.pi, 2 * np.pi) - np.pi
     for m in session.sequence.maneuvers:
         if m.kind != "step":
             continue

@@ -224,7 +224,7 @@ class FlightRunner:
         parts = [f"{s.phase.value:<9}"]
         sample = self._last_sample
         if t is not None:
-            ref = np.degrees(s.sequence.reference_rad(t))
+            ref = np.degrees(s.reference_rad(t))
             parts.append(f"t {t:6.2f}s")
             if sample is not None:
                 parts.append(f"roll {math.degrees(float(sample.angles_rad[0])):+6.2f}°")

@@ -41,6 +41,7 @@ class FakeVehicle:
     heartbeat_hz: float = 1.0
     link_report_hz: float = 4.0
     tilt_rad: float = 0.0
+    yaw_rad: float = 0.0  # the heading it stands at (and keeps)
     refuse_arm: str | None = None
     failing_check: str | None = None
     connected: bool = True
@@ -122,7 +123,7 @@ class FakeVehicle:
             self.rate_drop_at_s = math.inf
         if now >= self._next_sample_s and not silent:
             self._next_sample_s += 1.0 / (self.dropped_rate_hz if self._dropped else self.rate_hz)
-            angles = np.array([self.roll + self.tilt_rad, 0.0, 0.0])
+            angles = np.array([self.roll + self.tilt_rad, 0.0, self.yaw_rad])
             out.append(AttitudeSample(now, self.vehicle_time_s, angles, np.array([self.p, 0, 0])))
         if now >= self._next_heartbeat_s and not silent:
             self._next_heartbeat_s += 1.0 / self.heartbeat_hz

@@ -81,6 +81,31 @@ def test_step_results_of_a_known_first_order_response() -> None:
     assert "roll[0] step" in table and "end_err_deg" in table
 
 
+def test_yaw_steps_are_judged_from_the_heading_at_arming() -> None:
+    # A yaw step card flown at a heading of 175°: the measured yaw passes ±180° on the way.
+    from coaxgcs.config import from_mapping
+    from coaxgcs.session.card import StepCard
+
+    card = from_mapping(StepCard, {"name": "yaw", "settle_s": 0.5, "yaw": [
+        {"kind": "step", "angle_deg": 15.0, "duration_s": 2.0}]})  # fmt: skip
+    session = Session(card)
+    session.heading_rad = math.radians(175.0)
+    t = np.arange(0.0, 2.5, 0.01)
+    rel = session.sequence.sample(t)[:, 2]
+    yaw = np.zeros_like(t)
+    a = math.exp(-0.01 / 0.2)
+    for k in range(1, t.size):
+        yaw[k] = a * yaw[k - 1] + (1 - a) * rel[k - 1]
+    measured = np.remainder(yaw + session.heading_rad + np.pi, 2 * np.pi) - np.pi  # as sent
+    assert measured.min() < 0 < measured.max()  # it wrapped
+    samples = np.column_stack([t, np.zeros_like(t), np.zeros_like(t), measured])
+    (step,) = step_results(session, samples)
+    assert step.size_rad == pytest.approx(math.radians(15.0))
+    rise = step.values["rise_time_s"]
+    assert rise is not None and rise == pytest.approx(0.2 * math.log(9), abs=0.02)
+    assert abs(step.final_error_rad) < math.radians(0.05)
+
+
 def test_step_mark_record_carries_axis_and_target() -> None:
     mark = Mark(1.0, "step_start", "start roll[1] step", {"axis": "roll", "to_rad": 0.1})
     rec = mark_record(mark, 42.5)

@@ -11,6 +11,7 @@ from coaxgcs.config import CONFIG_DIR, from_mapping
 from coaxgcs.session.card import StepCard, load_card
 from coaxgcs.session.events import (
     Arm,
+    AttitudeSample,
     CommandResult,
     ControlCycle,
     Disarm,
@@ -20,6 +21,7 @@ from coaxgcs.session.events import (
     SendAttitudeTarget,
     SetMode,
 )
+from coaxgcs.session.flight_limits import limit_exceeded
 from coaxgcs.session.machine import Phase, Session, SessionTiming
 from tests.coaxgcs.session.fake_vehicle import FakeVehicle, Run, drive
 
@@ -389,3 +391,29 @@ def test_offboard_preflight_refuses_a_loop_too_slow_for_the_vehicle_timeout() ->
     # Only after the parameters (it needs FS_OFFB_TO_MS); on-board cards do not run it.
     assert session.checks.index("loop_timing") == session.checks.index("parameters_verified") + 1
     assert "loop_timing" not in Session(_card(mode="onboard")).checks
+
+
+@pytest.mark.parametrize("mode", ["offboard", "onboard"])
+def test_the_card_holds_the_heading_the_vehicle_armed_at(mode: str) -> None:
+    # Yaw 0 is north: a card's yaw taken as absolute turned the vehicle to it at the start.
+    heading = math.radians(-170.0)
+    session = Session(_card(mode=mode))
+    run = drive(session, FakeVehicle(yaw_rad=heading))
+    assert run.finished is not None and run.finished.outcome == "completed", run.finished
+    assert session.heading_rad == pytest.approx(heading)
+    kind = ControlCycle if mode == "offboard" else SendAttitudeTarget
+    refs = [
+        a.reference_rad for _, a in run.of(kind) if isinstance(a, ControlCycle | SendAttitudeTarget)
+    ]
+    assert refs and all(r[2] == pytest.approx(heading) for r in refs)
+    assert max(abs(r[0]) for r in refs) == pytest.approx(math.radians(8.0))  # roll as carded
+
+
+def test_yaw_tracking_error_is_judged_across_the_wrap() -> None:
+    # A card that moves yaw, flown at a heading near south: 179° against -179° is 2° off.
+    card = _card(yaw=[{"kind": "step", "angle_deg": 2.0, "duration_s": 1.5}])
+    sample = AttitudeSample(0.0, 1.0, np.array([0.0, 0.0, math.radians(-179.0)]), np.zeros(3))
+    near = np.array([0.0, 0.0, math.radians(179.0)])
+    assert limit_exceeded(card, sample, near, (2,)) == ""
+    far = np.array([0.0, 0.0, math.radians(150.0)])
+    assert "yaw tracking error 31.0 deg" in limit_exceeded(card, sample, far, (2,))

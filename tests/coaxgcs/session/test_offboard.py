@@ -233,3 +233,28 @@ def test_default_stale_limit_is_one_period_but_at_least_20_ms() -> None:
     cmd, rec = loop.on_attitude(_sample(1.045, 0.02), np.zeros(3), 0.0)
     assert cmd is None and rec is not None and rec.reason.startswith("stale")
     assert rec.age_s == pytest.approx(0.025, abs=1e-4)
+
+
+@pytest.mark.parametrize("heading_rad", [0.6, 3.1, -3.1])
+def test_a_vehicle_at_any_heading_gets_a_calm_first_command_and_no_turn(
+    heading_rad: float,
+) -> None:
+    # The card's yaw is the heading at arming (Session.reference_rad). The observer starts
+    # from the first measured state: from level at yaw 0 it took a 35° heading (the 03:54 CI
+    # run) for a disturbance of 38 and 45 rad/s², and its fallback pitched the vehicle 5°.
+    # Near south the measured yaw wraps at ±pi around a reference on the other side.
+    loop, clock = _loop()
+    records = []
+    for k in range(100):
+        clock.t = 0.01 * k
+        measured = math.remainder(heading_rad + 0.002 * math.sin(k), math.tau)
+        s = AttitudeSample(clock.t, 10.0 + clock.t, np.array([0.0, 0.0, measured]), np.zeros(3))
+        _cmd, rec = loop.on_attitude(s, np.array([0.0, 0.0, heading_rad]), clock.t)
+        if rec is not None:
+            records.append(rec)
+    assert len(records) == 20 and all(r.ok for r in records)
+    fields = [r.to_record() for r in records]
+    for f in fields:
+        assert abs(f["d_hat_pitch_rad_s2"]) < 1.0 and abs(f["d_hat_yaw_rad_s2"]) < 1.0, f
+        # no turn to north, no kick: every torque a small share of its limit
+        assert abs(f["control_yaw_norm"]) < 0.1 and abs(f["control_pitch_norm"]) < 0.1, f
