@@ -362,7 +362,7 @@ class OffboardLoop:
             # The observer starts from the first measured state, not from level at yaw 0: a
             # vehicle at another heading (or already flying, an autopilot's take-off) made
             # its first correction a disturbance estimate of tens of rad/s², whose fallback
-            # command pitched the vehicle 5° in half a second (the 03:54 CI run, yaw 35°).
+            # command pitched the vehicle 5° in half a second (the 04:09 CI run, yaw 35°).
             self.controller.reset(np.concatenate([angles, sample.rates_rad_s]))
         self._started = True
         out = self.controller.step(Measurement(angles, sample.rates_rad_s), ref)

@@ -240,7 +240,7 @@ def test_a_vehicle_at_any_heading_gets_a_calm_first_command_and_no_turn(
     heading_rad: float,
 ) -> None:
     # The card's yaw is the heading at arming (Session.reference_rad). The observer starts
-    # from the first measured state: from level at yaw 0 it took a 35° heading (the 03:54 CI
+    # from the first measured state: from level at yaw 0 it took a 35° heading (the 04:09 CI
     # run) for a disturbance of 38 and 45 rad/s², and its fallback pitched the vehicle 5°.
     # Near south the measured yaw wraps at ±pi around a reference on the other side.
     loop, clock = _loop()
