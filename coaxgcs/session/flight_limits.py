@@ -14,6 +14,7 @@ import numpy as np
 
 from coaxgcs.session.card import AXES, StepCard
 from coaxgcs.session.events import AttitudeSample
+from controller.angles import wrap_pi
 
 
 def limit_exceeded(
@@ -34,9 +35,7 @@ def limit_exceeded(
         return f"limit: |rate| {rate:.1f} deg/s > {lim.max_abs_rate_deg_s:g} deg/s"
     for k in moving:
         # wrapped: a yaw of -179° against a reference of 179° is 2° off, not 358°
-        err = math.degrees(
-            abs(math.remainder(float(sample.angles_rad[k] - reference_rad[k]), math.tau))
-        )
+        err = math.degrees(abs(wrap_pi(float(sample.angles_rad[k] - reference_rad[k]))))
         if err > lim.max_tracking_error_deg:
             return (
                 f"limit: {AXES[k]} tracking error {err:.1f} deg > "

@@ -50,6 +50,7 @@ from coaxgcs.session.preflight import IO_CHECKS, judge, preflight_checks
 from coaxgcs.session.rate_guard import RateGuard
 from coaxgcs.session.safing import Safing, SafingConfig
 from coaxgcs.session.timeline import FloatArray, StepSequence
+from controller.angles import wrap_pi
 
 #: Messages asked for at the card's telemetry rate.
 STREAMS = ("ATTITUDE", "SERVO_OUTPUT_RAW", "ATTITUDE_TARGET")
@@ -156,7 +157,7 @@ class Session:
         """The attitude reference at ``run_time_s``: the card's, its yaw taken from the
         heading at arming (:attr:`heading_rad`) and wrapped to [-pi, pi]."""
         ref = self.sequence.reference_rad(run_time_s)
-        ref[2] = math.remainder(ref[2] + self.heading_rad, math.tau)
+        ref[2] = wrap_pi(ref[2] + self.heading_rad)
         return ref
 
     def start(self, now_s: float) -> list[SessionAction]:

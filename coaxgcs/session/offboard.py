@@ -45,6 +45,7 @@ import numpy as np
 from coaxgcs.contract.bounds import mpc_input_bounds
 from coaxgcs.session.events import AttitudeSample, FloatArray
 from coaxgcs.session.vehicle_clock import VehicleClock
+from controller.angles import wrap_pi
 from controller.params import Airframe, ControllerConfig, PwmMapping
 from controller.rate_eso_mpc import RateControlOutput, RateEsoMpcController, rate_horizon
 from controller.rate_model import RateResponse
@@ -215,7 +216,7 @@ def yaw_about(angles_rad: FloatArray, reference_yaw_rad: float) -> FloatArray:
     between two samples, for the observer and the MPC alike."""
     out = np.array(angles_rad, dtype=float)
     if math.isfinite(out[2]) and math.isfinite(reference_yaw_rad):
-        out[2] = reference_yaw_rad + math.remainder(out[2] - reference_yaw_rad, math.tau)
+        out[2] = reference_yaw_rad + wrap_pi(out[2] - reference_yaw_rad)
     return out
 
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from coaxgcs.session.card import AXES
 from coaxgcs.session.machine import Session
+from controller.angles import wrap_pi_array
 
 #: The window at a step's end over which its final error is averaged (s).
 FINAL_WINDOW_S = 0.5
@@ -62,7 +63,7 @@ def step_results(session: Session, samples: np.ndarray) -> list[StepResult]:
     # The card's yaw is relative to the heading at arming (Session.reference_rad): so is the
     # measured yaw here, unwrapped about it.
     samples = np.array(samples, dtype=float)
-    samples[:, 3] = np.remainder(samples[:, 3] - session.heading_rad + np.pi, 2 * np.pi) - np.pi
+    samples[:, 3] = wrap_pi_array(samples[:, 3] - session.heading_rad)
     for m in session.sequence.maneuvers:
         if m.kind != "step":
             continue

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 from coaxgcs.wire.codec import mavlink, quaternion_from_euler
+from controller.angles import wrap_pi
 
 #: Streamed message id -> the parameter holding its rate in Hz.
 STREAM_PARAMS: dict[int, str] = {
@@ -93,11 +94,6 @@ def heartbeat(armed: bool, custom_mode: int) -> mavlink.MAVLink_heartbeat_messag
     return mavlink.MAVLink_heartbeat_message(
         mavlink.MAV_TYPE_COAXIAL, mavlink.MAV_AUTOPILOT_GENERIC, base, custom_mode, state, 3
     )
-
-
-def wrap_pi(angle_rad: float) -> float:
-    """``angle_rad`` wrapped to [-pi, pi] (MAVLink's range for roll and yaw; NaN stays NaN)."""
-    return math.remainder(angle_rad, math.tau) if math.isfinite(angle_rad) else angle_rad
 
 
 def attitude(time_boot_ms: int, m: tuple[float, ...]) -> mavlink.MAVLink_attitude_message:
