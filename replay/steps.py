@@ -369,7 +369,7 @@ def no_steps_reason(
     reason = _why_no_steps(log, ref, source, detection.for_source(source))
     left_out = int(np.count_nonzero(np.isfinite(logged) & ~np.isfinite(ref)))
     if left_out:
-        seconds = left_out * float(np.median(np.diff(log.t_s)))
+        seconds = left_out * log.sample_period_s
         reason += f" ({seconds:.0f} s where it is the measured attitude itself left out)"
     return reason
 

@@ -6,6 +6,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
+@dataclass(slots=True)
+class _Stamps:
+    """The vehicle times of one message type in the current window."""
+
+    first_s: float
+    last_s: float
+    count: int = 1
+    in_order: bool = True
+
+
 class RateMeter:
     """Messages per second per message type, over windows of about ``window_s``.
 
@@ -25,8 +35,7 @@ class RateMeter:
         self.window_s = window_s
         self._start: float | None = None
         self._counts: dict[str, int] = {}
-        #: name -> [first stamp, last stamp, stamps counted, all in order]
-        self._stamps: dict[str, list[Any]] = {}
+        self._stamps: dict[str, _Stamps] = {}
         self._bytes = 0
         self.rates_hz: dict[str, float] = {}
         self.bytes_per_s = 0.0
@@ -43,11 +52,11 @@ class RateMeter:
             return
         seen = self._stamps.get(name)
         if seen is None:
-            self._stamps[name] = [stamp_s, stamp_s, 1, True]
+            self._stamps[name] = _Stamps(stamp_s, stamp_s)
         else:
-            seen[3] = seen[3] and stamp_s >= seen[1]
-            seen[1] = stamp_s
-            seen[2] += 1
+            seen.in_order = seen.in_order and stamp_s >= seen.last_s
+            seen.last_s = stamp_s
+            seen.count += 1
 
     def tick(self, now: float) -> bool:
         """Close the window if it is over; True when the rates were updated."""
@@ -67,11 +76,9 @@ class RateMeter:
         return True
 
     def _rate(self, name: str, count: int, span: float) -> float:
-        stamps = self._stamps.get(name)
-        if stamps is not None:
-            first, last, n, in_order = stamps
-            if in_order and n >= 3 and last > first:
-                return float((n - 1) / (last - first))
+        st = self._stamps.get(name)
+        if st is not None and st.in_order and st.count >= 3 and st.last_s > st.first_s:
+            return (st.count - 1) / (st.last_s - st.first_s)
         return count / span
 
     def rate(self, name: str) -> float:

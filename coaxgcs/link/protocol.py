@@ -33,23 +33,12 @@ from coaxgcs.wire.events import (
     StatusText,
     VehicleFound,
 )
+from coaxgcs.wire.samples import vehicle_time_s
 from controller.params import InvalidParameter
 
 #: What a session needs unless told otherwise (DESIGN.md): attitude and servo outputs at 100 Hz.
 DEFAULT_INTERVALS_HZ: dict[str, float] = {"ATTITUDE": 100.0, "SERVO_OUTPUT_RAW": 100.0}
 _STATUSTEXT_CHUNK = 50
-
-
-def vehicle_time_s(msg: Any) -> float | None:
-    """When the vehicle sent ``msg``, on its own clock, where the message says: ``time_boot_ms``,
-    or SERVO_OUTPUT_RAW's ``time_usec`` (a 32-bit count of µs: it wraps after 71 minutes,
-    which :class:`RateMeter` sees as a step back)."""
-    ms = getattr(msg, "time_boot_ms", None)
-    if isinstance(ms, int):
-        return ms / 1e3
-    if msg.get_type() == "SERVO_OUTPUT_RAW":
-        return float(msg.time_usec) / 1e6
-    return None
 
 
 @dataclass(frozen=True)

@@ -224,6 +224,19 @@ _DECODERS: dict[str, Callable[[Any], Sample | None]] = {
 }
 
 
+def vehicle_time_s(msg: Any) -> float | None:
+    """When the vehicle sent ``msg``, on its own clock, where the message says (None where it
+    does not): ``time_boot_ms``, or SERVO_OUTPUT_RAW's ``time_usec`` as :func:`decode` reads
+    them (a 32-bit count of µs, which wraps after 71 minutes). Cheaper than :func:`decode`
+    for a caller that needs only the time (the link's rate meter, on every message)."""
+    ms = getattr(msg, "time_boot_ms", None)
+    if isinstance(ms, int):
+        return ms / 1000.0
+    if msg.get_type() == "SERVO_OUTPUT_RAW":
+        return float(msg.time_usec) / 1e6
+    return None
+
+
 def decode(msg: Any) -> Sample | None:
     """The typed sample of one received message; None for another message type, and for an
     ATTITUDE_TARGET whose quaternion is zero or not finite (it names no attitude).

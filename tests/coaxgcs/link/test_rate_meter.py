@@ -7,8 +7,8 @@ from __future__ import annotations
 import pytest
 
 from coaxgcs.link.health import RateMeter
-from coaxgcs.link.protocol import vehicle_time_s
 from coaxgcs.wire.codec import mavlink
+from coaxgcs.wire.samples import vehicle_time_s
 
 PERIOD_S = 0.02  # 50 Hz on the vehicle's clock
 
