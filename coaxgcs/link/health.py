@@ -149,6 +149,9 @@ class LinkHealth:
     bad_signature_total: int = 0
     latency_s: float | None = None
     reconnects_total: int = 0
+    #: ``rates_hz`` were counted over a whole window that began after every interval request
+    #: was answered (:attr:`LinkProtocol.rates_measured` when this snapshot was taken).
+    rates_measured: bool = False
 
     def shortfalls(self, tolerance: float) -> dict[str, tuple[float, float]]:
         """Message types below ``(1 - tolerance)`` of their requested rate: name -> (got, asked)."""

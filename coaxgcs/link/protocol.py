@@ -219,6 +219,7 @@ class LinkProtocol:
             bad_signature_total=self.bad_signature,
             latency_s=self.latency_s,
             reconnects_total=self.reconnects,
+            rates_measured=self.rates_measured,
         )
 
     def request_intervals(self, intervals_hz: Mapping[str, float]) -> None:
@@ -366,8 +367,7 @@ class LinkProtocol:
         # COMMAND_ACK does not name the message: an answer to a dropped or retried request can
         # be taken for a later request's, which the vehicle then applies after "every answer
         # is in". So the rates are judged only on windows that begin after the last answer
-        # heard, whatever it was matched to (a window that began earlier read 64 Hz of a
-        # stream going from 100 to 50 Hz).
+        # heard, whatever it was matched to.
         self._rates_checked_after = None
         pending = next((r for r in self._intervals if not r.done and r.sent_at is not None), None)
         if pending is None:

@@ -312,7 +312,9 @@ class LinkRunner:
 
     @property
     def rates_measured(self) -> bool:
-        """:meth:`health`'s rates were counted after every interval request was answered."""
+        """The protocol's rates are counted, now, over a whole window that began after every
+        interval request was answered. Not :meth:`health`'s: that snapshot carries its own
+        flag (``LinkHealth.rates_measured``), and its rates go with that one only."""
         return self.protocol.rates_measured
 
     def call_soon(self, fn: Callable[[float], None]) -> None:

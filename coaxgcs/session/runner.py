@@ -270,10 +270,15 @@ class FlightRunner:
                 self.link.protocol.send(msg, now)
         if now >= self._next_link_report:
             self._next_link_report = now + LINK_REPORT_S
-            h = self.link.health()
+            # A snapshot of now (this runs on the link thread): its rates and its flag belong
+            # together. The runner's periodic snapshot is up to a health interval old, and its
+            # rates with the protocol's newer flag had preflight judge a window from before the
+            # card's rates were asked (57.5 Hz of a 50 Hz stream).
+            h = self.link.protocol.health(now)
             detail = "" if self.link.link_up else "no heartbeat"
-            measured = self.link.rates_measured
-            self._feed(LinkReport(now, self.link.link_up, dict(h.rates_hz), detail, measured))
+            self._feed(
+                LinkReport(now, self.link.link_up, dict(h.rates_hz), detail, h.rates_measured)
+            )
 
     def _feed(self, event: SessionEvent) -> None:
         self._act(self.session.handle(event))

@@ -282,3 +282,23 @@ def test_rates_are_measured_only_after_the_last_interval_answer_heard() -> None:
     other = v.carry(mavlink.MAVLink_command_ack_message(SET_INTERVAL, 0, 0, 0, 77, 190))
     link.receive(other, t)
     assert link.rates_measured
+
+
+def test_a_health_snapshot_carries_the_measured_flag_of_its_own_rates() -> None:
+    # A snapshot's rates go with its flag only: a session judged a snapshot's old rates by
+    # the protocol's newer flag (57.5 Hz of a 50 Hz stream, a window from before the change).
+    link = LinkProtocol(LinkConfig(intervals_hz={"ATTITUDE": 100.0}, link_timeout_s=100.0))
+    v = FrameWire()
+    link.receive(v.heartbeat(), 0.0)
+    link.poll(0.0)
+    link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 0.0)
+    t = 0.0
+    while not link.rates_measured:
+        t = round(t + 0.01, 6)
+        link.receive(v.attitude(int(t * 1000)), t)
+        link.poll(t)
+    measured = link.health(t)
+    assert measured.rates_measured and measured.rates_hz["ATTITUDE"] == pytest.approx(100, rel=0.05)
+    link.request_intervals({"ATTITUDE": 50.0})
+    assert measured.rates_measured  # that snapshot is what it was ...
+    assert not link.health(t).rates_measured  # ... a new one says its rates are not measured

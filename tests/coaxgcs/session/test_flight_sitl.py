@@ -283,13 +283,22 @@ def test_injected_solver_failure_never_reaches_the_vehicle(tmp_path: Path) -> No
         result = _fly(sitl, _setup(_card(), log), controller_factory=factory)
     # The guard held the NaN back; the vehicle stopped hearing commands and fell back by its
     # timeout, never because it received a NaN.
-    assert result.outcome == "aborted" and "left offboard mode for hold" in result.reason
+    assert result.outcome == "aborted" and "left offboard mode for hold" in result.reason, (
+        result.outcome,
+        result.reason,
+    )
     assert result.counters["guarded"] >= 1 and result.counters["sent"] == 20
     texts = [rec["text"] for _, rec in _events(log) if rec["kind"] == "statustext"]
     assert any("no offboard command" in t for t in texts)
     assert not any("NaN or out of range" in t for t in texts)
-    refused = [rec for _, _, rec in read_messages(log, "/offboard/cycle") if rec["sent"] == 0]
-    assert refused and all(r["reason"].startswith("guard") for r in refused)
+    cycles = [rec for _, _, rec in read_messages(log, "/offboard/cycle")]
+    # Every NaN the controller gave was held back by the guard; a cycle may also go unsent
+    # because its sample was stale (a loaded machine), never for another reason.
+    ran = [r for r in cycles if r["status"] != "not run"]  # skipped as stale: not run
+    nan_out = [r for r in ran if r["u_roll_Nm"] is None or not math.isfinite(r["u_roll_Nm"])]
+    assert nan_out and all(r["sent"] == 0 and r["reason"].startswith("guard") for r in nan_out)
+    unsent = [r for r in cycles if r["sent"] == 0]
+    assert all(r["reason"].startswith(("guard", "stale")) for r in unsent), unsent
 
 
 #: Execs ``coaxgcs`` with SIGINT ignored, as a non-interactive shell starts a background job
