@@ -118,12 +118,18 @@ def test_interval_request_retried_then_given_up_and_refusal_reported() -> None:
     assert link.intervals_settled
 
 
-def test_achieved_rates_checked_against_requests() -> None:
+def _attitude_granted_at_100_hz() -> tuple[LinkProtocol, FrameWire]:
+    """A link whose vehicle was found at 0 s and answered its ATTITUDE request at once."""
     link = LinkProtocol(LinkConfig(intervals_hz={"ATTITUDE": 100.0}, link_timeout_s=100.0))
     v = FrameWire()
     link.receive(v.heartbeat(), 0.0)
     link.poll(0.0)
     link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 0.0)
+    return link, v
+
+
+def test_achieved_rates_checked_against_requests() -> None:
+    link, v = _attitude_granted_at_100_hz()
     events: list[Any] = []
     for k in range(1, 400):  # 4 s at 100 Hz
         t = k * 0.01
@@ -240,11 +246,7 @@ def test_a_rate_another_ground_station_changed_is_asked_again() -> None:
 
 
 def test_reassert_intervals_asks_again_for_unchanged_rates() -> None:
-    link = LinkProtocol(LinkConfig(intervals_hz={"ATTITUDE": 100.0}, link_timeout_s=100.0))
-    v = FrameWire()
-    link.receive(v.heartbeat(), 0.0)
-    link.poll(0.0)
-    link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 0.0)
+    link, _ = _attitude_granted_at_100_hz()
     link.take_outgoing()
     link.request_intervals({"ATTITUDE": 100.0})  # unchanged: nothing to ask
     link.poll(0.1)
@@ -287,11 +289,7 @@ def test_rates_are_measured_only_after_the_last_interval_answer_heard() -> None:
 def test_a_health_snapshot_carries_the_measured_flag_of_its_own_rates() -> None:
     # A snapshot's rates go with its flag only: a session judged a snapshot's old rates by
     # the protocol's newer flag (57.5 Hz of a 50 Hz stream, a window from before the change).
-    link = LinkProtocol(LinkConfig(intervals_hz={"ATTITUDE": 100.0}, link_timeout_s=100.0))
-    v = FrameWire()
-    link.receive(v.heartbeat(), 0.0)
-    link.poll(0.0)
-    link.receive(v.ack(SET_INTERVAL, mavlink.MAV_RESULT_ACCEPTED), 0.0)
+    link, v = _attitude_granted_at_100_hz()
     t = 0.0
     while not link.rates_measured:
         t = round(t + 0.01, 6)
