@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import queue
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -34,44 +35,56 @@ def _wait_for(q: queue.SimpleQueue[tuple[int, Any]], kind: type, timeout_s: floa
     raise AssertionError(f"no {kind.__name__} within {timeout_s} s (events: {seen})")
 
 
-def _attitude_counter(runner: LinkRunner) -> list[int]:
-    seen = [0]
+def _attitude_times(runner: LinkRunner, frames: int, timeout_s: float) -> list[int]:
+    """``time_boot_ms`` of ``frames`` ATTITUDE messages, from 0.2 s of vehicle time after the
+    first one heard (frames sent before the last interval answer may still be at the old
+    rate)."""
+    seen: list[int] = []
+    done = threading.Event()
 
-    def count(msg: Any, _ns: int) -> None:
-        if msg.get_type() == "ATTITUDE":
-            seen[0] += 1
+    def record(msg: Any, _ns: int) -> None:
+        if msg.get_type() != "ATTITUDE" or done.is_set():
+            return
+        seen.append(msg.time_boot_ms)
+        if sum(t >= seen[0] + 200 for t in seen) >= frames:
+            done.set()
 
-    runner.add_listener(count)
-    return seen
+    runner.add_listener(record)
+    try:
+        assert done.wait(timeout_s), f"{len(seen)} ATTITUDE frames in {timeout_s} s"
+    finally:
+        runner.remove_listener(record)
+    return [t for t in seen if t >= seen[0] + 200][:frames]
 
 
 @pytest.mark.parametrize("sitl_link", ["udpin:127.0.0.1:0", "tcpin:127.0.0.1:0"])
 def test_link_lost_and_regained_after_a_sitl_restart(sitl_link: str) -> None:
     config = LinkConfig(link_timeout_s=1.0)
     sitl = SitlProcess(sitl_link, speedup=1.0)
-    with sitl, LinkRunner(sitl.gcs_link, link_config=config) as runner:
+    with sitl:
+        runner = LinkRunner(sitl.gcs_link, link_config=config)
+        # Subscribed before the link thread starts: on loopback the first interval requests can
+        # be answered before this thread gets to run again.
         events = runner.subscribe()
-        found = runner.wait_for_vehicle(10.0)
-        assert (found.system_id, found.component_id) == (1, 1)
-        assert _wait_for(events, IntervalRequestResult, 5.0).accepted
-        sitl.kill()
-        lost = _wait_for(events, LinkLost, 5.0)
-        assert lost.silence_s >= 1.0 and not runner.link_up
-        sitl.start()  # same port: a restarted vehicle, not a new one
-        regained = _wait_for(events, LinkRegained, 10.0)
-        assert regained.outage_s > 0 and runner.link_up
-        # the restarted vehicle forgot the intervals: they are asked again and granted
-        assert _wait_for(events, IntervalRequestResult, 5.0).accepted
-        assert runner.protocol.reconnects == 1
-        if sitl_link.startswith("tcpin"):
-            assert runner.opened >= 2  # the TCP connection itself was opened again
-            return  # the rates after a regain are measured once, on UDP
-        seen = _attitude_counter(runner)
-        time.sleep(0.2)
-        before = seen[0]
-        time.sleep(1.5)
-        # ATTITUDE flows again at the requested 100 Hz (150 frames over 1.5 s of wall time)
-        assert (seen[0] - before) / 1.5 == pytest.approx(100.0, rel=0.2)
+        with runner:
+            found = runner.wait_for_vehicle(10.0)
+            assert (found.system_id, found.component_id) == (1, 1)
+            assert _wait_for(events, IntervalRequestResult, 5.0).accepted
+            sitl.kill()
+            lost = _wait_for(events, LinkLost, 5.0)
+            assert lost.silence_s >= 1.0 and not runner.link_up
+            sitl.start()  # same port: a restarted vehicle, not a new one
+            regained = _wait_for(events, LinkRegained, 10.0)
+            assert regained.outage_s > 0 and runner.link_up
+            # the restarted vehicle forgot the intervals: they are asked again and granted
+            assert _wait_for(events, IntervalRequestResult, 5.0).accepted
+            assert runner.protocol.reconnects == 1
+            if sitl_link.startswith("tcpin"):
+                assert runner.opened >= 2  # the TCP connection itself was opened again
+                return  # the rates after a regain are measured once, on UDP
+            # ATTITUDE flows again at the requested 100 Hz, judged on the vehicle's clock
+            boot_ms = _attitude_times(runner, frames=151, timeout_s=20.0)
+            assert 150 / ((boot_ms[-1] - boot_ms[0]) / 1e3) == pytest.approx(100.0, rel=0.1)
 
 
 def _key_file(tmp_path: Path, name: str, text: str) -> Path:
