@@ -132,7 +132,9 @@ def test_serial_link_found_again_after_the_device_is_replugged(tmp_path: Path) -
             runner.wait_for_vehicle(10.0)
             sitl.kill()  # unplugged: the device disappears
             _wait_for(events, LinkLost, 5.0)
-            time.sleep(0.5)
+            deadline = time.monotonic() + 5.0
+            while runner.last_error is None and time.monotonic() < deadline:
+                time.sleep(0.05)  # the link thread's next attempt to reopen
             assert runner.last_error is not None, runner.opened  # reopening fails while unplugged
             sitl.start()  # plugged in again, maybe under another /dev/pts number
             assert sitl.serial_device is not None

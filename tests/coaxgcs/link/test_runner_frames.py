@@ -62,7 +62,9 @@ def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent(tmp_pa
                     beats.append((time.monotonic(), m))
         assert len(beats) == 2 and beats[0][1].type == mavlink.MAV_TYPE_GCS
         assert beats[1][0] - beats[0][0] == pytest.approx(1.0, abs=0.3)
-        time.sleep(0.6)  # a health refresh
+        deadline = time.monotonic() + 5.0
+        while runner.health().bad_crc_total < 5 and time.monotonic() < deadline:
+            time.sleep(0.05)  # the next health refresh
         h = runner.health()
         assert h.bad_crc_total == 5
         # 5 corrupted frames lost their sequence numbers too: counted as gaps, not as frames

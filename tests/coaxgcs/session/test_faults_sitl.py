@@ -340,7 +340,8 @@ def test_the_link_asks_again_for_a_rate_another_client_changed(tmp_path: Path) -
             events = runner.subscribe()
             runner.wait_for_vehicle(10.0)
             deadline = time.monotonic() + 20.0
-            while not runner.rates_measured and time.monotonic() < deadline:
+            # the periodic snapshot, not the live flag: its rates go with its own flag
+            while not runner.health().rates_measured and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert runner.health().rates_hz["ATTITUDE"] == pytest.approx(100.0, rel=0.1)
             _other_client_sets_attitude_rate(relay, 4.0)  # what MAVProxy does every 15 s
