@@ -14,6 +14,7 @@ import pytest
 from coaxgcs.sitl.launcher import SitlProcess
 from tests.coaxgcs.ui.fixtures import CARD, onboard_card
 from tests.coaxgcs.ui.test_pilot import (
+    UI_WAIT_S,
     _start_card,
     console,
     quick_keys,  # noqa: F401 - the autouse fixture, for this module too
@@ -45,7 +46,9 @@ async def test_an_abort_reads_aborted_keeps_its_progress_then_an_onboard_card_cl
         await _start_card(pilot, app)
         await wait_for(pilot, lambda: app.snapshot.card.phase == "running", 20.0, "running")
         await wait_for(pilot, lambda: app.snapshot.card.progress > 0.3, 10.0, "a third flown")
-        await wait_for(pilot, lambda: app.snapshot.controller.cycles > 0, 3.0, "control cycles")
+        await wait_for(
+            pilot, lambda: app.snapshot.controller.cycles > 0, UI_WAIT_S, "control cycles"
+        )
         await pilot.press("ctrl+x")
         await wait_for(pilot, lambda: app.snapshot.card.phase == "done", 5.0, "the abort")
         card = app.snapshot.card
@@ -68,7 +71,9 @@ async def test_an_abort_reads_aborted_keeps_its_progress_then_an_onboard_card_cl
         assert run is not None and await asyncio.to_thread(run.finished.wait, 10.0)
         await asyncio.to_thread(engine.start_card)
         await wait_for(pilot, lambda: app.snapshot.card.phase != "idle", 10.0, "the start")
-        await wait_for(pilot, lambda: app.snapshot.card.mode == "onboard", 3.0, "the new card")
+        await wait_for(
+            pilot, lambda: app.snapshot.card.mode == "onboard", UI_WAIT_S, "the new card"
+        )
         ctrl = app.snapshot.controller
         assert not ctrl.active and ctrl.cycles == 0 and ctrl.solve_time_ms is None
         await pilot.press("ctrl+x")
@@ -143,14 +148,14 @@ async def test_a_card_flown_shows_its_response_then_replays_figure9_and_is_in_th
         row = card.figure9.angle_deg[len(card.figure9.angle_deg) // 2]  # a thinned row ...
         k = int(np.flatnonzero(cols["t_s"] == row[0])[0])  # ... is one of replay's samples
         assert row[1] == pytest.approx(np.degrees(cols["roll_rad"][k]))
-        await wait_for(pilot, lambda: screen.figure_view, 3.0, "the figure view")
+        await wait_for(pilot, lambda: screen.figure_view, UI_WAIT_S, "the figure view")
         await pilot.pause(0.3)
         text = screen_text(app)
         for title in ("(a) roll °", "(b) °/s", "(c) PWM µs", "COMPLETED"):
             assert title in text
 
         await pilot.press("5")
-        await wait_for(pilot, lambda: isinstance(app.screen, FlightsScreen), 3.0, "flights")
+        await wait_for(pilot, lambda: isinstance(app.screen, FlightsScreen), UI_WAIT_S, "flights")
         flights = app.screen
         assert isinstance(flights, FlightsScreen)
         log = Path(card.log_path)

@@ -21,6 +21,7 @@ from tests.coaxgcs.link.lossy_relay import LossyUdpRelay
 from tests.coaxgcs.ui.fixtures import CARD
 from tests.coaxgcs.ui.test_pilot import (
     SIZE,
+    UI_WAIT_S,
     arm,
     connected,
     notices,
@@ -67,8 +68,8 @@ async def test_an_abort_into_an_outage_is_resent_until_the_vehicle_confirms(
             relay.loss = 1.0
             dropped = relay.dropped["to_vehicle"]
             await pilot.press("ctrl+x")
-            await wait_for(pilot, lambda: any("re-sent until" in n for n in notices(app)), 3.0,
-                           "the abort notice")  # fmt: skip
+            await wait_for(pilot, lambda: any("re-sent until" in n for n in notices(app)),
+                           UI_WAIT_S, "the abort notice")  # fmt: skip
             # it says what went where: into the link, not "the vehicle is safe"
             said = next(n for n in notices(app) if n.startswith("ABORT"))
             assert said.startswith("ABORT: HOLD + DISARM sent to vehicle 1/1 on udpout:")
@@ -87,7 +88,9 @@ async def test_an_abort_into_an_outage_is_resent_until_the_vehicle_confirms(
             assert summary.startswith("vehicle confirmed HOLD + disarmed at +")
             # four sends 0.25 s apart went before the link came back
             assert float(summary.split("+")[-1].removesuffix(" s")) >= 0.7
-            await wait_for(pilot, lambda: f"safe state: {summary}" in notices(app), 3.0, "told")
+            await wait_for(
+                pilot, lambda: f"safe state: {summary}" in notices(app), UI_WAIT_S, "told"
+            )
             await wait_for(pilot, lambda: not app.snapshot.vehicle.armed, 5.0, "heartbeat")
             assert app.snapshot.vehicle.mode == "HOLD"
     finally:
@@ -109,14 +112,16 @@ async def test_a_link_lost_while_armed_is_safed_and_an_unknown_outcome_is_said(
             await arm(pilot, app)
             relay.loss = 1.0
             await wait_for(pilot, lambda: app.snapshot.link.state == "lost", 5.0, "link lost")
-            await wait_for(pilot, lambda: app.snapshot.safing.active, 3.0, "safing")
+            await wait_for(pilot, lambda: app.snapshot.safing.active, UI_WAIT_S, "safing")
             await wait_for(pilot, lambda: not app.snapshot.safing.active, 5.0, "give-up")
             safing = app.snapshot.safing
             assert not safing.confirmed
-            # given up at the first look at the clock past 2 s (a loaded machine looks late)
-            assert re.fullmatch(
-                r"vehicle state unknown: link still down after 2\.\d s", safing.summary
+            # given up at the first look at the clock past 2 s (a loaded machine looks late,
+            # but never early)
+            given_up = re.fullmatch(
+                r"vehicle state unknown: link still down after (\d+\.\d) s", safing.summary
             )
+            assert given_up and 2.0 <= float(given_up[1]) < 5.0, safing.summary
             assert f"SAFE STATE NOT CONFIRMED: {safing.summary}" in notices(app)
             relay.loss = 0.0
             await wait_for(pilot, lambda: app.snapshot.link.state == "up", 10.0, "link back")

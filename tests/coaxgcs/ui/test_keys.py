@@ -17,6 +17,7 @@ from coaxgcs.ui.screens.card import CardScreen
 from coaxgcs.ui.screens.dialogs import ConfirmScreen, PromptScreen
 from coaxgcs.ui.screens.params import ParamsScreen
 from tests.coaxgcs.ui.test_pilot import (
+    UI_WAIT_S,
     console,
     quick_keys,  # noqa: F401 - the autouse fixture, for this module too
     sitl,  # noqa: F401 - the module's SITL
@@ -55,7 +56,9 @@ async def test_shifted_keys_on_the_card_and_parameter_screens_and_esc_leaves_sea
 ) -> None:
     async with console(sitl, tmp_path) as (_engine, app, pilot):
         await pilot.press("2")
-        await wait_for(pilot, lambda: isinstance(app.screen, CardScreen), 3.0, "the card screen")
+        await wait_for(
+            pilot, lambda: isinstance(app.screen, CardScreen), UI_WAIT_S, "the card screen"
+        )
         await pilot.press("S")  # Shift+S: start the card (asks first)
         assert isinstance(app.screen, ConfirmScreen)
         await pilot.press("n")
@@ -65,10 +68,10 @@ async def test_shifted_keys_on_the_card_and_parameter_screens_and_esc_leaves_sea
         screen = app.screen
         assert isinstance(screen, ParamsScreen)
         await pilot.press("slash")
-        await wait_for(pilot, lambda: isinstance(app.focused, Input), 3.0, "the search box")
+        await wait_for(pilot, lambda: isinstance(app.focused, Input), UI_WAIT_S, "the search box")
         await pilot.press(*"ARM_LEVEL", "escape")
         assert isinstance(app.focused, DataTable)  # Esc left the box; the filter stays
-        await wait_for(pilot, lambda: screen.table.row_count == 1, 3.0, "the filter")
+        await wait_for(pilot, lambda: screen.table.row_count == 1, UI_WAIT_S, "the filter")
         await pilot.press("E")  # Shift+E: edit the selected parameter
         assert isinstance(app.screen, PromptScreen)
         await pilot.press("escape")

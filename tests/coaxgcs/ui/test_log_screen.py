@@ -17,6 +17,7 @@ from coaxgcs.ui.screens.log import LogScreen
 from coaxgcs.ui.screens.params import ParamsScreen
 from tests.coaxgcs.ui.fixtures import onboard_card
 from tests.coaxgcs.ui.test_pilot import (
+    UI_WAIT_S,
     _start_card,
     console,
     press_for,
@@ -38,26 +39,30 @@ async def test_the_log_scrolls_back_with_the_keys_and_follows_the_end(
         for i in range(80):  # far more lines than fit on the screen
             engine.event("console", f"line {i:02d}")
         await pilot.press("4")
-        await wait_for(pilot, lambda: isinstance(app.screen, LogScreen), 3.0, "the log screen")
+        await wait_for(
+            pilot, lambda: isinstance(app.screen, LogScreen), UI_WAIT_S, "the log screen"
+        )
         screen = app.screen
         assert isinstance(screen, LogScreen)
         log = screen.events
         await wait_for(pilot, lambda: log.max_scroll_y > 40, 5.0, "a log taller than the screen")
-        await wait_for(pilot, lambda: log.scroll_y == log.max_scroll_y, 3.0, "the newest lines")
+        await wait_for(
+            pilot, lambda: log.scroll_y == log.max_scroll_y, UI_WAIT_S, "the newest lines"
+        )
         assert app.focused is log
         bottom = log.scroll_y
         await pilot.press("up")
-        await wait_for(pilot, lambda: log.scroll_y == bottom - 1, 3.0, "one line back")
+        await wait_for(pilot, lambda: log.scroll_y == bottom - 1, UI_WAIT_S, "one line back")
         await pilot.press("pageup")
-        await wait_for(pilot, lambda: log.scroll_y < bottom - 5, 3.0, "a page back")
+        await wait_for(pilot, lambda: log.scroll_y < bottom - 5, UI_WAIT_S, "a page back")
         await pilot.press("home")
-        await wait_for(pilot, lambda: log.scroll_y == 0, 3.0, "the oldest lines")
+        await wait_for(pilot, lambda: log.scroll_y == 0, UI_WAIT_S, "the oldest lines")
         # Scrolled back, new events do not pull the view away; End follows again.
         engine.event("console", "newest")
         await pilot.pause(0.3)
         assert log.scroll_y == 0
         await pilot.press("end")
-        await wait_for(pilot, lambda: log.scroll_y == log.max_scroll_y, 3.0, "the end")
+        await wait_for(pilot, lambda: log.scroll_y == log.max_scroll_y, UI_WAIT_S, "the end")
         assert "newest" in str(log.lines.render())
 
 
@@ -114,7 +119,7 @@ async def test_the_log_filters_by_kind_and_searches(
         screen = app.screen
         assert isinstance(screen, LogScreen)
         events = app.snapshot.events
-        await wait_for(pilot, lambda: len(_lines(screen)) >= len(events), 3.0, "every line")
+        await wait_for(pilot, lambda: len(_lines(screen)) >= len(events), UI_WAIT_S, "every line")
         every = {_kind(line) for line in _lines(screen)}
         assert {"ack", "abort", "vehicle_found"} <= every, every
         expected = {
@@ -131,7 +136,7 @@ async def test_the_log_filters_by_kind_and_searches(
             def of_kinds(kinds: set[str] = kinds) -> int:
                 return sum(e.kind in kinds for e in app.snapshot.events)
 
-            await wait_for(pilot, lambda: len(_lines(screen)) == of_kinds(), 3.0, name)
+            await wait_for(pilot, lambda: len(_lines(screen)) == of_kinds(), UI_WAIT_S, name)
             shown = _lines(screen)
             assert {_kind(line) for line in shown} <= kinds, (name, shown)
             assert f"{len(shown)} of" in str(screen.filter_line.render())
@@ -142,7 +147,7 @@ async def test_the_log_filters_by_kind_and_searches(
         await pilot.press("k", "k")  # params, then every kind again
         assert screen.kind_name == "all"
         await pilot.press("slash")
-        await wait_for(pilot, lambda: app.focused is screen.search, 3.0, "the search box")
+        await wait_for(pilot, lambda: app.focused is screen.search, UI_WAIT_S, "the search box")
         await pilot.press(*"arm_disarm", "escape")
         assert app.focused is screen.events
         shown = _lines(screen)

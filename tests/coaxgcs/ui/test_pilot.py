@@ -82,6 +82,12 @@ def make_engine(sitl: SitlProcess | None, tmp: Path, **kw: Any) -> Engine:
     return Engine(opts).start()
 
 
+#: How long a redraw, a screen switch or a drawn notice may take before the test calls it
+#: lost: a bound on a test gone wrong, not a judgement (the app shares this process with the
+#: engine, the recorder and the telemetry, on a machine running other tests).
+UI_WAIT_S = 15.0
+
+
 async def wait_for(pilot: Any, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
     deadline = time.monotonic() + timeout_s
     while not cond():
@@ -138,7 +144,9 @@ async def test_console_as_the_cli_runs_it(tmp_path: Path) -> None:
             assert app.starting_at_first_paint is True  # drawn before the engine was up
             await connected(pilot, app)
             assert app.flight_shown_at is not None
-            await wait_for(pilot, lambda: "COAXIAL" in text_of(app, "#link-panel"), 3.0, "draw")
+            await wait_for(
+                pilot, lambda: "COAXIAL" in text_of(app, "#link-panel"), UI_WAIT_S, "draw"
+            )
             link = text_of(app, "#link-panel")
             assert "UP" in link and "built-in SITL" in link
             shown = re.compile(r"att (\d+)/100")  # achieved/requested, in Hz
@@ -193,7 +201,7 @@ async def test_card_runs_to_the_end_with_results_and_figure(
         names = [options.get_option_at_index(i).prompt for i in range(options.option_count)]  # type: ignore[attr-defined]
         options.highlighted = names.index(CARD.stem)  # type: ignore[attr-defined]
         await pilot.press("enter")
-        await wait_for(pilot, lambda: app.snapshot.card.name == CARD.stem, 3.0, "the card")
+        await wait_for(pilot, lambda: app.snapshot.card.name == CARD.stem, UI_WAIT_S, "the card")
         assert len(app.snapshot.card.timeline) > 0  # the timeline exists before the start
         await pilot.press("s")
         assert isinstance(app.screen, ConfirmScreen)
@@ -210,7 +218,7 @@ async def test_card_runs_to_the_end_with_results_and_figure(
         await wait_for(pilot, lambda: bool(app.snapshot.card.figure_paths), 30.0, "Figure 9")
         paths = [Path(p) for p in app.snapshot.card.figure_paths]
         assert any(p.suffix == ".png" and p.stat().st_size > 10_000 for p in paths)
-        await wait_for(pilot, lambda: "figure" in text_of(app, "#card-info"), 3.0, "draw")
+        await wait_for(pilot, lambda: "figure" in text_of(app, "#card-info"), UI_WAIT_S, "draw")
         assert "COMPLETED" in text_of(app, "#card-info")
 
 
@@ -241,7 +249,7 @@ async def test_failed_preflight_blocks_the_start_and_says_why(
         await wait_for(
             pilot,
             lambda: "AF_TLIM_R is 3" in text_of(app, "#card-checks"),
-            3.0,
+            UI_WAIT_S,
             "the reason drawn",
         )
         await asyncio.to_thread(engine.upload_params({"AF_TLIM_R": 4.0}).result, 20.0)
@@ -252,9 +260,9 @@ async def _start_card(pilot: Any, app: ConsoleApp) -> None:
     # Each key once the screen it is meant for is shown (a key sent before the card screen is
     # mounted reaches the flight screen, which has no "s").
     await pilot.press("2")
-    await wait_for(pilot, lambda: isinstance(app.screen, CardScreen), 3.0, "the card screen")
+    await wait_for(pilot, lambda: isinstance(app.screen, CardScreen), UI_WAIT_S, "the card screen")
     await pilot.press("s")
-    await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), 3.0, "the question")
+    await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), UI_WAIT_S, "the question")
     await pilot.press("y")
     try:
         await wait_for(
@@ -320,9 +328,9 @@ async def test_edit_and_upload_a_parameter(sitl: SitlProcess, tmp_path: Path) ->
         # Typed only once "/" has moved the focus to the search box: a key that comes before
         # that reaches the screen and the app ("A" is arm, and its dialog took the rest).
         await pilot.press("slash")
-        await wait_for(pilot, lambda: app.focused is screen.search, 3.0, "the search box")
+        await wait_for(pilot, lambda: app.focused is screen.search, UI_WAIT_S, "the search box")
         await pilot.press(*"ARM_LEVEL", "enter")
-        await wait_for(pilot, lambda: screen.table.row_count == 1, 3.0, "the filter")
+        await wait_for(pilot, lambda: screen.table.row_count == 1, UI_WAIT_S, "the filter")
         await pilot.press("e")
         assert isinstance(app.screen, PromptScreen)
         box = app.screen.query_one("#answer")
@@ -376,11 +384,11 @@ async def test_250hz_telemetry_recorded_without_drops(sitl: SitlProcess, tmp_pat
                     seen.append(msg.time_boot_ms) if msg.get_type() == "ATTITUDE" else None
                 )
             )
-            redraws = app.redraws
+            redraws, started = app.redraws, time.monotonic()
             for key in ("2", "3", "4", "1") * 2:  # the UI busy redrawing meanwhile
                 await pilot.press(key)
                 await pilot.pause(0.4)
-            drawn_hz = (app.redraws - redraws) / 3.2
+            drawn_hz = (app.redraws - redraws) / (time.monotonic() - started)
     finally:
         engine.close()
     assert engine.recorder is not None
@@ -390,7 +398,9 @@ async def test_250hz_telemetry_recorded_without_drops(sitl: SitlProcess, tmp_pat
         round(rec["vehicle_time_s"] * 1000)
         for _topic, _t, rec in read_messages(engine.recorder.path, ATTITUDE.topic)
     }
-    assert len(seen) > 0.9 * 250 * 3.2
+    # 250 Hz on the vehicle's clock, over at least 2 s of it
+    assert len(seen) > 500
+    assert (len(seen) - 1) / ((seen[-1] - seen[0]) / 1e3) == pytest.approx(250.0, rel=0.05)
     missing = [t for t in seen if t not in recorded]
     assert missing == []
     assert drawn_hz > 10  # a measurement, not a speed target: the UI kept redrawing
@@ -496,7 +506,9 @@ async def test_a_card_on_an_armed_vehicle_is_refused_before_anything_is_sent(
         await press_for(pilot, app, "2", CardScreen)
         await press_for(pilot, app, "s", ConfirmScreen)
         await pilot.press("y")
-        await wait_for(pilot, lambda: any("already armed" in n for n in notices(app)), 3.0, "no")
+        await wait_for(
+            pilot, lambda: any("already armed" in n for n in notices(app)), UI_WAIT_S, "no"
+        )
         assert engine.run is None  # no preflight, no gain upload, no controller switch
         assert "nothing was sent" in next(n for n in notices(app) if "already armed" in n)
         redraws = app.redraws
@@ -546,7 +558,7 @@ async def test_ctrl_x_with_no_vehicle_says_nothing_was_sent(tmp_path: Path) -> N
         async with app.run_test(size=SIZE) as pilot:
             await pilot.press("ctrl+x")
             want = f"ABORT: nothing sent: no vehicle heard yet on {silent}"
-            await wait_for(pilot, lambda: want in notices(app), 3.0, "the abort notice")
+            await wait_for(pilot, lambda: want in notices(app), UI_WAIT_S, "the abort notice")
             assert not any("safe state" in n for n in notices(app))
             assert want in [e.text for e in engine.snapshot().events]
     finally:

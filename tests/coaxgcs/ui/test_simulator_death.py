@@ -16,6 +16,7 @@ from coaxgcs.console.engine import Engine, EngineOptions
 from coaxgcs.ui.app import ConsoleApp
 from tests.coaxgcs.ui.test_pilot import (
     SIZE,
+    UI_WAIT_S,
     connected,
     quick_keys,  # noqa: F401 - the autouse fixture, for this module too
     sync,
@@ -49,15 +50,15 @@ async def _dies_and_comes_back(pilot: object, app: ConsoleApp, engine: Engine, s
     os.kill(pid, sig)
     await wait_for(pilot, lambda: app.snapshot.simulator.exited, 10.0, "the exit noticed")
     banner = app.screen.query_one("#link-banner")
-    await wait_for(pilot, lambda: "SIMULATOR EXITED" in str(banner.render()), 3.0, "banner")
+    await wait_for(pilot, lambda: "SIMULATOR EXITED" in str(banner.render()), UI_WAIT_S, "banner")
     assert banner.has_class("lost")
     text = str(banner.render())
     assert f"(pid {pid})" in text and "R restarts it" in text
     assert not _zombie(pid) and not os.path.exists(f"/proc/{pid}")  # reaped
-    await wait_for(pilot, lambda: "STALE" in text_of(app, "#vehicle-panel"), 3.0, "stale")
+    await wait_for(pilot, lambda: "STALE" in text_of(app, "#vehicle-panel"), UI_WAIT_S, "stale")
     assert "STALE" in text_of(app, "#status-text")
     assert "R restarts it" in text_of(app, "#hint")
-    await wait_for(pilot, lambda: "R" in _footer_keys(app), 3.0, "R in the footer")
+    await wait_for(pilot, lambda: "R" in _footer_keys(app), UI_WAIT_S, "R in the footer")
     sitl_lines = [e.text for e in app.snapshot.events if e.kind == "sitl"]
     assert any(f"(pid {pid}) exited" in t for t in sitl_lines), sitl_lines
 
@@ -71,7 +72,7 @@ async def _dies_and_comes_back(pilot: object, app: ConsoleApp, engine: Engine, s
     )
     assert engine.sitl.pid != pid
     await wait_for(pilot, lambda: app.snapshot.link.state == "up", 20.0, "the link back")
-    await wait_for(pilot, lambda: not banner.has_class("lost"), 3.0, "the banner gone")
+    await wait_for(pilot, lambda: not banner.has_class("lost"), UI_WAIT_S, "the banner gone")
     await wait_for(pilot, lambda: "STALE" not in text_of(app, "#vehicle-panel"), 5.0, "fresh")
     assert "R" not in _footer_keys(app)  # only while there is something to restart
     # The new vehicle's table, downloaded again without a key.

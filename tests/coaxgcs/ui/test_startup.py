@@ -34,6 +34,7 @@ from coaxgcs.ui.screens.splash import SplashScreen
 from coaxgcs.ui.widgets.status import status_text
 from tests.coaxgcs.ui.test_pilot import (
     SIZE,
+    UI_WAIT_S,
     press_for,
     quick_keys,  # noqa: F401 - the autouse fixture, for this module too
     sync,
@@ -104,28 +105,30 @@ async def test_splash_first_then_flight_screen_parameters_at_connect_and_hints(
             def hint() -> str:
                 return text_of(app, "#hint")
 
-            await wait_for(pilot, lambda: "press 2 to choose a card" in hint(), 3.0, hint())
+            await wait_for(pilot, lambda: "press 2 to choose a card" in hint(), UI_WAIT_S, hint())
             await press_for(pilot, app, "2", CardScreen)
             cards = app.screen.query_one("#card-list", OptionList)
-            await wait_for(pilot, lambda: cards.highlighted == 0, 3.0, "a highlighted card")
+            await wait_for(pilot, lambda: cards.highlighted == 0, UI_WAIT_S, "a highlighted card")
             assert "Enter chooses it" in hint()
             first = cards.get_option_at_index(0).id
             assert first is not None
             await pilot.press("enter")  # the first Enter chooses the highlighted card
-            await wait_for(pilot, lambda: app.snapshot.card.path == first, 3.0, "the card")
+            await wait_for(pilot, lambda: app.snapshot.card.path == first, UI_WAIT_S, "the card")
             name = app.snapshot.card.name
-            await wait_for(pilot, lambda: f"S flies {name!r}" in hint(), 3.0, hint())
+            await wait_for(pilot, lambda: f"S flies {name!r}" in hint(), UI_WAIT_S, hint())
             # While the table downloads a card is refused (its preflight times the loop).
             refused = await asyncio.to_thread(_start_while_downloading, engine)
             assert re.match(r"the parameter table is still downloading \(\d+/", refused)
             assert engine.run is None
             await wait_for(pilot, lambda: not engine.params.view().downloading, 20.0, "done")
             await press_for(pilot, app, "3", ParamsScreen)
-            await wait_for(pilot, lambda: "/ searches" in hint(), 3.0, hint())
+            await wait_for(pilot, lambda: "/ searches" in hint(), UI_WAIT_S, hint())
             await press_for(pilot, app, "4", LogScreen)
-            await wait_for(pilot, lambda: "K filters by kind" in hint(), 3.0, hint())
+            await wait_for(pilot, lambda: "K filters by kind" in hint(), UI_WAIT_S, hint())
             await press_for(pilot, app, "1", FlightScreen)
-            await wait_for(pilot, lambda: f"then S to fly card {name!r}" in hint(), 3.0, hint())
+            await wait_for(
+                pilot, lambda: f"then S to fly card {name!r}" in hint(), UI_WAIT_S, hint()
+            )
     finally:
         engine.close()
 
