@@ -181,6 +181,12 @@ def dask_cluster(tmp_path: Path) -> Iterator[str]:
         )
     )
     try:
+        # Up, with its worker, before the test starts: a loaded machine takes seconds to start
+        # them, and the test is about the campaign, not about dask's start-up.
+        from distributed import Client
+
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(1, timeout=60)
         yield address
     finally:
         for p in reversed(procs):

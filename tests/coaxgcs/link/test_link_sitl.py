@@ -108,7 +108,7 @@ def test_signing_with_the_same_key_and_refusal_with_another(tmp_path: Path) -> N
             assert runner.health().bad_signature_total == 0
         with LinkRunner(sitl.gcs_link, signing_key=load_key(other)) as runner:
             with pytest.raises(LinkError, match=r"bad signature.*signing keys"):
-                runner.wait_for_vehicle(2.0)
+                runner.wait_for_vehicle(5.0)
             assert runner.protocol.bad_signature > 0 and runner.vehicle is None
         # no key at all: the vehicle's signed frames are heard, our unsigned commands ignored
         quick = ParamConfig(attempts=1, list_idle_s=0.3)

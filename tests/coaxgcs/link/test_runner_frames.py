@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import socket
 import time
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -61,7 +62,6 @@ def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent(tmp_pa
                 if m.get_type() == "HEARTBEAT":
                     beats.append((time.monotonic(), m))
         assert len(beats) == 2 and beats[0][1].type == mavlink.MAV_TYPE_GCS
-        assert beats[1][0] - beats[0][0] == pytest.approx(1.0, abs=0.3)
         deadline = time.monotonic() + 5.0
         while runner.health().bad_crc_total < 5 and time.monotonic() < deadline:
             time.sleep(0.05)  # the next health refresh
@@ -76,6 +76,11 @@ def test_bad_crc_frames_are_counted_and_dropped_and_gcs_heartbeat_is_sent(tmp_pa
     assert len(dropped) == 5  # the dropped frames are kept raw, with what their header says
     assert all(d["msg_id"] == 0 and d["system_id"] == 7 and "CRC" in d["msg_name"] for d in dropped)
     assert {d["system_id"] for d in raw if d["direction"] == "rx"} == {7, 200}
+    # 1 Hz, on the link thread's own clock as it sent them (never early; late only by as much
+    # as that thread was held up)
+    sent = [t for _, t, d in read_messages(tmp_path / "frames.mcap", MAVLINK_RAW.topic)
+            if d["direction"] == "tx" and d["msg_name"] == "HEARTBEAT"]  # fmt: skip
+    assert len(sent) >= 2 and all(0.95 <= (b - a) / 1e9 <= 1.3 for a, b in pairwise(sent))
 
 
 @pytest.mark.parametrize(

@@ -43,10 +43,18 @@ def _record(connect: str, log: Path, *extra: str) -> subprocess.Popen[str]:
 
 
 def _rate(log: Path, topic: str, skip_s: float = 1.0) -> float:
-    """Messages per second of ``topic`` after the first ``skip_s`` (intervals being granted)."""
+    """Messages per second of ``topic`` after the first ``skip_s`` (intervals being granted),
+    on the log's (ground) time: for the topics with no vehicle time."""
     times = [t for _, t, _ in read_messages(log, topic)]
     times = [t for t in times if t >= times[0] + skip_s * 1e9]
     return (len(times) - 1) / ((times[-1] - times[0]) / 1e9)
+
+
+def _vehicle_rate(log: Path, topic: str, skip_s: float = 1.0) -> float:
+    """Messages per second of ``topic`` on the vehicle's clock, after its first ``skip_s``."""
+    times = [rec["vehicle_time_s"] for _, _, rec in read_messages(log, topic)]
+    times = [t for t in times if t >= times[0] + skip_s]
+    return (len(times) - 1) / (times[-1] - times[0])
 
 
 def test_record_finds_every_topic_at_the_expected_rates(
@@ -68,8 +76,8 @@ def test_record_finds_every_topic_at_the_expected_rates(
     for spec in (ATTITUDE, RATES, SERVO_OUTPUT, ATTITUDE_TARGET, HEARTBEAT, SYS_STATUS,
                  LINK_HEALTH, EVENTS, PARAM_CHANGES, MAVLINK_RAW):  # fmt: skip
         assert counts.get(spec.topic, 0) > 0, spec.topic
-    assert _rate(log, ATTITUDE.topic) == pytest.approx(100.0, rel=0.15)
-    assert _rate(log, SERVO_OUTPUT.topic) == pytest.approx(100.0, rel=0.15)
+    assert _vehicle_rate(log, ATTITUDE.topic) == pytest.approx(100.0, rel=0.05)
+    assert _vehicle_rate(log, SERVO_OUTPUT.topic) == pytest.approx(100.0, rel=0.05)
     assert _rate(log, HEARTBEAT.topic, skip_s=0.0) == pytest.approx(1.0, rel=0.3)
     assert _rate(log, LINK_HEALTH.topic, skip_s=0.0) == pytest.approx(2.0, rel=0.3)
     assert counts[ATTITUDE.topic] == counts[RATES.topic]
@@ -100,12 +108,13 @@ def test_kill_9_of_record_then_repair_and_read_back(tmp_path: Path) -> None:
     log = tmp_path / "killed.mcap"
     with SitlProcess("udpin:127.0.0.1:0", speedup=1.0) as sitl:
         proc = _record(sitl.gcs_link, log, "--quiet")
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:  # wait until it records (vehicle found)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:  # wait until 150 attitudes are on disk (an event)
             if log.exists() and log.stat().st_size > 20_000:
-                break
+                topics = summarize(log).topics
+                if ATTITUDE.topic in topics and topics[ATTITUDE.topic].count > 150:
+                    break
             time.sleep(0.1)
-        time.sleep(1.5)
         kill_ns = time.time_ns()
         os.kill(proc.pid, signal.SIGKILL)
         proc.communicate(timeout=10)

@@ -14,6 +14,7 @@ from coaxgcs.recorder.repair import read_messages, summarize
 from coaxgcs.recorder.tap import LinkRecording, record_link
 from coaxgcs.recorder.writer import Recorder
 from coaxgcs.sitl.launcher import SitlProcess
+from coaxgcs.wire.events import IntervalRequestResult
 from replay.schema import ATTITUDE, MAVLINK_RAW, META_RECORDING, PARAM_CHANGES
 
 pytestmark = pytest.mark.e2e
@@ -41,8 +42,13 @@ def test_a_log_handed_over_mid_session_has_no_gap_and_no_overlap(tmp_path: Path)
         link = LinkRunner(sitl.gcs_link, link_config=LinkConfig(intervals_hz=rates))
         tap = record_link(link, first, sitl="true")
         assert link.taps == (tap,)
+        events = link.subscribe()  # before the link starts: the answer can come at once
         with link:
             link.wait_for_vehicle(15.0)
+            while not isinstance(answer := events.get(timeout=10.0)[1], IntervalRequestResult):
+                pass  # the hand-over below is judged on the 50 Hz asked for, not the boot rate
+            assert answer.message == "ATTITUDE" and answer.accepted
+            link.unsubscribe(events)
             seen = threading.Semaphore(0)
 
             def count(msg: object, _ns: int) -> None:

@@ -51,7 +51,8 @@ def _card(mode: str, telemetry_rate_hz: float) -> StepCard:
     )
 
 
-def _fly_card(link: LinkRunner, card: StepCard) -> FlightResult:
+def _fly_card(link: LinkRunner, card: StepCard, running: list[float]) -> FlightResult:
+    """Fly ``card``; ``running`` gets the (monotonic) time of each status line while it runs."""
     airframe, controller = load_airframe(), load_controller()
     loop = None
     if card.mode == "offboard":
@@ -73,7 +74,14 @@ def _fly_card(link: LinkRunner, card: StepCard) -> FlightResult:
         return verify()
 
     checks["parameters_verified"] = verify_noting_gc
-    runner = FlightRunner(link, Session(card), airframe, loop=loop, checks=checks)
+
+    def on_status(line: str) -> None:
+        if line.startswith("running"):
+            running.append(time.monotonic())
+
+    runner = FlightRunner(
+        link, Session(card), airframe, loop=loop, checks=checks, on_status=on_status
+    )
     result = runner.run(timeout_s=60.0)
     # No collector pause inside a card: off while it runs, on again afterwards.
     assert gc_during == [False] and gc.isenabled()
@@ -111,34 +119,37 @@ def test_cards_on_one_link_get_their_rates_and_leave_no_listener_or_subscriber_b
         base = (link.listener_count, link.subscriber_count)
         assert base == (1, 1)
 
-        offboard = _fly_card(link, _card("offboard", 50.0))
-        flown = time.monotonic()
+        running: list[float] = []
+        offboard = _fly_card(link, _card("offboard", 50.0), running)
         assert offboard.outcome == "completed", offboard.reason
         assert (link.listener_count, link.subscriber_count) == base
         # The card asked 50 Hz of a link streaming 100 Hz: the vehicle sent 50 Hz during the
         # card (20 ms apart on its own clock), and preflight measured the new rate, not the
         # old one, on the vehicle's clock (counted on arrival, a window after a stall read 61
         # and 91 Hz on a loaded machine).
-        assert _vehicle_interval_ms(attitude, flown - 2.0, flown - 0.1) == pytest.approx(20, abs=1)
+        assert _vehicle_interval_ms(attitude, *_last_seconds(running)) == pytest.approx(20, abs=1)
         got = _checked_rates(offboard)
         assert got["ATTITUDE"] == pytest.approx(50.0, rel=0.05), got
         assert got["SERVO_OUTPUT_RAW"] == pytest.approx(50.0, rel=0.05), got
         # ... and the console's own rate is back once the card is over
-        deadline = time.monotonic() + 5.0  # put back on the link thread's next pass
+        deadline = time.monotonic() + 20.0  # a bound on a test gone wrong
         while time.monotonic() < deadline and not (
             link.requested_intervals_hz == CONSOLE_INTERVALS_HZ and link.rates_measured
         ):
             time.sleep(0.05)
-        assert link.requested_intervals_hz == CONSOLE_INTERVALS_HZ
-        time.sleep(1.0)
-        now = time.monotonic()
-        assert _vehicle_interval_ms(attitude, now - 1.0, now) == pytest.approx(10, abs=1)
+        assert link.requested_intervals_hz == CONSOLE_INTERVALS_HZ and link.rates_measured
+        # the next 100 attitudes heard are 10 ms apart on the vehicle's clock
+        heard = len(attitude)
+        while len(attitude) < heard + 101 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        boot_ms = [ms for _, ms in attitude[heard : heard + 101]]
+        assert len(boot_ms) == 101 and np.median(np.diff(boot_ms)) == pytest.approx(10, abs=1)
 
-        onboard = _fly_card(link, _card("onboard", 100.0))  # uploads the gains in preflight
-        flown = time.monotonic()
+        running.clear()
+        onboard = _fly_card(link, _card("onboard", 100.0), running)  # uploads gains in preflight
         assert onboard.outcome == "completed", onboard.reason
         assert "gains_uploaded" in [name for name, ok, _ in onboard.checks if ok]
-        assert _vehicle_interval_ms(attitude, flown - 2.0, flown - 0.1) == pytest.approx(10, abs=1)
+        assert _vehicle_interval_ms(attitude, *_last_seconds(running)) == pytest.approx(10, abs=1)
         assert (link.listener_count, link.subscriber_count) == base
 
         # a second upload, straight from the console's parameter screen
@@ -146,6 +157,12 @@ def test_cards_on_one_link_get_their_rates_and_leave_no_listener_or_subscriber_b
         assert report.ok, report.summary()
         assert (link.listener_count, link.subscriber_count) == base
         assert not console_events.empty()  # the console's own subscription kept working
+
+
+def _last_seconds(running: list[float], span_s: float = 1.5) -> tuple[float, float]:
+    """The last ``span_s`` (at most) of ground time in which the card was seen running."""
+    assert running, "the card never ran"
+    return max(running[0], running[-1] - span_s), running[-1]
 
 
 def _vehicle_interval_ms(samples: list[tuple[float, int]], t_from: float, t_to: float) -> float:

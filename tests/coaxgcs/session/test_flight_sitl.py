@@ -287,7 +287,7 @@ def test_injected_solver_failure_never_reaches_the_vehicle(tmp_path: Path) -> No
         result.outcome,
         result.reason,
     )
-    assert result.counters["guarded"] >= 1 and result.counters["sent"] == 20
+    assert result.counters["guarded"] >= 1
     texts = [rec["text"] for _, rec in _events(log) if rec["kind"] == "statustext"]
     assert any("no offboard command" in t for t in texts)
     assert not any("NaN or out of range" in t for t in texts)
@@ -299,6 +299,11 @@ def test_injected_solver_failure_never_reaches_the_vehicle(tmp_path: Path) -> No
     assert nan_out and all(r["sent"] == 0 and r["reason"].startswith("guard") for r in nan_out)
     unsent = [r for r in cycles if r["sent"] == 0]
     assert all(r["reason"].startswith(("guard", "stale")) for r in unsent), unsent
+    # The 20 good steps ran; each was sent, or was ready too late for its sample (stale).
+    good = [r for r in ran if r["u_roll_Nm"] is not None and math.isfinite(r["u_roll_Nm"])]
+    assert len(good) == 20
+    assert all(r["sent"] == 1 or r["reason"].startswith("stale") for r in good), good
+    assert result.counters["sent"] == sum(r["sent"] for r in good) >= 1
 
 
 #: Execs ``coaxgcs`` with SIGINT ignored, as a non-interactive shell starts a background job

@@ -160,9 +160,17 @@ def test_offboard_timeout_falls_back_to_level_hold(start_sitl: StartSitl) -> Non
     assert set_param(conn, "FS_OFFB_TO_MS", 300).param_value == 300
     assert set_mode(conn, 2) == ACCEPTED
     assert arm(conn) == ACCEPTED
-    for k in range(15):
-        send_torques(conn, 0.05 if k % 2 else -0.05)
-        collect(conn, 0.02)
+    for _attempt in range(3):
+        warm: list[Any] = []
+        for k in range(15):
+            send_torques(conn, 0.05 if k % 2 else -0.05)
+            warm += collect(conn, 0.02)
+        if not any(t.startswith("Failsafe") for t in _texts(warm)):
+            break
+        # This process was descheduled for 300 ms between two commands: not the subject here.
+        assert set_mode(conn, 2) == ACCEPTED
+    else:
+        pytest.fail("three warm-ups in a row tripped the failsafe: this process never kept up")
     send_torques(conn, 0.3)  # the last command, unique PWM 1540 + 100 * 1.2 = 1660
     msgs = collect(conn, 0.7)
     servo = of_type(msgs, "SERVO_OUTPUT_RAW")
@@ -185,11 +193,14 @@ def test_offboard_timeout_falls_back_to_level_hold(start_sitl: StartSitl) -> Non
 
 def test_nan_offboard_command_triggers_the_failsafe(start_sitl: StartSitl) -> None:
     conn = connect(start_sitl(speedup=2))
+    # The subject is the NaN: a 100 ms silence after arming (50 ms of wall time at 2x) must not
+    # trip the other failsafe first on a loaded machine.
+    assert set_param(conn, "FS_OFFB_TO_MS", 5000).param_value == 5000
     assert set_mode(conn, 2) == ACCEPTED
     assert arm(conn) == ACCEPTED
     send_torques(conn, float("nan"))
     text = wait_for(conn, lambda m: m.get_type() == "STATUSTEXT" and "Failsafe" in m.text)
-    assert "NaN or out of range" in text.text
+    assert "NaN or out of range" in text.text, text.text
     wait_for(conn, lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 3)
     send_torques(conn, 1.5)  # ignored in HOLD: never reaches the servos
     servo = of_type(collect(conn, 0.3), "SERVO_OUTPUT_RAW")

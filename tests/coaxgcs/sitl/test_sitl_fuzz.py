@@ -31,6 +31,7 @@ from tests.coaxgcs.sitl.helpers import (
     read_param,
     send_torques,
     set_mode,
+    set_param,
     wait_for,
 )
 
@@ -254,6 +255,9 @@ def test_ten_more_ground_stations_neither_take_over_nor_slow_the_good_one(
         watch.stop.set()
         reader.join(5.0)
         # fly-style: arm, OFFBOARD torques at 50 Hz of vehicle time for 2 s, no failsafe, disarm
+        # A 1 s command timeout: the good client's commands must get through (a taken-over
+        # link would trip it), but this test process may be descheduled for 100 ms under load.
+        assert set_param(conn, "FS_OFFB_TO_MS", 1000).param_value == 1000
         assert set_mode(conn, 2) == 0 and arm(conn, force=True) == 0
         start_ms = None
         while True:

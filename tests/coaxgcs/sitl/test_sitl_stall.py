@@ -45,8 +45,9 @@ def _fly_through_stalls(
     the modes of the heartbeats after the last stall."""
     texts: list[str] = []
     modes: list[int] = []
-    sends: list[float] = []
-    t0 = time.monotonic()
+    # From the call on (right after the arm or mode ACK): a late first send counts as a gap
+    sends: list[float] = [time.monotonic()]
+    t0 = sends[0]
     stall_at = [0.3 + 0.5 * k for k in range(STALLS)]
     stopped_since: float | None = None
     k = 0
