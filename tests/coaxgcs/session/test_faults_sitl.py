@@ -188,7 +188,8 @@ def _fly_process(relay: LossyUdpRelay, log: Path, stall_s: float) -> tuple[str, 
     running = 0
     for line in proc.stderr:
         # The second "running" status line (1 s apart): the step has settled, the command held
-        # through the stall is small (at the step's start it would throw the vehicle over).
+        # through the stall is small (at the step's start it would throw the vehicle over),
+        # though not always small enough for the vehicle's 1 s timeout to keep it in the limits.
         running += line.startswith("running")
         if running == 2:
             os.kill(proc.pid, signal.SIGSTOP)
@@ -252,7 +253,14 @@ def test_a_stopped_ground_station_never_sends_a_command_from_an_old_sample(
             # (the limit plus 20 ms for the ground station's send and the loopback hop).
             assert max(ages) <= limit_s + 0.02, (run, max(ages), out)
             if stall_s > 1.0:  # past the card's silence limit and the vehicle's timeout
-                assert "aborted: " in out and ("link lost" in out or "for hold" in out), out
+                # The vehicle fell back by its own timeout during the stall ...
+                texts = [rec["text"] for _, rec in _events(log) if rec["kind"] == "statustext"]
+                assert any("no offboard command" in t for t in texts), (texts, out)
+                # ... and the card aborted: on the silence, on the vehicle's HOLD, or on a limit
+                # the vehicle broke while it held the last command for that timeout (seen once:
+                # "limit: |roll| 20.6 deg > 20 deg", read from the samples waiting at SIGCONT).
+                reasons = ("link lost", "for hold", "limit: ")
+                assert "aborted: " in out and any(r in out for r in reasons), out
                 assert "safe state: vehicle confirmed HOLD + disarmed" in out
             else:
                 assert after, out

@@ -28,7 +28,10 @@ from tests.coaxgcs.sitl.helpers import (
     set_param,
 )
 
-pytestmark = pytest.mark.slow
+# Serial: the trial counts only when this process kept its 20 ms cadence within 60 ms (a
+# lateness in milliseconds is its subject). Beside other tests at load 6 it missed that in
+# three trials running (largest gap 113 ms).
+pytestmark = [pytest.mark.slow, pytest.mark.serial]
 
 StartSitl = Callable[..., SitlProcess]
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED

@@ -169,9 +169,14 @@ def card_files() -> list[Path]:
 def onboard_card(folder: Path, name: str = "tmux-roll-step") -> Path:
     """The short roll-step card (8 deg and back, 3 s), flown by the on-board controller: a card
     whose flight does not hang on this machine's load (an off-board card's ``loop_timing``
-    preflight rightly refuses a machine too loaded to close the loop in time)."""
+    preflight rightly refuses a machine too loaded to close the loop in time).
+
+    Its link-silence limit is 1 s instead of the card's 0.3 s: the console tests are about
+    the screens, and at load 6 a console's engine process once went 0.3 s without reading
+    telemetry (the card then aborted, rightly). The vehicle's own controller flies it."""
     text = CARD.read_text().replace('mode = "offboard"', 'mode = "onboard"')
-    assert 'mode = "onboard"' in text
+    text = text.replace("max_link_silence_s = 0.3", "max_link_silence_s = 1.0")
+    assert 'mode = "onboard"' in text and "max_link_silence_s = 1.0" in text
     card = folder / f"{name}.toml"
     card.write_text(text.replace('name = "short-roll-step"', f'name = "{name}"'))
     return card

@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
+import itertools
 import re
 import time
 from collections.abc import AsyncIterator, Callable, Coroutine, Iterator
@@ -384,11 +385,11 @@ async def test_250hz_telemetry_recorded_without_drops(sitl: SitlProcess, tmp_pat
                     seen.append(msg.time_boot_ms) if msg.get_type() == "ATTITUDE" else None
                 )
             )
-            redraws, started = app.redraws, time.monotonic()
+            redraws = [app.redraws]
             for key in ("2", "3", "4", "1") * 2:  # the UI busy redrawing meanwhile
                 await pilot.press(key)
                 await pilot.pause(0.4)
-            drawn_hz = (app.redraws - redraws) / (time.monotonic() - started)
+                redraws.append(app.redraws)
     finally:
         engine.close()
     assert engine.recorder is not None
@@ -403,7 +404,8 @@ async def test_250hz_telemetry_recorded_without_drops(sitl: SitlProcess, tmp_pat
     assert (len(seen) - 1) / ((seen[-1] - seen[0]) / 1e3) == pytest.approx(250.0, rel=0.05)
     missing = [t for t in seen if t not in recorded]
     assert missing == []
-    assert drawn_hz > 10  # a measurement, not a speed target: the UI kept redrawing
+    # The UI kept redrawing on every screen meanwhile (its rate is load, not the subject)
+    assert all(b > a for a, b in itertools.pairwise(redraws)), redraws
 
 
 # ---------------------------------------------------------------- console safety (issue 10, 7)
