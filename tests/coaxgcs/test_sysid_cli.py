@@ -1,7 +1,7 @@
 """``coaxgcs sysid`` as a user runs it: usage errors exit 2, refusals are one line and exit 1,
 and a log of known truth identifies through the whole command (figures, CSV, JSON, airframe).
 
-The known-truth flight (marked e2e) flies a short identification card against the real SITL
+The known-truth flight (marked e2e) flies the shipped identification card against the real SITL
 over loopback with a plant that differs from the airframe file (inertia, servo lag, sensor
 delay), then checks the issue's targets: inertia within 5 % on roll and pitch and 10 % on yaw,
 lag within 20 %, delay within 5 ms.
@@ -26,37 +26,16 @@ TRUTH_DELAY_MS = 15
 NOMINAL_J = (0.0768, 0.0775, 0.0361)
 INERTIA_TOL = (0.05, 0.05, 0.10)
 
-# A shorter version of configs/cards/sysid.toml (the card's time is wall time): one chirp of
-# the same band and amplitude per axis and the 3-2-1-1.
-SHORT_CARD = """
-name = "sysid-short"
-mode = "onboard"
-reference_rate_hz = 50.0
-telemetry_rate_hz = 250.0
-settle_s = 1.0
-[limits]
-max_abs_roll_deg = 20.0
-max_abs_pitch_deg = 20.0
-max_abs_rate_deg_s = 300.0
-max_tracking_error_deg = 15.0
-max_link_silence_s = 2.0
-"""
-# 2 s, not the shipped card's 0.5 s: at 250 Hz telemetry on a loaded 2-core machine the ground
-# station's reader was measured to fall 0.51 s behind (load average 16-18); a gap inside a
-# segment only leaves that segment out of the identification.
-for _axis in ("roll", "pitch", "yaw"):
-    SHORT_CARD += f"""
-[[{_axis}]]
-kind = "chirp"
-amplitude_deg = 2.0
-start_frequency_hz = 0.5
-end_frequency_hz = 12.0
-duration_s = 8.0
-[[{_axis}]]
-kind = "3-2-1-1"
-amplitude_deg = 3.0
-duration_s = 2.8
-"""
+# The shipped identification card (three 6 s chirps and a 3-2-1-1 per axis, all axes at once),
+# with 2 s of link silence allowed instead of 0.5 s: at 250 Hz telemetry on a loaded 2-core
+# machine the ground station's reader was measured to fall 0.51 s behind (load average 16-18),
+# and a gap inside a segment only leaves that segment out of the identification. Not a shorter
+# card: one 8 s chirp and a 3-2-1-1 gave the inertia a bootstrap spread of 2-3.4 % (errors up
+# to 5.35 % on roll, alone on the machine), too close to the 5 % target to test it; the shipped
+# card gives 1-2 % (errors within 2.4 % in four runs, 2026-12-21).
+SYSID_CARD = (CONFIG_DIR / "cards" / "sysid.toml").read_text()
+assert "max_link_silence_s = 0.5" in SYSID_CARD
+SYSID_CARD = SYSID_CARD.replace("max_link_silence_s = 0.5", "max_link_silence_s = 2.0")
 
 
 @pytest.mark.parametrize(
@@ -118,8 +97,8 @@ def test_mismatched_sitl_plant_is_identified(
     from coaxgcs.session.flight import fly, load_setup
     from coaxgcs.sitl.launcher import SitlProcess
 
-    card = tmp_path / "sysid-short.toml"
-    card.write_text(SHORT_CARD)
+    card = tmp_path / "sysid.toml"
+    card.write_text(SYSID_CARD)
     sitl_cfg = tmp_path / "sitl.toml"
     sitl_cfg.write_text(
         f'airframe = "{CONFIG_DIR / "airframe.toml"}"\n'
