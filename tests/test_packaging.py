@@ -95,6 +95,8 @@ def test_init_then_sim_from_an_empty_folder(
     assert controllers and all(c["axes"]["roll"]["settling_2pct_s"] for c in controllers.values())
 
 
+# Serial: the demo flies off board, and its loop_timing preflight refuses a machine too loaded.
+@pytest.mark.serial
 def test_demo_from_an_empty_folder(installed: tuple[Path, dict[str, str]], tmp_path: Path) -> None:
     bin_dir, env = installed
     proc = _run([str(bin_dir / "coaxgcs"), "demo", "--out", "out"], tmp_path, env)

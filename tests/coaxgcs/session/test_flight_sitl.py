@@ -48,6 +48,11 @@ from tests.coaxgcs.session.broken_controller import BrokenController
 
 pytestmark = pytest.mark.slow
 
+#: Serial: an off-board card flown from this process. Its ``loop_timing`` preflight rightly
+#: refuses a machine too loaded to close the loop in time (beside another test at load 6: loop
+#: p99 75.7 ms against the 50 ms stale limit), and a refused card is not what this test is about.
+OFFBOARD_FLIGHT = pytest.mark.serial
+
 CARDS = CONFIG_DIR / "cards"
 FIGURE9 = CARDS / "figure9.toml"
 SHORT = CARDS / "short-roll-step.toml"
@@ -137,6 +142,7 @@ def _fly(sitl: SitlProcess, setup: FlightSetup, **kw: Any) -> FlightResult:
     return fly(sitl.gcs_link, setup, **kw)
 
 
+@OFFBOARD_FLIGHT
 def test_demo_flies_figure9_offboard_tracks_and_logs_everything(tmp_path: Path) -> None:
     from coaxgcs.commands.demo import run_demo
 
@@ -202,6 +208,7 @@ def _setup(card: StepCard, log: Path) -> FlightSetup:
     return FlightSetup(card, SHORT, s.airframe, s.controller, log, None, True, timing)
 
 
+@OFFBOARD_FLIGHT
 def test_limit_exceedance_aborts_into_the_safe_state(tmp_path: Path) -> None:
     # 70 rad/s² on roll: more than the 4 N·m servos can answer (52 rad/s²), roll runs away.
     card = _card(disturbance={"kind": "constant", "constant_rad_s2": [70.0, 0.0, 0.0]})
@@ -260,6 +267,7 @@ def test_link_loss_mid_card_aborts_in_time_and_the_vehicle_falls_back_itself(
     assert summarize(log).complete
 
 
+@OFFBOARD_FLIGHT
 def test_sitl_killed_mid_card_aborts(tmp_path: Path) -> None:
     log = tmp_path / "killed.mcap"
     with _sitl(tmp_path) as sitl:
@@ -273,6 +281,7 @@ def test_sitl_killed_mid_card_aborts(tmp_path: Path) -> None:
     assert "abort" in _kinds(log) and summarize(log).complete
 
 
+@OFFBOARD_FLIGHT
 def test_injected_solver_failure_never_reaches_the_vehicle(tmp_path: Path) -> None:
     log = tmp_path / "broken.mcap"
 
@@ -314,6 +323,7 @@ SIGINT_IGNORED = (
 )
 
 
+@OFFBOARD_FLIGHT
 @pytest.mark.parametrize(
     "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"]
 )

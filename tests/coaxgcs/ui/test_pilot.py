@@ -345,6 +345,8 @@ async def test_edit_and_upload_a_parameter(sitl: SitlProcess, tmp_path: Path) ->
         box.value = "7.5"  # type: ignore[attr-defined]
         await pilot.press("enter")
         assert isinstance(app.screen, ParamsScreen)
+        # staged by the dialog's result callback, which runs after the dialog is gone
+        await wait_for(pilot, lambda: bool(screen.staged), UI_WAIT_S, "the staged value")
         assert screen.staged == {"ARM_LEVEL_DEG": 7.5}
         await pilot.press("u")
 
