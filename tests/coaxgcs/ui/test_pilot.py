@@ -262,20 +262,42 @@ async def _start_card(pilot: Any, app: ConsoleApp) -> None:
     # mounted reaches the flight screen, which has no "s").
     await pilot.press("2")
     await wait_for(pilot, lambda: isinstance(app.screen, CardScreen), UI_WAIT_S, "the card screen")
-    await pilot.press("s")
-    await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), UI_WAIT_S, "the question")
-    await pilot.press("y")
-    try:
-        await wait_for(
-            pilot,
-            lambda: app.snapshot.card.phase in ("settling", "running"),
-            20.0,
-            "the card in flight",
-        )
-    except AssertionError as exc:  # say why (a failed preflight check names its reason)
-        c = app.snapshot.card
-        failed = [f"{k.name}: {k.detail}" for k in c.checks if k.ok is False]
-        raise AssertionError(f"{exc}; phase {c.phase}, {c.outcome}: {c.reason}; {failed}") from None
+    for attempt in range(3):
+        await pilot.press("s")
+        await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), UI_WAIT_S, "question")
+        await pilot.press("y")
+        if attempt:  # the panel still shows the refused run until the new one begins
+            await wait_for(pilot, lambda: app.snapshot.card.phase != "done", UI_WAIT_S, "restart")
+        try:
+            await wait_for(
+                pilot,
+                lambda: app.snapshot.card.phase in FLYING or _refused_for_load(app),
+                20.0,
+                "the card in flight",
+            )
+        except AssertionError as exc:  # say why (a failed preflight check names its reason)
+            c = app.snapshot.card
+            failed = [f"{k.name}: {k.detail}" for k in c.checks if k.ok is False]
+            why = f"phase {c.phase}, {c.outcome}: {c.reason}; {failed}"
+            raise AssertionError(f"{exc}; {why}") from None
+        if not _refused_for_load(app):
+            return
+        # An off-board card's loop_timing preflight refused a machine too loaded to close the
+        # loop in time (seen alone on a VM losing a quarter of its CPU to steal): right, and not
+        # what these tests are about. Nothing was sent to the vehicle; fly again.
+    raise AssertionError(f"loop_timing refused the card three times: {app.snapshot.card.reason}")
+
+
+FLYING = ("settling", "running")
+
+
+def _refused_for_load(app: ConsoleApp) -> bool:
+    c = app.snapshot.card
+    return (
+        c.phase == "done"
+        and c.outcome == "preflight_failed"
+        and any(k.name == "loop_timing" and k.ok is False for k in c.checks)
+    )
 
 
 @pytest.mark.parametrize("where", ["1", "3", "4", "question_mark", "A"])
