@@ -172,24 +172,28 @@ class FlightsScreen(ConsoleScreen):
                 yield self.compare_a
                 yield self.compare_b
 
-    def on_mount(self) -> None:
-        """The columns, then read the folder."""
-        for label, width in COLUMNS:
-            self.table.add_column(label, width=width)
+    def __init__(self) -> None:
+        super().__init__()
+        # Here, not in on_mount: whoever holds the screen may look before it is mounted.
         #: Every flight read, by path; a file read again when its size or time changed.
         self.flights: dict[Path, tuple[FlightFile, Flight]] = {}
         self.order: list[Path] = []
         self.marked: Path | None = None
         self.opened: Flight | None = None
         self.comparison: FlightComparison | None = None
-        self.log_dir: Path = self.app.source.log_dir  # type: ignore[attr-defined]
         self.recording: Path | None = None
+
+    def on_mount(self) -> None:
+        """The columns, then read the folder."""
+        for label, width in COLUMNS:
+            self.table.add_column(label, width=width)
+        self.log_dir: Path = self.app.source.log_dir  # type: ignore[attr-defined]
         self.scan()
 
     def on_screen_resume(self) -> None:
         """Read the flights logged since the screen was last shown."""
         super().on_screen_resume()
-        if hasattr(self, "flights"):
+        if self.is_mounted:  # the first showing reads the folder in on_mount
             self.scan()
 
     # ------------------------------------------------------------------ reading
