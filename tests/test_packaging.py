@@ -95,10 +95,17 @@ def test_init_then_sim_from_an_empty_folder(
     assert controllers and all(c["axes"]["roll"]["settling_2pct_s"] for c in controllers.values())
 
 
-# Serial: the demo flies off board, and its loop_timing preflight refuses a machine too loaded.
-@pytest.mark.serial
 def test_demo_from_an_empty_folder(installed: tuple[Path, dict[str, str]], tmp_path: Path) -> None:
     bin_dir, env = installed
-    proc = _run([str(bin_dir / "coaxgcs"), "demo", "--out", "out"], tmp_path, env)
+    cmd = [str(bin_dir / "coaxgcs"), "demo", "--out", "out"]
+    for _ in range(3):
+        proc = subprocess.run(
+            cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
+        )
+        # The demo flies off board: its loop_timing preflight refuses a machine too loaded to
+        # close the loop in time (nothing armed), which is right and not this test's subject.
+        if "preflight loop_timing: FAILED" not in proc.stdout:
+            break
+    assert proc.returncode == 0, f"{cmd}: exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
     assert (tmp_path / "out" / "figure9.mcap").stat().st_size > 0
     assert list((tmp_path / "out").glob("demo*.png")), proc.stdout

@@ -48,9 +48,10 @@ from tests.coaxgcs.session.broken_controller import BrokenController
 
 pytestmark = pytest.mark.slow
 
-#: Serial: an off-board card flown from this process. Its ``loop_timing`` preflight rightly
-#: refuses a machine too loaded to close the loop in time (beside another test at load 6: loop
-#: p99 75.7 ms against the 50 ms stale limit), and a refused card is not what this test is about.
+#: Serial: an off-board card flown by a ``coaxgcs fly`` process that these tests signal once
+#: it runs. Its ``loop_timing`` preflight rightly refuses a machine too loaded to close the loop
+#: in time (beside another test at load 6: loop p99 75.7 ms against the 50 ms stale limit);
+#: the in-process flights fly again after such a refusal instead (``_fly``).
 OFFBOARD_FLIGHT = pytest.mark.serial
 
 CARDS = CONFIG_DIR / "cards"
@@ -138,15 +139,31 @@ def _assert_log(log: Path, result: FlightResult, *, offboard: bool) -> None:
     assert _kinds(log)[-1] == "session_end" or "session_end" in _kinds(log)
 
 
+def refused_for_load(result: FlightResult) -> bool:
+    """The off-board card's ``loop_timing`` preflight refused a machine too loaded to close the
+    loop in time (nothing was armed or sent)."""
+    return result.outcome == "preflight_failed" and any(
+        name == "loop_timing" and not ok for name, ok, _ in result.checks
+    )
+
+
 def _fly(sitl: SitlProcess, setup: FlightSetup, **kw: Any) -> FlightResult:
-    return fly(sitl.gcs_link, setup, **kw)
+    """Fly; flown again, up to three times, after a ``loop_timing`` refusal (beside another
+    test at load 6 it refused with loop p99 75.7 ms): right, and not these tests' subject."""
+    for _ in range(3):
+        result = fly(sitl.gcs_link, setup, **kw)
+        if not refused_for_load(result):
+            break
+    return result
 
 
-@OFFBOARD_FLIGHT
 def test_demo_flies_figure9_offboard_tracks_and_logs_everything(tmp_path: Path) -> None:
     from coaxgcs.commands.demo import run_demo
 
-    result, log, figures = run_demo(tmp_path / "demo")
+    for _ in range(3):  # flown again after a loop_timing refusal, as _fly does
+        result, log, figures = run_demo(tmp_path / "demo")
+        if not refused_for_load(result):
+            break
     assert result.outcome == "completed", result.reason
     assert log == tmp_path / "demo" / "figure9.mcap"
     assert sorted(p.suffix for p in figures) == [".csv", ".pdf", ".png", ".svg"]
@@ -208,7 +225,6 @@ def _setup(card: StepCard, log: Path) -> FlightSetup:
     return FlightSetup(card, SHORT, s.airframe, s.controller, log, None, True, timing)
 
 
-@OFFBOARD_FLIGHT
 def test_limit_exceedance_aborts_into_the_safe_state(tmp_path: Path) -> None:
     # 70 rad/s² on roll: more than the 4 N·m servos can answer (52 rad/s²), roll runs away.
     card = _card(disturbance={"kind": "constant", "constant_rad_s2": [70.0, 0.0, 0.0]})
@@ -267,7 +283,6 @@ def test_link_loss_mid_card_aborts_in_time_and_the_vehicle_falls_back_itself(
     assert summarize(log).complete
 
 
-@OFFBOARD_FLIGHT
 def test_sitl_killed_mid_card_aborts(tmp_path: Path) -> None:
     log = tmp_path / "killed.mcap"
     with _sitl(tmp_path) as sitl:
@@ -281,7 +296,6 @@ def test_sitl_killed_mid_card_aborts(tmp_path: Path) -> None:
     assert "abort" in _kinds(log) and summarize(log).complete
 
 
-@OFFBOARD_FLIGHT
 def test_injected_solver_failure_never_reaches_the_vehicle(tmp_path: Path) -> None:
     log = tmp_path / "broken.mcap"
 
