@@ -39,22 +39,25 @@ def _attitude_times(runner: LinkRunner, frames: int, timeout_s: float) -> list[i
     """``time_boot_ms`` of ``frames`` ATTITUDE messages, from 0.2 s of vehicle time after the
     first one heard (frames sent before the last interval answer may still be at the old
     rate)."""
-    seen: list[int] = []
+    first: list[int] = []
+    kept: list[int] = []
     done = threading.Event()
 
     def record(msg: Any, _ns: int) -> None:
         if msg.get_type() != "ATTITUDE" or done.is_set():
             return
-        seen.append(msg.time_boot_ms)
-        if sum(t >= seen[0] + 200 for t in seen) >= frames:
-            done.set()
+        first[:] = first or [msg.time_boot_ms]
+        if msg.time_boot_ms >= first[0] + 200:
+            kept.append(msg.time_boot_ms)
+            if len(kept) == frames:
+                done.set()
 
     runner.add_listener(record)
     try:
-        assert done.wait(timeout_s), f"{len(seen)} ATTITUDE frames in {timeout_s} s"
+        assert done.wait(timeout_s), f"{len(kept)} ATTITUDE frames in {timeout_s} s"
     finally:
         runner.remove_listener(record)
-    return [t for t in seen if t >= seen[0] + 200][:frames]
+    return kept
 
 
 @pytest.mark.parametrize("sitl_link", ["udpin:127.0.0.1:0", "tcpin:127.0.0.1:0"])

@@ -30,11 +30,6 @@ from coaxgcs.sitl.launcher import SitlProcess
 
 pytestmark = pytest.mark.slow
 
-#: Serial: an off-board card flown from this process. Its ``loop_timing`` preflight rightly
-#: refuses a machine too loaded to close the loop in time (beside another test at load 6: loop
-#: p99 75.7 ms against the 50 ms stale limit), and a refused card is not what this test is about.
-OFFBOARD_FLIGHT = pytest.mark.serial
-
 #: What the console asks for when it connects (coaxgcs.console.engine, default telemetry rate).
 CONSOLE_INTERVALS_HZ = {"ATTITUDE": 100.0, "SERVO_OUTPUT_RAW": 100.0, "ATTITUDE_TARGET": 50.0}
 
@@ -100,7 +95,10 @@ def _checked_rates(result: FlightResult) -> dict[str, float]:
     return {name: float(hz) for name, hz in found}
 
 
-@OFFBOARD_FLIGHT
+# Serial: an off-board card flown from this process. Its loop_timing preflight rightly refuses a
+# machine too loaded to close the loop in time (beside another test at load 6: loop p99 75.7 ms
+# against the 50 ms stale limit), and a refused card is not what this test is about.
+@pytest.mark.serial
 def test_cards_on_one_link_get_their_rates_and_leave_no_listener_or_subscriber_behind(
     tmp_path: Path,
 ) -> None:

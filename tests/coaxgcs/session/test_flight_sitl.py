@@ -48,12 +48,6 @@ from tests.coaxgcs.session.broken_controller import BrokenController
 
 pytestmark = pytest.mark.slow
 
-#: Serial: an off-board card flown by a ``coaxgcs fly`` process that these tests signal once
-#: it runs. Its ``loop_timing`` preflight rightly refuses a machine too loaded to close the loop
-#: in time (beside another test at load 6: loop p99 75.7 ms against the 50 ms stale limit);
-#: the in-process flights fly again after such a refusal instead (``_fly``).
-OFFBOARD_FLIGHT = pytest.mark.serial
-
 CARDS = CONFIG_DIR / "cards"
 FIGURE9 = CARDS / "figure9.toml"
 SHORT = CARDS / "short-roll-step.toml"
@@ -337,7 +331,10 @@ SIGINT_IGNORED = (
 )
 
 
-@OFFBOARD_FLIGHT
+# Serial: the test signals a `coaxgcs fly` once its card runs, so a loop_timing refusal (beside
+# another test at load 6: loop p99 75.7 ms against the 50 ms stale limit) leaves nothing to
+# signal; the in-process flights fly again after such a refusal instead (_fly).
+@pytest.mark.serial
 @pytest.mark.parametrize(
     "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"]
 )
